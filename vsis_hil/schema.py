@@ -1,0 +1,196 @@
+"""Validated configuration from plain data: nested dataclasses, unknown keys rejected.
+
+Every part of the bench describes its parameters as a frozen dataclass with defaults. Field
+constraints live in the field's ``metadata``::
+
+    @dataclass(frozen=True)
+    class ServoAxisParams:
+        i_max_a: float = field(default=3.0, metadata={"gt": 0, "unit": "A"})
+        model: str = field(default="nonlinear", metadata={"choices": ("nonlinear", "first_order")})
+
+Recognised metadata keys: ``gt``, ``ge``, ``lt``, ``le`` (numbers), ``choices`` (a collection),
+``unit`` and ``doc`` (documentation only). :func:`from_dict` builds such a dataclass from a mapping
+(YAML, JSON, CLI overrides), checking types and constraints, and raises :class:`ConfigError` whose
+message names the key path, what was expected and what came in::
+
+    servo.elevator.i_max_a: expected > 0, got -1.0
+
+Supported field types: ``bool``, ``int``, ``float`` (ints accepted), ``str``, ``typing.Literal``,
+``Optional[X]``, nested dataclasses, ``tuple[X, ...]``, ``tuple[X, Y]``, ``list[X]`` and
+``dict[str, X]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from typing import Any, Mapping
+
+__all__ = ["ConfigError", "from_dict", "to_dict", "merge", "check_constraints"]
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of its allowed range."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.detail = message
+        super().__init__(f"{path}: {message}" if path else message)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    return repr(value)
+
+
+def _join(path: str, key: Any) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{key}" if path else str(key)
+
+
+def check_constraints(path: str, value: Any, meta: Mapping[str, Any]) -> None:
+    """Raise :class:`ConfigError` when ``value`` breaks a ``gt/ge/lt/le/choices`` constraint."""
+    if "choices" in meta and value not in meta["choices"]:
+        allowed = ", ".join(repr(c) for c in meta["choices"])
+        raise ConfigError(path, f"expected one of {allowed}, got {_fmt(value)}")
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(path, f"expected a finite number, got {value!r}")
+        checks = (("gt", lambda v, b: v > b, ">"), ("ge", lambda v, b: v >= b, ">="),
+                  ("lt", lambda v, b: v < b, "<"), ("le", lambda v, b: v <= b, "<="))
+        for key, ok, sym in checks:
+            if key in meta and not ok(value, meta[key]):
+                raise ConfigError(path, f"expected {sym} {meta[key]}, got {value!r}")
+
+
+def _convert(tp: Any, value: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        errors = []
+        for candidate in inner:
+            try:
+                return _convert(candidate, value, path)
+            except ConfigError as err:
+                errors.append(err.detail)
+        raise ConfigError(path, errors[0] if len(errors) == 1 else
+                          f"expected one of ({', '.join(_type_name(a) for a in inner)}), got {_fmt(value)}")
+    if origin is typing.Literal:
+        if value not in args:
+            allowed = ", ".join(repr(a) for a in args)
+            raise ConfigError(path, f"expected one of {allowed}, got {_fmt(value)}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        return from_dict(tp, value, path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(path, f"expected true or false, got {_fmt(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(path, f"expected an integer, got {_fmt(value)}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(path, f"expected a number, got {_fmt(value)}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(path, f"expected a string, got {_fmt(value)}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(path, f"expected a list, got {_fmt(value)}")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                raise ConfigError(path, f"expected a list of {len(args)}, got {_fmt(value)}")
+            items = [_convert(a, v, _join(path, i)) for i, (a, v) in enumerate(zip(args, value))]
+        else:
+            item_tp = args[0] if args else Any
+            items = [_convert(item_tp, v, _join(path, i)) for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(path, f"expected a mapping, got {_fmt(value)}")
+        key_tp, val_tp = args if args else (Any, Any)
+        return {_convert(key_tp, k, _join(path, k)): _convert(val_tp, v, _join(path, k))
+                for k, v in value.items()}
+    raise TypeError(f"{path}: unsupported configuration type {tp!r}")
+
+
+def _type_name(tp: Any) -> str:
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return {bool: "bool", int: "integer", float: "number", str: "string"}.get(tp, str(tp))
+
+
+def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
+    """Build dataclass ``cls`` from ``data``; missing keys take their defaults.
+
+    Raises :class:`ConfigError` naming the key path for an unknown key, a wrong type, a
+    constraint broken, or a required key missing.
+    """
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        known = ", ".join(sorted(fields))
+        raise ConfigError(_join(path, unknown[0]), f"unknown key (expected one of: {known})")
+    kwargs = {}
+    for name, f in fields.items():
+        sub = _join(path, name)
+        if name in data:
+            value = _convert(hints[name], data[name], sub)
+            check_constraints(sub, value, f.metadata)
+            kwargs[name] = value
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(sub, "required key missing")
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        if path and not err.path.startswith(path):
+            raise ConfigError(_join(path, err.path), err.detail) from None
+        raise
+    except ValueError as err:
+        raise ConfigError(path, str(err)) from None
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain-data (YAML/JSON-ready) form of a configuration dataclass."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_dict(v) for k, v in obj.items()}
+    return obj
+
+
+def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """Deep-merge two plain mappings; ``override`` wins, nested mappings merge key by key."""
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
