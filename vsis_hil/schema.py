@@ -28,16 +28,9 @@ import types
 import typing
 from typing import Any, Mapping
 
+from vsis_hil.errors import ConfigError
+
 __all__ = ["ConfigError", "from_dict", "to_dict", "merge", "check_constraints"]
-
-
-class ConfigError(ValueError):
-    """A configuration value is missing, unknown or out of its allowed range."""
-
-    def __init__(self, path: str, message: str) -> None:
-        self.path = path
-        self.detail = message
-        super().__init__(f"{path}: {message}" if path else message)
 
 
 def _fmt(value: Any) -> str:
