@@ -1,0 +1,190 @@
+"""End-to-end protection of safety-relevant frames (AUTOSAR E2E profile 1 style).
+
+Layout used by every protected message of the DBC: byte 0 is the CRC, the low nibble of byte 1 the
+alive counter (0..14, 15 never sent, as in profile 1), the payload follows from bit 12. The CRC is
+CRC-8 SAE J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF; check value 0x4B for the ASCII
+string "123456789") computed over the 16-bit data id (low byte, then high byte) and then bytes
+1..n-1 of the frame. The data id is per message (DBC attribute ``E2EDataID``), so a frame copied onto
+another id (masquerade) fails its CRC.
+
+The receiver side runs one :class:`E2EChecker` per message. Each received frame gives an outcome
+(OK, WRONG_CRC, REPEATED, LOST, WRONG_SEQUENCE) and :meth:`E2EChecker.poll` gives TIMEOUT when no
+valid frame came within the timeout, measured on an injected monotonic clock (``time.monotonic`` by
+default, the simulated clock in lock-step runs), never on frame timestamps. The state machine:
+
+    NODATA --first valid frame--> INIT --min_ok consecutive OK--> VALID
+    VALID --error budget spent or timeout--> INVALID --min_ok consecutive OK--> VALID
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+COUNTER_MODULO = 15  # profile 1: counter 0..14
+
+
+def _make_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return tuple(table)
+
+
+_TABLE = _make_table()
+
+
+def crc8_j1850(data: bytes | bytearray, crc: int = 0xFF, final_xor: bool = True) -> int:
+    """CRC-8 SAE J1850 of ``data`` (poly 0x1D, init 0xFF, xorout 0xFF)."""
+    table = _TABLE
+    for b in data:
+        crc = table[crc ^ b]
+    return crc ^ 0xFF if final_xor else crc
+
+
+def frame_crc(data_id: int, frame: bytes | bytearray) -> int:
+    """E2E CRC of a protected frame: over the data id (low, high) then bytes 1..n-1."""
+    table = _TABLE
+    crc = table[0xFF ^ (data_id & 0xFF)]
+    crc = table[crc ^ ((data_id >> 8) & 0xFF)]
+    for b in memoryview(frame)[1:]:
+        crc = table[crc ^ b]
+    return crc ^ 0xFF
+
+
+def protect(data_id: int, frame: bytearray, counter: int) -> bytearray:
+    """Write ``counter`` into the low nibble of byte 1 and the CRC into byte 0, in place."""
+    frame[1] = (frame[1] & 0xF0) | (counter & 0x0F)
+    frame[0] = frame_crc(data_id, frame)
+    return frame
+
+
+class E2EOutcome(enum.Enum):
+    OK = "OK"
+    WRONG_CRC = "WRONG_CRC"
+    REPEATED = "REPEATED"
+    LOST = "LOST"  # valid frame, but 1..max_delta-1 frames were lost before it
+    WRONG_SEQUENCE = "WRONG_SEQUENCE"
+    TIMEOUT = "TIMEOUT"
+
+
+class E2EState(enum.Enum):
+    NODATA = "NODATA"
+    INIT = "INIT"
+    VALID = "VALID"
+    INVALID = "INVALID"
+
+
+@dataclass
+class E2EChecker:
+    """Receiver-side check of one protected message.
+
+    Parameters
+    ----------
+    data_id : the message's E2E data id.
+    timeout_s : longest accepted gap between valid frames (e.g. 3 cycle times).
+    max_delta_counter : largest accepted counter step; a step of 2..max_delta_counter is LOST(n-1),
+        a larger one WRONG_SEQUENCE.
+    min_ok : consecutive good frames needed to leave INIT or INVALID.
+    max_errors : errors within ``window`` frames that make a VALID channel INVALID.
+    clock : monotonic time source in seconds.
+    """
+
+    data_id: int
+    timeout_s: float = 0.003
+    max_delta_counter: int = 3
+    min_ok: int = 2
+    max_errors: int = 3
+    window: int = 10
+    clock: Callable[[], float] = time.monotonic
+    state: E2EState = E2EState.NODATA
+    counts: dict = field(default_factory=lambda: {o.name: 0 for o in E2EOutcome})
+    lost_frames: int = 0
+    _last_counter: int | None = None
+    _last_ok_time: float | None = None
+    _ok_run: int = 0
+    _recent: list = field(default_factory=list)
+    _timed_out: bool = False
+
+    def check(self, frame: bytes | bytearray, now: float | None = None) -> E2EOutcome:
+        """Check one received frame; returns its outcome and updates the state machine."""
+        now = self.clock() if now is None else now
+        if len(frame) < 2 or frame[0] != frame_crc(self.data_id, frame):
+            return self._record(E2EOutcome.WRONG_CRC, now)
+        counter = frame[1] & 0x0F
+        if counter >= COUNTER_MODULO:
+            return self._record(E2EOutcome.WRONG_SEQUENCE, now)
+        last = self._last_counter
+        if last is None:
+            outcome = E2EOutcome.OK
+        else:
+            delta = (counter - last) % COUNTER_MODULO
+            if delta == 0:
+                return self._record(E2EOutcome.REPEATED, now)
+            if delta == 1:
+                outcome = E2EOutcome.OK
+            elif delta <= self.max_delta_counter:
+                outcome = E2EOutcome.LOST
+                self.lost_frames += delta - 1
+            else:
+                outcome = E2EOutcome.WRONG_SEQUENCE
+        self._last_counter = counter
+        if outcome is E2EOutcome.WRONG_SEQUENCE:
+            return self._record(outcome, now)
+        self._last_ok_time = now
+        self._timed_out = False
+        return self._record(outcome, now)
+
+    def poll(self, now: float | None = None) -> E2EOutcome | None:
+        """TIMEOUT (once per gap) when no valid frame arrived within ``timeout_s``."""
+        now = self.clock() if now is None else now
+        if self._last_ok_time is None or self._timed_out:
+            return None
+        if now - self._last_ok_time > self.timeout_s:
+            self._timed_out = True
+            return self._record(E2EOutcome.TIMEOUT, now)
+        return None
+
+    @property
+    def valid(self) -> bool:
+        return self.state is E2EState.VALID
+
+    @property
+    def fresh(self) -> bool:
+        """A valid frame arrived within the timeout (as of the last check or poll)."""
+        return self._last_ok_time is not None and not self._timed_out
+
+    def _record(self, outcome: E2EOutcome, now: float) -> E2EOutcome:
+        self.counts[outcome.name] += 1
+        good = outcome in (E2EOutcome.OK, E2EOutcome.LOST)
+        self._recent.append(not good)
+        if len(self._recent) > self.window:
+            del self._recent[0]
+        if good:
+            self._ok_run += 1
+            if self.state is E2EState.NODATA:
+                self.state = E2EState.INIT
+            if self.state in (E2EState.INIT, E2EState.INVALID) and self._ok_run >= self.min_ok:
+                self.state = E2EState.VALID
+                self._recent = []
+        else:
+            self._ok_run = 0
+            if outcome is E2EOutcome.TIMEOUT:
+                if self.state is not E2EState.NODATA:
+                    self.state = E2EState.INVALID
+            elif self.state is E2EState.VALID and sum(self._recent) >= self.max_errors:
+                self.state = E2EState.INVALID
+        return outcome
+
+    def reset(self) -> None:
+        self.state = E2EState.NODATA
+        self._last_counter = None
+        self._last_ok_time = None
+        self._ok_run = 0
+        self._recent = []
+        self._timed_out = False
