@@ -1,0 +1,129 @@
+"""E2E protection: the CRC against its standard check value, and the receiver state machine
+against injected corruption, repetition, loss, reordering and timeout."""
+
+from __future__ import annotations
+
+import pytest
+
+from vsis_hil.protocol import load_protocol
+from vsis_hil.protocol.codec import TxChannel
+from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome as O, E2EState as S, crc8_j1850, frame_crc
+
+
+def test_crc8_sae_j1850_check_value():
+    assert crc8_j1850(b"123456789") == 0x4B
+    assert crc8_j1850(b"") == 0x00  # init 0xFF xor final 0xFF
+    # AUTOSAR CRC library examples for CRC8 (SAE J1850)
+    assert crc8_j1850(bytes([0x00, 0x00, 0x00, 0x00])) == 0x59
+    assert crc8_j1850(bytes([0xF2, 0x01, 0x83])) == 0x37
+    assert crc8_j1850(bytes([0x0F, 0xAA, 0x00, 0x55])) == 0x79
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+@pytest.fixture
+def tx():
+    return TxChannel(load_protocol().message("SurfaceCmd"))
+
+
+def frame(tx, de=0.0):
+    return tx.encode({"de_cmd_rad": de, "da_cmd_rad": 0.0, "dr_cmd_rad": 0.0})
+
+
+def make_checker(tx, **kw):
+    clock = Clock()
+    return E2EChecker(tx.codec.data_id, timeout_s=0.003, clock=clock, **kw), clock
+
+
+def test_nominal_sequence_goes_nodata_init_valid(tx):
+    chk, clock = make_checker(tx)
+    assert chk.state is S.NODATA
+    assert chk.check(frame(tx)) is O.OK
+    assert chk.state is S.INIT
+    clock.t += 0.001
+    assert chk.check(frame(tx)) is O.OK
+    assert chk.state is S.VALID
+    for _ in range(40):  # counter wraps 14 -> 0 several times
+        clock.t += 0.001
+        assert chk.check(frame(tx)) is O.OK
+    assert chk.counts["OK"] == 42 and chk.state is S.VALID
+
+
+def test_corruption_is_wrong_crc(tx):
+    chk, clock = make_checker(tx)
+    chk.check(frame(tx)); chk.check(frame(tx))
+    bad = frame(tx)
+    bad[5] ^= 0x10
+    assert chk.check(bad) is O.WRONG_CRC
+    assert chk.counts["WRONG_CRC"] == 1
+
+
+def test_masquerade_other_data_id_fails_crc(tx):
+    """The same bytes on another message id (other data id) do not pass."""
+    f = frame(tx)
+    other = E2EChecker(tx.codec.data_id + 1)
+    assert other.check(f) is O.WRONG_CRC
+    assert frame_crc(tx.codec.data_id, f) == f[0]
+
+
+def test_repetition_loss_and_reordering(tx):
+    chk, clock = make_checker(tx)
+    f1, f2 = frame(tx), frame(tx)
+    assert chk.check(f1) is O.OK and chk.check(f2) is O.OK
+    assert chk.check(f2) is O.REPEATED
+    frame(tx)  # one lost
+    assert chk.check(frame(tx)) is O.LOST and chk.lost_frames == 1
+    for _ in range(5):
+        frame(tx)  # five lost: beyond max_delta_counter
+    assert chk.check(frame(tx)) is O.WRONG_SEQUENCE
+    older = frame(tx)
+    newer = frame(tx)
+    assert chk.check(newer) is O.LOST  # newer arrives first: one (older) missing
+    assert chk.check(older) is O.WRONG_SEQUENCE  # reordered: step of 14 back
+
+
+def test_error_budget_makes_channel_invalid_and_recovery_needs_min_ok(tx):
+    chk, clock = make_checker(tx, max_errors=3, min_ok=2)
+    chk.check(frame(tx)); chk.check(frame(tx))
+    assert chk.state is S.VALID
+    for _ in range(3):
+        bad = frame(tx)
+        bad[0] ^= 0xFF
+        chk.check(bad)
+    assert chk.state is S.INVALID
+    # the corrupted frames used counters: the next good one resynchronises the sequence
+    assert chk.check(frame(tx)) is O.WRONG_SEQUENCE and chk.state is S.INVALID
+    assert chk.check(frame(tx)) is O.OK and chk.state is S.INVALID
+    assert chk.check(frame(tx)) is O.OK and chk.state is S.VALID
+
+
+def test_timeout_on_monotonic_clock_not_frame_timestamps(tx):
+    chk, clock = make_checker(tx)
+    chk.check(frame(tx)); clock.t = 0.001; chk.check(frame(tx))
+    clock.t = 0.004
+    assert chk.poll() is None  # exactly 3 ms after the last valid frame: still fresh
+    clock.t = 0.0041
+    assert chk.poll() is O.TIMEOUT
+    assert chk.poll() is None  # reported once per gap
+    assert chk.state is S.INVALID and not chk.fresh
+    clock.t = 0.005
+    chk.check(frame(tx))
+    assert chk.fresh and chk.state is S.INVALID
+    chk.check(frame(tx))
+    assert chk.state is S.VALID
+
+
+def test_counter_fifteen_is_never_sent_and_rejected(tx):
+    seen = {tx.codec.counter_of(frame(tx)) for _ in range(60)}
+    assert seen == set(range(15))
+    chk, _ = make_checker(tx)
+    f = frame(tx)
+    f[1] |= 0x0F
+    f[0] = frame_crc(tx.codec.data_id, f)
+    assert chk.check(f) is O.WRONG_SEQUENCE
