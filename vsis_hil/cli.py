@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.protocol.cli",
     "sim_plant.cli",
     "servo_emulator.cli",
+    "vsis_hil.mcaplog.cli",
 )
 
 EPILOG = """examples:

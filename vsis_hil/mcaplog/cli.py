@@ -1,0 +1,31 @@
+"""``vsis-hil log ...``: inspect bench MCAP logs."""
+
+from __future__ import annotations
+
+import argparse
+
+from vsis_hil.cliutil import CommandResult, add_json_flag
+
+EXAMPLES = """examples:
+  vsis-hil log info run.mcap            topics, counts, rates, duration, E2E faults
+  vsis-hil log info run.mcap --json     the same as one JSON document
+A file whose writer was killed is read up to its last complete chunk and reported TRUNCATED.
+"""
+
+
+def register_cli(subparsers) -> None:
+    log = subparsers.add_parser("log", help="inspect MCAP logs", epilog=EXAMPLES,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    log_sub = log.add_subparsers(dest="log_command", metavar="LOG_COMMAND")
+    info = log_sub.add_parser("info", help="summarise a log", epilog=EXAMPLES,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    info.add_argument("file", metavar="FILE", help="MCAP file (complete or truncated)")
+    add_json_flag(info)
+    info.set_defaults(func=_info)
+
+
+def _info(args) -> CommandResult:
+    from vsis_hil.mcaplog.info import format_summary, summarize
+
+    data = summarize(args.file)
+    return CommandResult(data=data, text=format_summary(data))

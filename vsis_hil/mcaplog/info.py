@@ -1,0 +1,189 @@
+"""Summary of a bench log: topics, counts, rates, times, E2E faults, truncation.
+
+E2E faults are counted by convention (``docs/logging.md``):
+
+* events (topics ``/events/<node>``) whose ``name`` starts with ``e2e``; nodes log a fault as
+  ``event(node, "e2e_fault", message=<message name>, outcome=<E2E outcome>)``;
+* decoded records carrying a field ``e2e_status`` whose value is not OK. The status is numeric
+  in decoded records, ``0`` meaning OK (the text ``"OK"`` is accepted too).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+from collections import Counter
+from typing import Any
+
+from mcap.records import Channel, Message, Metadata, Schema
+
+from vsis_hil.mcaplog.reader import McapLog, TopicSummary, _schema_dict
+
+__all__ = ["summarize", "format_summary", "iso_utc"]
+
+E2E_STATUS_FIELD = "e2e_status"
+
+
+def iso_utc(t_ns: int | None) -> str | None:
+    """ISO 8601 UTC text of a Unix-epoch time in nanoseconds (microsecond resolution)."""
+    if t_ns is None:
+        return None
+    t = _dt.datetime.fromtimestamp(t_ns // 1000 / 1e6, tz=_dt.timezone.utc)
+    return t.isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def _status_ok(value: Any) -> bool:
+    if isinstance(value, str):
+        return value.upper() == "OK"
+    return value == 0
+
+
+def summarize(path: str | os.PathLike) -> dict[str, Any]:
+    """One pass over the log; a JSON-able summary (see ``vsis-hil log info --json``)."""
+    log = McapLog(path)
+    topics: dict[str, TopicSummary] = {}
+    by_channel: dict[int, TopicSummary] = {}
+    schemas: dict[int, Schema] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    # channels whose records need decoding for the E2E count: events, and decoded messages
+    # whose schema has an e2e_status field
+    watch: dict[int, str] = {}
+    event_faults: Counter = Counter()
+    status_faults: Counter = Counter()
+    start = end = None
+    total = 0
+    for record in log.records():
+        if isinstance(record, Message):
+            summary = by_channel[record.channel_id]
+            t = record.log_time
+            if summary.count == 0:
+                summary.first_log_time_ns = summary.last_log_time_ns = t
+            else:
+                summary.first_log_time_ns = min(summary.first_log_time_ns, t)
+                summary.last_log_time_ns = max(summary.last_log_time_ns, t)
+            summary.count += 1
+            total += 1
+            start = t if start is None else min(start, t)
+            end = t if end is None else max(end, t)
+            kind = watch.get(record.channel_id)
+            if kind is None:
+                continue
+            data = _json(record.data)
+            if kind == "event":
+                name = str(data.get("name", ""))
+                if name.startswith("e2e"):
+                    event_faults[(summary.topic, name, str(data.get("message", "")),
+                                  str(data.get("outcome", "")))] += 1
+            elif E2E_STATUS_FIELD in data and not _status_ok(data[E2E_STATUS_FIELD]):
+                status_faults[(summary.topic, str(data[E2E_STATUS_FIELD]))] += 1
+        elif isinstance(record, Channel):
+            schema = schemas.get(record.schema_id)
+            schema_doc = _schema_dict(schema)
+            if record.topic not in topics:
+                topics[record.topic] = TopicSummary(record.topic, schema.name if schema else "",
+                                                    schema=schema_doc)
+            by_channel[record.id] = topics[record.topic]
+            if record.topic.startswith("/events/"):
+                watch[record.id] = "event"
+            elif E2E_STATUS_FIELD in (schema_doc.get("properties") or {}):
+                watch[record.id] = "status"
+        elif isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Metadata):
+            metadata[record.name] = dict(record.metadata)
+
+    duration_s = (end - start) * 1e-9 if start is not None else 0.0
+    faults = [{"topic": topic, "kind": "event", "name": name, "message": message,
+               "outcome": outcome, "count": n}
+              for (topic, name, message, outcome), n in sorted(event_faults.items())]
+    faults += [{"topic": topic, "kind": E2E_STATUS_FIELD, "name": E2E_STATUS_FIELD,
+                "message": topic.rsplit("/", 1)[-1], "outcome": status, "count": n}
+               for (topic, status), n in sorted(status_faults.items())]
+    return {
+        "file": log.path,
+        "truncated": log.truncated,
+        "file_bytes": log.file_bytes,
+        "recovered_bytes": log.recovered_bytes,
+        "messages": total,
+        "start_time_ns": start,
+        "end_time_ns": end,
+        "start_time": iso_utc(start),
+        "end_time": iso_utc(end),
+        "duration_s": duration_s,
+        "topics": [{"topic": s.topic, "schema": s.schema_name, "count": s.count,
+                    "rate_hz": s.rate_hz,
+                    "first_s": None if s.first_log_time_ns is None
+                    else (s.first_log_time_ns - start) * 1e-9,
+                    "last_s": None if s.last_log_time_ns is None
+                    else (s.last_log_time_ns - start) * 1e-9}
+                   for s in topics.values()],
+        "e2e_faults": {"total": sum(f["count"] for f in faults), "faults": faults},
+        "metadata": sorted(metadata),
+        "logger_stats": _logger_stats(metadata.get("logger_stats")),
+    }
+
+
+def _json(payload: bytes) -> dict[str, Any]:
+    try:
+        data = json.loads(payload)
+    except ValueError:
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _logger_stats(record: dict[str, str] | None) -> dict[str, Any] | None:
+    """The ``logger_stats`` record written at close (absent from a truncated file)."""
+    if record is None:
+        return None
+    out: dict[str, Any] = {}
+    for key, value in record.items():
+        parsed = _json(value.encode()) if value.startswith("{") else None
+        if parsed is None:
+            try:
+                parsed = int(value)
+            except ValueError:
+                parsed = value
+        out[key] = parsed
+    return out
+
+
+def format_summary(info: dict[str, Any]) -> str:
+    """The readable form of :func:`summarize`'s result."""
+    from vsis_hil.cliutil import table
+
+    if info["truncated"]:
+        state = (f"TRUNCATED (no footer: writer killed or still writing); recovered "
+                 f"{info['recovered_bytes']} of {info['file_bytes']} bytes")
+    else:
+        state = "complete"
+    lines = [
+        f"file:      {info['file']}",
+        f"status:    {state}",
+        f"start:     {info['start_time'] or '-'}",
+        f"end:       {info['end_time'] or '-'}",
+        f"duration:  {info['duration_s']:.3f} s",
+        f"messages:  {info['messages']}",
+    ]
+    stats = info.get("logger_stats")
+    if stats:
+        undecodable = stats.get("undecodable_frames") or {}
+        if isinstance(undecodable, dict):
+            lines.append(f"undecodable frames: {sum(undecodable.values())}"
+                         + (f" ({', '.join(f'{k}: {v}' for k, v in undecodable.items())})"
+                            if undecodable else ""))
+        lines.append(f"logger status: {stats.get('status', '-')}")
+    lines.append("")
+    lines.append(table(["topic", "schema", "count", "rate_hz", "first_s", "last_s"],
+                       [[t["topic"], t["schema"], t["count"], t["rate_hz"], t["first_s"],
+                         t["last_s"]] for t in info["topics"]]))
+    lines.append("")
+    faults = info["e2e_faults"]
+    if faults["total"] == 0:
+        lines.append("E2E faults: none")
+    else:
+        lines.append(f"E2E faults: {faults['total']}")
+        lines.append(table(["topic", "name", "message", "outcome", "count"],
+                           [[f["topic"], f["name"], f["message"], f["outcome"], f["count"]]
+                            for f in faults["faults"]]))
+    return "\n".join(lines)

@@ -1,0 +1,592 @@
+"""The bench's MCAP logger: every frame on every bus, decoded signals, diagnostics and events.
+
+:class:`McapLogger` is a python-can :class:`can.Listener` (so "log everything" is one more
+listener on a :class:`can.Notifier`) and a context manager that always finishes the file. One
+logger serves several named buses through :meth:`McapLogger.listener_for`; the receive threads of
+those buses log concurrently, serialised by one lock around the MCAP writer.
+
+Time
+    Log times are integer nanoseconds since the Unix epoch (1970-01-01T00:00:00 UTC), read from
+    ``clock`` when a record is logged. The default clock is :func:`time.time_ns`; lock-step and
+    offline runs pass ``clock = lambda: run_start_unix_ns + sim_time_ns`` so their logs sit on the
+    same epoch as real-time runs. Publish time equals log time. A frame's own python-can timestamp
+    (the interface's epoch) is kept in the record as ``timestamp_s``.
+
+Crash safety
+    The open chunk is closed, written and flushed to the operating system when it is older than
+    ``chunk_seconds`` of wall time or larger than ``chunk_bytes``; a background thread closes an
+    old chunk while no records arrive. A killed process therefore loses at most about
+    ``chunk_seconds`` of records, and :mod:`vsis_hil.mcaplog.reader` recovers the rest of a file
+    that has no footer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import threading
+import time
+from importlib import metadata as importlib_metadata
+from typing import Any, Callable, Mapping, Optional, Tuple
+
+import can
+import yaml
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from vsis_hil.errors import ConfigError, VsisError
+from vsis_hil.mcaplog import schemas as S
+from vsis_hil.schema import to_dict
+
+__all__ = [
+    "McapLogger",
+    "BusListener",
+    "SchemaConflictError",
+    "LoggerClosedError",
+    "Decoder",
+    "EPOCH",
+    "E2E_FAULT_EVENT",
+]
+
+#: ``decoder(msg) -> (message_name, {signal: number})`` or ``None`` when the frame is unknown
+Decoder = Callable[[can.Message], Optional[Tuple[str, Mapping[str, Any]]]]
+
+#: how log times are to be read; also written into every file as the ``epoch`` metadata record
+EPOCH = {
+    "log_time": "integer nanoseconds since the Unix epoch, 1970-01-01T00:00:00 UTC",
+    "publish_time": "equal to log_time",
+    "source": "the logger's clock when the record was logged: wall time in real-time runs; run "
+              "start wall time plus simulated time in lock-step and offline runs",
+    "timestamp_s": "field of /can/<bus>/raw records: can.Message.timestamp in seconds as the "
+                   "python-can interface gave it, on that interface's own epoch",
+}
+
+#: name of the event nodes log for an E2E fault, with fields ``message`` and ``outcome``
+E2E_FAULT_EVENT = "e2e_fault"
+
+_VERSIONED = ("python-can", "cantools", "numpy", "mcap", "vsis-hil")
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+# opcode, length, channel id, sequence, log time, publish time: bytes of a Message record
+# around its payload, used to track the open chunk's size without asking the writer
+_MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+_STATS_NAME = "logger_stats"
+
+
+class SchemaConflictError(VsisError, ValueError):
+    """A record does not fit the schema already registered for its topic."""
+
+
+class LoggerClosedError(VsisError, RuntimeError):
+    """A record arrived after the logger was closed (stop the Notifier before closing)."""
+
+
+class _Topic:
+    """One registered channel: its id, sequence counter and schema field sets."""
+
+    __slots__ = ("id", "seq", "schema_bytes", "allowed", "required", "name")
+
+    def __init__(self, channel_id: int, schema: Mapping[str, Any], schema_bytes: bytes) -> None:
+        self.id = channel_id
+        self.seq = 0
+        self.schema_bytes = schema_bytes
+        self.allowed, self.required = S.schema_fields(schema)
+        self.name = str(schema.get("title", ""))
+
+
+def _plain_config(value: Any) -> Any:
+    value = to_dict(value)
+    if isinstance(value, Mapping):
+        return {str(k): _plain_config(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain_config(v) for v in value]
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _plain_config(dataclasses.asdict(value))
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return tolist()
+    return str(value)  # paths, enums
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a bench log depends on."""
+    out = {"python": platform.python_version()}
+    for name in _VERSIONED:
+        try:
+            out[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _check_name(kind: str, name: str) -> str:
+    if not isinstance(name, str) or not name or "/" in name or name != name.strip():
+        raise ConfigError(kind, f"expected a non-empty name without '/' or surrounding blanks, "
+                                f"got {name!r}")
+    return name
+
+
+class BusListener(can.Listener):
+    """A python-can Listener that logs the frames of one named bus into a :class:`McapLogger`.
+
+    Made by :meth:`McapLogger.listener_for`. ``stop()`` does nothing: the logger owns the file.
+    """
+
+    def __init__(self, logger: "McapLogger", bus: str, decoder: Decoder | None) -> None:
+        self.logger = logger
+        self.bus = bus
+        self.decoder = decoder
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.logger.log_frame(self.bus, msg, self.decoder)
+
+    def stop(self) -> None:
+        """The logger, not the listener, finishes the file."""
+
+
+class McapLogger(can.Listener):
+    """Log CAN frames, decoded signals, diagnostics and events to one MCAP file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file; created or overwritten.
+    decoder : callable, optional
+        ``decoder(msg) -> (message_name, {signal: number})``, or ``None`` for a frame it does not
+        know. Frames it refuses (``None`` or an exception) are still logged raw and counted in
+        :attr:`stats` (``undecodable_frames``).
+    schemas : callable, optional
+        ``schemas(message_name) -> dict``: the JSON schema of a decoded message (e.g. from the
+        DBC, with :func:`vsis_hil.mcaplog.schemas.decoded_schema`). Without it the schema is
+        inferred from the message's first record, which fits only messages whose records always
+        carry the same signals (not multiplexed ones).
+    metadata : mapping, optional
+        Extra metadata records ``{name: {key: value}}`` (values not ``str`` are written as JSON).
+    config : mapping or dataclass, optional
+        The effective configuration, written as the ``config`` metadata record (JSON and YAML).
+    chunk_seconds : float
+        Close the open chunk when it is older than this (wall time, s): the most a killed
+        process loses.
+    chunk_bytes : int
+        Close the open chunk when its records exceed this size (bytes, uncompressed).
+    clock : callable, optional
+        Returns the log time in integer nanoseconds since the Unix epoch; default
+        :func:`time.time_ns`.
+    compression : {"zstd", "lz4", "none"}
+        Chunk compression.
+    bus : str
+        Bus name of frames given to :meth:`on_message_received` directly (the logger used as a
+        Listener itself).
+    fsync : bool
+        Also ``os.fsync`` after every chunk (survives a power cut, not only a killed process).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, decoder: Decoder | None = None,
+                 schemas: Callable[[str], Mapping[str, Any]] | None = None,
+                 metadata: Mapping[str, Mapping[str, Any]] | None = None,
+                 config: Any = None,
+                 chunk_seconds: float = 1.0, chunk_bytes: int = 1 << 20,
+                 clock: Callable[[], int] | None = None, compression: str = "zstd",
+                 bus: str = "can", fsync: bool = False) -> None:
+        if not (isinstance(chunk_seconds, (int, float)) and chunk_seconds > 0):
+            raise ConfigError("chunk_seconds", f"expected > 0, got {chunk_seconds!r}")
+        if not (isinstance(chunk_bytes, int) and chunk_bytes > 0):
+            raise ConfigError("chunk_bytes", f"expected an integer > 0, got {chunk_bytes!r}")
+        if compression not in _COMPRESSION:
+            raise ConfigError("compression", f"expected one of 'zstd', 'lz4', 'none', "
+                                             f"got {compression!r}")
+        self._clock = clock or time.time_ns
+        first = self._clock()
+        if not isinstance(first, int) or isinstance(first, bool):
+            raise ConfigError("clock", f"expected a callable returning integer nanoseconds, "
+                                       f"got {type(first).__name__} {first!r}")
+        self.path = os.fspath(path)
+        self.decoder = decoder
+        self._schemas = schemas
+        self._bus = _check_name("bus", bus)
+        self._chunk_seconds = float(chunk_seconds)
+        self._chunk_bytes = int(chunk_bytes)
+        self._fsync = bool(fsync)
+
+        self._lock = threading.Lock()
+        self._topics: dict[str, _Topic] = {}
+        self._raw: dict[str, _Topic] = {}
+        self._decoded: dict[tuple[str, str], _Topic] = {}
+        self._schema_ids: dict[tuple[str, bytes], int] = {}
+        self._frames: dict[str, int] = {}
+        self._undecodable: dict[str, int] = {}
+        self._decoder_errors = 0
+        self._reported_undecodable: set[tuple[str, int]] = set()
+        self._messages = 0
+        self._chunks = 0
+        self._open_since: float | None = None
+        self._open_bytes = 0
+        self._closed = False
+        self._thread_error: BaseException | None = None
+
+        self._file = open(self.path, "wb")
+        try:
+            # the writer's own size limit is only a backstop: chunks are closed by _after_add
+            # (size or age), which also flushes the file
+            self._writer = Writer(self._file, chunk_size=2 * self._chunk_bytes,
+                                  compression=_COMPRESSION[compression])
+            if not hasattr(self._writer, "flush"):
+                raise VsisError("the installed mcap package has no Writer.flush(); the logger "
+                                "needs mcap >= 1.6 to close chunks on time")
+            self._writer.start(profile="", library=f"vsis-hil {LIBRARY_IDENTIFIER}")
+            self._writer.add_metadata("epoch", {
+                **EPOCH, "clock": getattr(self._clock, "__qualname__", repr(self._clock)),
+                "created_unix_ns": str(time.time_ns()), "clock_at_start_ns": str(first)})
+            self._writer.add_metadata("versions", package_versions())
+            if config is not None:
+                plain = _plain_config(config)
+                self._writer.add_metadata("config", {
+                    "json": json.dumps(plain, sort_keys=False),
+                    "yaml": yaml.safe_dump(plain, sort_keys=False)})
+            for name, record in (metadata or {}).items():
+                self._writer.add_metadata(str(name), self._metadata_strings(record))
+            self._file.flush()
+        except BaseException:
+            self._file.close()
+            raise
+        self._stop = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_loop, name="mcaplog-flush",
+                                         daemon=True)
+        self._flusher.start()
+
+    # ------------------------------------------------------------------ python-can Listener
+    def on_message_received(self, msg: can.Message) -> None:
+        """Log a frame of the logger's own bus (``bus`` argument)."""
+        self.log_frame(self._bus, msg, self.decoder)
+
+    def listener_for(self, bus: str, *, decoder: Decoder | None = None) -> BusListener:
+        """A Listener logging the frames of bus ``bus`` to ``/can/<bus>/...``.
+
+        ``decoder`` overrides the logger's decoder for this bus (frame ids are per bus).
+        """
+        return BusListener(self, _check_name("bus", bus), decoder or self.decoder)
+
+    def stop(self) -> None:
+        """python-can's end of logging: finishes the file (as :meth:`close`)."""
+        self.close()
+
+    # ------------------------------------------------------------------ records
+    def log_frame(self, bus: str, msg: can.Message, decoder: Decoder | None = None) -> None:
+        """Log one frame of ``bus``: raw, and decoded when ``decoder`` knows it.
+
+        Raises
+        ------
+        SchemaConflictError
+            The decoded signals do not fit the schema of their topic (after the raw frame has
+            been logged).
+        """
+        raw = S.raw_frame_json(msg)
+        name = payload = bad_output = None
+        failed: Exception | bool = False
+        if decoder is not None:
+            try:
+                result = decoder(msg)
+            except Exception as err:  # counted and reported once per frame id, see below
+                result, failed = None, err
+            if result is not None:
+                name, signals = result
+                try:
+                    payload = S.decoded_json(signals)
+                except TypeError as err:  # raised once the raw frame is safe in the log
+                    bad_output = err
+        with self._lock:
+            if self._closed:
+                raise LoggerClosedError(f"frame on bus {bus!r} after the logger of "
+                                        f"{self.path} was closed")
+            t = self._clock()
+            topic = self._raw.get(bus)
+            if topic is None:
+                topic = self._raw_topic(bus)
+            topic.seq += 1
+            self._writer.add_message(topic.id, t, raw, t, topic.seq)
+            size = len(raw)
+            self._frames[bus] = self._frames.get(bus, 0) + 1
+            if bad_output is not None:
+                self._after_add(size, 1)
+                raise SchemaConflictError(f"topic /can/{bus}/{name}: decoded signals must be "
+                                          f"numbers; {bad_output}") from bad_output
+            if payload is not None:
+                key = (bus, name)
+                topic = self._decoded.get(key)
+                if topic is None:
+                    topic = self._decoded_topic(bus, name, signals)
+                keys = signals.keys()
+                if (topic.allowed is not None and not keys <= topic.allowed) \
+                        or not keys >= topic.required:
+                    self._after_add(size, 1)
+                    raise self._conflict(f"/can/{bus}/{name}", topic, keys)
+                topic.seq += 1
+                self._writer.add_message(topic.id, t, payload, t, topic.seq)
+                self._after_add(size + len(payload), 2)
+            else:
+                if decoder is not None:
+                    self._undecodable[bus] = self._undecodable.get(bus, 0) + 1
+                    if failed:
+                        self._decoder_errors += 1
+                    self._report_undecodable(bus, msg, failed, t)
+                self._after_add(size, 1)
+
+    def log(self, topic: str, data: Mapping[str, Any], log_time_ns: int | None = None, *,
+            schema: Mapping[str, Any] | None = None) -> None:
+        """Log one record (node diagnostics: topic ``/diag/<node>``).
+
+        Parameters
+        ----------
+        topic : str
+            MCAP topic; its channel is registered on first use.
+        data : mapping
+            JSON-able record; numpy values are converted, NaN becomes ``null``.
+        log_time_ns : int, optional
+            Log time on the logger's epoch; default the logger's clock now.
+        schema : mapping, optional
+            JSON schema; default inferred from the topic's first record.
+
+        Raises
+        ------
+        SchemaConflictError
+            ``schema`` differs from the topic's registered schema, or ``data`` has fields the
+            schema does not allow or lacks required ones.
+        """
+        if not isinstance(topic, str) or not topic.startswith("/") or topic.endswith("/"):
+            raise ConfigError("topic", f"expected a topic like '/diag/<node>', got {topic!r}")
+        payload = S.record_json(data)
+        with self._lock:
+            self._check_open(topic)
+            entry = self._topics.get(topic)
+            if entry is None:
+                title = topic.strip("/").replace("/", ".") or "record"
+                entry = self._register(topic, dict(schema) if schema is not None
+                                       else S.infer_schema(title, data), {})
+            elif schema is not None and S.canonical_schema(schema) != entry.schema_bytes:
+                raise SchemaConflictError(
+                    f"topic {topic}: schema change refused; registered "
+                    f"{entry.schema_bytes.decode()}, got {S.canonical_schema(schema).decode()}")
+            keys = data.keys()
+            if (entry.allowed is not None and not keys <= entry.allowed) \
+                    or not keys >= entry.required:
+                raise self._conflict(topic, entry, keys)
+            self._append(entry, payload, log_time_ns)
+
+    def event(self, node: str, name: str, *, log_time_ns: int | None = None,
+              **fields: Any) -> None:
+        """Log an event of ``node`` on ``/events/<node>`` as ``{"name": name, **fields}``.
+
+        Convention: E2E faults are events named ``e2e_fault`` with fields ``message`` (the
+        message name) and ``outcome`` (e.g. ``WRONG_CRC``, ``LOST``); ``vsis-hil log info``
+        counts every event whose name starts with ``e2e``.
+        """
+        topic = f"/events/{_check_name('node', node)}"
+        payload = S.record_json({"name": str(name), **fields})
+        with self._lock:
+            self._check_open(topic)
+            entry = self._topics.get(topic)
+            if entry is None:
+                entry = self._register(topic, S.EVENT_SCHEMA, {"node": node})
+            elif entry.schema_bytes != self._event_schema_bytes:
+                raise SchemaConflictError(f"topic {topic}: registered with schema "
+                                          f"{entry.name!r}, not the event schema")
+            self._append(entry, payload, log_time_ns)
+
+    def add_metadata(self, name: str, record: Mapping[str, Any]) -> None:
+        """Write a metadata record ``{key: value}`` now (values not ``str`` as JSON)."""
+        strings = self._metadata_strings(record)
+        with self._lock:
+            self._check_open(f"metadata {name}")
+            self._writer.add_metadata(str(name), strings)
+
+    def flush(self) -> None:
+        """Close the open chunk and flush the file now."""
+        with self._lock:
+            self._check_open("flush")
+            self._flush_locked()
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Counts so far: frames and undecodable frames per bus, messages, chunks."""
+        with self._lock:
+            return {"frames": dict(self._frames),
+                    "undecodable_frames": dict(self._undecodable),
+                    "decoder_errors": self._decoder_errors,
+                    "messages": self._messages,
+                    "chunks": self._chunks}
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # ------------------------------------------------------------------ life cycle
+    def close(self, status: str = "ok") -> None:
+        """Finish the file: the last chunk, a ``logger_stats`` record, summary and footer.
+
+        Idempotent. ``status`` is written into ``logger_stats`` (``__exit__`` passes the
+        exception that ended the ``with`` block).
+        """
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        self._stop.set()
+        if self._flusher is not threading.current_thread():
+            self._flusher.join()
+        try:
+            with self._lock:
+                stats = {"status": status, "frames": self._frames,
+                         "undecodable_frames": self._undecodable,
+                         "decoder_errors": self._decoder_errors,
+                         "messages": self._messages,
+                         "chunks": self._chunks + (self._open_since is not None)}
+                self._writer.add_metadata(_STATS_NAME, self._metadata_strings(stats))
+                self._writer.finish()
+                self._file.flush()
+                if self._fsync:
+                    os.fsync(self._file.fileno())
+        finally:
+            self._file.close()
+        if self._thread_error is not None:
+            raise VsisError(f"writing {self.path} failed in the flush thread") \
+                from self._thread_error
+
+    def __enter__(self) -> "McapLogger":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close("ok" if exc_type is None else f"exception: {exc_type.__name__}: {exc}")
+
+    # ------------------------------------------------------------------ internals
+    @property
+    def _event_schema_bytes(self) -> bytes:
+        return _EVENT_SCHEMA_BYTES
+
+    @staticmethod
+    def _metadata_strings(record: Mapping[str, Any]) -> dict[str, str]:
+        return {str(k): v if isinstance(v, str) else json.dumps(_plain_config(v))
+                for k, v in record.items()}
+
+    def _check_open(self, what: str) -> None:
+        if self._closed:
+            raise LoggerClosedError(f"{what}: the logger of {self.path} is closed")
+        if self._thread_error is not None:
+            raise VsisError(f"writing {self.path} failed") from self._thread_error
+
+    def _conflict(self, topic: str, entry: _Topic, keys) -> SchemaConflictError:
+        keys = set(keys)
+        extra = sorted(keys - entry.allowed) if entry.allowed is not None else []
+        missing = sorted(entry.required - keys)
+        parts = []
+        if extra:
+            parts.append(f"fields not in the schema: {', '.join(extra)}")
+        if missing:
+            parts.append(f"required fields missing: {', '.join(missing)}")
+        return SchemaConflictError(f"topic {topic}: schema change refused; expected the fields "
+                                   f"of schema {entry.name!r}, got {'; '.join(parts)}")
+
+    def _register(self, topic: str, schema: Mapping[str, Any],
+                  channel_metadata: Mapping[str, str]) -> _Topic:
+        schema_bytes = S.canonical_schema(schema)
+        name = str(schema.get("title", topic))
+        schema_id = self._schema_ids.get((name, schema_bytes))
+        if schema_id is None:
+            schema_id = self._writer.register_schema(name, SchemaEncoding.JSONSchema,
+                                                     schema_bytes)
+            self._schema_ids[(name, schema_bytes)] = schema_id
+        channel_id = self._writer.register_channel(topic, MessageEncoding.JSON, schema_id,
+                                                   dict(channel_metadata))
+        entry = _Topic(channel_id, schema, schema_bytes)
+        self._topics[topic] = entry
+        return entry
+
+    def _raw_topic(self, bus: str) -> _Topic:
+        _check_name("bus", bus)
+        topic = f"/can/{bus}/raw"
+        entry = self._topics.get(topic)
+        if entry is None:
+            entry = self._register(topic, S.RAW_FRAME_SCHEMA, {"bus": bus})
+        elif entry.schema_bytes != _RAW_SCHEMA_BYTES:
+            raise SchemaConflictError(f"topic {topic}: registered with schema {entry.name!r}, "
+                                      f"not the raw frame schema")
+        self._raw[bus] = entry
+        return entry
+
+    def _decoded_topic(self, bus: str, name: str, signals: Mapping[str, Any]) -> _Topic:
+        _check_name("message name", name)
+        topic = f"/can/{bus}/{name}"
+        schema = self._schemas(name) if self._schemas is not None else None
+        if schema is None:
+            schema = S.infer_schema(name, signals)
+        entry = self._topics.get(topic)
+        if entry is None:
+            entry = self._register(topic, schema, {"bus": bus, "message": name})
+        elif entry.schema_bytes != S.canonical_schema(schema):
+            raise SchemaConflictError(f"topic {topic}: already registered with another schema")
+        self._decoded[(bus, name)] = entry
+        return entry
+
+    def _report_undecodable(self, bus: str, msg: can.Message, error: Exception | bool,
+                            t: int) -> None:
+        key = (bus, msg.arbitration_id)
+        if key in self._reported_undecodable:
+            return
+        self._reported_undecodable.add(key)
+        topic = "/events/logger"
+        entry = self._topics.get(topic) or self._register(topic, S.EVENT_SCHEMA,
+                                                          {"node": "logger"})
+        reason = f"{type(error).__name__}: {error}" if error else "decoder returned None"
+        record = {"name": "undecodable_frame", "bus": bus, "id": msg.arbitration_id,
+                  "reason": reason}
+        self._append(entry, S.record_json(record), t)
+
+    def _append(self, entry: _Topic, payload: bytes, log_time_ns: int | None) -> None:
+        t = self._clock() if log_time_ns is None else log_time_ns
+        if not isinstance(t, int) or isinstance(t, bool) or t < 0:
+            raise ConfigError("log_time_ns", f"expected integer nanoseconds >= 0, got {t!r}")
+        entry.seq += 1
+        self._writer.add_message(entry.id, t, payload, t, entry.seq)
+        self._after_add(len(payload), 1)
+
+    def _after_add(self, payload_bytes: int, count: int) -> None:
+        now = time.monotonic()
+        self._messages += count
+        self._open_bytes += payload_bytes + count * _MESSAGE_OVERHEAD
+        if self._open_since is None:
+            self._open_since = now
+        if self._open_bytes > self._chunk_bytes or now - self._open_since >= self._chunk_seconds:
+            self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        self._writer.flush()
+        if self._fsync:
+            os.fsync(self._file.fileno())
+        if self._open_since is not None:
+            self._chunks += 1
+        self._open_since = None
+        self._open_bytes = 0
+
+    def _flush_loop(self) -> None:
+        # closes a chunk that got old while no record arrived (the hot path checks age only
+        # when a record comes in)
+        period = self._chunk_seconds / 4
+        while not self._stop.wait(period):
+            with self._lock:
+                if self._closed:
+                    return
+                if self._open_since is None \
+                        or time.monotonic() - self._open_since < self._chunk_seconds:
+                    continue
+                try:
+                    self._flush_locked()
+                except BaseException as err:  # re-raised by the next log call and by close()
+                    self._thread_error = err
+                    return
+
+
+_RAW_SCHEMA_BYTES = S.canonical_schema(S.RAW_FRAME_SCHEMA)
+_EVENT_SCHEMA_BYTES = S.canonical_schema(S.EVENT_SCHEMA)
