@@ -28,19 +28,28 @@ def test_extended_frame_bits():
 def test_fbw_and_sim_totals_by_hand():
     p = load_protocol()
     present = ["CONTROLLER", "SERVO_ELEV", "SERVO_AIL", "PLANT", "STICK", "SP_PANEL", "EXP_STATION", "CLOCK"]
-    # fbw: Clock (4 B) + SurfaceCmd + 2 servo status at 1 kHz; aux x2 at 50 Hz; SP panel (5 B) 50 Hz;
+    # fbw: SurfaceCmd + 2 servo status at 1 kHz; aux x2 at 50 Hz; SP panel (5 B) 50 Hz;
     # experimenter (2 B) 50 Hz; interlock (4 B) 50 Hz; stick (6 B) 100 Hz; settings (8 B) and ack (4 B)
     # at their 10 ms minimum interval; 7 heartbeats (2 B) at 10 Hz (no rudder)
-    fbw_bits = (95 * 1000 + 135 * 3000 + 135 * 100 + 105 * 50 + 75 * 50 + 95 * 50 + 115 * 100
+    fbw_bits = (135 * 3000 + 135 * 100 + 105 * 50 + 75 * 50 + 95 * 50 + 115 * 100
                 + 135 * 100 + 95 * 100 + 75 * 70)
     r = bus_load(p.bus("fbw"), bitrate=1_000_000, present_nodes=present)
     assert r.total_pct == pytest.approx(fbw_bits / 1e4, rel=1e-9)
-    # sim: Clock + SurfaceLoads + rates + accel at 1 kHz; attitude 200 Hz; 3 air-data/load frames
+    # sim: SurfaceLoads + rates + accel at 1 kHz; attitude 200 Hz; 3 air-data/load frames
     # and MechControls at 100 Hz; plant heartbeat 10 Hz
-    sim_bits = 95 * 1000 + 135 * 3000 + 135 * 200 + 135 * 400 + 75 * 10
+    sim_bits = 135 * 3000 + 135 * 200 + 135 * 400 + 75 * 10
     r = bus_load(p.bus("sim"), bitrate=1_000_000, present_nodes=present)
     assert r.total_pct == pytest.approx(sim_bits / 1e4, rel=1e-9)
     assert r.total_pct < 60
+
+
+def test_lockstep_mode_counts_clock_and_one_ack_per_node():
+    p = load_protocol()
+    present = ["CONTROLLER", "SERVO_ELEV", "SERVO_AIL", "PLANT", "CLOCK"]
+    rt = bus_load(p.bus("sim"), bitrate=1_000_000, present_nodes=present)
+    ls = bus_load(p.bus("sim"), bitrate=1_000_000, present_nodes=present, mode="lockstep")
+    # Clock (4 bytes, 95 bits) and three acks (5 bytes, 105 bits) every millisecond
+    assert ls.total_pct - rt.total_pct == pytest.approx((95 + 3 * 105) * 1000 / 1e4)
 
 
 def test_default_deployment_fits_with_and_without_rudder():
@@ -52,8 +61,8 @@ def test_default_deployment_fits_with_and_without_rudder():
 
 def test_over_budget_is_refused_with_numbers():
     p = load_protocol()
-    r = bus_load(p.bus("fbw"), bitrate=500_000)
-    with pytest.raises(BusLoadError, match=r"bus fbw: 1\d\d\.\d % worst case at 500000 bit/s, budget 60 %"):
+    r = bus_load(p.bus("fbw"), bitrate=250_000)
+    with pytest.raises(BusLoadError, match=r"bus fbw: 1\d\d\.\d % worst case at 250000 bit/s, budget 60 %"):
         check_budget([r])
 
 

@@ -12,7 +12,9 @@ CRC-17/21 with its fixed stuff bits) at the data bitrate; dynamic stuffing is co
 (one bit per four) on the stuffed part of each phase.
 
 Cyclic messages count at their ``GenMsgCycleTime``; event messages at their ``GenMsgMinInterval``
-(the fastest they may be sent). Messages whose senders are all absent from the deployment (for
+(the fastest they may be sent). The budget is that of real-time operation: the lock-step clock and
+its acknowledgements (DBC attribute ``VsisLockstepOnly``) exist only in lock-step mode, where time
+is simulated and the bus is not bound to its bitrate; ``mode="lockstep"`` counts them too. Messages whose senders are all absent from the deployment (for
 example the rudder servo when none is fitted) are left out.
 """
 
@@ -100,11 +102,20 @@ class BusLoadReport:
 
 
 def bus_load(bus: BusProtocol, *, bitrate: int, fd: bool = False, data_bitrate: int | None = None,
-             budget_pct: float = 60.0, present_nodes: Iterable[str] | None = None) -> BusLoadReport:
-    """Worst-case load of ``bus`` at ``bitrate`` with the nodes in ``present_nodes`` sending."""
+             budget_pct: float = 60.0, present_nodes: Iterable[str] | None = None,
+             mode: str = "realtime") -> BusLoadReport:
+    """Worst-case load of ``bus`` at ``bitrate`` with the nodes in ``present_nodes`` sending.
+
+    ``mode`` "realtime" leaves out lock-step-only frames; "lockstep" counts one ClockAck per
+    sending node and tick.
+    """
+    if mode not in ("realtime", "lockstep"):
+        raise ValueError(f"mode: expected 'realtime' or 'lockstep', got {mode!r}")
     present = None if present_nodes is None else set(present_nodes)
     rows = []
     for m in sorted(bus.messages.values(), key=lambda m: m.frame_id):
+        if m.lockstep_only and mode == "realtime":
+            continue
         if present is not None and not (set(m.senders) & present):
             continue
         period = m.cycle_time_ms if m.send_type == "Cyclic" else m.min_interval_ms
@@ -117,6 +128,8 @@ def bus_load(bus: BusProtocol, *, bitrate: int, fd: bool = False, data_bitrate: 
             bits = float(classic_frame_bits(m.dlc, m.is_extended))
             seconds = bits / bitrate
         fps = 1000.0 / period
+        if m.lockstep_only and m.name == "ClockAck":
+            fps *= len(set(m.senders) & present) if present is not None else len(m.senders)
         rows.append(LoadRow(m.name, m.frame_id, m.dlc, float(period), ",".join(m.senders), round(bits, 2),
                             fps, 100.0 * seconds * fps))
     return BusLoadReport(bus.name, bitrate, data_bitrate if fd else None, fd, budget_pct, tuple(rows))

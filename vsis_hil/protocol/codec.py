@@ -48,13 +48,13 @@ class MessageCodec:
     """Encode and decode one DBC message; protected messages get counter and CRC."""
 
     __slots__ = ("name", "bus", "frame_id", "dlc", "is_extended", "cycle_time_ms", "min_interval_ms",
-                 "send_type", "senders", "receivers", "data_id", "signals", "comment",
+                 "send_type", "senders", "receivers", "data_id", "signals", "comment", "lockstep_only",
                  "_enc", "_dec", "_py_names")
 
     def __init__(self, *, name: str, bus: str, frame_id: int, dlc: int, is_extended: bool,
                  cycle_time_ms: int | None, min_interval_ms: int | None, send_type: str,
                  senders: tuple[str, ...], data_id: int | None, signals: tuple[SignalCodec, ...],
-                 comment: str | None = None) -> None:
+                 comment: str | None = None, lockstep_only: bool = False) -> None:
         self.name = name
         self.bus = bus
         self.frame_id = frame_id
@@ -67,13 +67,16 @@ class MessageCodec:
         self.data_id = data_id
         self.signals = signals
         self.comment = comment
+        self.lockstep_only = lockstep_only
         self.receivers = tuple(sorted({r for s in signals for r in s.receivers}))
         payload = [s for s in signals if s.dbc_name not in _E2E_SIGNALS or data_id is None]
         self._py_names = frozenset(s.py_name for s in payload)
         enc = []
         for s in payload:
             mask = (1 << s.length) - 1
-            enc.append((s.py_name, s.dbc_name, s.start, mask, s.scale, s.offset, s.minimum, s.maximum, s))
+            # a millionth of a step absorbs float noise of values computed as raw * scale
+            eps = abs(s.scale) * 1e-6
+            enc.append((s.py_name, s.dbc_name, s.start, mask, s.scale, s.offset, s.minimum - eps, s.maximum + eps, s))
         self._enc = tuple(enc)
         dec = []
         for s in payload:

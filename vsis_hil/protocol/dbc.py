@@ -165,7 +165,7 @@ def _compile_bus(bus: str, path: Path, findings: list[str]) -> BusProtocol:
             name=m.name, bus=bus, frame_id=m.frame_id, dlc=m.length,
             is_extended=m.is_extended_frame, cycle_time_ms=cycle, min_interval_ms=min_interval,
             send_type=send_type, senders=tuple(m.senders), data_id=data_id, signals=tuple(sigs),
-            comment=m.comment)
+            comment=m.comment, lockstep_only=bool(_attr(m, "VsisLockstepOnly", 0)))
         bp.messages[m.name] = codec
         bp.by_id[m.frame_id] = codec
     return bp
