@@ -149,7 +149,9 @@ class McapLog:
             end = record_end
             if opcode == Opcode.FOOTER:
                 f.seek(record_end)
-                return f.read(len(MAGIC)) == MAGIC, end
+                if f.read(len(MAGIC)) == MAGIC:
+                    return True, end + len(MAGIC)
+                return False, end
             pos = record_end
         return False, end
 

@@ -1,0 +1,100 @@
+"""``vsis-hil log info``: topics, counts, rates, duration, E2E faults, truncation."""
+
+from __future__ import annotations
+
+import json
+
+import can
+import pytest
+
+from vsis_hil.cli import main
+from vsis_hil.mcaplog import E2E_FAULT_EVENT, McapLogger
+
+T0 = 1_750_000_000_000_000_000  # 2025-06-15T15:06:40Z
+
+
+def decode(msg):
+    # e2e_status as the codec reports it: 0 = OK, non-zero = the failed check
+    return "SurfaceCmd", {"delta_e_rad": msg.data[0] * 1e-4, "e2e_status": msg.data[1]}
+
+
+@pytest.fixture
+def log_path(tmp_path):
+    """10 s of a 100 Hz command stream with 3 WRONG_CRC statuses, 2 E2E fault events and one
+    other event, on a fake clock."""
+    path = tmp_path / "info.mcap"
+    now = [T0]
+    with McapLogger(path, decoder=decode, clock=lambda: now[0]) as lg:
+        fbw = lg.listener_for("fbw")
+        for i in range(1001):
+            now[0] = T0 + i * 10_000_000
+            status = 2 if i in (10, 500, 900) else 0
+            fbw.on_message_received(can.Message(arbitration_id=0xA0, is_extended_id=False,
+                                                data=[i % 200, status]))
+            if i % 100 == 0:
+                lg.log("/diag/controller", {"nu": 0.0})
+        lg.event("servo_elevator", E2E_FAULT_EVENT, message="SurfaceCmd", outcome="WRONG_CRC")
+        lg.event("servo_elevator", E2E_FAULT_EVENT, message="SurfaceCmd", outcome="WRONG_CRC")
+        lg.event("controller", "engaged")
+    return path
+
+
+def test_info_json(log_path, capsys):
+    assert main(["log", "info", str(log_path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["truncated"] is False
+    assert info["file_bytes"] == info["recovered_bytes"] == log_path.stat().st_size
+    assert info["start_time_ns"] == T0 and info["end_time_ns"] == T0 + 10 * 10**9
+    assert info["start_time"] == "2025-06-15T15:06:40.000000Z"
+    assert info["duration_s"] == pytest.approx(10.0, abs=1e-9)
+    topics = {t["topic"]: t for t in info["topics"]}
+    assert list(topics) == ["/can/fbw/raw", "/can/fbw/SurfaceCmd", "/diag/controller",
+                            "/events/servo_elevator", "/events/controller"]
+    assert topics["/can/fbw/raw"]["count"] == 1001
+    assert topics["/can/fbw/raw"]["rate_hz"] == pytest.approx(100.0, rel=1e-12)
+    assert topics["/diag/controller"]["count"] == 11
+    assert topics["/diag/controller"]["rate_hz"] == pytest.approx(1.0, rel=1e-12)
+    assert topics["/events/controller"]["rate_hz"] is None  # one record has no rate
+    assert info["messages"] == 1001 * 2 + 11 + 3
+    assert info["e2e_faults"] == {"total": 5, "faults": [
+        {"topic": "/events/servo_elevator", "kind": "event", "name": "e2e_fault",
+         "message": "SurfaceCmd", "outcome": "WRONG_CRC", "count": 2},
+        {"topic": "/can/fbw/SurfaceCmd", "kind": "e2e_status", "name": "e2e_status",
+         "message": "SurfaceCmd", "outcome": "2", "count": 3},
+    ]}
+    assert info["logger_stats"]["frames"] == {"fbw": 1001}
+    assert {"epoch", "versions", "logger_stats"} <= set(info["metadata"])
+
+
+def test_info_text(log_path, capsys):
+    assert main(["log", "info", str(log_path)]) == 0
+    out = capsys.readouterr().out
+    assert "status:    complete" in out
+    assert "duration:  10.000 s" in out
+    assert "messages:  2016" in out
+    assert "undecodable frames: 0" in out
+    lines = out.splitlines()
+    raw = next(line for line in lines if line.startswith("/can/fbw/raw "))
+    assert raw.split() == ["/can/fbw/raw", "vsis_hil.CanFrame", "1001", "100", "0", "10"]
+    assert "E2E faults: 5" in out
+    fault = next(line for line in lines if line.startswith("/events/servo_elevator ")
+                 and "WRONG_CRC" in line)
+    assert fault.split() == ["/events/servo_elevator", "e2e_fault", "SurfaceCmd", "WRONG_CRC",
+                             "2"]
+
+
+def test_info_on_a_log_without_faults(tmp_path, capsys):
+    path = tmp_path / "clean.mcap"
+    with McapLogger(path) as lg:
+        lg.event("controller", "engaged")
+    assert main(["log", "info", str(path)]) == 0
+    assert "E2E faults: none" in capsys.readouterr().out
+
+
+def test_info_errors_are_one_line(tmp_path, capsys):
+    bad = tmp_path / "notes.txt"
+    bad.write_text("hello")
+    assert main(["log", "info", str(bad)]) == 1
+    assert capsys.readouterr().err == f"error: {bad}: not an MCAP file (bad magic b'hello')\n"
+    assert main(["log", "info", str(tmp_path / "missing.mcap")]) == 1
+    assert capsys.readouterr().err.startswith("error: ")
