@@ -114,6 +114,7 @@ def main() -> None:
     print(f"{'case':38s} {'frames/s':>12s} {'us/frame':>9s} {'x list':>8s} {'x writer':>9s}")
     for name, t in rows:
         print(f"{name:38s} {n / t:12.0f} {t / n * 1e6:9.2f} {t / base_a:8.1f} {t / base_b:9.2f}")
+    print("(raw + decoded writes two MCAP messages per frame: its writer floor is 2x baseline B)")
     decoded = rows[3][1]
     print(f"headroom at the bench's 6000 frames/s (raw + decoded): {n / decoded / 6000:.1f}x")
     os.remove(path)
