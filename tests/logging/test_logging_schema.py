@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import can
 import pytest
 
@@ -163,3 +165,29 @@ def test_bad_topic_and_log_time(tmp_path):
             lg.log("/diag/a", {"a": 1}, log_time_ns=1.5)
         with pytest.raises(ConfigError, match="^bus: expected a non-empty name"):
             lg.listener_for("")
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_schema_conflict_in_a_notifier_thread_is_not_swallowed(tmp_path):
+    def decoder(msg):
+        return ("Status", {"a": 1.0} if msg.data[0] == 0 else {"b": 2.0})
+
+    rx = can.Bus(interface="virtual", channel="t_conflict", receive_own_messages=False)
+    tx = can.Bus(interface="virtual", channel="t_conflict")
+    try:
+        with McapLogger(tmp_path / "j.mcap", decoder=decoder) as lg:
+            notifier = can.Notifier(rx, [lg.listener_for("fbw")], timeout=0.05)
+            try:
+                tx.send(frame(0))
+                tx.send(frame(1))
+                deadline = time.monotonic() + 5.0
+                while notifier.exception is None and time.monotonic() < deadline:
+                    time.sleep(0.01)
+            finally:
+                notifier.stop()
+        assert isinstance(notifier.exception, SchemaConflictError)
+        assert "topic /can/fbw/Status: schema change refused" in str(notifier.exception)
+    finally:
+        rx.shutdown()
+        tx.shutdown()
+    assert len(raw_frames(tmp_path / "j.mcap", "fbw")) == 2

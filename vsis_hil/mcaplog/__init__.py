@@ -5,6 +5,7 @@ truncated files with :mod:`vsis_hil.mcaplog.reader`; summarise with ``vsis-hil l
 Topics, schemas, the time epoch, chunking and recovery are described in ``docs/logging.md``.
 """
 
+from vsis_hil.mcaplog.info import summarize
 from vsis_hil.mcaplog.reader import (
     LogMessage,
     McapLog,
@@ -28,5 +29,5 @@ from vsis_hil.mcaplog.writer import (
 __all__ = [
     "McapLogger", "BusListener", "SchemaConflictError", "LoggerClosedError", "EPOCH",
     "E2E_FAULT_EVENT", "decoded_schema", "McapLog", "LogMessage", "TopicSummary",
-    "read_topics", "iter_messages", "iter_decoded", "raw_frames", "read_metadata",
+    "read_topics", "iter_messages", "iter_decoded", "raw_frames", "read_metadata", "summarize",
 ]
