@@ -17,8 +17,11 @@ import pytest
 
 
 def _interfaces() -> list[str]:
+    """Network interfaces of this process's namespace (sysfs may show the host's)."""
+    import socket
+
     try:
-        return sorted(os.listdir("/sys/class/net"))
+        return sorted(name for _, name in socket.if_nameindex())
     except OSError:
         return []
 
@@ -36,7 +39,7 @@ def multicast_available() -> tuple[bool, str]:
 
 
 def socketcan_available() -> tuple[bool, str]:
-    if not os.path.exists("/sys/class/net/vcan0"):
+    if "vcan0" not in _interfaces():
         return False, "no vcan0 interface (this kernel has no SocketCAN; run under vcan-vm)"
     return True, ""
 
@@ -52,7 +55,8 @@ INTERFACE_PARAMS = [
         pytest.mark.socketcan, pytest.mark.skipif(not SOCKETCAN_OK, reason=SOCKETCAN_WHY)]),
 ]
 
-_MULTICAST_GROUPS = iter(f"239.74.163.{i}" for i in range(2, 250))
+# one group and one UDP port per bus: sockets bound to the same port receive every group's datagrams
+_MULTICAST_PORTS = iter(range(43200, 44000, 2))
 
 
 @pytest.fixture(params=INTERFACE_PARAMS)
@@ -62,13 +66,17 @@ def bus_interface(request) -> str:
 
 @pytest.fixture
 def bus_channels(bus_interface):
-    """Two channels (fbw, sim) private to this test on the chosen interface."""
+    """python-can keyword arguments of two buses (fbw, sim) private to this test."""
     if bus_interface == "virtual":
         tag = uuid.uuid4().hex[:8]
-        return {"fbw": f"t_fbw_{tag}", "sim": f"t_sim_{tag}"}
+        return {"fbw": {"interface": "virtual", "channel": f"t_fbw_{tag}"},
+                "sim": {"interface": "virtual", "channel": f"t_sim_{tag}"}}
     if bus_interface == "udp_multicast":
-        return {"fbw": next(_MULTICAST_GROUPS), "sim": next(_MULTICAST_GROUPS)}
-    return {"fbw": "vcan0", "sim": "vcan1"}
+        port = next(_MULTICAST_PORTS)
+        return {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.1", "port": port},
+                "sim": {"interface": "udp_multicast", "channel": "239.74.163.2", "port": port + 1}}
+    return {"fbw": {"interface": "socketcan", "channel": "vcan0"},
+            "sim": {"interface": "socketcan", "channel": "vcan1"}}
 
 
 @pytest.fixture(autouse=True)

@@ -1,0 +1,175 @@
+"""The node contract: logic that consumes decoded messages and produces messages to send.
+
+Tick semantics, identical in every time mode: at tick ``k`` every node steps once, seeing in its
+:class:`Inbox` the messages the other nodes sent at ticks ``< k`` (each link adds one tick of
+transport delay, as a real bus schedule does). The inbox also carries, per protected message, the
+E2E outcomes of this tick's frames, so a consumer such as the servo interlock can tell a valid
+command from a corrupted, repeated or missing one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+from vsis_hil.protocol.codec import MessageCodec, TxChannel
+from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
+
+TICK_S = 0.001
+HEARTBEAT_TICKS = 100
+
+
+@dataclass
+class RxStats:
+    frames: int = 0
+    unknown_id: int = 0
+    malformed: int = 0
+    e2e_errors: int = 0
+    ignored: int = 0
+
+
+class Inbox:
+    """What a node has received: latest valid values per message, and this tick's E2E outcomes."""
+
+    __slots__ = ("latest", "fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
+                 "_timeouts", "on_fault")
+
+    def __init__(self, protocol: Protocol, consumes: Mapping[str, str], clock: Callable[[], float],
+                 timeout_cycles: float = 3.0) -> None:
+        self.latest: dict[str, dict] = {}
+        self.fresh: dict[str, int] = {}
+        self.errors: dict[str, list[E2EOutcome]] = {}
+        self.last_tick: dict[str, int] = {}
+        self._codecs: dict[str, MessageCodec] = {}
+        self._checkers: dict[str, E2EChecker] = {}
+        self.stats = RxStats()
+        self._clock = clock
+        self.on_fault: Callable[[str, E2EOutcome], None] | None = None
+        for name, bus in consumes.items():
+            codec = protocol.message(name, bus)
+            self._codecs[name] = codec
+            if codec.protected:
+                period = (codec.cycle_time_ms or codec.min_interval_ms or 100) / 1000.0
+                # event messages have no freshness requirement: only their sequence is checked
+                timeout = timeout_cycles * period if codec.send_type == "Cyclic" else float("inf")
+                self._checkers[name] = E2EChecker(codec.data_id, timeout_s=timeout, clock=clock)
+
+    @property
+    def codecs(self) -> Mapping[str, MessageCodec]:
+        return self._codecs
+
+    def checker(self, name: str) -> E2EChecker | None:
+        return self._checkers.get(name)
+
+    def begin_tick(self) -> None:
+        self.fresh.clear()
+        self.errors.clear()
+
+    def deliver_frame(self, name: str, data: bytes | bytearray, tick: int) -> None:
+        """A received frame of message ``name``: check, decode, store. Never raises."""
+        codec = self._codecs[name]
+        self.stats.frames += 1
+        if len(data) != codec.dlc:
+            self.stats.malformed += 1
+            self._error(name, E2EOutcome.WRONG_CRC if codec.protected else None)
+            return
+        checker = self._checkers.get(name)
+        if checker is not None:
+            outcome = checker.check(data)
+            if outcome not in (E2EOutcome.OK, E2EOutcome.LOST):
+                self.stats.e2e_errors += 1
+                self._error(name, outcome)
+                return
+        values = codec.decode(data)
+        self._store(name, values, tick)
+
+    def deliver_values(self, name: str, values: Mapping[str, Any], tick: int) -> None:
+        """Values straight from another node (offline mode without quantisation)."""
+        self.stats.frames += 1
+        self._store(name, dict(values), tick)
+
+    def poll_timeouts(self) -> None:
+        for name, checker in self._checkers.items():
+            if checker.poll() is E2EOutcome.TIMEOUT:
+                self._error(name, E2EOutcome.TIMEOUT)
+
+    def get(self, name: str) -> dict | None:
+        return self.latest.get(name)
+
+    def age_ticks(self, name: str, tick: int) -> int | None:
+        last = self.last_tick.get(name)
+        return None if last is None else tick - last
+
+    def _store(self, name: str, values: dict, tick: int) -> None:
+        self.latest[name] = values
+        self.fresh[name] = self.fresh.get(name, 0) + 1
+        self.last_tick[name] = tick
+
+    def _error(self, name: str, outcome: E2EOutcome | None) -> None:
+        if outcome is None:
+            return
+        self.errors.setdefault(name, []).append(outcome)
+        if self.on_fault is not None:
+            self.on_fault(name, outcome)
+
+
+@dataclass
+class NodeContext:
+    """What a node's logic gets at start-up."""
+
+    protocol: Protocol
+    dt_s: float = TICK_S
+    mode: str = "lockstep"
+    log: Callable[[str, dict], None] = field(default=lambda topic, data: None)
+    event: Callable[[str, dict], None] = field(default=lambda name, data: None)
+    wall_clock: Callable[[], float] = time.monotonic
+
+
+class NodeLogic:
+    """Base of every node's logic.
+
+    Subclasses set :attr:`name` (process-level name: ``controller``, ``servo``, ``plant``, ...),
+    :attr:`dbc_nodes` (the DBC node names it speaks for; the first is its identity for heartbeats
+    and clock acknowledgements), :attr:`consumes` (message name -> bus) and :attr:`peers` (DBC nodes
+    whose heartbeat it waits for), and implement :meth:`step`.
+    """
+
+    name: str = "node"
+    dbc_nodes: tuple[str, ...] = ()
+    consumes: Mapping[str, str] = {}
+    peers: tuple[str, ...] = ()
+    #: DBC heartbeats this logic sends, default one per DBC node it speaks for
+    heartbeats: tuple[str, ...] | None = None
+
+    def init(self, ctx: NodeContext) -> None:
+        self.ctx = ctx
+
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+        """One tick: read ``inbox``, return ``{message name: values}`` to send now."""
+        raise NotImplementedError
+
+    def finish(self) -> dict:
+        """Called once at the end of a run; returns the node's summary figures."""
+        return {}
+
+    def heartbeat_messages(self) -> tuple[str, ...]:
+        if self.heartbeats is not None:
+            return self.heartbeats
+        return tuple(f"Heartbeat_{n}" for n in self.dbc_nodes)
+
+
+class TxBank:
+    """Alive counters of every message a node sends."""
+
+    def __init__(self, protocol: Protocol) -> None:
+        self._protocol = protocol
+        self._tx: dict[tuple[str, str | None], TxChannel] = {}
+
+    def channel(self, name: str, bus: str | None = None) -> TxChannel:
+        key = (name, bus)
+        ch = self._tx.get(key)
+        if ch is None:
+            ch = self._tx[key] = TxChannel(self._protocol.message(name, bus))
+        return ch

@@ -1,0 +1,125 @@
+"""Offline mode: every node's logic in one process, messages routed directly, 1 ms fixed step.
+
+With ``quantise=True`` (the default) each message is encoded to its frame bytes, protected, and
+decoded by its receivers exactly as on a bus, so an offline run reproduces a lock-step run frame for
+frame; the frames can be logged as if they had been on the bus. ``quantise=False`` passes the
+values unquantised and skips encoding for speed (batch studies).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Iterable, Mapping, Sequence
+
+from vsis_hil.errors import NodeError
+from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank
+from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.protocol.names import NODE_STATES
+
+FrameSink = Callable[[str, int, bytes, int], None]  # (bus, frame id, data, tick)
+
+
+def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> dict[str, dict]:
+    if tick % HEARTBEAT_TICKS:
+        return {}
+    return {hb: {"node_state": NODE_STATES[state]} for hb in logic.heartbeat_messages()}
+
+
+class OfflineRouter:
+    """Step a set of node logics together and route their messages."""
+
+    def __init__(self, protocol: Protocol, logics: Sequence[NodeLogic], *, quantise: bool = True,
+                 frame_sink: FrameSink | None = None, log: Callable[[str, dict, int], None] | None = None,
+                 dt_s: float = TICK_S) -> None:
+        self.protocol = protocol
+        self.logics = list(logics)
+        self.quantise = quantise
+        self.frame_sink = frame_sink
+        self.dt_s = dt_s
+        self.tick = 0
+        self._log = log
+        self._tx = TxBank(protocol)
+        self._inboxes: list[Inbox] = []
+        self._routes: dict[str, list[int]] = {}
+        self._pending: list[tuple[str, object]] = []
+        for i, logic in enumerate(self.logics):
+            inbox = Inbox(protocol, logic.consumes, clock=self._sim_time)
+            self._inboxes.append(inbox)
+            for name in logic.consumes:
+                self._routes.setdefault(name, []).append(i)
+            logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode="offline",
+                                   log=self._logger_for(logic), event=self._event_for(logic)))
+
+    def _sim_time(self) -> float:
+        return self.tick * self.dt_s
+
+    def _logger_for(self, logic: NodeLogic):
+        def log(topic: str, data: dict) -> None:
+            if self._log is not None:
+                self._log(topic, data, self.tick)
+        return log
+
+    def _event_for(self, logic: NodeLogic):
+        def event(name: str, data: dict) -> None:
+            if self._log is not None:
+                self._log(f"/events/{logic.name}", {"event": name, **data}, self.tick)
+        return event
+
+    def inbox(self, logic: NodeLogic) -> Inbox:
+        return self._inboxes[self.logics.index(logic)]
+
+    def step(self) -> None:
+        tick = self.tick
+        pending, self._pending = self._pending, []
+        for inbox in self._inboxes:
+            inbox.begin_tick()
+        for name, payload in pending:
+            for i in self._routes.get(name, ()):
+                if self.quantise:
+                    self._inboxes[i].deliver_frame(name, payload, tick)
+                else:
+                    self._inboxes[i].deliver_values(name, payload, tick)
+        for inbox in self._inboxes:
+            inbox.poll_timeouts()
+        for logic, inbox in zip(self.logics, self._inboxes):
+            try:
+                out = dict(logic.step(tick, inbox))
+            except Exception as err:
+                raise NodeError(f"node {logic.name} failed at tick {tick}: {err}") from err
+            out.update(heartbeat_outputs(logic, tick))
+            for name, values in out.items():
+                self._emit(name, values, tick)
+        self.tick += 1
+
+    def _emit(self, name: str, values: Mapping[str, float], tick: int) -> None:
+        ch = self._tx.channel(name)
+        if self.quantise or self.frame_sink is not None:
+            data = bytes(ch.encode(values))
+            if self.frame_sink is not None:
+                self.frame_sink(ch.codec.bus, ch.codec.frame_id, data, tick)
+            self._pending.append((name, data if self.quantise else dict(values)))
+        else:
+            self._pending.append((name, values))
+
+    def run(self, n_ticks: int, progress: Callable[[int], None] | None = None,
+            should_stop: Callable[[], bool] | None = None) -> int:
+        for _ in range(n_ticks):
+            if should_stop is not None and should_stop():
+                break
+            self.step()
+            if progress is not None:
+                progress(self.tick)
+        return self.tick
+
+    def finish(self) -> dict[str, dict]:
+        out = {}
+        for logic, inbox in zip(self.logics, self._inboxes):
+            summary = dict(logic.finish() or {})
+            summary["rx"] = vars(inbox.stats).copy()
+            out[logic.name] = summary
+        return out
+
+
+def run_offline(protocol: Protocol, logics: Iterable[NodeLogic], n_ticks: int, **kw) -> dict[str, dict]:
+    router = OfflineRouter(protocol, list(logics), **kw)
+    router.run(n_ticks)
+    return router.finish()

@@ -1,0 +1,400 @@
+"""Running node logic over python-can buses: lock-step on the clock frame, or in real time.
+
+Lock-step: the clock node sends ``Clock(k)`` on every bus once every node has acknowledged tick
+``k-1`` (``ClockAck`` on every bus it is attached to). A node processes tick ``k`` after it has read
+``Clock(k)`` on each of its buses, consuming only the frames that came before it on that bus; frames
+after it belong to tick ``k``'s senders and wait for the next tick. Because each bus delivers in
+causal order (a real CAN bus, the virtual bus, vcan and loopback multicast all do), every node sees
+exactly what it would see offline: the run is deterministic whatever the scheduling.
+
+Real time: each node runs its own 1 ms loop on the monotonic clock, drains whatever arrived, steps
+and sends; lateness of each loop start (jitter), compute time and deadline misses are measured.
+Stale data is the watchdogs' business (E2E timeouts, the servo interlock), as on the aircraft.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from vsis_hil.errors import NodeError
+from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank
+from vsis_hil.nodes.offline import heartbeat_outputs
+from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
+
+STOP_TICK = 0xFFFFFFFF
+CLOCK_ID = 0x010
+ACK_ID = 0x011
+
+LogFn = Callable[[str, dict, int], None]  # (topic, data, log_time_ns)
+
+
+@dataclass
+class TimingStats:
+    """Real-time loop figures of one node."""
+
+    period_s: float
+    lateness_s: list = field(default_factory=list)
+    compute_s: list = field(default_factory=list)
+    misses: int = 0
+
+    def summary(self) -> dict:
+        if not self.lateness_s:
+            return {"loops": 0}
+        late = np.asarray(self.lateness_s)
+        comp = np.asarray(self.compute_s)
+        return {
+            "loops": int(late.size),
+            "deadline_misses": int(self.misses),
+            "deadline_miss_rate": float(self.misses / late.size),
+            "jitter_mean_us": float(late.mean() * 1e6),
+            "jitter_p99_us": float(np.percentile(late, 99) * 1e6),
+            "jitter_max_us": float(late.max() * 1e6),
+            "compute_mean_us": float(comp.mean() * 1e6),
+            "compute_p99_us": float(np.percentile(comp, 99) * 1e6),
+        }
+
+
+class BusRunner:
+    """Drive one node's logic on python-can buses.
+
+    Parameters
+    ----------
+    logic : the node's logic.
+    protocol : the compiled DBC.
+    buses : open python-can buses by bus name (only those the node is attached to).
+    mode : "lockstep" or "realtime".
+    log : diagnostics sink ``(topic, data, log_time_ns)``; the node's logic logs through it.
+    t0_ns : log time of tick 0 (lock-step) on the Unix epoch.
+    stop : set it to end a real-time run (lock-step runs end on the clock's stop frame).
+    """
+
+    def __init__(self, logic: NodeLogic, protocol: Protocol, buses: Mapping[str, object], *,
+                 mode: str = "lockstep", log: LogFn | None = None, t0_ns: int | None = None,
+                 stop: threading.Event | None = None, startup_timeout_s: float = 20.0,
+                 tick_timeout_s: float = 10.0, duration_s: float | None = None, spin_s: float = 0.0,
+                 dt_s: float = TICK_S) -> None:
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode: expected 'lockstep' or 'realtime', got {mode!r}")
+        self.logic = logic
+        self.protocol = protocol
+        self.buses = dict(buses)
+        self.mode = mode
+        self.dt_s = dt_s
+        self.stop = stop or threading.Event()
+        self.startup_timeout_s = startup_timeout_s
+        self.tick_timeout_s = tick_timeout_s
+        self.duration_s = duration_s
+        self.spin_s = spin_s
+        self.t0_ns = time.time_ns() if t0_ns is None else t0_ns
+        self._log = log
+        self.tick = 0
+        self._tx = TxBank(protocol)
+        self._wall0 = time.monotonic()
+        clock = self._sim_time if mode == "lockstep" else time.monotonic
+        self.inbox = Inbox(protocol, logic.consumes, clock=clock)
+        self.timing = TimingStats(period_s=dt_s)
+        self.error_frames = 0
+        self.send_errors = 0
+        self.summary: dict = {}
+        # frame id -> message name, per bus, for the messages this node consumes
+        self._dispatch: dict[str, dict[int, str]] = {b: {} for b in self.buses}
+        for name, bus in logic.consumes.items():
+            if bus in self._dispatch:
+                self._dispatch[bus][protocol.message(name, bus).frame_id] = name
+        self._node_id = NODE_IDS[logic.dbc_nodes[0]] if logic.dbc_nodes else 0
+        logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode=mode, log=self._diag, event=self._event))
+
+    # -- time and logging --------------------------------------------------------------------------------
+    def _sim_time(self) -> float:
+        return self.tick * self.dt_s
+
+    def log_time_ns(self) -> int:
+        if self.mode == "lockstep":
+            return self.t0_ns + round(self.tick * self.dt_s * 1e9)
+        return time.time_ns()
+
+    def _diag(self, topic: str, data: dict) -> None:
+        if self._log is not None:
+            self._log(topic, data, self.log_time_ns())
+
+    def _event(self, name: str, data: dict) -> None:
+        if self._log is not None:
+            self._log(f"/events/{self.logic.name}", {"event": name, **data}, self.log_time_ns())
+
+    # -- frames ----------------------------------------------------------------------------------------
+    def _send(self, name: str, values: Mapping[str, float]) -> None:
+        import can
+
+        ch = self._tx.channel(name)
+        data = ch.encode(values)
+        msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
+        try:
+            self.buses[ch.codec.bus].send(msg)
+        except can.CanError as err:
+            self.send_errors += 1
+            self._event("send_error", {"message": name, "error": str(err)})
+
+    def _send_outputs(self, outputs: Mapping[str, Mapping[str, float]]) -> None:
+        for name, values in outputs.items():
+            if self.protocol.message(name).bus in self.buses:
+                self._send(name, values)
+
+    def _send_raw(self, bus: str, frame_id: int, data: bytes) -> None:
+        import can
+
+        self.buses[bus].send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+    def _handle(self, bus: str, msg) -> None:
+        if msg.is_error_frame:
+            self.error_frames += 1
+            self._event("bus_error_frame", {"bus": bus, "id": msg.arbitration_id})
+            return
+        name = self._dispatch[bus].get(msg.arbitration_id)
+        if name is None:
+            if msg.arbitration_id not in self.protocol.bus(bus).by_id:
+                self.inbox.stats.unknown_id += 1
+            else:
+                self.inbox.stats.ignored += 1
+            return
+        self.inbox.deliver_frame(name, msg.data, self.tick)
+
+    def _heartbeat(self, state: str) -> None:
+        for hb in self.logic.heartbeat_messages():
+            if self.protocol.message(hb).bus in self.buses:
+                self._send(hb, {"node_state": NODE_STATES[state]})
+
+    # -- lock-step -------------------------------------------------------------------------------------
+    def _read_until_clock(self, bus_name: str, deadline: float) -> int | None:
+        """Consume frames of ``bus_name`` up to the next clock frame; return its tick."""
+        bus = self.buses[bus_name]
+        clock_codec = self.protocol.message("Clock", bus_name)
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            msg = bus.recv(timeout=min(remaining, 0.5))
+            if msg is None:
+                if self.stop.is_set():
+                    return STOP_TICK
+                continue
+            if msg.arbitration_id == CLOCK_ID and not msg.is_error_frame:
+                return int(clock_codec.decode(msg.data)["tick"])
+            self._handle(bus_name, msg)
+
+    def _run_lockstep(self) -> None:
+        # announce readiness until the first clock frame arrives on every bus
+        start_deadline = time.monotonic() + self.startup_timeout_s
+        ticks: dict[str, int] = {}
+        next_hb = 0.0
+        while len(ticks) < len(self.buses):
+            now = time.monotonic()
+            if now > start_deadline:
+                raise NodeError(f"node {self.logic.name}: no clock frame within {self.startup_timeout_s:g} s "
+                                f"on bus(es) {', '.join(b for b in self.buses if b not in ticks)}")
+            if now >= next_hb:
+                self._heartbeat("WAITING")
+                next_hb = now + 0.05
+            for b in self.buses:
+                if b in ticks:
+                    continue
+                t = self._read_until_clock(b, time.monotonic() + 0.05)
+                if t is not None:
+                    ticks[b] = t
+        # what came before tick 0 was start-up traffic: start from a clean slate, as offline does
+        self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
+        self._tx = TxBank(self.protocol)
+        while True:
+            ks = set(ticks.values())
+            if len(ks) != 1:
+                raise NodeError(f"node {self.logic.name}: clock frames disagree across buses: {ticks}")
+            k = ks.pop()
+            if k == STOP_TICK:
+                return
+            self.tick = k
+            self.inbox.poll_timeouts()
+            outputs = dict(self.logic.step(k, self.inbox))
+            outputs.update(heartbeat_outputs(self.logic, k))
+            self._send_outputs(outputs)
+            self.inbox.begin_tick()
+            ack = self.protocol.message("ClockAck", next(iter(self.buses)))
+            payload = bytes(ack.encode({"node_id": self._node_id, "tick": k}))
+            for b in self.buses:
+                self._send_raw(b, ACK_ID, payload)
+            deadline = time.monotonic() + self.tick_timeout_s
+            for b in self.buses:
+                t = self._read_until_clock(b, deadline)
+                if t is None:
+                    raise NodeError(f"node {self.logic.name}: clock stopped after tick {k} "
+                                    f"(no clock frame on bus {b} for {self.tick_timeout_s:g} s)")
+                ticks[b] = t
+
+    # -- real time -------------------------------------------------------------------------------------
+    def _drain(self) -> None:
+        for b, bus in self.buses.items():
+            while True:
+                msg = bus.recv(timeout=0.0)
+                if msg is None:
+                    break
+                self._handle(b, msg)
+
+    def wait_for_peers(self) -> None:
+        peers = set(self.logic.peers)
+        seen: set[str] = set()
+        hb_ids = {0x700 + NODE_IDS[p]: p for p in peers}
+        deadline = time.monotonic() + self.startup_timeout_s
+        next_hb = 0.0
+        while not peers <= seen:
+            now = time.monotonic()
+            if now > deadline:
+                raise NodeError(f"node {self.logic.name}: peers {', '.join(sorted(peers - seen))} "
+                                f"sent no heartbeat within {self.startup_timeout_s:g} s")
+            if self.stop.is_set():
+                return
+            if now >= next_hb:
+                self._heartbeat("WAITING")
+                next_hb = now + 0.05
+            for bus in self.buses.values():
+                msg = bus.recv(timeout=0.01)
+                while msg is not None:
+                    if msg.arbitration_id in hb_ids:
+                        seen.add(hb_ids[msg.arbitration_id])
+                    msg = bus.recv(timeout=0.0)
+
+    def _run_realtime(self) -> None:
+        self.wait_for_peers()
+        period = self.dt_s
+        start = time.monotonic()
+        self._wall0 = start
+        end = None if self.duration_s is None else start + self.duration_s
+        k = 0
+        timing = self.timing
+        while not self.stop.is_set():
+            scheduled = start + k * period
+            if end is not None and scheduled >= end:
+                break
+            now = time.monotonic()
+            wait = scheduled - now
+            if wait > self.spin_s:
+                time.sleep(wait - self.spin_s)
+            while time.monotonic() < scheduled:
+                pass
+            t_start = time.monotonic()
+            self.tick = k
+            self.inbox.begin_tick()
+            self._drain()
+            self.inbox.poll_timeouts()
+            outputs = dict(self.logic.step(k, self.inbox))
+            outputs.update(heartbeat_outputs(self.logic, k))
+            self._send_outputs(outputs)
+            t_end = time.monotonic()
+            timing.lateness_s.append(t_start - scheduled)
+            timing.compute_s.append(t_end - t_start)
+            if t_end > scheduled + period:
+                timing.misses += 1
+            k += 1
+            # a loop that fell more than 10 periods behind skips ahead instead of bursting
+            behind = int((time.monotonic() - start) / period) - k
+            if behind > 10:
+                timing.misses += behind
+                k += behind
+
+    def run(self) -> dict:
+        """Run until the clock stops the run (lock-step) or the duration/stop event (real time)."""
+        try:
+            if self.mode == "lockstep":
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        finally:
+            self.summary = dict(self.logic.finish() or {})
+            self.summary["rx"] = vars(self.inbox.stats).copy()
+            self.summary["error_frames"] = self.error_frames
+            self.summary["send_errors"] = self.send_errors
+            if self.mode == "realtime":
+                self.summary["timing"] = self.timing.summary()
+        return self.summary
+
+
+class ClockNode:
+    """The lock-step clock: ticks every node through ``n_ticks`` steps, then stops them.
+
+    It waits for the heartbeat of every expected DBC node, sends ``Clock(k)`` on every bus, and
+    waits for a ``ClockAck`` of tick ``k`` from every expected node on every bus before the next.
+    A node that does not acknowledge within ``tick_timeout_s`` stops the run with a
+    :class:`NodeError` naming it.
+    """
+
+    def __init__(self, protocol: Protocol, buses: Mapping[str, object], expected: Mapping[str, set[str]], *,
+                 startup_timeout_s: float = 20.0, tick_timeout_s: float = 10.0,
+                 stop: threading.Event | None = None, progress: Callable[[int], None] | None = None) -> None:
+        self.protocol = protocol
+        self.buses = dict(buses)
+        self.expected = {b: {NODE_IDS[n] for n in nodes} for b, nodes in expected.items()}
+        self.startup_timeout_s = startup_timeout_s
+        self.tick_timeout_s = tick_timeout_s
+        self.stop = stop or threading.Event()
+        self.progress = progress
+        self.ticks_done = 0
+        self._names = {v: k for k, v in NODE_IDS.items()}
+
+    def _send_clock(self, tick: int) -> None:
+        import can
+
+        for b, bus in self.buses.items():
+            data = bytes(self.protocol.message("Clock", b).encode({"tick": tick}))
+            bus.send(can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
+
+    def _wait_heartbeats(self) -> None:
+        # a node's heartbeat is on its home bus: wait for each node on any bus
+        want = set().union(*self.expected.values())
+        deadline = time.monotonic() + self.startup_timeout_s
+        while want:
+            if time.monotonic() > deadline:
+                missing = sorted(self._names[i] for i in want)
+                raise NodeError(f"clock: no heartbeat from {', '.join(missing)} within {self.startup_timeout_s:g} s")
+            if self.stop.is_set():
+                raise NodeError("clock: stopped before start-up completed")
+            for b, bus in self.buses.items():
+                msg = bus.recv(timeout=0.01)
+                while msg is not None:
+                    want.discard(msg.arbitration_id - 0x700)
+                    msg = bus.recv(timeout=0.0)
+
+    def _wait_acks(self, tick: int) -> None:
+        deadline = time.monotonic() + self.tick_timeout_s
+        for b, bus in self.buses.items():
+            pending = set(self.expected[b])
+            ack = self.protocol.message("ClockAck", b)
+            while pending:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    names = ", ".join(sorted(self._names[i] for i in pending))
+                    raise NodeError(f"clock: {names} did not finish tick {tick} within "
+                                    f"{self.tick_timeout_s:g} s on bus {b} (node died or hung)")
+                msg = bus.recv(timeout=min(remaining, 0.5))
+                if msg is None or msg.arbitration_id != ACK_ID:
+                    continue
+                values = ack.decode(msg.data)
+                if values["tick"] == tick:
+                    pending.discard(values["node_id"])
+
+    def run(self, n_ticks: int) -> int:
+        try:
+            self._wait_heartbeats()
+            for k in range(n_ticks):
+                if self.stop.is_set():
+                    break
+                self._send_clock(k)
+                self._wait_acks(k)
+                self.ticks_done = k + 1
+                if self.progress is not None:
+                    self.progress(self.ticks_done)
+        finally:
+            self._send_clock(STOP_TICK)
+        return self.ticks_done
