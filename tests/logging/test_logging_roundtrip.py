@@ -214,10 +214,12 @@ def test_notifier_threads_of_two_buses_log_concurrently(tmp_path, bus_interface,
     """The production path: one Notifier thread per bus, frames sent by other bus instances."""
     path = tmp_path / "buses.mcap"
     n = 300
-    buses = {name: can.Bus(interface=bus_interface, channel=ch, receive_own_messages=False)
-             for name, ch in bus_channels.items()}
-    senders = {name: can.Bus(interface=bus_interface, channel=ch)
-               for name, ch in bus_channels.items()}
+    # bus_channels gives python-can keyword arguments per bus (or, in its older form, a channel)
+    kwargs = {name: dict(ch) if isinstance(ch, dict) else {"interface": bus_interface,
+                                                          "channel": ch}
+              for name, ch in bus_channels.items()}
+    buses = {name: can.Bus(**kw, receive_own_messages=False) for name, kw in kwargs.items()}
+    senders = {name: can.Bus(**kw) for name, kw in kwargs.items()}
     notifiers = []
     try:
         with McapLogger(path, decoder=decode) as lg:
