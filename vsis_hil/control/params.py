@@ -1,0 +1,276 @@
+"""Configuration of the VSS control law: one frozen dataclass per part, defaults in one place.
+
+Every value the paper gives is its default here (Table 1 gains, the 20 rad/s / zeta 1 acceleration
+filter, the sidestick gains, the sideslip gains, the roll-model defaults); every value the paper does
+not give is a named assumption with its unit and reason in the field's ``doc``. Build from plain data
+with :func:`vsis_hil.schema.from_dict` (``from_dict(ControlParams, yaml_mapping, "control")``).
+
+The **stick unit**: the bench's stick frames carry the sidestick deflection in degrees (DBC
+``Stick.PitchStick`` / ``RollStick``, positive aft / right). The law divides by the full travel
+(:class:`StickParams`) and works with the *normalised* deflection, -1 ... +1 of full travel. The
+paper's gains Kq = 0.0125 and Kp = 0.65 are read per unit of normalised deflection: full aft stick
+requests 0.0125 rad (0.72 deg) of equivalent nose-up elevator, full right stick 0.65 rad/s
+(37 deg/s) of roll rate. That reading reproduces the paper's saturation figures (the ~1 deg elevator
+authority is reached near full stick at low CAP, the aileron authority well before full stick); a
+per-degree reading would ask for 20 rad/s of roll rate at full stick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from vsis_hil.errors import ConfigError
+
+__all__ = [
+    "FilterParams", "ModelMismatch", "AircraftModelParams", "IndiParams", "ReferenceParams",
+    "VssSettings", "LinearGains", "SideslipGains", "StickParams", "ControlParams", "TrimInfo",
+]
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Sensor conditioning (paper III.A): first-order low passes, and the second-order one on the
+    angular acceleration that the measured surface deflections share (synchronisation)."""
+
+    rate_cutoff_rad_s: float = field(default=40.0, metadata={
+        "gt": 0, "lt": 1000, "unit": "rad/s",
+        "doc": "first-order low pass on p, q, r, phi, theta (assumption: the paper gives no value; "
+               "40 rad/s costs 7 deg of phase at the 4.8 rad/s rate-loop crossover)"})
+    air_data_cutoff_rad_s: float = field(default=10.0, metadata={
+        "gt": 0, "lt": 1000, "unit": "rad/s",
+        "doc": "first-order low pass on TAS, alpha, beta, altitude (assumption)"})
+    load_factor_cutoff_rad_s: float = field(default=10.0, metadata={
+        "gt": 0, "lt": 1000, "unit": "rad/s", "doc": "first-order low pass on nx, ny, nz (assumption)"})
+    accel_omega_rad_s: float = field(default=20.0, metadata={
+        "gt": 0, "lt": 1000, "unit": "rad/s",
+        "doc": "second-order low pass on p_dot, q_dot, r_dot and on the measured deflections (paper)"})
+    accel_zeta: float = field(default=1.0, metadata={"gt": 0, "le": 5, "doc": "its damping (paper)"})
+
+
+@dataclass(frozen=True)
+class ModelMismatch:
+    """Factors on the controller model's inertias and control derivatives (robustness studies).
+
+    1.0 everywhere is the nominal model. The paper's controller model differed from the aircraft by
+    35 % in Iyy, 8 % in Ixx, 24 % in Izz and 27 % in Ixz.
+    """
+
+    ixx: float = field(default=1.0, metadata={"gt": 0, "le": 10})
+    iyy: float = field(default=1.0, metadata={"gt": 0, "le": 10})
+    izz: float = field(default=1.0, metadata={"gt": 0, "le": 10})
+    ixz: float = field(default=1.0, metadata={"ge": -10, "le": 10})
+    cl_da: float = field(default=1.0, metadata={"gt": 0, "le": 10})
+    cl_dr: float = field(default=1.0, metadata={"ge": -10, "le": 10})
+    cm_de: float = field(default=1.0, metadata={"gt": 0, "le": 10})
+    cn_da: float = field(default=1.0, metadata={"ge": -10, "le": 10})
+    cn_dr: float = field(default=1.0, metadata={"gt": 0, "le": 10})
+
+
+@dataclass(frozen=True)
+class AircraftModelParams:
+    """The controller's OWN aircraft model: geometry, mass, inertia radii, control derivatives.
+
+    Defaults are the public Cit_par set (DESIGN 2.3), the same numbers the plant starts from, so
+    the nominal controller model matches the nominal plant; set :attr:`mismatch` (or load another
+    coefficient set with :func:`vsis_hil.control.model.model_params_from_coefficient_file`) to make
+    them differ. Control derivatives are per rad; ``u = [delta_a, delta_e, delta_r]``.
+    """
+
+    s_m2: float = field(default=30.0, metadata={"gt": 0, "unit": "m^2", "doc": "wing area"})
+    cbar_m: float = field(default=2.0569, metadata={"gt": 0, "unit": "m", "doc": "mean chord"})
+    b_m: float = field(default=15.911, metadata={"gt": 0, "unit": "m", "doc": "span"})
+    mass_kg: float = field(default=6000.0, metadata={
+        "gt": 0, "unit": "kg", "doc": "mass the inertias are scaled with (assumption: a mid test mass)"})
+    kx2: float = field(default=0.019, metadata={"gt": 0, "doc": "Ixx = m b^2 KX2"})
+    ky2: float = field(default=1.3925, metadata={"gt": 0, "doc": "Iyy = m cbar^2 KY2"})
+    kz2: float = field(default=0.042, metadata={"gt": 0, "doc": "Izz = m b^2 KZ2"})
+    kxz: float = field(default=0.002, metadata={"doc": "Ixz = m b^2 KXZ"})
+    cl_da: float = field(default=-0.23088, metadata={"unit": "1/rad"})
+    cl_dr: float = field(default=0.03440, metadata={"unit": "1/rad"})
+    cm_de: float = field(default=-1.1642, metadata={"unit": "1/rad"})
+    cn_da: float = field(default=-0.01200, metadata={"unit": "1/rad"})
+    cn_dr: float = field(default=-0.0939, metadata={"unit": "1/rad"})
+    mismatch: ModelMismatch = field(default_factory=ModelMismatch)
+
+    def __post_init__(self) -> None:
+        ixx = self.kx2 * self.mismatch.ixx
+        izz = self.kz2 * self.mismatch.izz
+        ixz = self.kxz * self.mismatch.ixz
+        if ixx * izz - ixz * ixz <= 0:
+            raise ConfigError("kxz", f"expected KX2*KZ2 > KXZ^2 (positive-definite inertia), "
+                                     f"got {ixx:.4g}*{izz:.4g} <= {ixz:.4g}^2")
+        if self.cm_de == 0 or self.cl_da == 0:
+            raise ConfigError("cm_de" if self.cm_de == 0 else "cl_da",
+                              "expected a non-zero control derivative, got 0")
+
+
+@dataclass(frozen=True)
+class IndiParams:
+    """INDI inner loop (eq. 11)."""
+
+    rudder_servo: bool = field(default=True, metadata={
+        "doc": "a rudder servo is configured: 3-axis allocation; false: 2-axis (aileron, elevator), "
+               "yaw left to the airframe, rudder command held at its measured position"})
+    qbar_threshold_rel: float = field(default=0.01, metadata={
+        "ge": 0, "le": 0.5,
+        "doc": "recompute Mc^-1 J only when the dynamic pressure moved by more than this fraction "
+               "since the last computation"})
+    qbar_min_pa: float = field(default=500.0, metadata={
+        "gt": 0, "unit": "Pa", "doc": "floor of the dynamic pressure the inverse is computed at "
+                                      "(keeps the gain finite at low airspeed)"})
+    euler_cos_min: float = field(default=0.1, metadata={
+        "gt": 0, "lt": 1, "doc": "floor of |cos(phi)|, |cos(theta)| in the Euler-rate mapping "
+                                 "(its singularity at 90 deg bank or pitch)"})
+
+
+@dataclass(frozen=True)
+class ReferenceParams:
+    """Design inputs of the CAP reference model (eq. 14-15) that are not run-time settings."""
+
+    k_theta: Optional[float] = field(default=None, metadata={
+        "doc": "override of K_theta, (rad/s) per rad of nose-up elevator (> 0); null: from the "
+               "LOES fit of the bare aircraft at the trim condition (TrimInfo)"})
+    t_theta2_s: Optional[float] = field(default=None, metadata={
+        "unit": "s", "doc": "override of T_theta2; null: from the LOES fit"})
+    loes_lo_rad_s: float = field(default=0.5, metadata={
+        "gt": 0, "unit": "rad/s",
+        "doc": "lower end of the bare-aircraft LOES fit band (assumption: above the phugoid, whose "
+               "dipole a short-period LOES cannot represent)"})
+    loes_hi_rad_s: float = field(default=10.0, metadata={"gt": 0, "unit": "rad/s"})
+    g_m_s2: float = field(default=9.80665, metadata={"gt": 0, "unit": "m/s^2"})
+
+    def __post_init__(self) -> None:
+        if self.k_theta is not None and not self.k_theta > 0:
+            raise ConfigError("k_theta", f"expected > 0 (nose-up elevator convention), got {self.k_theta!r}")
+        if self.t_theta2_s is not None and not self.t_theta2_s > 0:
+            raise ConfigError("t_theta2_s", f"expected > 0, got {self.t_theta2_s!r}")
+        if self.loes_hi_rad_s <= self.loes_lo_rad_s:
+            raise ConfigError("loes_hi_rad_s", f"expected > loes_lo_rad_s ({self.loes_lo_rad_s}), "
+                                               f"got {self.loes_hi_rad_s}")
+
+
+@dataclass(frozen=True)
+class VssSettings:
+    """The experimenter's run-time settings (DBC ``VssSetting``). Ranges here are the ones the
+    law accepts at run time; a value outside is rejected with ``REJECTED_RANGE``."""
+
+    cap: float = field(default=0.45, metadata={
+        "ge": 0.05, "le": 10.0, "unit": "rad/s^2/g",
+        "doc": "control anticipation parameter of the pitch reference model (eq. 15)"})
+    zeta_q: float = field(default=0.5, metadata={
+        "ge": 0.05, "le": 2.0, "doc": "short-period damping of the pitch reference model"})
+    omega_p_rad_s: float = field(default=1.35, metadata={
+        "ge": 0.3, "le": 10.0, "unit": "rad/s", "doc": "roll reference model frequency (eq. 17)"})
+    zeta_p: float = field(default=1.0, metadata={"ge": 0.1, "le": 2.0, "doc": "its damping"})
+    stick_gain_pitch: float = field(default=0.0125, metadata={
+        "ge": 0.0, "le": 0.1, "unit": "rad/stick",
+        "doc": "Kq: equivalent nose-up elevator per unit normalised pitch stick (paper)"})
+    stick_gain_roll: float = field(default=0.65, metadata={
+        "ge": 0.0, "le": 3.0, "unit": "rad/s/stick",
+        "doc": "Kp: roll-rate request per unit normalised roll stick (paper)"})
+    stick_delay_s: float = field(default=0.0, metadata={
+        "ge": 0.0, "le": 1.0, "unit": "s", "doc": "pure delay on the stick (rounded to samples)"})
+    pch: bool = field(default=True, metadata={"doc": "pseudo-control hedging on (paper: always on)"})
+    capr_mode: bool = field(default=False, metadata={
+        "doc": "CAPR: the reference model alone (driven by the stick, unhedged) is the output; "
+               "surface increments are zero"})
+
+
+@dataclass(frozen=True)
+class LinearGains:
+    """Linear outer-loop controller (eq. 18-20), paper Table 1."""
+
+    k_phi: float = 5.51
+    k_phi_i: float = 1.34
+    k_phi_dot: float = 4.80
+    k_phi_ddot: float = 1.05
+    k_theta: float = 7.76
+    k_theta_i: float = 0.50
+    k_theta_dot: float = 4.80
+    k_theta_ddot: float = 0.70
+    k_r: float = 1.62
+
+
+@dataclass(frozen=True)
+class SideslipGains:
+    """Sideslip controller (eq. 12, after Grondman et al. 2018)."""
+
+    k_beta: float = field(default=1.93, metadata={"ge": 0, "unit": "1/s"})
+    k_beta_i: float = field(default=0.977, metadata={"ge": 0, "unit": "1/s^2"})
+
+
+@dataclass(frozen=True)
+class StickParams:
+    """Sidestick input: unit, travel, hands-on gating, delay buffer."""
+
+    unit: str = field(default="deg", metadata={
+        "choices": ("deg", "rad", "normalised"),
+        "doc": "unit of the stick deflection the law receives (the DBC Stick frame carries deg)"})
+    pitch_full_travel: float = field(default=20.0, metadata={
+        "gt": 0, "doc": "full aft (= full forward) pitch stick travel in `unit` (assumption: 20 deg)"})
+    roll_full_travel: float = field(default=20.0, metadata={
+        "gt": 0, "doc": "full right (= full left) roll stick travel in `unit` (assumption: 20 deg)"})
+    requires_hands_on: bool = field(default=True, metadata={
+        "doc": "ignore the stick while the hands-on sensor reads false (a released stick resting "
+               "off centre commands nothing)"})
+    max_delay_s: float = field(default=0.5, metadata={
+        "ge": 0, "le": 5.0, "unit": "s", "doc": "size of the stick delay buffer"})
+
+    def __post_init__(self) -> None:
+        if self.unit == "normalised" and (self.pitch_full_travel != 1.0 or self.roll_full_travel != 1.0):
+            raise ConfigError("pitch_full_travel", "expected 1.0 for a normalised stick, got "
+                                                   f"{self.pitch_full_travel}/{self.roll_full_travel}")
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """Everything the control law needs at init."""
+
+    dt_s: float = field(default=0.001, metadata={
+        "gt": 0, "le": 0.02, "unit": "s", "doc": "design sample time (paper: 1000 Hz)"})
+    filters: FilterParams = field(default_factory=FilterParams)
+    model: AircraftModelParams = field(default_factory=AircraftModelParams)
+    indi: IndiParams = field(default_factory=IndiParams)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    settings: VssSettings = field(default_factory=VssSettings)
+    gains: LinearGains = field(default_factory=LinearGains)
+    sideslip: SideslipGains = field(default_factory=SideslipGains)
+    stick: StickParams = field(default_factory=StickParams)
+
+    def __post_init__(self) -> None:
+        if self.settings.stick_delay_s > self.stick.max_delay_s:
+            raise ConfigError("settings.stick_delay_s",
+                              f"expected <= stick.max_delay_s ({self.stick.max_delay_s}), "
+                              f"got {self.settings.stick_delay_s}")
+
+
+@dataclass(frozen=True)
+class TrimInfo:
+    """The trim condition the law is initialised at.
+
+    Attributes
+    ----------
+    tas_m_s : float
+        True airspeed, m/s (the CAP model's ``V``, eq. 15).
+    alt_m : float
+        Pressure altitude, m.
+    de_rad, da_rad, dr_rad : float
+        Trim surface deflections, rad.
+    theta_rad, alpha_rad : float
+        Trim pitch attitude and angle of attack, rad.
+    k_theta, t_theta2_s : float, optional
+        ``K_theta`` (> 0, per rad of nose-up elevator) and ``T_theta2`` of the bare aircraft's
+        pitch-rate LOES at this condition (see :func:`vsis_hil.control.design.trim_info_from_plant`).
+        Used unless :class:`ReferenceParams` overrides them.
+    """
+
+    tas_m_s: float
+    alt_m: float
+    de_rad: float = 0.0
+    da_rad: float = 0.0
+    dr_rad: float = 0.0
+    theta_rad: float = 0.0
+    alpha_rad: float = 0.0
+    k_theta: Optional[float] = None
+    t_theta2_s: Optional[float] = None

@@ -1,0 +1,164 @@
+"""Run-time experimenter settings: stage, then commit all at once, or nothing.
+
+The experimenter station sends one ``VssSetting`` frame per value and a ``COMMIT``; the controller
+answers each with a ``VssSettingAck`` status. This module is the controller's side of that exchange
+without the bus: :class:`SettingsBuffer` checks each staged value against the field's range (the
+metadata of :class:`~vsis_hil.control.params.VssSettings`) and on commit builds one new settings
+object from the current one and every staged value. A value that fails is rejected with a reason
+and never staged; a commit that fails (a combination the law cannot realise) applies nothing and
+clears the stage. The law then applies a committed set bumplessly at its next step.
+
+Status codes mirror the DBC value table of ``VssSettingAck.Status``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any, Callable
+
+from vsis_hil.control.params import VssSettings
+from vsis_hil.errors import ConfigError
+from vsis_hil.schema import check_constraints
+
+__all__ = ["SettingStatus", "SettingAnswer", "SettingsBuffer", "SETTING_FIELDS", "SETTING_IDS"]
+
+
+class SettingStatus(IntEnum):
+    """Outcome of staging or committing a setting (DBC ``VssSettingAck.Status``)."""
+
+    STAGED = 0
+    APPLIED = 1
+    REJECTED_RANGE = 2
+    REJECTED_UNKNOWN = 3
+    REJECTED_STATE = 4
+    REJECTED_E2E = 5
+
+
+#: DBC setting name -> VssSettings field (ACTUATOR_MODEL belongs to the servos, not the law)
+SETTING_FIELDS: dict[str, str] = {
+    "CAP": "cap",
+    "ZETA_Q": "zeta_q",
+    "OMEGA_P": "omega_p_rad_s",
+    "ZETA_P": "zeta_p",
+    "STICK_GAIN_PITCH": "stick_gain_pitch",
+    "STICK_GAIN_ROLL": "stick_gain_roll",
+    "STICK_DELAY": "stick_delay_s",
+    "PCH": "pch",
+    "CAPR_MODE": "capr_mode",
+}
+#: DBC ``VssSetting.SettingId`` of each setting the law owns
+SETTING_IDS: dict[str, int] = {"CAP": 1, "ZETA_Q": 2, "OMEGA_P": 3, "ZETA_P": 4,
+                               "STICK_GAIN_PITCH": 5, "STICK_GAIN_ROLL": 6, "STICK_DELAY": 7,
+                               "PCH": 8, "CAPR_MODE": 10}
+_FIELD_BY_ID = {i: SETTING_FIELDS[n] for n, i in SETTING_IDS.items()}
+_FIELDS = {f.name: f for f in dataclasses.fields(VssSettings)}
+
+
+@dataclass(frozen=True)
+class SettingAnswer:
+    """Answer to a stage or commit: status, the setting's field name, and a readable reason."""
+
+    status: SettingStatus
+    name: str
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status in (SettingStatus.STAGED, SettingStatus.APPLIED)
+
+
+def _field_name(key: Any) -> str | None:
+    if isinstance(key, int) and not isinstance(key, bool):
+        return _FIELD_BY_ID.get(key)
+    if isinstance(key, str):
+        if key in _FIELDS:
+            return key
+        return SETTING_FIELDS.get(key.upper())
+    return None
+
+
+def _coerce(name: str, value: Any) -> Any:
+    """Check type and range of one value; raises ConfigError with the reason."""
+    f = _FIELDS[name]
+    if f.type in (bool, "bool"):
+        # booleans arrive from the bus as 0.0 / 1.0
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, (int, float)) and value in (0, 1):
+            return bool(value)
+        raise ConfigError(name, f"expected 0 or 1 (false/true), got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(name, f"expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(name, f"expected a finite number, got {value!r}")
+    check_constraints(name, value, f.metadata)
+    return value
+
+
+class SettingsBuffer:
+    """Staged values on top of the current :class:`VssSettings`.
+
+    Parameters
+    ----------
+    current : VssSettings
+    validate : callable, optional
+        ``validate(new_settings)`` raises :class:`ConfigError` for a combination that cannot be
+        applied (e.g. a stick delay longer than the delay buffer, a reference model the sample rate
+        cannot realise); called on commit before anything changes.
+    """
+
+    def __init__(self, current: VssSettings, validate: Callable[[VssSettings], Any] | None = None) -> None:
+        self._current = current
+        self._staged: dict[str, Any] = {}
+        self._validate = validate
+
+    @property
+    def current(self) -> VssSettings:
+        return self._current
+
+    @property
+    def staged(self) -> dict[str, Any]:
+        return dict(self._staged)
+
+    def stage(self, key: str | int, value: Any) -> SettingAnswer:
+        """Stage one value (by DBC name, DBC id, or field name); rejected values are not staged."""
+        name = _field_name(key)
+        if name is None:
+            return SettingAnswer(SettingStatus.REJECTED_UNKNOWN, str(key),
+                                 f"unknown setting {key!r} (expected one of {', '.join(SETTING_FIELDS)})")
+        try:
+            self._staged[name] = _coerce(name, value)
+        except ConfigError as err:
+            return SettingAnswer(SettingStatus.REJECTED_RANGE, name, str(err))
+        return SettingAnswer(SettingStatus.STAGED, name)
+
+    def clear(self) -> None:
+        self._staged.clear()
+
+    def commit(self) -> tuple[SettingAnswer, VssSettings | None]:
+        """Build the new settings from every staged value, or nothing.
+
+        Returns
+        -------
+        answer : SettingAnswer
+            ``APPLIED``, ``REJECTED_STATE`` (nothing staged) or ``REJECTED_RANGE`` (the combination
+            failed validation; the stage is cleared and the current settings stay).
+        new : VssSettings or None
+            The new settings when applied.
+        """
+        if not self._staged:
+            return SettingAnswer(SettingStatus.REJECTED_STATE, "COMMIT", "nothing staged"), None
+        staged = self._staged
+        self._staged = {}
+        try:
+            new = dataclasses.replace(self._current, **staged)
+            if self._validate is not None:
+                self._validate(new)
+        except ConfigError as err:
+            return SettingAnswer(SettingStatus.REJECTED_RANGE, "COMMIT", str(err)), None
+        self._current = new
+        return SettingAnswer(SettingStatus.APPLIED, "COMMIT", ", ".join(sorted(staged))), new
