@@ -4,19 +4,32 @@
 values with a :class:`~vsis_hil.errors.ConfigError` naming the key path, and returns a frozen
 :class:`BenchConfig`. Overrides from the command line are merged in the same function, so the
 effective configuration written into the MCAP log is exactly what ran.
+
+Top-level keys: ``buses``, ``condition``, ``plant``, ``servo``, ``interlock``, ``control``,
+``scenario``, ``deployment``, ``logging``. ``vsis-hil config show`` prints every key with its
+default; ``vsis_hil/data/default.yaml`` is the shipped default scenario.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping
 
 import yaml
 
+from servo_emulator.params import InterlockParams, ServoParams
+from sim_plant.params import PlantParams
+from vsis_hil.control.params import ControlParams
 from vsis_hil.errors import ConfigError
 from vsis_hil.protocol.buses import BusConfig
 from vsis_hil.schema import from_dict, merge, to_dict
+from vsis_hil.stick import StickParams
+from vsis_hil.task import RocTaskParams
+
+SETTING_NAMES = ("CAP", "ZETA_Q", "OMEGA_P", "ZETA_P", "STICK_GAIN_PITCH", "STICK_GAIN_ROLL", "STICK_DELAY",
+                 "PCH", "ACTUATOR_MODEL", "CAPR_MODE")
 
 
 def _default_buses() -> dict[str, BusConfig]:
@@ -25,15 +38,111 @@ def _default_buses() -> dict[str, BusConfig]:
 
 
 @dataclass(frozen=True)
+class ConditionConfig:
+    """The trim condition the run starts from."""
+
+    alt_m: float = field(default=4000.0, metadata={"ge": -500, "le": 12000, "unit": "m", "doc": "pressure altitude"})
+    tas_m_s: float | None = field(default=110.0, metadata={"unit": "m/s", "doc": "true airspeed (or give ias_m_s)"})
+    ias_m_s: float | None = field(default=None, metadata={"unit": "m/s", "doc": "indicated airspeed (instead of tas_m_s)"})
+    roc_m_s: float = field(default=0.0, metadata={"ge": -20, "le": 20, "unit": "m/s", "doc": "trimmed rate of climb"})
+    mistrim_ias_m_s: float = field(default=0.0, metadata={
+        "ge": -40, "le": 40, "unit": "m/s",
+        "doc": "fly this much faster than the speed the elevator tab was trimmed at (trim-dependent headroom)"})
+
+    def __post_init__(self) -> None:
+        if (self.tas_m_s is None) == (self.ias_m_s is None):
+            raise ConfigError("tas_m_s", f"expected exactly one of tas_m_s and ias_m_s, got "
+                                         f"tas_m_s={self.tas_m_s}, ias_m_s={self.ias_m_s}")
+        for key in ("tas_m_s", "ias_m_s"):
+            v = getattr(self, key)
+            if v is not None and not 30 <= v <= 300:
+                raise ConfigError(key, f"expected 30..300, got {v!r}")
+
+
+@dataclass(frozen=True)
+class SettingChange:
+    """An experimenter setting change at a time in the run (sent over CAN as VssSetting + COMMIT)."""
+
+    t_s: float = field(default=0.0, metadata={"ge": 0, "unit": "s"})
+    setting: str = field(default="ZETA_Q", metadata={"choices": SETTING_NAMES})
+    value: float = 0.0
+
+
+@dataclass(frozen=True)
+class EngageSchedule:
+    """The crew's engage sequence, in seconds from the start of the run."""
+
+    sp_triggers_s: float | None = field(default=1.0, metadata={"unit": "s", "doc": "safety pilot presses both triggers (null: never)"})
+    exp_triggers_s: float | None = field(default=1.5, metadata={"unit": "s", "doc": "experimenter presses both triggers (null: never)"})
+    hands_off_s: float = field(default=2.0, metadata={"ge": 0, "unit": "s", "doc": "evaluation pilot takes the hand off the stick (initiation)"})
+    hands_on_s: float = field(default=2.5, metadata={"ge": 0, "unit": "s", "doc": "evaluation pilot takes the stick again"})
+    release_s: float | None = field(default=None, metadata={"unit": "s", "doc": "safety pilot releases the triggers (null: never)"})
+    disconnect_s: float | None = field(default=None, metadata={"unit": "s", "doc": "safety pilot presses the disconnect"})
+
+    def __post_init__(self) -> None:
+        if self.hands_on_s < self.hands_off_s:
+            raise ConfigError("hands_on_s", f"expected >= hands_off_s ({self.hands_off_s}), got {self.hands_on_s}")
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """What is flown."""
+
+    duration_s: float = field(default=60.0, metadata={"gt": 0, "le": 3600, "unit": "s"})
+    model: Literal["FULL", "CAPR"] = field(default="FULL", metadata={
+        "choices": ("FULL", "CAPR"), "doc": "FULL: reference model + INDI + servos + aircraft; CAPR: the reference model alone"})
+    engage: EngageSchedule = field(default_factory=EngageSchedule)
+    task: RocTaskParams = field(default_factory=RocTaskParams)
+    stick: StickParams = field(default_factory=lambda: StickParams(hands_on_from_s=0.0))
+    settings_changes: tuple[SettingChange, ...] = ()
+    seed: int = field(default=1, metadata={"doc": "seed of sensor noise, turbulence and pilot remnant"})
+
+
+@dataclass(frozen=True)
+class DeploymentConfig:
+    """Where the nodes run and how time advances."""
+
+    mode: Literal["offline", "lockstep", "realtime"] = field(default="lockstep", metadata={
+        "choices": ("offline", "lockstep", "realtime")})
+    placement: Literal["threads", "processes"] = field(default="threads", metadata={
+        "choices": ("threads", "processes"),
+        "doc": "threads: every node in this process (virtual buses); processes: one process per node over a cross-process interface"})
+    quantise_offline: bool = field(default=True, metadata={"doc": "offline mode passes values through the frame codec, as on the bus"})
+    external: tuple[str, ...] = field(default=(), metadata={
+        "doc": "nodes not started by the bench (a real device answers on the bus): controller, servo, plant, stick, panel, experimenter"})
+    startup_timeout_s: float = field(default=20.0, metadata={"gt": 0, "unit": "s"})
+    tick_timeout_s: float = field(default=10.0, metadata={"gt": 0, "unit": "s"})
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    chunk_seconds: float = field(default=1.0, metadata={"gt": 0, "le": 10, "unit": "s",
+                                                        "doc": "longest time a chunk stays open (what a killed run can lose)"})
+    diag_every_ticks: int = field(default=10, metadata={"ge": 1, "doc": "log node diagnostics every N ticks"})
+    raw_frames: bool = field(default=True, metadata={"doc": "log every bus frame raw as well as decoded"})
+
+
+@dataclass(frozen=True)
 class BenchConfig:
     buses: dict[str, BusConfig] = field(default_factory=_default_buses, metadata={
         "doc": "named CAN buses: fbw (controller, servos, cockpit) and sim (plant sensors and loads)"})
-    rudder_servo: bool = field(default=False, metadata={"doc": "a rudder (yaw-damper) servo is fitted"})
+    condition: ConditionConfig = field(default_factory=ConditionConfig)
+    plant: PlantParams = field(default_factory=PlantParams)
+    servo: ServoParams = field(default_factory=ServoParams)
+    interlock: InterlockParams = field(default_factory=InterlockParams)
+    control: ControlParams = field(default_factory=ControlParams)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    deployment: DeploymentConfig = field(default_factory=DeploymentConfig)
+    logging: LoggingConfig = field(default_factory=LoggingConfig)
 
     def __post_init__(self) -> None:
         missing = [b for b in ("fbw", "sim") if b not in self.buses]
         if missing:
             raise ConfigError("buses", f"expected buses fbw and sim, got {', '.join(self.buses) or 'none'}")
+
+    @property
+    def rudder_servo(self) -> bool:
+        return self.servo.rudder is not None
 
     def present_nodes(self) -> list[str]:
         nodes = ["CONTROLLER", "SERVO_ELEV", "SERVO_AIL", "PLANT", "STICK", "SP_PANEL", "EXP_STATION", "CLOCK"]
@@ -59,11 +168,13 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return dict(data)
 
 
+def default_config_path() -> Path:
+    return Path(str(resources.files("vsis_hil").joinpath("data/default.yaml")))
+
+
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> BenchConfig:
-    """Defaults, then the YAML file at ``path``, then ``overrides``; validated."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        data = read_yaml(path)
+    """Defaults, then the shipped default scenario or the YAML file at ``path``, then ``overrides``."""
+    data = read_yaml(default_config_path() if path is None else path)
     if overrides:
         data = merge(data, overrides)
     return from_dict(BenchConfig, data)

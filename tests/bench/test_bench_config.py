@@ -1,0 +1,75 @@
+"""The configuration model: defaults, YAML, overrides, and a table of bad input with exact error text."""
+
+from __future__ import annotations
+
+import pytest
+
+from vsis_hil.cli import main
+from vsis_hil.config import BenchConfig, load_config
+from vsis_hil.errors import ConfigError
+
+
+def test_shipped_default_is_the_default_scenario():
+    cfg = load_config()
+    assert (cfg.condition.alt_m, cfg.condition.tas_m_s) == (4000.0, 110.0)
+    assert (cfg.control.settings.cap, cfg.control.settings.zeta_q) == (0.9, 0.5)
+    assert cfg.scenario.model == "FULL" and cfg.scenario.duration_s == 60.0
+    assert cfg.scenario.stick.source == "pilot" and cfg.scenario.stick.pitch.crossover_rad_s == 2.0
+    assert cfg.deployment.mode == "lockstep" and cfg.buses["fbw"].interface == "virtual"
+
+
+def test_yaml_then_overrides(tmp_path):
+    f = tmp_path / "bench.yaml"
+    f.write_text("plant:\n  aircraft:\n    mass_kg: 5500\nscenario:\n  duration_s: 10\n")
+    cfg = load_config(f, overrides={"scenario": {"duration_s": 3.0}})
+    assert cfg.plant.aircraft.mass_kg == 5500.0
+    assert cfg.scenario.duration_s == 3.0
+    assert cfg.condition == BenchConfig().condition  # untouched sections keep their defaults
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"servo": {"elevator": {"i_max_a": -1.0}}}, "servo.elevator.i_max_a: expected > 0, got -1.0"),
+    ({"scenario": {"model": "X"}}, "scenario.model: expected one of 'FULL', 'CAPR', got 'X'"),
+    ({"buses": {"fbw": {"bitrate": "fast"}}}, "buses.fbw.bitrate: expected an integer, got 'fast'"),
+    ({"buses": {"fbw": {"bitrate": 2_000_000}}}, "buses.fbw.bitrate: expected <= 1000000, got 2000000"),
+    ({"nope": 1}, "nope: unknown key (expected one of: buses, condition, control, deployment, interlock, "
+                  "logging, plant, scenario, servo)"),
+    ({"scenario": {"duration_s": 0}}, "scenario.duration_s: expected > 0, got 0.0"),
+    ({"scenario": {"settings_changes": [{"t_s": 1, "setting": "CAPX", "value": 1}]}},
+     "scenario.settings_changes[0].setting: expected one of 'CAP', 'ZETA_Q', 'OMEGA_P', 'ZETA_P', "
+     "'STICK_GAIN_PITCH', 'STICK_GAIN_ROLL', 'STICK_DELAY', 'PCH', 'ACTUATOR_MODEL', 'CAPR_MODE', got 'CAPX'"),
+    ({"deployment": {"mode": "fast"}}, "deployment.mode: expected one of 'offline', 'lockstep', 'realtime', got 'fast'"),
+    ({"condition": {"alt_m": "high"}}, "condition.alt_m: expected a number, got 'high'"),
+    ({"condition": {"tas_m_s": 10}}, "condition.tas_m_s: expected 30..300, got 10.0"),
+    ({"scenario": {"engage": {"hands_on_s": 1.0}}}, "scenario.engage.hands_on_s: expected >= hands_off_s (2.0), got 1.0"),
+    ({"buses": {"fbw": {"fd": False, "data_bitrate": 5_000_000}}},
+     "buses.fbw.data_bitrate: expected only with fd: true, got a data bitrate on a classic bus"),
+    ({"buses": {"can0": {}}}, "buses: expected buses fbw and sim, got can0"),
+    ({"logging": {"diag_every_ticks": 0}}, "logging.diag_every_ticks: expected >= 1, got 0"),
+])
+def test_bad_config_names_key_expectation_and_value(override, message):
+    with pytest.raises(ConfigError) as info:
+        load_config(overrides=override)
+    assert str(info.value) == message
+
+
+def test_bad_yaml_files(tmp_path):
+    missing = tmp_path / "none.yaml"
+    with pytest.raises(ConfigError, match=f"configuration file not found: {missing}"):
+        load_config(missing)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("scenario: [1, 2\n")
+    with pytest.raises(ConfigError, match="bad.yaml: not valid YAML"):
+        load_config(bad)
+    top = tmp_path / "list.yaml"
+    top.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="list.yaml: expected a mapping at the top level, got list"):
+        load_config(top)
+
+
+def test_cli_reports_config_error_as_one_line(tmp_path, capsys):
+    f = tmp_path / "bench.yaml"
+    f.write_text("buses:\n  fbw: {bitrate: -5}\n  sim: {}\n")
+    assert main(["busload", "--config", str(f)]) == 1
+    err = capsys.readouterr().err
+    assert err == "error: buses.fbw.bitrate: expected > 0, got -5\n"

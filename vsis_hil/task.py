@@ -1,0 +1,65 @@
+"""The paper's evaluation task and its dependent measures (DESIGN 3).
+
+Task: rate of climb +/-1000 ft/min, switching between climb and descent every 10 s; performance
+band +/-10 % of the commanded rate. Measures: performance ratio (fraction of task time inside the
+band), control activity (variance of the pitch stick), saturation-flag and combined-flag durations
+(longest continuous and total), achieved vs requested surface increments, tracking error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FT_MIN_TO_M_S = 0.3048 / 60.0
+
+
+@dataclass(frozen=True)
+class RocTaskParams:
+    """Rate-of-climb task."""
+
+    kind: str = field(default="roc", metadata={"choices": ("roc", "none"), "doc": "roc: the paper's task; none: no task"})
+    start_s: float = field(default=5.0, metadata={"ge": 0, "unit": "s", "doc": "task start (after the engage sequence)"})
+    roc_ft_min: float = field(default=1000.0, metadata={"gt": 0, "unit": "ft/min"})
+    switch_s: float = field(default=10.0, metadata={"gt": 0, "unit": "s", "doc": "climb/descent switch period"})
+    band_frac: float = field(default=0.10, metadata={"gt": 0, "lt": 1, "doc": "performance band, fraction of the commanded rate"})
+    first: str = field(default="climb", metadata={"choices": ("climb", "descent")})
+
+    def command_m_s(self, t_s: float) -> float:
+        """Commanded rate of climb at ``t_s`` (0 before the task starts)."""
+        if self.kind == "none" or t_s < self.start_s:
+            return 0.0
+        n = int((t_s - self.start_s) // self.switch_s)
+        sign = 1.0 if (n % 2 == 0) == (self.first == "climb") else -1.0
+        return sign * self.roc_ft_min * FT_MIN_TO_M_S
+
+    def active(self, t_s: float) -> bool:
+        return self.kind != "none" and t_s >= self.start_s
+
+
+def longest_run_s(flag: np.ndarray, dt_s: float) -> float:
+    """Longest continuous stretch of True in ``flag``, in seconds."""
+    f = np.asarray(flag, dtype=bool)
+    if not f.any():
+        return 0.0
+    padded = np.concatenate(([False], f, [False]))
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return float((edges[1::2] - edges[0::2]).max() * dt_s)
+
+
+def performance_ratio(roc_m_s: np.ndarray, cmd_m_s: np.ndarray, band_frac: float, active: np.ndarray) -> float:
+    """Fraction of task time with the rate of climb inside the band around the command."""
+    act = np.asarray(active, dtype=bool)
+    if not act.any():
+        return float("nan")
+    inside = np.abs(roc_m_s - cmd_m_s) <= band_frac * np.abs(cmd_m_s)
+    return float(inside[act].mean())
+
+
+def normalised_rms(error: np.ndarray, reference: np.ndarray) -> float:
+    ref = np.asarray(reference)
+    den = float(np.sqrt(np.mean(ref ** 2)))
+    if den == 0:
+        return float("nan")
+    return float(np.sqrt(np.mean(np.asarray(error) ** 2)) / den)
