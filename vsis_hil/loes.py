@@ -286,14 +286,37 @@ def fit_pitch_loes(omega_rad_s, response, tau_max_s: float = 0.3, tau_s: float |
         model = k * (s + inv_t2) * np.exp(-tau * s) / (s * s + 2 * ze * om * s + om * om)
         return _log_ratio_residuals(model, g)
 
-    x0 = [k0, inv_t2_0, max(om0, 1e-3), ze0] + ([tau0] if fit_tau else [])
-    lower = [-np.inf, -np.inf, 1e-6, -np.inf] + ([0.0] if fit_tau else [])
-    upper = [np.inf, np.inf, np.inf, np.inf] + ([max(tau_max_s, tau0) + 1e-9] if fit_tau else [])
-    x0 = np.clip(x0, np.array(lower) + 1e-12 * np.isfinite(lower), upper)
-    sol = optimize.least_squares(residuals, x0, bounds=(lower, upper), method="trf",
-                                 x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
-    k, inv_t2, om, ze = (float(v) for v in sol.x[:4])
-    tau = float(sol.x[4]) if fit_tau else tau0
+    lower = np.array([-np.inf, -np.inf, 1e-6, -5.0] + ([0.0] if fit_tau else []))
+    upper = np.array([np.inf, np.inf, np.inf, 20.0] + ([max(tau_max_s, tau0) + 1e-9] if fit_tau else []))
+    def output_error(start: list[float]):
+        x0 = np.clip(np.array(start + ([tau0] if fit_tau else []), dtype=float),
+                     np.where(np.isfinite(lower), lower + 1e-9, lower), upper)
+        if not np.all(np.isfinite(residuals(x0))):
+            return None
+        return optimize.least_squares(residuals, x0, bounds=(lower, upper), method="trf",
+                                      x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=500)
+
+    best = output_error([k0, inv_t2_0, om0, ze0])
+    n_pts = w.size
+    plausible = (best is not None and w[0] / 2 <= best.x[2] <= 2 * w[-1] and -1.0 < best.x[3] < 5.0
+                 and 20.0 / n_pts * 2.0 * best.cost <= 1.0)
+    if not plausible:
+        # an equation-error start pulled astray (e.g. by a phugoid dipole in the band): restart
+        # from short-period frequencies spread over the band, each numerator solved linearly
+        for om_s in np.geomspace(w[0], w[-1], 5):
+            den = s * s + om_s * s + om_s * om_s
+            cols = np.stack([s * np.exp(-tau0 * s) / den, np.exp(-tau0 * s) / den], axis=1)
+            ab, *_ = np.linalg.lstsq(np.concatenate([cols.real, cols.imag]),
+                                     np.concatenate([g.real, g.imag]), rcond=None)
+            if ab[0] == 0:
+                continue
+            sol = output_error([float(ab[0]), float(ab[1] / ab[0]), float(om_s), 0.5])
+            if sol is not None and (best is None or sol.cost < best.cost):
+                best = sol
+    if best is None:
+        raise ValueError("LOES fit failed: no finite model response from any start")
+    k, inv_t2, om, ze = (float(v) for v in best.x[:4])
+    tau = float(best.x[4]) if fit_tau else tau0
     cost = mismatch_cost(pitch_loes_response(w, k, 1.0 / inv_t2, om, ze, tau), g)
     if cost > ee_cost:  # the output-error step never makes the fit worse than its start
         k, inv_t2, om, ze, tau, cost = k0, inv_t2_0, om0, ze0, tau0, ee_cost

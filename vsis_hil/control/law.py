@@ -40,7 +40,7 @@ from vsis_hil.control.settings import SettingAnswer, SettingsBuffer
 from vsis_hil.errors import ConfigError
 
 __all__ = ["LawInputs", "SurfaceCommands", "LawCoefficients", "LawState", "ControlLaw",
-           "design_coefficients", "initial_state", "law_step", "SENSOR_NAMES"]
+           "design_coefficients", "initial_state", "law_step", "stick_requests", "rebase_references", "SENSOR_NAMES"]
 
 #: sensor readings the law consumes (the plant's and the DBC's Python names)
 SENSOR_NAMES = ("p_rad_s", "q_rad_s", "r_rad_s", "p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2",
@@ -227,18 +227,22 @@ def initial_state(c: LawCoefficients, x: LawInputs) -> LawState:
         u_req=(0.0, 0.0), h_euler=(0.0, 0.0))
 
 
-def _stick_requests(c: LawCoefficients, s: LawState, x: LawInputs) -> tuple[float, float, np.ndarray, int, float, float]:
-    """Normalised, gated, delayed stick and the requested inputs; returns the new buffer too."""
-    if x.hands_on or not c.params.stick.requires_hands_on:
-        sp = x.stick_pitch * c.pitch_scale
-        sr = x.stick_roll * c.roll_scale
+def stick_requests(c: LawCoefficients, buf: np.ndarray, idx: int, stick_pitch: float,
+                   stick_roll: float, hands_on: bool) -> tuple[float, float, np.ndarray, int, float, float]:
+    """Stick shaping: normalise to full travel (clipped to +-1), gate by hands-on, delay.
+
+    Returns ``(pitch, roll)`` delayed normalised stick, the new delay buffer and write index (the
+    inputs are not modified) and the undelayed normalised stick.
+    """
+    if hands_on or not c.params.stick.requires_hands_on:
+        sp = stick_pitch * c.pitch_scale
+        sr = stick_roll * c.roll_scale
         sp = 1.0 if sp > 1.0 else (-1.0 if sp < -1.0 else sp)
         sr = 1.0 if sr > 1.0 else (-1.0 if sr < -1.0 else sr)
     else:
         sp = sr = 0.0
-    buf = s.stick_buf.copy()
+    buf = buf.copy()
     n = c.buffer_len
-    idx = s.stick_idx
     buf[idx, 0] = sp
     buf[idx, 1] = sr
     if c.delay_samples:
@@ -296,7 +300,8 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
         alloc = allocation(c.model, qbar, p_.indi.rudder_servo)
 
     # 3. stick: requested input (eq. 14 and 16 inputs)
-    sp, sr, buf, idx, sp_now, sr_now = _stick_requests(c, s, x)
+    sp, sr, buf, idx, sp_now, sr_now = stick_requests(c, s.stick_buf, s.stick_idx, x.stick_pitch,
+                                                      x.stick_roll, x.hands_on)
     u_q = st.stick_gain_pitch * sp
     u_p = st.stick_gain_roll * sr
 
@@ -446,7 +451,11 @@ class ControlLaw:
         applied = False
         if self._pending is not None:
             new = self._pending
-            self._state = _rebase_for_settings(c, new, self._state, inputs)
+            st = self._state
+            pitch, roll = rebase_references(c, new, st.pitch, st.roll, st.stick_buf, st.stick_idx,
+                                            st.h_euler, inputs.stick_pitch, inputs.stick_roll,
+                                            inputs.hands_on)
+            self._state = st._replace(pitch=pitch, roll=roll)
             self._coeffs, self._pending = new, None
             c = new
             applied = True
@@ -505,22 +514,25 @@ class ControlLaw:
         return self._coeffs
 
 
-def _rebase_for_settings(old: LawCoefficients, new: LawCoefficients, s: LawState, x: LawInputs) -> LawState:
-    """Bumpless switch: keep reference attitude, rate and acceleration continuous.
+def rebase_references(old: LawCoefficients, new: LawCoefficients, pitch: tuple, roll: tuple,
+                      stick_buf: np.ndarray, stick_idx: int, h_euler: tuple, stick_pitch: float,
+                      stick_roll: float, hands_on: bool) -> tuple[tuple, tuple]:
+    """Bumpless switch of settings: reference attitude, rate and acceleration stay continuous.
 
     The requested input and the hedge under the new settings can differ from the old (stick gain,
     stick delay, PCH switch), and the reference models' coefficients change; the hidden states are
     moved so both models' outputs at this sample equal what the old settings would have given.
+    ``h_euler`` is the (pitch, roll) hedge of the previous sample, applied or not by each setting's
+    PCH switch. Returns the new ``(pitch, roll)`` reference states.
     """
-    sp_o, sr_o, *_ = _stick_requests(old, s, x)
-    sp_n, sr_n, *_ = _stick_requests(new, s, x)
-    th_h, ph_h = s.h_euler
-    th_h_new = th_h if new.settings.pch else 0.0
-    ph_h_new = ph_h if new.settings.pch else 0.0
-    th_h_old = th_h if old.settings.pch else 0.0
-    ph_h_old = ph_h if old.settings.pch else 0.0
-    pitch = reference.rebase(old.pitch, new.pitch, s.pitch, old.settings.stick_gain_pitch * sp_o,
-                             new.settings.stick_gain_pitch * sp_n, th_h_old, th_h_new)
-    roll = reference.rebase(old.roll, new.roll, s.roll, old.settings.stick_gain_roll * sr_o,
-                            new.settings.stick_gain_roll * sr_n, ph_h_old, ph_h_new)
-    return s._replace(pitch=pitch, roll=roll)
+    sp_o, sr_o, *_ = stick_requests(old, stick_buf, stick_idx, stick_pitch, stick_roll, hands_on)
+    sp_n, sr_n, *_ = stick_requests(new, stick_buf, stick_idx, stick_pitch, stick_roll, hands_on)
+    th_h, ph_h = h_euler
+    on_o, on_n = old.settings.pch, new.settings.pch
+    pitch = reference.rebase(old.pitch, new.pitch, pitch, old.settings.stick_gain_pitch * sp_o,
+                             new.settings.stick_gain_pitch * sp_n, th_h if on_o else 0.0,
+                             th_h if on_n else 0.0)
+    roll = reference.rebase(old.roll, new.roll, roll, old.settings.stick_gain_roll * sr_o,
+                            new.settings.stick_gain_roll * sr_n, ph_h if on_o else 0.0,
+                            ph_h if on_n else 0.0)
+    return pitch, roll

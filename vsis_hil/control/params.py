@@ -133,11 +133,13 @@ class ReferenceParams:
                "LOES fit of the bare aircraft at the trim condition (TrimInfo)"})
     t_theta2_s: Optional[float] = field(default=None, metadata={
         "unit": "s", "doc": "override of T_theta2; null: from the LOES fit"})
-    loes_lo_rad_s: float = field(default=0.5, metadata={
+    loes_lo_rad_s: float = field(default=1.0, metadata={
         "gt": 0, "unit": "rad/s",
-        "doc": "lower end of the bare-aircraft LOES fit band (assumption: above the phugoid, whose "
-               "dipole a short-period LOES cannot represent)"})
+        "doc": "lower end of the bare-aircraft LOES fit band (assumption: well above the phugoid, "
+               "whose dipole in q/delta_e a short-period LOES cannot represent; from 0.1 rad/s the "
+               "fit is meaningless, from 0.5 rad/s it still biases T_theta2 by 6 %)"})
     loes_hi_rad_s: float = field(default=10.0, metadata={"gt": 0, "unit": "rad/s"})
+    loes_points: int = field(default=20, metadata={"ge": 6, "le": 500, "doc": "log-spaced fit frequencies"})
     g_m_s2: float = field(default=9.80665, metadata={"gt": 0, "unit": "m/s^2"})
 
     def __post_init__(self) -> None:
