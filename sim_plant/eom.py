@@ -152,21 +152,31 @@ class PlantModel:
         return rk4(self.rhs, x, u, gust, dt)
 
 
-def rk4(rhs: Callable, x: Sequence[float], u: Sequence[float], gust: Sequence[float], dt: float) -> tuple:
-    """Classical fourth-order Runge-Kutta step of the 14-state model, quaternion renormalised."""
+def _axpy(x: Sequence[float], k: Sequence[float], h: float) -> tuple:
+    """``x + h k`` for the 14 states, unrolled: twice as fast as a comprehension in the hot loop."""
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13 = x
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13 = k
+    return (x0 + h * k0, x1 + h * k1, x2 + h * k2, x3 + h * k3, x4 + h * k4, x5 + h * k5, x6 + h * k6,
+            x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11, x12 + h * k12, x13 + h * k13)
+
+
+def rk4(rhs: Callable, x: Sequence[float], u: Sequence[float], gust: Sequence[float], dt: float,
+        k1: Sequence[float] | None = None) -> tuple:
+    """Classical fourth-order Runge-Kutta step of the 14-state model, quaternion renormalised.
+
+    ``k1``, the derivative at ``x``, may be passed when the caller has it already.
+    """
     h2 = 0.5 * dt
-    k1 = rhs(x, u, gust)
-    k2 = rhs([a + h2 * b for a, b in zip(x, k1)], u, gust)
-    k3 = rhs([a + h2 * b for a, b in zip(x, k2)], u, gust)
-    k4 = rhs([a + dt * b for a, b in zip(x, k3)], u, gust)
+    if k1 is None:
+        k1 = rhs(x, u, gust)
+    k2 = rhs(_axpy(x, k1, h2), u, gust)
+    k3 = rhs(_axpy(x, k2, h2), u, gust)
+    k4 = rhs(_axpy(x, k3, dt), u, gust)
     h6 = dt / 6.0
-    y = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
-    n = 1.0 / math.sqrt(y[6] * y[6] + y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
-    y[6] *= n
-    y[7] *= n
-    y[8] *= n
-    y[9] *= n
-    return tuple(y)
+    s = [b1 + 2.0 * (b2 + b3) + b4 for b1, b2, b3, b4 in zip(k1, k2, k3, k4)]
+    y0, y1, y2, y3, y4, y5, q0, q1, q2, q3, y10, y11, y12, y13 = _axpy(x, s, h6)
+    n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    return (y0, y1, y2, y3, y4, y5, q0 * n, q1 * n, q2 * n, q3 * n, y10, y11, y12, y13)
 
 
 def _make_rhs(k: dict) -> Callable:
