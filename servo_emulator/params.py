@@ -50,13 +50,13 @@ class ServoAxisParams:
     """
 
     # --- torque-limited current band (DESIGN 2.2)
-    i_max_a: float = field(default=2.6, metadata={
+    i_max_a: float = field(default=2.99, metadata={
         "gt": 0, "unit": "A",
         "doc": "edge of the torque-limited current band [-i_max_a, +i_max_a] below the reduction "
                "altitude; calibrated (servo_emulator.authority) to the flight-test increments"})
-    kt_nm_a: float = field(default=2.0, metadata={
+    kt_nm_a: float = field(default=10.0, metadata={
         "gt": 0, "unit": "N m/A", "doc": "servo output torque per motor ampere (assumption)"})
-    gear_ratio: float = field(default=10.0, metadata={
+    gear_ratio: float = field(default=5.0, metadata={
         "gt": 0, "unit": "rad/rad",
         "doc": "servo output rotation per surface rotation (capstan and bellcrank, assumption)"})
     # --- servo position loop: position P -> rate demand (rate limit) -> rate PI -> current
@@ -64,9 +64,9 @@ class ServoAxisParams:
         "gt": 0, "unit": "1/s",
         "doc": "position-loop gain: rate demand per position error; sets the small-signal "
                "bandwidth near the 13 rad/s first-order placeholder"})
-    rate_gain_a_s_rad: float = field(default=15.0, metadata={
+    rate_gain_a_s_rad: float = field(default=6.0, metadata={
         "gt": 0, "unit": "A s/rad", "doc": "rate-loop proportional gain (surface-equivalent rate)"})
-    rate_int_gain_a_rad: float = field(default=600.0, metadata={
+    rate_int_gain_a_rad: float = field(default=240.0, metadata={
         "ge": 0, "unit": "A/rad",
         "doc": "rate-loop integral gain; its state is the hold current against the hinge moment"})
     rate_limit_rad_s: float = field(default=_deg(20.0), metadata={
@@ -79,9 +79,9 @@ class ServoAxisParams:
     servo_inertia_kgm2: float = field(default=1.5, metadata={
         "gt": 0, "unit": "kg m^2",
         "doc": "servo, capstan and mechanical controls reflected to the hinge (assumption)"})
-    servo_damping_nms_rad: float = field(default=20.0, metadata={
+    servo_damping_nms_rad: float = field(default=150.0, metadata={
         "ge": 0, "unit": "N m s/rad", "doc": "viscous friction of servo and controls (assumption)"})
-    cable_stiffness_nm_rad: float = field(default=30000.0, metadata={
+    cable_stiffness_nm_rad: float = field(default=75000.0, metadata={
         "gt": 0, "unit": "N m/rad",
         "doc": "cable-run stiffness between servo and surface; the cable stretch under hinge load "
                "makes the servo-to-surface transmission depend on the flight condition (assumption)"})
@@ -113,12 +113,12 @@ class ServoAxisParams:
         "gt": 0, "le": 1, "unit": "1",
         "doc": "band edge multiplier while the reduction is active (not public: assumption)"})
     # --- safety pilot on the mechanical controls
-    sp_gearing_m_rad: float = field(default=0.30, metadata={
+    sp_gearing_m_rad: float = field(default=0.50, metadata={
         "gt": 0, "unit": "m/rad",
         "doc": "travel of the safety pilot's hand on the column (or wheel rim) per surface rad; "
                "his force times this is his hinge-referred torque (assumption)"})
     # --- headroom in angle
-    hinge_gradient_nm_rad: float = field(default=-5200.0, metadata={
+    hinge_gradient_nm_rad: float = field(default=-8560.0, metadata={
         "lt": 0, "unit": "N m/rad",
         "doc": "dH/d(delta) used for the headroom in rad when the plant does not send it "
                "(the calibration condition's value)"})
@@ -176,24 +176,24 @@ ElevatorServoParams = _axis_class(
 AileronServoParams = _axis_class(
     "AileronServoParams",
     "Aileron autopilot servo driving both ailerons through one cable loop.",
-    i_max_a=3.0,
+    i_max_a=3.24,
     rate_limit_rad_s=_deg(40.0),
     stop_min_rad=_deg(-37.0), stop_max_rad=_deg(37.0),
     servo_inertia_kgm2=1.2, surface_inertia_kgm2=0.8,
     cable_stiffness_nm_rad=25000.0, cable_damping_nms_rad=100.0,
-    sp_gearing_m_rad=0.45,
-    hinge_gradient_nm_rad=-1000.0,
+    sp_gearing_m_rad=0.46,
+    hinge_gradient_nm_rad=-1660.0,
 )
 
 #: the rudder (yaw-damper) servo, optional
 RudderServoParams = _axis_class(
     "RudderServoParams",
     "Rudder (yaw-damper) autopilot servo; fitted only when configured.",
-    i_max_a=3.0,
+    i_max_a=3.25,
     stop_min_rad=_deg(-22.0), stop_max_rad=_deg(22.0),
     servo_inertia_kgm2=1.5, surface_inertia_kgm2=1.2,
-    sp_gearing_m_rad=0.25,
-    hinge_gradient_nm_rad=-3000.0,
+    sp_gearing_m_rad=0.50,
+    hinge_gradient_nm_rad=-3100.0,
 )
 
 
