@@ -41,10 +41,10 @@ _TWO_PI = 2.0 * math.pi
 
 
 def wrap_pi(angle: float) -> float:
-    """Angle on (-pi, pi], rad."""
+    """Angle on [-pi, pi], rad (a NaN stays NaN)."""
     if -math.pi < angle <= math.pi:
         return angle
-    return angle - _TWO_PI * math.ceil((angle - math.pi) / _TWO_PI)
+    return math.remainder(angle, _TWO_PI)
 
 
 def _floor_cos(c: float, cos_min: float) -> float:

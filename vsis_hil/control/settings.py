@@ -4,9 +4,11 @@ The experimenter station sends one ``VssSetting`` frame per value and a ``COMMIT
 answers each with a ``VssSettingAck`` status. This module is the controller's side of that exchange
 without the bus: :class:`SettingsBuffer` checks each staged value against the field's range (the
 metadata of :class:`~vsis_hil.control.params.VssSettings`) and on commit builds one new settings
-object from the current one and every staged value. A value that fails is rejected with a reason
-and never staged; a commit that fails (a combination the law cannot realise) applies nothing and
-clears the stage. The law then applies a committed set bumplessly at its next step.
+object from the current one and every staged value. A commit is one transaction: a value that fails
+its check is rejected at once with a reason and never staged, and it also spoils the transaction,
+so the following commit applies nothing (a transaction is never applied half). A commit whose
+combination the law cannot realise is rejected the same way. Either way the stage is cleared and
+the current settings stay. The law then applies a committed set bumplessly at its next step.
 
 Status codes mirror the DBC value table of ``VssSettingAck.Status``.
 """
@@ -114,6 +116,7 @@ class SettingsBuffer:
     def __init__(self, current: VssSettings, validate: Callable[[VssSettings], Any] | None = None) -> None:
         self._current = current
         self._staged: dict[str, Any] = {}
+        self._spoiled: SettingAnswer | None = None
         self._validate = validate
 
     @property
@@ -125,19 +128,28 @@ class SettingsBuffer:
         return dict(self._staged)
 
     def stage(self, key: str | int, value: Any) -> SettingAnswer:
-        """Stage one value (by DBC name, DBC id, or field name); rejected values are not staged."""
+        """Stage one value (by DBC name, DBC id, or field name).
+
+        A rejected value is not staged and makes the next :meth:`commit` apply nothing.
+        """
         name = _field_name(key)
         if name is None:
-            return SettingAnswer(SettingStatus.REJECTED_UNKNOWN, str(key),
-                                 f"unknown setting {key!r} (expected one of {', '.join(SETTING_FIELDS)})")
-        try:
-            self._staged[name] = _coerce(name, value)
-        except ConfigError as err:
-            return SettingAnswer(SettingStatus.REJECTED_RANGE, name, str(err))
-        return SettingAnswer(SettingStatus.STAGED, name)
+            answer = SettingAnswer(SettingStatus.REJECTED_UNKNOWN, str(key),
+                                   f"unknown setting {key!r} (expected one of {', '.join(SETTING_FIELDS)})")
+        else:
+            try:
+                self._staged[name] = _coerce(name, value)
+                return SettingAnswer(SettingStatus.STAGED, name)
+            except ConfigError as err:
+                answer = SettingAnswer(SettingStatus.REJECTED_RANGE, name, str(err))
+        if self._spoiled is None:
+            self._spoiled = answer
+        return answer
 
     def clear(self) -> None:
-        self._staged.clear()
+        """Drop the staged values and any rejection: a fresh transaction."""
+        self._staged = {}
+        self._spoiled = None
 
     def commit(self) -> tuple[SettingAnswer, VssSettings | None]:
         """Build the new settings from every staged value, or nothing.
@@ -145,20 +157,25 @@ class SettingsBuffer:
         Returns
         -------
         answer : SettingAnswer
-            ``APPLIED``, ``REJECTED_STATE`` (nothing staged) or ``REJECTED_RANGE`` (the combination
-            failed validation; the stage is cleared and the current settings stay).
+            ``APPLIED``; ``REJECTED_STATE`` (nothing staged); or the status of the transaction's
+            first rejected value, or ``REJECTED_RANGE`` when the combination fails validation.
+            Unless applied, the current settings stay; the stage is cleared in every case.
         new : VssSettings or None
             The new settings when applied.
         """
-        if not self._staged:
+        staged, spoiled = self._staged, self._spoiled
+        self.clear()
+        if spoiled is not None:
+            return SettingAnswer(spoiled.status, "COMMIT",
+                                 f"transaction not applied: {spoiled.reason}"), None
+        if not staged:
             return SettingAnswer(SettingStatus.REJECTED_STATE, "COMMIT", "nothing staged"), None
-        staged = self._staged
-        self._staged = {}
         try:
             new = dataclasses.replace(self._current, **staged)
             if self._validate is not None:
                 self._validate(new)
         except ConfigError as err:
-            return SettingAnswer(SettingStatus.REJECTED_RANGE, "COMMIT", str(err)), None
+            return SettingAnswer(SettingStatus.REJECTED_RANGE, "COMMIT",
+                                 f"transaction not applied: {err}"), None
         self._current = new
         return SettingAnswer(SettingStatus.APPLIED, "COMMIT", ", ".join(sorted(staged))), new
