@@ -56,10 +56,10 @@ def _condition_args(p) -> None:
 
 
 def _params(args):
-    from sim_plant.params import PlantParams, aircraft_for_set
-    from vsis_hil.schema import check_constraints
-    from sim_plant.params import AircraftParams
     import dataclasses
+
+    from sim_plant.params import AircraftParams, PlantParams, aircraft_for_set
+    from vsis_hil.schema import check_constraints
 
     params = PlantParams()
     aircraft = params.aircraft
