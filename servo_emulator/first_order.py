@@ -4,8 +4,11 @@ The first-order model is the one of Grondman et al. 2018 that the paper's FULL s
 used beside the non-linear servo model (DESIGN 2.2): a lag of bandwidth ``first_order_rad_s``
 (13 rad/s placeholder) with the servo's rate limit and the mechanical stops. It knows nothing of the
 current band, so it **takes its saturation flags from the non-linear model running beside it**
-with the same inputs: :class:`ServoAxis` always steps the non-linear model and, when the first
-order is selected, replaces the surface position (and nothing else) by the first-order one.
+with the same command: :class:`ServoAxis` always steps the non-linear model and, when the first
+order is selected, replaces the surface position (and nothing else) by the first-order one. The
+hinge moment the plant computed at the first-order surface is carried to the non-linear model's
+own surface position along the hinge-moment gradient, so the flags describe the load at the
+deflection the torque-limited servo would actually have reached.
 
 Discretisation (exact for a held input)::
 
@@ -147,7 +150,21 @@ class ServoAxis:
         self.model = name
 
     def step(self, inputs: AxisInputs) -> AxisOutputs:
-        """One sample: the outputs of the selected model (flags always from the non-linear one)."""
+        """One sample: the outputs of the selected model (flags always from the non-linear one).
+
+        With the first order selected the plant computes the hinge moment at the first-order
+        surface position; the non-linear model beside it gets that moment moved to its own
+        position along the hinge gradient, ``H + dH/d(delta) (delta_nl - delta_fo)`` (the
+        plant's gradient when sent, else ``hinge_gradient_nm_rad``), so its load, and hence its
+        flags, belong to the deflection it actually reached.
+        """
+        if self.model == "first_order":
+            grad = inputs.hinge_gradient_nm_rad
+            if not math.isfinite(grad):
+                grad = self.params.hinge_gradient_nm_rad
+            offset = self.state.surface_rad - self.fo_state.surface_rad
+            if offset:
+                inputs = inputs._replace(hinge_moment_nm=inputs.hinge_moment_nm + grad * offset)
         out, self.state = nl.step(self._nl, self.state, inputs, self.dt)
         self.nonlinear = out
         if self.model == "first_order":

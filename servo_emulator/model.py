@@ -110,11 +110,13 @@ class AxisOutputs(NamedTuple):
     saturated: bool
     """current demand at the band edge (falls with hysteresis)"""
     torque_limited: bool
-    """the static load needs more current than the band: the limiter slips, the surface is back-driven"""
+    """the static load (hinge moment and safety-pilot force) needs the band edge: beyond it the
+    limiter slips and the surface is back-driven (falls with hysteresis)"""
     reduction_active: bool
     """FL135 torque reduction in effect"""
     overpowered: bool
-    """the safety pilot's force is what takes the load beyond the band"""
+    """torque-limited with the safety pilot pushing against the servo (at least
+    ``overpower_min_fraction`` of the band's torque)"""
     fault: bool
     """servo fault: built-in test, non-finite input, or position monitor"""
     headroom_up_a: float
@@ -153,6 +155,8 @@ class ServoAxisCoeffs(NamedTuple):
     lo: float
     hi: float
     hyst: float
+    hyst_off: float
+    op_min: float
     i_max: float
     red_on_m: float
     red_off_m: float
@@ -220,7 +224,8 @@ def prepare(params: ServoAxisParams, dt: float) -> ServoAxisCoeffs:
         phi_d=tuple(float(v) for v in phi_d.ravel()), gam_d=tuple(float(v) for v in gam_d.ravel()),
         kp=p.pos_gain_1_s, kv=p.rate_gain_a_s_rad, ki_dt=p.rate_int_gain_a_rad * dt,
         rate=p.rate_limit_rad_s, lo=p.stop_min_rad, hi=p.stop_max_rad,
-        hyst=1.0 - p.sat_hysteresis, i_max=p.i_max_a,
+        hyst=1.0 - p.sat_hysteresis, hyst_off=1.0 - 2.0 * p.sat_hysteresis,
+        op_min=p.overpower_min_fraction, i_max=p.i_max_a,
         red_on_m=p.reduction_alt_m, red_off_m=p.reduction_alt_m - p.reduction_hysteresis_m,
         red_factor=p.reduction_factor, gearing=p.sp_gearing_m_rad,
         k_c=k, c_c=c, grad=p.hinge_gradient_nm_rad,
@@ -229,21 +234,18 @@ def prepare(params: ServoAxisParams, dt: float) -> ServoAxisCoeffs:
 
 
 def initial_state(params: ServoAxisParams, surface_rad: float = 0.0,
-                  mech_rad: float | None = None, hinge_moment_nm: float = 0.0) -> AxisState:
-    """Declutched, at rest, with the controls at ``mech_rad`` (default: ``surface_rad``).
+                  hinge_moment_nm: float = 0.0) -> AxisState:
+    """Declutched and at rest with the surface at ``surface_rad`` (inside the stops).
 
-    With a hinge moment the surface at rest sits off the controls by the cable stretch
-    ``H / k_c``; pass the moment to start in that equilibrium.
+    The mechanical controls (and the servo riding on them) sit off the surface by the cable
+    stretch, ``surface - H / k_c``, holding the hinge moment ``hinge_moment_nm``.
     """
-    mech = surface_rad if mech_rad is None else mech_rad
-    surf = mech + hinge_moment_nm / params.cable_stiffness_nm_rad if mech_rad is not None \
-        else surface_rad
-    surf = min(max(surf, params.stop_min_rad), params.stop_max_rad)
+    surf = min(max(float(surface_rad), params.stop_min_rad), params.stop_max_rad)
     servo = surf - hinge_moment_nm / params.cable_stiffness_nm_rad
     return AxisState(servo_rad=servo, servo_rad_s=0.0, surface_rad=surf, surface_rad_s=0.0,
                      integ_a=0.0, delay_line=(), engaged=False, saturated=False,
                      torque_limited=False, reduction_active=False, mech_rad=servo,
-                     monitor_s=0.0, hinge_moment_nm=hinge_moment_nm)
+                     monitor_s=0.0, hinge_moment_nm=float(hinge_moment_nm))
 
 
 def step(coeffs: ServoAxisCoeffs | ServoAxisParams, state: AxisState, inputs: AxisInputs,
@@ -357,13 +359,14 @@ def step(coeffs: ServoAxisCoeffs | ServoAxisParams, state: AxisState, inputs: Ax
             p_[12] * x + p_[13] * v + p_[14] * d + p_[15] * w + q_[6] * u + q_[7] * h,
         )
 
-        # the limiter slips when the static load needs more than the band
+        # torque limit: the static load (air and safety pilot) needs the band edge
         load = -(h + t_sp) / g
         lmag = load if load >= 0.0 else -load
-        torque_limited = lmag > i_max or (state.torque_limited and lmag > c.hyst * i_max)
-        if torque_limited and t_sp != 0.0:
-            air = h / g
-            overpowered = (t_sp > 0.0) == (h + t_sp > 0.0) and (air if air >= 0 else -air) <= i_max
+        torque_limited = lmag >= c.hyst * i_max or (state.torque_limited
+                                                    and lmag >= c.hyst_off * i_max)
+        # overpowered: at the limit, with the safety pilot pushing against the servo
+        if torque_limited and (t_sp if t_sp >= 0.0 else -t_sp) >= c.op_min * g * i_max:
+            overpowered = (t_sp > 0.0) == (load < 0.0)
 
         # position monitor: a servo that misses its command while nothing limits it is faulty
         err = cmd_d - x

@@ -64,9 +64,9 @@ class ServoAxisParams:
         "gt": 0, "unit": "1/s",
         "doc": "position-loop gain: rate demand per position error; sets the small-signal "
                "bandwidth near the 13 rad/s first-order placeholder"})
-    rate_gain_a_s_rad: float = field(default=6.0, metadata={
+    rate_gain_a_s_rad: float = field(default=10.0, metadata={
         "gt": 0, "unit": "A s/rad", "doc": "rate-loop proportional gain (surface-equivalent rate)"})
-    rate_int_gain_a_rad: float = field(default=240.0, metadata={
+    rate_int_gain_a_rad: float = field(default=900.0, metadata={
         "ge": 0, "unit": "A/rad",
         "doc": "rate-loop integral gain; its state is the hold current against the hinge moment"})
     rate_limit_rad_s: float = field(default=_deg(20.0), metadata={
@@ -97,9 +97,9 @@ class ServoAxisParams:
         "unit": "rad", "doc": "upper mechanical stop (public placeholder)"})
     # --- flags
     sat_hysteresis: float = field(default=0.05, metadata={
-        "ge": 0, "lt": 1, "unit": "1",
-        "doc": "saturation and torque-limit flags fall when the demand drops below "
-               "(1 - sat_hysteresis) * band edge"})
+        "ge": 0, "lt": 0.5, "unit": "1",
+        "doc": "saturation flag: on at the band edge, off below (1 - h) times it; torque-limit "
+               "flag: on at a static load of (1 - h), off below (1 - 2 h) times the band edge"})
     # --- first-order approximation (Grondman 2018)
     first_order_rad_s: float = field(default=13.0, metadata={
         "gt": 0, "unit": "rad/s", "doc": "bandwidth (1/time constant) of the first-order model"})
@@ -108,7 +108,8 @@ class ServoAxisParams:
         "unit": "m", "doc": "pressure altitude above which the band edge is reduced (FL135)"})
     reduction_hysteresis_m: float = field(default=30.0, metadata={
         "ge": 0, "unit": "m",
-        "doc": "the reduction switches off again only below reduction_alt_m minus this"})
+        "doc": "the reduction switches on at reduction_alt_m and off again at or below "
+               "reduction_alt_m minus this"})
     reduction_factor: float = field(default=0.6, metadata={
         "gt": 0, "le": 1, "unit": "1",
         "doc": "band edge multiplier while the reduction is active (not public: assumption)"})
@@ -117,6 +118,10 @@ class ServoAxisParams:
         "gt": 0, "unit": "m/rad",
         "doc": "travel of the safety pilot's hand on the column (or wheel rim) per surface rad; "
                "his force times this is his hinge-referred torque (assumption)"})
+    overpower_min_fraction: float = field(default=0.25, metadata={
+        "gt": 0, "le": 1, "unit": "1",
+        "doc": "overpowered needs the safety pilot's torque to be at least this fraction of the "
+               "band's torque (a resting hand does not count) and the load at the band edge"})
     # --- headroom in angle
     hinge_gradient_nm_rad: float = field(default=-8560.0, metadata={
         "lt": 0, "unit": "N m/rad",
