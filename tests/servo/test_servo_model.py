@@ -151,6 +151,7 @@ def test_engage_takes_over_from_the_present_position_without_a_jump():
 
 
 def test_declutched_surface_follows_the_mechanical_controls():
+    """IL-16: declutched, the surface follows the safety pilot's controls through the cables."""
     mech = lambda t: 2.0 * DEG * math.sin(2 * t)
     r = simulate(ELEV, 0.0, 3000, hinge=linear_hinge(K_ELEV), engaged=False, mech_rad=mech)
     assert not r["engaged"].any() and not r["current_a"].any()

@@ -1,0 +1,148 @@
+"""Calibration to the flight test (paper section VI) with the plant's hinge moments and trim.
+
+At FL130 and 110-120 m/s IAS the elevator reaches about +-1.0 deg and the aileron about +-5.6 deg
+of increment before the current band saturates (tolerance 15 %); a 10 m/s IAS mistrim makes the
+elevator headroom visibly asymmetric. The static numbers of ``servo_emulator.authority`` are
+checked against the non-linear model itself, driven by the plant's hinge-moment function.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from servo_emulator import authority as auth
+from servo_emulator import model
+from servo_emulator.model import AxisInputs
+from servo_emulator.params import ServoParams
+from sim_plant.hinge import hinge_moments
+from sim_plant.params import PlantParams
+from sim_plant.trim import trim
+from vsis_hil.cli import main
+
+FL130_M = 3962.0
+PLANT = PlantParams()
+SERVO = ServoParams()
+DT = 1e-3
+
+
+@pytest.mark.parametrize("ias", [110.0, 115.0, 120.0])
+def test_flight_test_increments_within_15_percent(ias):
+    res = auth.authority(FL130_M, ias)
+    el, ai = res.axes["elevator"], res.axes["aileron"]
+    for ax, target_deg in ((el, 1.0), (ai, 5.6)):
+        assert ax.increment_up_deg == pytest.approx(target_deg, rel=0.15), ax.axis
+        assert ax.increment_down_deg == pytest.approx(target_deg, rel=0.15), ax.axis
+        assert abs(ax.hold_current_a) < 1e-6        # tab trimmed: no hold current
+        assert not ax.reduction_active
+
+
+def test_default_band_edges_are_the_calibrated_ones():
+    """The defaults follow from the derivation in servo_emulator.authority (to 1 %)."""
+    for axis in ("elevator", "aileron"):
+        p = getattr(SERVO, axis)
+        assert auth.calibrate_i_max(axis, p) == pytest.approx(p.i_max_a, rel=0.01), axis
+    tr = trim(PLANT, FL130_M, ias_m_s=115.0)
+    for axis in SERVO.axes():
+        grad = auth.hinge_gradient_nm_rad(PLANT, tr, axis)
+        assert getattr(SERVO, axis).hinge_gradient_nm_rad == pytest.approx(grad, rel=0.01)
+
+
+def test_mistrim_of_10_m_s_makes_the_elevator_headroom_asymmetric():
+    trimmed = auth.authority(FL130_M, 115.0).axes["elevator"]
+    fast = auth.authority(FL130_M, 115.0, mistrim_ias_m_s=10.0).axes["elevator"]
+    slow = auth.authority(FL130_M, 115.0, mistrim_ias_m_s=-10.0).axes["elevator"]
+    assert trimmed.asymmetry == pytest.approx(1.0, abs=1e-6)
+    for ax in (fast, slow):
+        assert abs(ax.hold_current_a) > 0.1 * ax.i_max_a
+        assert ax.asymmetry > 1.3
+    # faster than trim the air pushes the trailing edge up: the servo holds it down, so less
+    # nose-down (positive) increment is left than nose-up
+    assert fast.hold_current_a > 0 and fast.increment_up_rad < fast.increment_down_rad
+    assert slow.hold_current_a < 0 and slow.increment_up_rad > slow.increment_down_rad
+    # the aileron does not care about the elevator tab
+    ail = auth.authority(FL130_M, 115.0, mistrim_ias_m_s=10.0).axes["aileron"]
+    assert ail.asymmetry == pytest.approx(1.0, abs=1e-6)
+
+
+def test_reduction_above_fl135_cuts_the_increments():
+    low = auth.authority(4000.0, 115.0)
+    high = auth.authority(4300.0, 115.0)
+    for axis in ("elevator", "aileron"):
+        assert high.axes[axis].reduction_active and not low.axes[axis].reduction_active
+        # same IAS, nearly the same dynamic pressure: the ratio is the reduction factor
+        ratio = high.axes[axis].increment_up_rad / low.axes[axis].increment_up_rad
+        assert ratio == pytest.approx(getattr(SERVO, axis).reduction_factor, rel=0.02)
+
+
+def _ramp_until_saturated(axis: str, tr, direction: float) -> float:
+    """Drive the non-linear model with a slow ramp under the plant's hinge moment (angle of
+    attack held at trim) and return the deflection increment at the first saturation flag."""
+    p = getattr(SERVO, axis)
+    idx = {"elevator": 0, "aileron": 1}[axis]
+    base = [tr.de_rad, 0.0, 0.0]
+
+    def hinge(delta):
+        d = list(base)
+        d[idx] = delta
+        return hinge_moments(PLANT.hinge, tr.qbar_pa, tr.alpha_rad, 0.0, *d, tr.tab_rad)[idx]
+
+    trim_defl = base[idx]
+    h0 = hinge(trim_defl)
+    c = model.prepare(p, DT)
+    state = model.initial_state(p, trim_defl, hinge_moment_nm=h0)
+    # engage holding the present servo position, then ramp at 2 deg/s
+    cmd0 = state.servo_rad
+    surface = state.surface_rad
+    for k in range(6000):
+        cmd = cmd0 + direction * math.radians(2.0) * max(0.0, k * DT - 0.2)
+        out, state = model.step(c, state, AxisInputs(
+            cmd_rad=cmd, hinge_moment_nm=hinge(surface), engaged=True,
+            pressure_alt_m=tr.alt_m), DT)
+        surface = out.surface_rad
+        if out.saturated:
+            return abs(surface - trim_defl)
+    raise AssertionError(f"{axis} never saturated")
+
+
+@pytest.mark.parametrize("axis", ["elevator", "aileron"])
+@pytest.mark.parametrize("mistrim", [0.0, 10.0])
+def test_the_dynamic_model_saturates_where_the_static_authority_says(axis, mistrim):
+    tab = trim(PLANT, FL130_M, ias_m_s=115.0).tab_rad
+    tr = trim(PLANT, FL130_M, ias_m_s=115.0 + mistrim, tab_rad=tab if mistrim else None)
+    static = auth.authority(FL130_M, 115.0, mistrim_ias_m_s=mistrim).axes[axis]
+    up = _ramp_until_saturated(axis, tr, +1.0)
+    down = _ramp_until_saturated(axis, tr, -1.0)
+    assert up == pytest.approx(static.increment_up_rad, rel=0.15)
+    assert down == pytest.approx(static.increment_down_rad, rel=0.15)
+
+
+def test_cli_authority_json(capsys):
+    assert main(["servo", "authority", "--alt-m", "3962", "--ias", "115", "--mistrim-ias", "10",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["tab_trim_ias_m_s"] == 115.0 and doc["mistrim_ias_m_s"] == 10.0
+    assert doc["ias_m_s"] == pytest.approx(125.0)
+    el = doc["axes"]["elevator"]
+    assert set(doc["axes"]) == {"elevator", "aileron"}
+    assert el["hold_current_a"] > 0 and el["i_max_a"] == SERVO.elevator.i_max_a
+    assert el["increment_up_deg"] < el["increment_down_deg"]
+
+
+def test_cli_authority_table_and_rudder(capsys):
+    assert main(["servo", "authority", "--alt-m", "3962", "--ias", "115", "--rudder"]) == 0
+    text = capsys.readouterr().out
+    lines = {line.split()[0]: line.split() for line in text.splitlines() if line[:1].isalpha()}
+    assert {"elevator", "aileron", "rudder"} <= set(lines)
+    assert float(lines["elevator"][6]) == pytest.approx(1.0, rel=0.15)   # up deg
+    assert float(lines["aileron"][7]) == pytest.approx(5.6, rel=0.15)    # down deg
+    assert lines["elevator"][4] == f"+-{SERVO.elevator.i_max_a:.2f}"
+
+
+def test_cli_authority_without_trim_fails_cleanly(capsys):
+    assert main(["servo", "authority", "--alt-m", "3962", "--ias", "20"]) == 1
+    assert capsys.readouterr().err.startswith("error: no trim at 3962 m")
