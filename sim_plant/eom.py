@@ -39,7 +39,6 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-import numpy as np
 
 from sim_plant import atmosphere as isa_mod
 from sim_plant.coefficients import CoefficientSet, load_coefficient_set
