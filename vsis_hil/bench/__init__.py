@@ -1,0 +1,1 @@
+"""The bench: the closed loop over the bus in three time modes, the paper's task, metrics, figures."""

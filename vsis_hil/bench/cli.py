@@ -1,0 +1,240 @@
+"""``vsis-hil bench``, ``vsis-hil node`` and ``vsis-hil config show``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import yaml
+
+from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.protocol.buses import add_bus_arguments, apply_bus_arguments
+
+BENCH_EPILOG = """examples:
+  vsis-hil bench                                  default scenario, lock-step on virtual buses, ./vsis-run
+  vsis-hil bench --mode offline --duration 20 --out /tmp/run
+  vsis-hil bench --model CAPR --json
+  vsis-hil bench --set control.settings.cap=0.25 --set control.settings.zeta_q=0.15
+  vsis-hil bench --mode realtime --duration 60
+  vsis-hil bench -i socketcan -c vcan0,vcan1 --placement processes
+"""
+
+
+def register_cli(sub) -> None:
+    p = sub.add_parser("bench", help="run a scenario end to end (the bench's main job)",
+                       description="Run a bench scenario: trim, engage sequence, task; writes run.mcap, "
+                                   "summary.json and run.png into the output folder.",
+                       epilog=BENCH_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="bench configuration YAML (default: the shipped default scenario)")
+    p.add_argument("--mode", choices=("offline", "lockstep", "realtime"), help="time mode")
+    p.add_argument("--placement", choices=("threads", "processes"), help="node placement")
+    p.add_argument("--duration", type=float, metavar="S", help="scenario duration, s")
+    p.add_argument("--model", choices=("FULL", "CAPR"), help="FULL (servos + aircraft) or CAPR (reference model alone)")
+    p.add_argument("--out", default="vsis-run", metavar="DIR", help="output folder (default ./vsis-run)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one configuration value, e.g. control.settings.cap=0.45 (YAML value)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_bus_arguments(p)
+    add_json_flag(p)
+    p.set_defaults(func=cmd_bench)
+
+    n = sub.add_parser("node", help="run one bench node alone on the configured buses",
+                       description="Run one node (controller, servo, plant, stick, panel, experimenter) on the "
+                                   "buses of the configuration, so a real device can replace any other.",
+                       epilog="examples:\n  vsis-hil node servo --config bench.yaml -i socketcan -c vcan0,vcan1\n"
+                              "  vsis-hil node controller --mode realtime --duration 30",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    n.add_argument("name", choices=("controller", "servo", "plant", "stick", "panel", "experimenter", "logger"))
+    n.add_argument("--config", help="bench configuration YAML")
+    n.add_argument("--mode", choices=("lockstep", "realtime"), help="time mode (default from the configuration)")
+    n.add_argument("--duration", type=float, metavar="S", help="real-time duration, s")
+    n.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    n.add_argument("--t0-ns", type=int, help="log time of tick 0 (lock-step), ns since the Unix epoch")
+    n.add_argument("--log", metavar="FILE", help="write this node's diagnostics (logger: every frame) to FILE")
+    n.add_argument("--summary", metavar="FILE", help="write the node's summary JSON to FILE at exit")
+    add_bus_arguments(n)
+    n.set_defaults(func=cmd_node)
+
+    c = sub.add_parser("config", help="show the effective configuration",
+                       description="Print the effective configuration (defaults, file, overrides) as YAML.",
+                       epilog="examples:\n  vsis-hil config show\n  vsis-hil config show --config bench.yaml --json",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    csub = c.add_subparsers(dest="config_command", metavar="ACTION", required=True)
+    s = csub.add_parser("show", help="print the effective configuration")
+    s.add_argument("--config")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_json_flag(s)
+    s.set_defaults(func=cmd_config_show)
+
+
+def parse_sets(items) -> dict:
+    from vsis_hil.errors import ConfigError
+    from vsis_hil.schema import merge
+
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        node: dict = {}
+        cur = node
+        parts = key.strip().split(".")
+        for p in parts[:-1]:
+            cur[p] = {}
+            cur = cur[p]
+        cur[parts[-1]] = value
+        out = merge(out, node)
+    return out
+
+
+def load_with_overrides(args, extra: dict | None = None):
+    from dataclasses import replace
+
+    from vsis_hil.config import load_config
+    from vsis_hil.schema import merge
+
+    over = parse_sets(getattr(args, "set", []) or [])
+    if extra:
+        over = merge(over, extra)
+    cfg = load_config(args.config, overrides=over)
+    buses = apply_bus_arguments(cfg.buses, args)
+    if buses != cfg.buses:
+        cfg = replace(cfg, buses=buses)
+    return cfg
+
+
+def cmd_bench(args) -> CommandResult:
+    from vsis_hil.bench.run import run_bench
+
+    extra: dict = {}
+    if args.mode:
+        extra.setdefault("deployment", {})["mode"] = args.mode
+    if args.placement:
+        extra.setdefault("deployment", {})["placement"] = args.placement
+    if args.duration is not None:
+        extra.setdefault("scenario", {})["duration_s"] = args.duration
+    if args.model:
+        extra.setdefault("scenario", {})["model"] = args.model
+    cfg = load_with_overrides(args, extra)
+    res = run_bench(cfg, args.out, progress=not (args.quiet or args.json), figures=not args.no_figures)
+    s = res.summary
+    m = s["metrics"]
+    rows = [["performance ratio", m.get("performance_ratio")],
+            ["pitch control activity [deg^2]", m.get("pitch_control_activity_deg2")],
+            ["elevator saturation max / total [s]",
+             f"{m['saturation']['elevator']['max_continuous_s']:.2f} / {m['saturation']['elevator']['total_s']:.2f}"],
+            ["elevator combined flag max / total [s]",
+             f"{m['saturation']['elevator']['combined_max_continuous_s']:.2f} / {m['saturation']['elevator']['combined_total_s']:.2f}"],
+            ["aileron saturation max / total [s]",
+             f"{m['saturation']['aileron']['max_continuous_s']:.2f} / {m['saturation']['aileron']['total_s']:.2f}"],
+            ["elevator increment achieved / requested [deg]",
+             f"{m['increment']['elevator']['max_achieved_deg']:.2f} / {m['increment']['elevator']['max_requested_deg']:.2f}"],
+            ["aileron increment achieved / requested [deg]",
+             f"{m['increment']['aileron']['max_achieved_deg']:.2f} / {m['increment']['aileron']['max_requested_deg']:.2f}"],
+            ["pitch tracking NRMS", m["tracking"]["pitch"]["nrms"]],
+            ["engaged [s]", m.get("engaged_s")],
+            ["interlock events", len(m.get("interlock_events", []))],
+            ["speed [x real time]", s.get("speed_x_realtime")]]
+    if "realtime" in s:
+        for node, t in s["realtime"].items():
+            if t.get("loops"):
+                rows.append([f"{node}: misses / p99 jitter [us]",
+                             f"{t['deadline_miss_rate']:.4%} / {t['jitter_p99_us']:.0f}"])
+    sc = s["scenario"]
+    head = (f"{sc['model']} {sc['mode']} ({sc['placement']}): {sc['duration_s']:g} s at {sc['alt_m']:.0f} m, "
+            f"{sc['tas_m_s']:.0f} m/s TAS, CAP {sc['cap']}, zeta_q {sc['zeta_q']}")
+    files = [f"  {res.mcap_path}", f"  {res.out_dir / 'summary.json'}"] + [f"  {f}" for f in res.figures]
+    text = head + "\n" + table(["measure", "value"], rows) + "\noutputs:\n" + "\n".join(files)
+    return CommandResult(data=s, text=text)
+
+
+def cmd_config_show(args) -> CommandResult:
+    from vsis_hil.config import effective_config
+
+    cfg = load_with_overrides(args)
+    data = effective_config(cfg)
+    return CommandResult(data=data, text=yaml.safe_dump(data, sort_keys=False).rstrip())
+
+
+def cmd_node(args) -> CommandResult:
+    from vsis_hil.bench.run import NODE_BUSES, make_decoder
+    from vsis_hil.bench.world import build_world, make_logics
+    from vsis_hil.nodes.runner import BusRunner
+    from vsis_hil.protocol.buses import open_bus
+
+    extra = {}
+    if args.mode:
+        extra["deployment"] = {"mode": args.mode}
+    if args.duration is not None:
+        extra.setdefault("scenario", {})["duration_s"] = args.duration
+    cfg = load_with_overrides(args, extra)
+    mode = cfg.deployment.mode
+    if mode == "offline":
+        from vsis_hil.errors import ConfigError
+        raise ConfigError("deployment.mode", "expected lockstep or realtime for a node on the bus, got 'offline'")
+    world = build_world(cfg)
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    opened = []
+    summary: dict = {}
+    logger = None
+    try:
+        if args.log:
+            from vsis_hil.mcaplog import McapLogger
+            logger = McapLogger(args.log, config=None, chunk_seconds=cfg.logging.chunk_seconds)
+        if args.name == "logger":
+            import can
+
+            if logger is None:
+                from vsis_hil.errors import ConfigError
+                raise ConfigError("--log", "expected a file for the logger node, got none")
+            notifiers = []
+            for b in cfg.buses:
+                bus = open_bus(b, cfg.buses[b])
+                opened.append(bus)
+                notifiers.append(can.Notifier(bus, [logger.listener_for(b, decoder=make_decoder(world.protocol, b))]))
+            end = None if args.duration is None else time.monotonic() + args.duration
+            while not stop.is_set() and (end is None or time.monotonic() < end):
+                time.sleep(0.1)
+            for n in notifiers:
+                n.stop()
+            summary = {"frames": logger.stats}
+        else:
+            logic = make_logics(world, [args.name])[args.name]
+            buses = {}
+            for b in NODE_BUSES[args.name]:
+                buses[b] = open_bus(b, cfg.buses[b])
+                opened.append(buses[b])
+
+            def diag(topic, data, t_ns):
+                if logger is not None:
+                    logger.log(topic, data, t_ns)
+            runner = BusRunner(logic, world.protocol, buses, mode=mode, log=diag, t0_ns=args.t0_ns, stop=stop,
+                               startup_timeout_s=cfg.deployment.startup_timeout_s,
+                               tick_timeout_s=cfg.deployment.tick_timeout_s,
+                               duration_s=cfg.scenario.duration_s if mode == "realtime" else None,
+                               spin_s=0.0002 if mode == "realtime" else 0.0)
+            summary = runner.run()
+    finally:
+        if logger is not None:
+            logger.close()
+        for b in opened:
+            b.shutdown()
+        if args.summary:
+            Path(args.summary).write_text(json.dumps(summary, default=str))
+    return CommandResult(data=summary, text=json.dumps(summary, default=str, indent=1))

@@ -1,0 +1,159 @@
+"""The run's dependent measures (DESIGN 3; keys documented in docs/bench.md), from its time series.
+
+Time series come from the log (:func:`series_from_mcap`) or straight from memory; every measure is
+computed on the 100 Hz diagnostic grid the nodes log on (``logging.diag_every_ticks``).
+
+``summary.json`` keys (units in the names):
+
+- ``performance_ratio``: fraction of task time with the rate of climb inside the band;
+- ``pitch_control_activity_deg2``: variance of the pitch stick during the task;
+- ``saturation``: per axis ``max_continuous_s`` and ``total_s`` of the servo saturation flag, and the
+  same for the ``combined`` flag (saturated while the pilot's requested input opposes the present
+  motion: ``u_req * rate < 0``);
+- ``increment``: per axis the largest achieved and requested surface increment from trim, deg;
+- ``tracking``: normalised RMS of (Euler rate - reference rate) per axis while engaged;
+- ``interlock_events``, ``e2e``: counts and the events themselves;
+- ``realtime``: per node loop jitter, compute time and deadline misses (real-time mode only).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from vsis_hil.task import RocTaskParams, longest_run_s, normalised_rms, performance_ratio
+
+DIAG_TOPICS = ("/plant/truth", "/diag/controller", "/diag/servo")
+
+
+def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[dict, list, int]:
+    """Time series of the diagnostic topics and every event, from one or more log files."""
+    from vsis_hil.mcaplog.reader import McapLog
+
+    rows: dict[str, list[tuple[int, dict]]] = defaultdict(list)
+    events: list[dict] = []
+    for p in paths:
+        log = McapLog(p)
+        for m in log.messages(topic_prefix="/"):
+            if m.topic in DIAG_TOPICS:
+                rows[m.topic].append((m.log_time_ns, m.data))
+            elif m.topic.startswith("/events/"):
+                events.append({"topic": m.topic, "log_time_ns": m.log_time_ns, **m.data})
+    if t0_ns is None:
+        firsts = [r[0][0] for r in rows.values() if r]
+        t0_ns = min(firsts) if firsts else 0
+    series = {}
+    for topic, recs in rows.items():
+        recs.sort(key=lambda r: r[0])
+        keys = recs[0][1].keys()
+        s = {"t_s": np.array([(t - t0_ns) / 1e9 for t, _ in recs])}
+        for k in keys:
+            s[k] = np.array([float(d.get(k, math.nan)) if d.get(k) is not None else math.nan for _, d in recs])
+        series[topic] = s
+    events.sort(key=lambda e: e["log_time_ns"])
+    for e in events:
+        e["t_s"] = (e["log_time_ns"] - t0_ns) / 1e9
+    return series, events, t0_ns
+
+
+def _on_grid(s: Mapping[str, np.ndarray], key: str, t: np.ndarray) -> np.ndarray:
+    if key not in s or len(s["t_s"]) == 0:
+        return np.full_like(t, np.nan)
+    return np.interp(t, s["t_s"], s[key])
+
+
+def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The signals the measures need, on the plant's time grid."""
+    pt = series.get("/plant/truth", {})
+    ct = series.get("/diag/controller", {})
+    sv = series.get("/diag/servo", {})
+    if "t_s" not in pt:
+        return {}
+    t = pt["t_s"]
+    out = {"t_s": t}
+    for k in ("roc_m_s", "theta_rad", "phi_rad", "q_rad_s", "p_rad_s", "r_rad_s", "beta_rad", "alt_m",
+              "tas_m_s", "de_rad", "da_rad", "he_nm", "ha_nm"):
+        out[k] = _on_grid(pt, k, t)
+    for k in ("de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "theta_ref_rad", "phi_ref_rad",
+              "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "u_req_q_rad", "u_req_p_rad_s", "stick_pitch_deg",
+              "stick_roll_deg", "servo_active", "nu_q", "nu_h_q", "nu_p", "nu_h_p"):
+        out[k] = _on_grid(ct, k, t)
+    for k in ("de_current_a", "da_current_a", "de_i_max_a", "da_i_max_a", "de_saturated", "da_saturated",
+              "de_headroom_up_rad", "de_headroom_down_rad", "da_headroom_up_rad", "da_headroom_down_rad",
+              "interlock_state"):
+        out[k] = _on_grid(sv, k, t)
+    return out
+
+
+def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list[dict], *, task: RocTaskParams,
+                    trim_de_rad: float, trim_da_rad: float) -> dict[str, Any]:
+    a = aligned(series)
+    if not a or len(a["t_s"]) < 2:
+        return {"error": "no plant data in the log"}
+    t = a["t_s"]
+    dt = float(np.median(np.diff(t)))
+    cmd = np.array([task.command_m_s(x) for x in t])
+    active_task = np.array([task.active(x) for x in t])
+    engaged = np.nan_to_num(a["servo_active"]) > 0.5
+    m: dict[str, Any] = {"duration_s": float(t[-1] - t[0] + dt), "sample_s": dt}
+    m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)
+    stick = a["stick_pitch_deg"][active_task]
+    m["pitch_control_activity_deg2"] = float(np.nanvar(stick)) if stick.size else math.nan
+    sat: dict[str, Any] = {}
+    for axis, short, req, rate in (("elevator", "de", "u_req_q_rad", "q_rad_s"), ("aileron", "da", "u_req_p_rad_s", "p_rad_s")):
+        flag = np.nan_to_num(a[f"{short}_saturated"]) > 0.5
+        combined = flag & (np.nan_to_num(a[req]) * np.nan_to_num(a[rate]) < 0)
+        sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt),
+                     "combined_max_continuous_s": longest_run_s(combined, dt),
+                     "combined_total_s": float(combined.sum() * dt)}
+    m["saturation"] = sat
+    inc = {}
+    for axis, short, trim in (("elevator", "de", trim_de_rad), ("aileron", "da", trim_da_rad)):
+        ach = a[f"{short}_rad"][engaged] - trim if engaged.any() else np.array([0.0])
+        req = a[f"{short}_req_rad"][engaged] - trim if engaged.any() else np.array([0.0])
+        inc[axis] = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach)))),
+                     "max_requested_deg": float(np.degrees(np.nanmax(np.abs(req)))),
+                     "achieved_up_deg": float(np.degrees(np.nanmax(ach))),
+                     "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+    m["increment"] = inc
+    track = {}
+    sel = engaged & active_task
+    for axis, ref, meas in (("pitch", "theta_dot_ref_rad_s", "theta_dot"), ("roll", "phi_dot_ref_rad_s", "phi_dot")):
+        if meas == "theta_dot":
+            rate = a["q_rad_s"] * np.cos(a["phi_rad"]) - a["r_rad_s"] * np.sin(a["phi_rad"])
+        else:
+            rate = a["p_rad_s"] + np.tan(a["theta_rad"]) * (a["q_rad_s"] * np.sin(a["phi_rad"])
+                                                          + a["r_rad_s"] * np.cos(a["phi_rad"]))
+        if sel.sum() > 10:
+            track[axis] = {"nrms": normalised_rms(rate[sel] - a[ref][sel], a[ref][sel]),
+                           "rms_rad_s": float(np.sqrt(np.nanmean((rate[sel] - a[ref][sel]) ** 2)))}
+        else:
+            track[axis] = {"nrms": math.nan, "rms_rad_s": math.nan}
+    m["tracking"] = track
+    m["engaged_s"] = float(engaged.sum() * dt)
+    m["max_beta_deg"] = float(np.degrees(np.nanmax(np.abs(a["beta_rad"]))))
+    il = [e for e in events if e.get("event") == "interlock"]
+    m["interlock_events"] = [{"t_s": round(e["t_s"], 3), "reason": e.get("reason"), "from": e.get("from"),
+                              "to": e.get("to")} for e in il]
+    e2e = [e for e in events if str(e.get("event", "")).startswith("e2e")]
+    m["e2e"] = {"faults": len(e2e)}
+    settings = [e for e in events if e.get("event") == "setting"]
+    m["settings_changes"] = [{"t_s": round(e["t_s"], 3), "setting_id": e.get("setting_id"),
+                              "value": e.get("value"), "status": e.get("status")} for e in settings]
+    return _finite(m)
+
+
+def _finite(obj: Any) -> Any:
+    """NaN and inf become None so summary.json stays strict JSON."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _finite(obj.item())
+    return obj

@@ -1,0 +1,427 @@
+"""Run a bench scenario end to end: nodes, buses, clock, log, metrics, figures.
+
+Three time modes (DESIGN 4) over one code path for the node logic:
+
+- ``offline``: every node in this process, messages routed directly at a fixed 1 ms step;
+- ``lockstep``: every node on the buses, advanced tick by tick by the clock frame;
+- ``realtime``: every node on the buses, each on its own 1 ms loop of the wall clock.
+
+Node placement: ``threads`` (one thread per node on python-can buses in this process: the embedded
+default, ``virtual`` works on any machine) or ``processes`` (``vsis-hil node NAME`` per node over a
+cross-process interface: socketcan, udp_multicast, a CAN adapter). Everything goes to ``run.mcap``:
+every bus frame raw and decoded, node diagnostics, events, the effective configuration.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from vsis_hil.bench.metrics import aligned, compute_metrics, series_from_mcap
+from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics
+from vsis_hil.config import BenchConfig, effective_config
+from vsis_hil.errors import BusLoadError, NodeError
+from vsis_hil.nodes.offline import OfflineRouter
+from vsis_hil.nodes.runner import BusRunner, ClockNode
+from vsis_hil.protocol.buses import BusConfig, open_bus
+from vsis_hil.protocol.busload import bus_load, check_budget
+
+#: buses each node is attached to
+NODE_BUSES: dict[str, tuple[str, ...]] = {
+    "panel": ("fbw",), "experimenter": ("fbw",), "stick": ("fbw", "sim"),
+    "controller": ("fbw", "sim"), "servo": ("fbw", "sim"), "plant": ("fbw", "sim"),
+}
+#: the DBC node each node acknowledges clock ticks as
+NODE_DBC = {"panel": "SP_PANEL", "experimenter": "EXP_STATION", "stick": "STICK", "controller": "CONTROLLER",
+            "servo": "SERVO_ELEV", "plant": "PLANT"}
+
+
+@dataclass
+class BenchResult:
+    out_dir: Path
+    mcap_path: Path
+    summary: dict
+    figures: list[Path] = field(default_factory=list)
+
+
+def make_decoder(protocol, bus: str):
+    by_id = protocol.bus(bus).by_id
+
+    def decode(msg):
+        codec = by_id.get(msg.arbitration_id)
+        if codec is None or msg.is_error_frame or len(msg.data) != codec.dlc:
+            return None
+        return codec.name, codec.decode(msg.data)
+    return decode
+
+
+def check_bus_budget(cfg: BenchConfig, protocol) -> list:
+    reports = [bus_load(protocol.bus(name), bitrate=b.bitrate, fd=b.fd, data_bitrate=b.data_bitrate,
+                        budget_pct=b.budget_pct, present_nodes=cfg.present_nodes())
+               for name, b in cfg.buses.items() if name in protocol.buses]
+    check_budget(reports)
+    return reports
+
+
+class _Progress:
+    def __init__(self, total_s: float, enabled: bool, label: str) -> None:
+        self.total = total_s
+        self.enabled = enabled and total_s >= 3.0
+        self.bar = None
+        self.last = 0.0
+        if self.enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=round(total_s, 1), unit="sim s", desc=label, file=sys.stderr,
+                            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]")
+
+    def __call__(self, sim_s: float) -> None:
+        if self.bar is not None and sim_s - self.last >= 0.5:
+            self.bar.update(round(sim_s - self.last, 1))
+            self.last = round(sim_s, 1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.update(max(0.0, round(self.total - self.last, 1)))
+            self.bar.close()
+
+
+def _private_buses(buses: dict[str, BusConfig], tag: str) -> dict[str, BusConfig]:
+    """Virtual buses get channel names private to this run (several runs can share a process)."""
+    out = {}
+    for name, b in buses.items():
+        if b.interface == "virtual":
+            out[name] = replace(b, channel=f"{b.channel or name}-{tag}")
+        else:
+            out[name] = b
+    return out
+
+
+def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = False,
+              figures: bool = True, world: World | None = None) -> BenchResult:
+    """Run ``cfg`` and write ``run.mcap``, ``summary.json`` and figures into ``out_dir``."""
+    from vsis_hil.mcaplog import McapLogger
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    world = world or build_world(cfg)
+    protocol = world.protocol
+    loads = check_bus_budget(cfg, protocol)
+    mode = cfg.deployment.mode
+    t0_ns = time.time_ns()
+    mcap_path = out / "run.mcap"
+    n_ticks = world.n_ticks
+    dt = cfg.control.dt_s
+    sim = {"tick": 0}
+
+    def sim_clock() -> int:
+        return t0_ns + round(sim["tick"] * dt * 1e9)
+
+    clock = time.time_ns if mode == "realtime" else sim_clock
+    bar = _Progress(cfg.scenario.duration_s, progress, f"{mode} {cfg.scenario.model}")
+    decoders = {b: make_decoder(protocol, b) for b in cfg.buses}
+    wall0 = time.perf_counter()
+    node_summaries: dict[str, Any] = {}
+    extra_logs: list[Path] = []
+    with McapLogger(mcap_path, config=effective_config(cfg), clock=clock,
+                    chunk_seconds=cfg.logging.chunk_seconds,
+                    metadata={"run": {"mode": mode, "placement": cfg.deployment.placement,
+                                      "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}) as log:
+        if mode == "offline":
+            node_summaries = _run_offline(world, log, decoders, sim, n_ticks, bar, t0_ns)
+        elif cfg.deployment.placement == "threads":
+            node_summaries = _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns)
+        else:
+            node_summaries, extra_logs = _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out)
+    bar.close()
+    wall = time.perf_counter() - wall0
+    series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=t0_ns)
+    u = world.trim.inputs
+    metrics = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad)
+    summary = {
+        "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
+                     "duration_s": cfg.scenario.duration_s, "alt_m": cfg.condition.alt_m,
+                     "tas_m_s": world.trim.tas_m_s, "ias_m_s": world.trim.ias_m_s,
+                     "cap": cfg.control.settings.cap, "zeta_q": cfg.control.settings.zeta_q,
+                     "pch": cfg.control.settings.pch, "actuator_model": cfg.servo.model,
+                     "crossover_rad_s": cfg.scenario.stick.pitch.crossover_rad_s, "seed": cfg.scenario.seed},
+        "trim": world.summary(),
+        "metrics": metrics,
+        "nodes": node_summaries,
+        "bus_load_pct": {r.bus: round(r.total_pct, 2) for r in loads},
+        "wall_s": wall,
+        "speed_x_realtime": cfg.scenario.duration_s / wall if wall > 0 else None,
+        "files": {"mcap": str(mcap_path)},
+    }
+    if mode == "realtime":
+        summary["realtime"] = {n: s.get("timing", {}) for n, s in node_summaries.items()}
+        summary["realtime_latency"] = {n: s.get("latency", {}) for n, s in node_summaries.items() if s.get("latency")}
+    figs: list[Path] = []
+    if figures:
+        from vsis_hil.bench.plots import run_figure
+
+        a = aligned(series)
+        if a:
+            title = (f"{cfg.scenario.model}  CAP {cfg.control.settings.cap}  ζq {cfg.control.settings.zeta_q}  "
+                     f"{cfg.condition.alt_m:.0f} m  {world.trim.tas_m_s:.0f} m/s TAS  ({mode})")
+            figs.append(run_figure(a, cfg.scenario.task, out / "run.png", title=title,
+                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad))
+    summary["files"]["figures"] = [str(f) for f in figs]
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    return BenchResult(out_dir=out, mcap_path=mcap_path, summary=summary, figures=figs)
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(type(o).__name__)
+
+
+# -- offline -------------------------------------------------------------------------------------------
+
+def _run_offline(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
+    import can
+
+    cfg = world.cfg
+    dt = cfg.control.dt_s
+    logics = list(make_logics(world).values())
+    raw = cfg.logging.raw_frames
+
+    def frame_sink(bus: str, frame_id: int, data: bytes, tick: int) -> None:
+        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
+                          timestamp=(t0_ns / 1e9) + tick * dt, channel=bus)
+        log.log_frame(bus, msg, decoders[bus])
+
+    def diag(topic: str, data: dict, tick: int) -> None:
+        log.log(topic, data, t0_ns + round(tick * dt * 1e9))
+
+    router = OfflineRouter(world.protocol, logics, quantise=cfg.deployment.quantise_offline,
+                           frame_sink=frame_sink if raw else None, log=diag, dt_s=dt)
+
+    def step_progress(tick: int) -> None:
+        sim["tick"] = tick
+        if tick % 500 == 0:
+            bar(tick * dt)
+
+    router.run(n_ticks, progress=step_progress)
+    return router.finish()
+
+
+# -- threads on python-can buses ---------------------------------------------------------------------
+
+def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
+    import can
+
+    cfg = world.cfg
+    dt = cfg.control.dt_s
+    mode = cfg.deployment.mode
+    buses_cfg = _private_buses(cfg.buses, uuid.uuid4().hex[:8])
+    external = set(cfg.deployment.external)
+    logics = {n: lg for n, lg in make_logics(world).items() if n not in external}
+    opened: list = []
+    stop = threading.Event()
+    errors: list[tuple[str, BaseException]] = []
+    lock = threading.Lock()
+
+    def diag(topic: str, data: dict, log_time_ns: int) -> None:
+        log.log(topic, data, log_time_ns)
+
+    def bus(name: str):
+        b = open_bus(name, buses_cfg[name])
+        opened.append(b)
+        return b
+
+    notifiers = []
+    try:
+        for name in cfg.buses:
+            lb = bus(name)
+            notifiers.append(can.Notifier(lb, [log.listener_for(name, decoder=decoders[name])], timeout=0.05))
+        runners = {}
+        for name, logic in logics.items():
+            nb = {b: bus(b) for b in NODE_BUSES[name]}
+            runners[name] = BusRunner(logic, world.protocol, nb, mode=mode, log=diag, t0_ns=t0_ns, stop=stop,
+                                      startup_timeout_s=cfg.deployment.startup_timeout_s,
+                                      tick_timeout_s=cfg.deployment.tick_timeout_s,
+                                      duration_s=cfg.scenario.duration_s if mode == "realtime" else None, dt_s=dt)
+
+        def target(name, runner):
+            try:
+                runner.run()
+            except BaseException as err:  # reported by the main thread
+                with lock:
+                    errors.append((name, err))
+                stop.set()
+
+        threads = [threading.Thread(target=target, args=(n, r), name=f"node-{n}", daemon=True)
+                   for n, r in runners.items()]
+        if mode == "realtime":
+            sys.setswitchinterval(0.0005)
+        for t in threads:
+            t.start()
+        try:
+            if mode == "lockstep":
+                expected = {b: {NODE_DBC[n] for n in runners if b in NODE_BUSES[n]} for b in cfg.buses}
+                for n in external:
+                    for b in NODE_BUSES.get(n, ()):
+                        expected[b].add(NODE_DBC[n])
+                cb = {b: bus(b) for b in cfg.buses}
+
+                def prog(k: int) -> None:
+                    sim["tick"] = k
+                    if k % 500 == 0:
+                        bar(k * dt)
+
+                clock = ClockNode(world.protocol, cb, expected, stop=stop, progress=prog,
+                                  startup_timeout_s=cfg.deployment.startup_timeout_s,
+                                  tick_timeout_s=cfg.deployment.tick_timeout_s)
+                try:
+                    clock.run(n_ticks)
+                except NodeError:
+                    stop.set()
+                    if not errors:
+                        raise
+            else:
+                t_start = time.monotonic()
+                while any(t.is_alive() for t in threads):
+                    for t in threads:
+                        t.join(timeout=0.2)
+                    bar(time.monotonic() - t_start)
+        except KeyboardInterrupt:
+            stop.set()
+            raise
+        finally:
+            stop.set()
+            for t in threads:
+                t.join(timeout=cfg.deployment.tick_timeout_s + 5)
+        if errors:
+            name, err = errors[0]
+            raise NodeError(f"node {name} failed: {err}") from err
+        return {n: r.summary for n, r in runners.items()}
+    finally:
+        for n in notifiers:
+            n.stop(timeout=1.0)
+        for b in opened:
+            b.shutdown()
+
+
+# -- one process per node ----------------------------------------------------------------------------
+
+def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
+    import can
+
+    cfg = world.cfg
+    dt = cfg.control.dt_s
+    mode = cfg.deployment.mode
+    nodes_dir = out / "nodes"
+    nodes_dir.mkdir(exist_ok=True)
+    cfg_path = out / "effective-config.yaml"
+    cfg_path.write_text(yaml.safe_dump(effective_config(cfg), sort_keys=False))
+    external = set(cfg.deployment.external)
+    names = [n for n in NODE_NAMES if n not in external]
+    procs: dict[str, subprocess.Popen] = {}
+    opened = []
+    notifiers = []
+    try:
+        for name in cfg.buses:
+            lb = open_bus(name, cfg.buses[name])
+            opened.append(lb)
+            notifiers.append(can.Notifier(lb, [log.listener_for(name, decoder=decoders[name])], timeout=0.05))
+        for name in names:
+            cmd = [sys.executable, "-m", "vsis_hil", "node", name, "--config", str(cfg_path),
+                   "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
+                   "--summary", str(nodes_dir / f"{name}.json")]
+            procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=open(nodes_dir / f"{name}.err", "wb"))
+        stop = threading.Event()
+
+        def watchdog():
+            while not stop.is_set():
+                for n, p in procs.items():
+                    rc = p.poll()
+                    if rc not in (None, 0):
+                        stop.set()
+                        return
+                time.sleep(0.05)
+
+        wd = threading.Thread(target=watchdog, daemon=True, name="node-watchdog")
+        wd.start()
+        try:
+            if mode == "lockstep":
+                expected = {b: {NODE_DBC[n] for n in NODE_NAMES if b in NODE_BUSES[n]} for b in cfg.buses}
+                cb = {b: open_bus(b, cfg.buses[b]) for b in cfg.buses}
+                opened.extend(cb.values())
+
+                def prog(k: int) -> None:
+                    sim["tick"] = k
+                    if k % 500 == 0:
+                        bar(k * dt)
+
+                ClockNode(world.protocol, cb, expected, stop=stop, progress=prog,
+                          startup_timeout_s=cfg.deployment.startup_timeout_s,
+                          tick_timeout_s=cfg.deployment.tick_timeout_s).run(n_ticks)
+            deadline = time.monotonic() + cfg.scenario.duration_s + cfg.deployment.startup_timeout_s + 30
+            t_start = time.monotonic()
+            for n, p in procs.items():
+                while p.poll() is None:
+                    if time.monotonic() > deadline:
+                        raise NodeError(f"node {n} did not finish")
+                    if mode == "realtime":
+                        bar(time.monotonic() - t_start)
+                    time.sleep(0.05)
+        except NodeError:
+            stop.set()
+            dead = _dead_nodes(procs, nodes_dir)
+            if dead:
+                raise NodeError(f"node process died: {dead}") from None
+            raise
+        except KeyboardInterrupt:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+            raise
+        finally:
+            stop.set()
+        dead = _dead_nodes(procs, nodes_dir)
+        if dead:
+            raise NodeError(f"node process died: {dead}")
+        summaries = {}
+        for n in names:
+            f = nodes_dir / f"{n}.json"
+            summaries[n] = json.loads(f.read_text()) if f.exists() else {}
+        return summaries, [nodes_dir / f"{n}.mcap" for n in names if (nodes_dir / f"{n}.mcap").exists()]
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+        for n in notifiers:
+            n.stop(timeout=1.0)
+        for b in opened:
+            b.shutdown()
+
+
+def _dead_nodes(procs, nodes_dir: Path) -> str:
+    dead = []
+    for n, p in procs.items():
+        rc = p.poll()
+        if rc not in (None, 0):
+            err = (nodes_dir / f"{n}.err").read_text(errors="replace").strip().splitlines()
+            dead.append(f"{n} (exit {rc}: {err[-1] if err else 'no output'})")
+    return "; ".join(dead)

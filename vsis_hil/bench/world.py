@@ -1,0 +1,205 @@
+"""Everything a run derives from its configuration before the first tick.
+
+The trim at the condition (with the elevator tab trimmed for zero hinge moment, or at another speed
+for a mistrim), the controller's trim information with ``K_theta``/``T_theta2`` from the bare
+aircraft's LOES, the pilot model's gains for the requested crossover frequencies, and the node
+logics. Every node process of a distributed run builds the same world from the same configuration,
+so the nodes agree without exchanging anything but frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sim_plant.trim import TrimResult, mistrim, trim
+from vsis_hil.config import BenchConfig
+from vsis_hil.control.capr import CaprModel
+from vsis_hil.control.design import trim_info_from_plant
+from vsis_hil.control.law import design_coefficients
+from vsis_hil.control.params import TrimInfo
+from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.protocol import load_protocol
+from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.stick import StickSource, bank_controlled_element, crossover_gain, roc_controlled_element
+
+#: node names of the bench, in the order they are stepped offline
+NODE_NAMES = ("panel", "experimenter", "stick", "controller", "servo", "plant")
+
+
+@dataclass
+class World:
+    cfg: BenchConfig
+    protocol: Protocol
+    trim: TrimResult
+    trim_info: TrimInfo
+    loes: Any
+    pitch_gain: float
+    roll_gain: float
+
+    @property
+    def n_ticks(self) -> int:
+        return int(round(self.cfg.scenario.duration_s / self.cfg.control.dt_s))
+
+    def summary(self) -> dict:
+        t = self.trim
+        f = self.loes
+        return {"alt_m": t.alt_m, "tas_m_s": t.tas_m_s, "ias_m_s": t.ias_m_s, "alpha_rad": t.alpha_rad,
+                "theta_rad": t.theta_rad, "de_rad": t.de_rad, "tab_rad": t.tab_rad, "throttle": t.throttle,
+                "he_nm": t.he_nm, "k_theta": self.trim_info.k_theta, "t_theta2_s": self.trim_info.t_theta2_s,
+                "loes_omega_sp_rad_s": getattr(f, "omega_sp_rad_s", None), "loes_zeta_sp": getattr(f, "zeta_sp", None),
+                "loes_tau_s": getattr(f, "tau_s", None), "loes_mismatch": getattr(f, "mismatch", None),
+                "pilot_gain_pitch": self.pitch_gain, "pilot_gain_roll": self.roll_gain}
+
+
+def trim_for(cfg: BenchConfig) -> TrimResult:
+    c = cfg.condition
+    if c.mistrim_ias_m_s:
+        base = trim(cfg.plant, c.alt_m, tas_m_s=c.tas_m_s, ias_m_s=c.ias_m_s, roc_m_s=c.roc_m_s)
+        return mistrim(cfg.plant, c.alt_m, tab_ias_m_s=base.ias_m_s, ias_m_s=base.ias_m_s + c.mistrim_ias_m_s,
+                       roc_m_s=c.roc_m_s)
+    return trim(cfg.plant, c.alt_m, tas_m_s=c.tas_m_s, ias_m_s=c.ias_m_s, roc_m_s=c.roc_m_s)
+
+
+def pilot_gains(cfg: BenchConfig, trim_info: TrimInfo) -> tuple[float, float]:
+    """Pilot gains that put the open-loop crossover where the scenario asks (pitch: rate of climb)."""
+    coeffs = design_coefficients(cfg.control, trim_info)
+    st = coeffs.settings
+    sp = cfg.scenario.stick
+    pm, rm = coeffs.pitch, coeffs.roll
+    # the law scales the stick (pitch_scale, roll_scale) before the settings' stick gains
+    kq = st.stick_gain_pitch * coeffs.pitch_scale
+    kp = st.stick_gain_roll * coeffs.roll_scale
+
+    def roc(w):
+        return roc_controlled_element(w, stick_gain=kq, n1=pm.n1, n0=pm.n0, d1=pm.d1, d0=pm.d0,
+                                      t_theta2_s=coeffs.t_theta2_s, tas_m_s=trim_info.tas_m_s,
+                                      delay_s=st.stick_delay_s)
+
+    def bank(w):
+        return bank_controlled_element(w, stick_gain=kp, c1=rm.n0, d1=rm.d1, d2=rm.d0, delay_s=st.stick_delay_s)
+
+    return crossover_gain(sp.pitch, roc), crossover_gain(sp.roll, bank)
+
+
+def build_world(cfg: BenchConfig, protocol: Protocol | None = None) -> World:
+    protocol = protocol or load_protocol()
+    tr = trim_for(cfg)
+    info, fit = trim_info_from_plant(cfg.plant, tr, cfg.control.reference)
+    kq, kp = pilot_gains(cfg, info)
+    return World(cfg=cfg, protocol=protocol, trim=tr, trim_info=info, loes=fit, pitch_gain=kq, roll_gain=kp)
+
+
+class CaprPlantNode(NodeLogic):
+    """CAPR: the reference model alone drives the motion the pilot sees (paper section IV).
+
+    Replaces the 6-DOF: the stick goes through the same stick shaping and reference models as the
+    law (:class:`~vsis_hil.control.capr.CaprModel`); the pitch attitude is the reference's, the flight
+    path follows it with the lag ``T_theta2`` (``gamma_dot = (theta - alpha_trim - gamma)/T_theta2``),
+    and rate of climb is ``V sin(gamma)``. Settings frames reach it as they reach the controller.
+    """
+
+    name = "plant"
+    dbc_nodes = ("PLANT",)
+    peers = ("CONTROLLER", "SERVO_ELEV")
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.consumes = {"Stick": "fbw", "VssSetting": "fbw"}
+
+    def init(self, ctx) -> None:
+        super().init(ctx)
+        from vsis_hil.nodes.plant import SENSOR_FRAMES, cycle_ticks
+
+        w = self.world
+        self.model = CaprModel(w.cfg.control, w.trim_info)
+        self.model.reset(theta_rad=w.trim.theta_rad)
+        self.frames = SENSOR_FRAMES
+        self.cycles = {m: cycle_ticks(ctx.protocol, m, ctx.dt_s) for m in (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}
+        self.gamma = w.trim.gamma_rad
+        self.alpha = w.trim.alpha_rad
+        self.alt = w.trim.alt_m
+        self.t2 = w.trim_info.t_theta2_s
+
+    def step(self, tick: int, inbox: Inbox):
+        w = self.world
+        if inbox.fresh.get("VssSetting"):
+            s = inbox.get("VssSetting")
+            sid = int(s["setting_id"])
+            if sid == 255:
+                self.model.commit()
+            elif sid != 9:
+                self.model.stage(sid, s["value"])
+        st = inbox.get("Stick") or {}
+        o = self.model.step(float(st.get("pitch_deg", 0.0)), float(st.get("roll_deg", 0.0)),
+                            bool(st.get("hands_on", 0)))
+        dt = self.ctx.dt_s
+        v = w.trim.tas_m_s
+        theta = o.theta_rad
+        self.gamma += dt * ((theta - self.alpha) - self.gamma) / self.t2
+        roc = v * math.sin(self.gamma)
+        self.alt += roc * dt
+        vals = {"p_rad_s": o.phi_dot_rad_s, "q_rad_s": o.theta_dot_rad_s, "r_rad_s": 0.0,
+                "p_dot_rad_s2": o.phi_ddot_rad_s2, "q_dot_rad_s2": o.theta_ddot_rad_s2, "r_dot_rad_s2": 0.0,
+                "phi_rad": o.phi_rad, "theta_rad": theta, "psi_rad": 0.0,
+                "tas_m_s": v, "alpha_rad": self.alpha, "beta_rad": 0.0,
+                "ias_m_s": w.trim.ias_m_s, "alt_m": self.alt, "roc_m_s": roc,
+                "nx_g": 0.0, "ny_g": 0.0, "nz_g": 1.0 + v * (o.theta_dot_rad_s) / 9.80665}
+        out = {}
+        for m, names in self.frames.items():
+            if tick % self.cycles[m] == 0:
+                out[m] = self.ctx.protocol.message(m).clip({n: vals[n] for n in names})
+        out["SurfaceLoads"] = {"he_nm": 0.0, "ha_nm": 0.0, "hr_nm": 0.0}
+        if tick % self.cycles["MechControls"] == 0:
+            u = w.trim.inputs
+            out["MechControls"] = {"de_mech_rad": u.de_rad, "da_mech_rad": u.da_rad, "dr_mech_rad": u.dr_rad}
+        if tick % 10 == 0:
+            self.ctx.log("/plant/truth", {**vals, "qbar_pa": w.trim.qbar_pa, "he_nm": 0.0, "ha_nm": 0.0,
+                                          "hr_nm": 0.0, "de_rad": w.trim.de_rad, "da_rad": 0.0, "dr_rad": 0.0})
+        return out
+
+
+def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
+    """The bench's node logics for ``world`` (only those in ``names``)."""
+    from vsis_hil.nodes.cockpit import ExperimenterNode, PanelNode, StickNode
+    from vsis_hil.nodes.controller import ControllerNode
+    from vsis_hil.nodes.plant import PlantNode
+    from vsis_hil.nodes.servo import ServoNode
+
+    cfg = world.cfg
+    sc = cfg.scenario
+    eng = sc.engage
+    rudder = cfg.rudder_servo
+    out: dict[str, NodeLogic] = {}
+    for name in names:
+        if name == "panel":
+            out[name] = PanelNode(eng.sp_triggers_s, eng.release_s, eng.disconnect_s)
+        elif name == "experimenter":
+            out[name] = ExperimenterNode(eng.exp_triggers_s, [(c.t_s, c.setting, c.value) for c in sc.settings_changes])
+        elif name == "stick":
+            sp = dataclasses.replace(sc.stick, hands_off_window=(eng.hands_off_s, eng.hands_on_s),
+                                     seed=sc.seed if sc.stick.seed == 1 else sc.stick.seed)
+            src = StickSource(sp, cfg.control.dt_s, pitch_gain=world.pitch_gain, roll_gain=world.roll_gain)
+            out[name] = StickNode(src, sc.task, roc_offset_m_s=cfg.condition.roc_m_s)
+        elif name == "controller":
+            out[name] = ControllerNode(cfg.control, world.trim_info, rudder_servo=rudder,
+                                       diag_every_ticks=cfg.logging.diag_every_ticks)
+        elif name == "servo":
+            u = world.trim.inputs
+            out[name] = ServoNode(cfg.servo, cfg.interlock,
+                                  trim_rad={"elevator": u.de_rad, "aileron": u.da_rad, "rudder": u.dr_rad})
+        elif name == "plant":
+            out[name] = (CaprPlantNode(world) if sc.model == "CAPR"
+                         else PlantNode(cfg.plant, world.trim, rudder_servo=rudder,
+                                        truth_every_ticks=cfg.logging.diag_every_ticks))
+        else:
+            raise ValueError(f"unknown node {name!r} (expected one of {', '.join(NODE_NAMES)})")
+    return out
+
+
+def frequency_grid() -> np.ndarray:
+    return np.logspace(-1, 1, 20)

@@ -1,0 +1,132 @@
+"""The crew's nodes: the evaluation pilot's stick, the safety-pilot panel, the experimenter station.
+
+They script what a flight-test crew does (DESIGN 2.2, issue "bench" item 3): the safety pilot and
+the experimenter press their triggers per axis, the evaluation pilot initiates hands-off, then flies
+the task; the experimenter changes settings during the run, each as ``VssSetting`` frames followed
+by a ``COMMIT``. Any of them can be replaced by a real device on the bus.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.nodes.plant import cycle_ticks
+from vsis_hil.protocol.names import SETTING_IDS
+from vsis_hil.stick import StickObservation, StickSource
+from vsis_hil.task import RocTaskParams
+
+
+class StickNode(NodeLogic):
+    """The evaluation pilot: a stick source flying the task from what the pilot sees."""
+
+    name = "stick"
+    dbc_nodes = ("STICK",)
+    peers = ("CONTROLLER",)
+
+    def __init__(self, source: StickSource, task: RocTaskParams, *, roc_offset_m_s: float = 0.0) -> None:
+        self.source = source
+        self.task = task
+        self.roc_offset = roc_offset_m_s
+        self.consumes = {"SensorAirData2": "sim", "SensorAttitude": "sim"}
+
+    def init(self, ctx) -> None:
+        super().init(ctx)
+        self.cycle = cycle_ticks(ctx.protocol, "Stick", ctx.dt_s)
+        self.value = (0.0, 0.0, True)
+
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+        t = tick * self.ctx.dt_s
+        air = inbox.get("SensorAirData2")
+        att = inbox.get("SensorAttitude")
+        roc = air["roc_m_s"] if air else 0.0
+        phi = att["phi_rad"] if att else 0.0
+        obs = StickObservation(roc_error_m_s=self.task.command_m_s(t) + self.roc_offset - roc,
+                               phi_error_rad=-phi, task_active=self.task.active(t))
+        self.value = self.source.step(t, obs)
+        if tick % self.cycle:
+            return {}
+        pq, pr, hands = self.value
+        return {"Stick": {"pitch_deg": pq, "roll_deg": pr, "hands_on": int(hands)}}
+
+
+def _held(t: float, on: float | None, off: float | None) -> bool:
+    return on is not None and t >= on and (off is None or t < off)
+
+
+class PanelNode(NodeLogic):
+    """The safety pilot's panel: both triggers from ``triggers_s`` until ``release_s``."""
+
+    name = "panel"
+    dbc_nodes = ("SP_PANEL",)
+    consumes: dict = {}
+
+    def __init__(self, triggers_s: float | None, release_s: float | None = None,
+                 disconnect_s: float | None = None, disconnect_hold_s: float = 0.5) -> None:
+        self.triggers_s = triggers_s
+        self.release_s = release_s
+        self.disconnect_s = disconnect_s
+        self.disconnect_hold_s = disconnect_hold_s
+
+    def init(self, ctx) -> None:
+        super().init(ctx)
+        self.cycle = cycle_ticks(ctx.protocol, "SafetyPilotPanel", ctx.dt_s)
+
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+        if tick % self.cycle:
+            return {}
+        t = tick * self.ctx.dt_s
+        held = int(_held(t, self.triggers_s, self.release_s))
+        disc = self.disconnect_s is not None and self.disconnect_s <= t < self.disconnect_s + self.disconnect_hold_s
+        return {"SafetyPilotPanel": {"trigger_pitch": held, "trigger_roll": held, "disconnect": int(disc),
+                                     "column_force_n": 0.0, "wheel_force_n": 0.0}}
+
+
+class ExperimenterNode(NodeLogic):
+    """The experimenter station: triggers, and settings changes at given times."""
+
+    name = "experimenter"
+    dbc_nodes = ("EXP_STATION",)
+
+    def __init__(self, triggers_s: float | None, changes: Sequence[tuple[float, str, float]] = (),
+                 release_s: float | None = None) -> None:
+        self.triggers_s = triggers_s
+        self.release_s = release_s
+        self.consumes = {"VssSettingAck": "fbw", "InterlockStatus": "fbw"}
+        # group changes at the same time into one transaction: stage each, then COMMIT
+        by_time: dict[float, list[tuple[str, float]]] = {}
+        for t, name, value in sorted(changes, key=lambda c: c[0]):
+            by_time.setdefault(float(t), []).append((name, float(value)))
+        self.transactions = sorted(by_time.items())
+
+    def init(self, ctx) -> None:
+        super().init(ctx)
+        self.cycle = cycle_ticks(ctx.protocol, "ExperimenterTriggers", ctx.dt_s)
+        gap = max(1, round((ctx.protocol.message("VssSetting").min_interval_ms or 10) / (ctx.dt_s * 1000)))
+        self.queue: list[tuple[int, dict]] = []
+        seq = 0
+        for t, items in self.transactions:
+            k = round(t / ctx.dt_s)
+            for name, value in items:
+                self.queue.append((k, {"setting_id": SETTING_IDS[name], "value": value, "sequence": seq % 256}))
+                seq += 1
+                k += gap
+            self.queue.append((k, {"setting_id": SETTING_IDS["COMMIT"], "value": 0.0, "sequence": seq % 256}))
+            seq += 1
+        self.acks: list[dict] = []
+
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+        out: dict[str, dict] = {}
+        if inbox.fresh.get("VssSettingAck"):
+            ack = dict(inbox.get("VssSettingAck"))
+            ack["tick"] = tick
+            self.acks.append(ack)
+        if self.queue and self.queue[0][0] <= tick:
+            out["VssSetting"] = self.queue.pop(0)[1]
+        if tick % self.cycle == 0:
+            held = int(_held(tick * self.ctx.dt_s, self.triggers_s, self.release_s))
+            out["ExperimenterTriggers"] = {"trigger_pitch": held, "trigger_roll": held, "fault_reset": 0}
+        return out
+
+    def finish(self) -> dict:
+        return {"setting_acks": list(self.acks)}

@@ -1,0 +1,176 @@
+"""The servo-emulator node: elevator, aileron (and rudder) servos with the engage interlock.
+
+Consumes the controller's ``SurfaceCmd`` (E2E checked: a valid frame this tick is ``cmd_ok``, a
+failing one ``cmd_e2e_error``), the safety-pilot panel, the experimenter triggers, the stick's
+hands-on sensor, the controller's heartbeat, and from the simulation bus the surface loads (hinge
+moments), the mechanical controls' position and the pressure altitude. Publishes each servo's
+status every tick (rudder at its DBC rate), the headroom frames at 50 Hz, and the interlock status
+at 50 Hz and at once on every transition. Interlock transitions are logged as events with their
+reason.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+from servo_emulator.first_order import ServoBank
+from servo_emulator.interlock import INTERLOCK, Interlock, InterlockInputs, Reason, State, initial_state
+from servo_emulator.model import AxisInputs
+from servo_emulator.params import InterlockParams, ServoParams
+from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
+
+_AXES = {"elevator": ("Elevator", "de"), "aileron": ("Aileron", "da"), "rudder": ("Rudder", "dr")}
+_DBC_NODE = {"elevator": "SERVO_ELEV", "aileron": "SERVO_AIL", "rudder": "SERVO_RUD"}
+
+
+class ServoNode(NodeLogic):
+    """Node logic of the servo emulator."""
+
+    name = "servo"
+
+    def __init__(self, servo: ServoParams, interlock: InterlockParams, *, trim_rad: Mapping[str, float],
+                 interlock_logic: Interlock = INTERLOCK, status_cycle_ticks: Mapping[str, int] | None = None) -> None:
+        self.servo_params = servo
+        self.interlock_params = interlock
+        self.interlock_logic = interlock_logic
+        self.trim_rad = dict(trim_rad)
+        self.axes = list(servo.axes())
+        self.dbc_nodes = tuple(_DBC_NODE[a] for a in self.axes)
+        self.consumes = {
+            "SurfaceCmd": "fbw", "SafetyPilotPanel": "fbw", "ExperimenterTriggers": "fbw", "Stick": "fbw",
+            "Heartbeat_CONTROLLER": "fbw", "VssSetting": "fbw",
+            "SurfaceLoads": "sim", "MechControls": "sim", "SensorAirData2": "sim",
+        }
+        self.peers = ("CONTROLLER", "PLANT")
+        self._status_cycle = dict(status_cycle_ticks or {})
+
+    def init(self, ctx) -> None:
+        super().init(ctx)
+        proto = ctx.protocol
+        self.bank = ServoBank(self.servo_params, ctx.dt_s,
+                              surface_rad={a: self.trim_rad.get(a, 0.0) for a in self.axes})
+        self.il_state = initial_state()
+        self.il_out = None
+        self.staged_model: str | None = None
+        for a in self.axes:
+            cyc = proto.message(f"{_AXES[a][0]}ServoStatus").cycle_time_ms or 1
+            self._status_cycle.setdefault(a, max(1, round(cyc / (ctx.dt_s * 1000))))
+        self._aux_cycle = max(1, round((proto.message("ElevatorServoAux").cycle_time_ms or 20) / (ctx.dt_s * 1000)))
+        self._il_cycle = max(1, round((proto.message("InterlockStatus").cycle_time_ms or 20) / (ctx.dt_s * 1000)))
+        self.last_out: dict = {}
+        self.events: list[dict] = []
+        self.sat_ticks = {a: 0 for a in self.axes}
+        self.active_ticks = 0
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def _interlock_inputs(self, inbox: Inbox, faults: bool, overpowered: bool) -> InterlockInputs:
+        sp = inbox.get("SafetyPilotPanel") or {}
+        ex = inbox.get("ExperimenterTriggers") or {}
+        st = inbox.get("Stick") or {}
+        hb_fresh = inbox.fresh.get("Heartbeat_CONTROLLER", 0) > 0
+        hb = inbox.get("Heartbeat_CONTROLLER") or {}
+        return InterlockInputs(
+            sp_trig_pitch=bool(sp.get("trigger_pitch", 0)), sp_trig_roll=bool(sp.get("trigger_roll", 0)),
+            exp_trig_pitch=bool(ex.get("trigger_pitch", 0)), exp_trig_roll=bool(ex.get("trigger_roll", 0)),
+            sp_disconnect=bool(sp.get("disconnect", 0)),
+            hands_on=bool(st.get("hands_on", 1)),
+            stick_pitch_deg=float(st.get("pitch_deg", 0.0)), stick_roll_deg=float(st.get("roll_deg", 0.0)),
+            cmd_ok=inbox.fresh.get("SurfaceCmd", 0) > 0,
+            cmd_e2e_error=bool(inbox.errors.get("SurfaceCmd")) and any(
+                o.name != "TIMEOUT" for o in inbox.errors["SurfaceCmd"]),
+            heartbeat_ok=hb_fresh and hb.get("node_state") == NODE_STATES["RUNNING"],
+            servo_fault=faults, overpowered=overpowered,
+            reset_request=bool(ex.get("fault_reset", 0)),
+        )
+
+    def _settings(self, inbox: Inbox) -> None:
+        if not inbox.fresh.get("VssSetting"):
+            return
+        s = inbox.get("VssSetting")
+        sid = int(s["setting_id"])
+        if sid == SETTING_IDS["ACTUATOR_MODEL"]:
+            self.staged_model = "first_order" if round(s["value"]) == 1 else "nonlinear"
+        elif sid == SETTING_IDS["COMMIT"] and self.staged_model is not None:
+            if self.staged_model != self.bank.model:
+                self.bank.set_model(self.staged_model)
+                self.ctx.event("actuator_model", {"model": self.staged_model})
+            self.staged_model = None
+
+    # -- the tick ----------------------------------------------------------------------------------
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+        self._settings(inbox)
+        cmd = inbox.get("SurfaceCmd")
+        loads = inbox.get("SurfaceLoads") or {}
+        mech = inbox.get("MechControls") or {}
+        air = inbox.get("SensorAirData2") or {}
+        sp = inbox.get("SafetyPilotPanel") or {}
+        alt = float(air.get("alt_m", 0.0))
+        engaged = self.il_out is not None and self.il_out.active
+        forces = {"elevator": float(sp.get("column_force_n", 0.0)), "aileron": float(sp.get("wheel_force_n", 0.0)),
+                  "rudder": 0.0}
+        inputs = {}
+        for a in self.axes:
+            _, short = _AXES[a]
+            mech_rad = float(mech.get(f"{short}_mech_rad", self.trim_rad.get(a, 0.0)))
+            cmd_rad = float(cmd[f"{short}_cmd_rad"]) if cmd is not None else mech_rad
+            inputs[a] = AxisInputs(cmd_rad=cmd_rad, hinge_moment_nm=float(loads.get(f"h{short[1]}_nm", 0.0)),
+                                   pressure_alt_m=alt, engaged=engaged, mech_rad=mech_rad,
+                                   sp_force_n=forces[a])
+        outs = self.bank.step(inputs)
+        faults = any(o.fault for o in outs.values())
+        overpowered = any(o.overpowered for o in outs.values())
+        il_in = self._interlock_inputs(inbox, faults, overpowered)
+        prev_state = self.il_out.state if self.il_out is not None else State.DECLUTCHED
+        self.il_out, self.il_state = self.interlock_logic.step(self.interlock_params, self.il_state, il_in)
+        il = self.il_out
+        if il.event != Reason.NONE:
+            ev = {"tick": tick, "reason": il.event.name, "from": State(prev_state).name, "to": il.state.name,
+                  "cmd_age_ticks": il.cmd_age_ticks, "e2e_errors": il.e2e_errors}
+            self.events.append(ev)
+            self.ctx.event("interlock", ev)
+        active = il.active
+        self.active_ticks += active
+        out: dict[str, dict] = {}
+        for a in self.axes:
+            o = outs[a]
+            self.sat_ticks[a] += bool(o.saturated)
+            if tick % self._status_cycle[a] == 0:
+                out[f"{_AXES[a][0]}ServoStatus"] = self.ctx.protocol.message(f"{_AXES[a][0]}ServoStatus").clip({
+                    "surface_rad": o.surface_rad, "servo_rad": o.servo_rad, "current_a": o.current_a,
+                    "engaged": int(o.engaged), "active": int(active), "saturated": int(o.saturated),
+                    "torque_limited": int(o.torque_limited), "fault": int(o.fault),
+                    "reduction_active": int(o.reduction_active)})
+            if tick % self._aux_cycle == 0:
+                out[f"{_AXES[a][0]}ServoAux"] = self.ctx.protocol.message(f"{_AXES[a][0]}ServoAux").clip({
+                    "headroom_up_a": o.headroom_up_a, "headroom_down_a": o.headroom_down_a,
+                    "headroom_up_rad": o.headroom_up_rad, "headroom_down_rad": o.headroom_down_rad,
+                    "i_max_a": o.i_max_a, "actuator_model": int(self.bank.model == "first_order")})
+        if tick % self._il_cycle == 0 or il.event != Reason.NONE:
+            out["InterlockStatus"] = {
+                "state": int(il.state), "reason": int(il.last_reason), "armed_pitch": int(il.armed_pitch),
+                "armed_roll": int(il.armed_roll), "fault_latched": int(il.fault_latched),
+                "event_count": il.event_count % 256}
+        self.last_out = outs
+        if tick % 10 == 0:
+            diag = {"interlock_state": int(il.state), "cmd_age_ticks": il.cmd_age_ticks,
+                    "e2e_errors": il.e2e_errors, "hands_off": int(il.hands_off)}
+            for a in self.axes:
+                o = outs[a]
+                _, short = _AXES[a]
+                diag.update({f"{short}_surface_rad": o.surface_rad, f"{short}_servo_rad": o.servo_rad,
+                             f"{short}_cmd_rad": inputs[a].cmd_rad, f"{short}_cmd_delayed_rad": o.cmd_delayed_rad,
+                             f"{short}_current_a": o.current_a, f"{short}_i_max_a": o.i_max_a,
+                             f"{short}_load_current_a": o.load_current_a, f"{short}_saturated": int(o.saturated),
+                             f"{short}_headroom_up_rad": o.headroom_up_rad,
+                             f"{short}_headroom_down_rad": o.headroom_down_rad,
+                             f"{short}_hinge_nm": inputs[a].hinge_moment_nm})
+            self.ctx.log("/diag/servo", diag)
+        return out
+
+    def finish(self) -> dict:
+        dt = self.ctx.dt_s
+        return {"interlock_events": list(self.events),
+                "active_s": self.active_ticks * dt,
+                "saturated_s": {a: n * dt for a, n in self.sat_ticks.items()},
+                "final_state": State(self.il_out.state).name if self.il_out is not None else "DECLUTCHED"}
