@@ -23,6 +23,8 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "sim_plant.cli",
     "servo_emulator.cli",
     "vsis_hil.mcaplog.cli",
+    "vsis_hil.replay.cli",
+    "vsis_hil.bench.cli",
 )
 
 EPILOG = """examples:
