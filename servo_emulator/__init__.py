@@ -1,0 +1,12 @@
+"""Emulator of the Citation II autopilot servos that the experimental fly-by-wire system drives.
+
+Torque-limited servos (current band, cable stretch, hinge-moment load, rate limit, transport
+delay, mechanical stops, FL135 torque reduction) and the dual-trigger engage interlock, as pure
+cores (Scholten et al. 2020, section VI; DESIGN 2.2). See ``docs/servo.md``.
+
+Modules: :mod:`~servo_emulator.params` (configuration), :mod:`~servo_emulator.model` (non-linear
+servo), :mod:`~servo_emulator.first_order` (first-order approximation, ``ServoAxis`` and
+``ServoBank``), :mod:`~servo_emulator.authority` (static authority and calibration),
+:mod:`~servo_emulator.interlock` (engage interlock), :mod:`~servo_emulator.mutants` (broken
+interlocks for verification), :mod:`~servo_emulator.cli` (``vsis-hil servo``).
+"""

@@ -134,10 +134,10 @@ def _plant(plant):
 
 def _condition(plant, alt_m: float, ias_m_s: float, mistrim_ias_m_s: float):
     from sim_plant.trim import trim
-    tab = trim(plant, alt_m, ias_m_s=ias_m_s).tab_rad
+    tr = trim(plant, alt_m, ias_m_s=ias_m_s)
     if mistrim_ias_m_s == 0.0:
-        return trim(plant, alt_m, ias_m_s=ias_m_s)
-    return trim(plant, alt_m, ias_m_s=ias_m_s + mistrim_ias_m_s, tab_rad=tab)
+        return tr
+    return trim(plant, alt_m, ias_m_s=ias_m_s + mistrim_ias_m_s, tab_rad=tr.tab_rad)
 
 
 def _moments(plant, tr, de: float, da: float, dr: float) -> tuple[float, float, float]:

@@ -225,7 +225,7 @@ class ServoParams:
 
 @dataclass(frozen=True)
 class InterlockParams:
-    """Engage interlock thresholds (key ``servo_interlock``); counts are 1 kHz ticks."""
+    """Engage interlock thresholds (key ``interlock``); counts are 1 kHz ticks."""
 
     cmd_timeout_ticks: int = field(default=3, metadata={
         "ge": 1, "le": 1000, "unit": "tick",

@@ -8,11 +8,9 @@ checked against the non-linear model itself, driven by the plant's hinge-moment 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
-import numpy as np
 import pytest
 
 from servo_emulator import authority as auth
