@@ -82,11 +82,14 @@ RECORD = ("t", "q", "theta", "phi", "phi_dot", "theta_dot", "p", "r", "beta", "d
 
 def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
         active: Callable[[float], bool] = lambda t: True,
-        on_tick: Callable[[int, float, ControlLaw], None] | None = None) -> dict[str, np.ndarray]:
+        on_tick: Callable[[int, float, ControlLaw], None] | None = None,
+        manual: Callable[[float], tuple[float, float, float]] | None = None) -> dict[str, np.ndarray]:
     """Fly ``duration_s`` from trim; returns true motion, commands and reference signals per tick.
 
     ``stick(t) -> (pitch_deg, roll_deg)``; ``active(t)`` is the servos' active flag; ``on_tick``
-    is called before each law step (e.g. to commit a setting at a given tick).
+    is called before each law step (e.g. to commit a setting at a given tick). While the servos are
+    not active the surfaces stay where they are, or follow ``manual(t) -> (de, da, dr)`` increments
+    from trim (the safety pilot flying).
     """
     sim = PlantSimulator(cond.plant_params, cond.trim, DT)
     u = list(cond.trim.inputs.as_tuple())
@@ -121,7 +124,12 @@ def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
         log["nu_h_q"][k] = d["nu_h_q"]
         log["nu_h_p"][k] = d["nu_h_p"]
         log["engaged"][k] = d["engaged"]
-        u[0], u[1], u[2] = cmd.de_cmd_rad, cmd.da_cmd_rad, cmd.dr_cmd_rad
+        if d["engaged"]:
+            u[0], u[1], u[2] = cmd.de_cmd_rad, cmd.da_cmd_rad, cmd.dr_cmd_rad
+        elif manual is not None:
+            m = manual(t)
+            u[0], u[1], u[2] = (cond.trim.inputs.de_rad + m[0], cond.trim.inputs.da_rad + m[1],
+                                cond.trim.inputs.dr_rad + m[2])
         out = sim.step(u)
     return log
 

@@ -13,7 +13,8 @@ Stages of one 1 kHz step (paper section III; the numbers are the stages in :func
 6. **Sideslip controller** (eq. 12): the yaw-rate demand ``r_mod``.
 7. **Linear controller** (eq. 18-20): virtual control ``nu`` in Euler accelerations and body yaw
    acceleration, mapped to body accelerations.
-8. **INDI** (eq. 11): ``u = Mc^-1 J (nu - omega_dot_0) + delta_0``; zero increment when not engaged.
+8. **INDI** (eq. 11): ``u = Mc^-1 J (nu - omega_dot_0) + delta_0``; when not engaged the command is
+   the measured surface position (zero increment), and at engage it fades into the INDI command.
 9. **Integrators** advance unless not engaged or their actuator is saturated (anti-windup).
 
 :class:`ControlLaw` wraps the pure :func:`law_step` with its coefficients and state, the run-time
@@ -147,6 +148,7 @@ class LawState(NamedTuple):
     engaged: bool           # engaged at the previous step
     u_req: tuple            # (pitch, roll) requested input of the previous step
     h_euler: tuple          # (theta_ddot_h, phi_ddot_h) hedge of the previous step
+    fade: float             # engage fade-in factor of the previous step, 0 .. 1
 
 
 # filter channel layout
@@ -224,7 +226,7 @@ def initial_state(c: LawCoefficients, x: LawInputs) -> LawState:
         u_prev=(x.da_rad, x.de_rad, x.dr_rad),
         alloc=allocation(c.model, qbar, c.params.indi.rudder_servo),
         stick_buf=np.zeros((c.buffer_len, 2)), stick_idx=0, engaged=False,
-        u_req=(0.0, 0.0), h_euler=(0.0, 0.0))
+        u_req=(0.0, 0.0), h_euler=(0.0, 0.0), fade=0.0)
 
 
 def stick_requests(c: LawCoefficients, buf: np.ndarray, idx: int, stick_pitch: float,
@@ -353,13 +355,22 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
                                           sphi, cphi, ttheta, ctheta, phi_dot, theta_dot,
                                           p_.indi.euler_cos_min)
 
-    # 8. INDI (eq. 11)
+    # 8. INDI (eq. 11); not engaged, the command follows the measured surfaces (zero increment),
+    #    and at engage it fades from them to the INDI command
     du_a, du_e, du_r = indi.increment(alloc, nu_p - pd0, nu_q - qd0, nu_r - rd0)
     if engaged:
-        cmd_a, cmd_e = da0 + du_a, de0 + du_e
-        cmd_r = dr0 + du_r if alloc.three_axis else dr0
+        t_fade = p_.indi.engage_fade_s
+        fade = 1.0 if t_fade <= 0.0 else min(1.0, s.fade + dt / t_fade)
+        req_r = dr0 + du_r if alloc.three_axis else dr0
+        if fade < 1.0:
+            cmd_a = x.da_rad + fade * (da0 + du_a - x.da_rad)
+            cmd_e = x.de_rad + fade * (de0 + du_e - x.de_rad)
+            cmd_r = x.dr_rad + fade * (req_r - x.dr_rad)
+        else:
+            cmd_a, cmd_e, cmd_r = da0 + du_a, de0 + du_e, req_r
     else:
-        cmd_a, cmd_e, cmd_r = da0, de0, dr0
+        fade = 0.0
+        cmd_a, cmd_e, cmd_r = x.da_rad, x.de_rad, x.dr_rad
 
     # 9. integrators with anti-windup (frozen while not engaged or their actuator saturates)
     if engaged:
@@ -372,11 +383,11 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
     state = LawState(f1=f1, f2=f2, pitch=pitch_next, roll=roll_next, int_theta=int_theta,
                      int_phi=int_phi, int_beta=int_beta, u_prev=(cmd_a, cmd_e, cmd_r), alloc=alloc,
                      stick_buf=buf, stick_idx=idx, engaged=engaged, u_req=(u_q, u_p),
-                     h_euler=(theta_hc, phi_hc))
+                     h_euler=(theta_hc, phi_hc), fade=fade)
     mq = alloc.qbar_pa
     m = c.mc_per_qbar
     diag = {
-        "engaged": engaged, "capr_mode": st.capr_mode, "pch": st.pch,
+        "engaged": engaged, "capr_mode": st.capr_mode, "pch": st.pch, "engage_fade": fade,
         "nu_p": nu_p, "nu_q": nu_q, "nu_r": nu_r, "nu_phi": nu_phi, "nu_theta": nu_theta,
         "nu_h_p": ph, "nu_h_q": qh, "nu_h_r": rh,
         "theta_ref_rad": theta_ref, "theta_dot_ref_rad_s": theta_dot_ref, "theta_ddot_ref_rad_s2": theta_dd_ref,

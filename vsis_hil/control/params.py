@@ -119,6 +119,12 @@ class IndiParams:
     qbar_min_pa: float = field(default=500.0, metadata={
         "gt": 0, "unit": "Pa", "doc": "floor of the dynamic pressure the inverse is computed at "
                                       "(keeps the gain finite at low airspeed)"})
+    engage_fade_s: float = field(default=0.2, metadata={
+        "ge": 0, "le": 5.0, "unit": "s",
+        "doc": "at engage the command fades linearly from the measured surface position to the "
+               "INDI command over this time (assumption; 0: switch at once). Tracking the aircraft "
+               "before engage leaves only a small increment at the switch (the acceleration the "
+               "Kddot < 1 feed-forward and the sideslip loop ask for); the fade removes even that"})
     euler_cos_min: float = field(default=0.1, metadata={
         "gt": 0, "lt": 1, "doc": "floor of |cos(phi)|, |cos(theta)| in the Euler-rate mapping "
                                  "(its singularity at 90 deg bank or pitch)"})

@@ -112,6 +112,9 @@ def cap_coefficients(cap: float, zeta_q: float, k_theta: float, t_theta2_s: floa
                      g_m_s2: float = 9.80665) -> tuple[float, float, float, float]:
     """``(a1, a2, b1, b2)`` of the CAP model, eq. 15."""
     b2 = cap * tas_m_s / (g_m_s2 * t_theta2_s)
+    if not b2 > 0:
+        raise ConfigError("cap", f"expected a stable model (CAP V / (g T_theta2) > 0), got CAP {cap!r}, "
+                                 f"V {tas_m_s!r}, T_theta2 {t_theta2_s!r}")
     return k_theta, k_theta / t_theta2_s, 2.0 * zeta_q * math.sqrt(b2), b2
 
 
