@@ -9,6 +9,7 @@ from vsis_hil.cliutil import CommandResult, add_json_flag
 EXAMPLES = """examples:
   vsis-hil log info run.mcap            topics, counts, rates, duration, E2E faults
   vsis-hil log info run.mcap --json     the same as one JSON document
+  vsis-hil log export run.mcap --to candump   the raw frames as a candump log (asc, blf, trc, csv, mat)
 A file whose writer was killed is read up to its last complete chunk and reported TRUNCATED.
 """
 
@@ -22,6 +23,9 @@ def register_cli(subparsers) -> None:
     info.add_argument("file", metavar="FILE", help="MCAP file (complete or truncated)")
     add_json_flag(info)
     info.set_defaults(func=_info)
+    from vsis_hil.replay.cli import register_export
+
+    register_export(log_sub)
 
 
 def _info(args) -> CommandResult:
