@@ -24,7 +24,6 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "servo_emulator.cli",
     "vsis_hil.mcaplog.cli",
     "vsis_hil.replay.cli",
-    "vsis_hil.replay.cli",
     "vsis_hil.bench.cli",
 )
 
