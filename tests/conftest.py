@@ -49,6 +49,7 @@ SOCKETCAN_OK, SOCKETCAN_WHY = socketcan_available()
 
 INTERFACE_PARAMS = [
     pytest.param("virtual", id="virtual"),
+    pytest.param("vsis_local", id="vsis_local"),
     pytest.param("udp_multicast", id="udp_multicast", marks=[
         pytest.mark.multicast, pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)]),
     pytest.param("socketcan", id="socketcan", marks=[
@@ -67,10 +68,10 @@ def bus_interface(request) -> str:
 @pytest.fixture
 def bus_channels(bus_interface):
     """python-can keyword arguments of two buses (fbw, sim) private to this test."""
-    if bus_interface == "virtual":
+    if bus_interface in ("virtual", "vsis_local"):
         tag = uuid.uuid4().hex[:8]
-        return {"fbw": {"interface": "virtual", "channel": f"t_fbw_{tag}"},
-                "sim": {"interface": "virtual", "channel": f"t_sim_{tag}"}}
+        return {"fbw": {"interface": bus_interface, "channel": f"t_fbw_{tag}"},
+                "sim": {"interface": bus_interface, "channel": f"t_sim_{tag}"}}
     if bus_interface == "udp_multicast":
         port = next(_MULTICAST_PORTS)
         return {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.1", "port": port},

@@ -33,8 +33,8 @@ SETTING_NAMES = ("CAP", "ZETA_Q", "OMEGA_P", "ZETA_P", "STICK_GAIN_PITCH", "STIC
 
 
 def _default_buses() -> dict[str, BusConfig]:
-    return {"fbw": BusConfig(interface="virtual", channel="vsis_fbw"),
-            "sim": BusConfig(interface="virtual", channel="vsis_sim")}
+    return {"fbw": BusConfig(interface="vsis_local", channel="vsis_fbw"),
+            "sim": BusConfig(interface="vsis_local", channel="vsis_sim")}
 
 
 @dataclass(frozen=True)

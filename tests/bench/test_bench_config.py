@@ -15,7 +15,7 @@ def test_shipped_default_is_the_default_scenario():
     assert (cfg.control.settings.cap, cfg.control.settings.zeta_q) == (0.9, 0.5)
     assert cfg.scenario.model == "FULL" and cfg.scenario.duration_s == 60.0
     assert cfg.scenario.stick.source == "pilot" and cfg.scenario.stick.pitch.crossover_rad_s == 2.0
-    assert cfg.deployment.mode == "lockstep" and cfg.buses["fbw"].interface == "virtual"
+    assert cfg.deployment.mode == "lockstep" and cfg.buses["fbw"].interface == "vsis_local"
 
 
 def test_yaml_then_overrides(tmp_path):

@@ -101,7 +101,7 @@ def _private_buses(buses: dict[str, BusConfig], tag: str) -> dict[str, BusConfig
     """Virtual buses get channel names private to this run (several runs can share a process)."""
     out = {}
     for name, b in buses.items():
-        if b.interface == "virtual":
+        if b.interface in ("virtual", "vsis_local"):
             out[name] = replace(b, channel=f"{b.channel or name}-{tag}")
         else:
             out[name] = b

@@ -108,6 +108,14 @@ class BusRunner:
             if bus in self._dispatch:
                 self._dispatch[bus][protocol.message(name, bus).frame_id] = name
         self._node_id = NODE_IDS[logic.dbc_nodes[0]] if logic.dbc_nodes else 0
+        # receive only what this node consumes, the clock, and its peers' heartbeats (kernel filters
+        # on SocketCAN; send-side on vsis_local; read-side elsewhere)
+        peer_hb = [0x700 + NODE_IDS[p] for p in logic.peers]
+        for b, bus in self.buses.items():
+            ids = sorted({*self._dispatch[b], CLOCK_ID, *peer_hb})
+            set_filters = getattr(bus, "set_filters", None)
+            if set_filters is not None:
+                set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids])
         logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode=mode, log=self._diag, event=self._event))
 
     # -- time and logging --------------------------------------------------------------------------------
@@ -342,6 +350,11 @@ class ClockNode:
         self.progress = progress
         self.ticks_done = 0
         self._names = {v: k for k, v in NODE_IDS.items()}
+        wanted = sorted({ACK_ID, *(0x700 + i for i in set().union(*self.expected.values()))})
+        for bus in self.buses.values():
+            set_filters = getattr(bus, "set_filters", None)
+            if set_filters is not None:
+                set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in wanted])
 
     def _send_clock(self, tick: int) -> None:
         import can

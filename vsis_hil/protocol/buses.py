@@ -15,12 +15,16 @@ from typing import Any, Mapping
 from vsis_hil.errors import BusError, ConfigError
 
 
+#: interfaces without a bitrate (simulated or kernel-configured buses)
+_NO_BITRATE = ("virtual", "vsis_local", "udp_multicast", "socketcan")
+
+
 @dataclass(frozen=True)
 class BusConfig:
     """One named CAN bus."""
 
-    interface: str | None = field(default="virtual", metadata={
-        "doc": "python-can interface name (virtual, socketcan, udp_multicast, pcan, ...); "
+    interface: str | None = field(default="vsis_local", metadata={
+        "doc": "python-can interface name (vsis_local, virtual, socketcan, udp_multicast, pcan, ...); "
                "null = python-can's own configuration"})
     channel: str | None = field(default=None, metadata={"doc": "channel (vcan0, can0, a virtual channel name, a multicast group)"})
     bitrate: int = field(default=1_000_000, metadata={"gt": 0, "le": 1_000_000, "unit": "bit/s",
@@ -45,11 +49,11 @@ class BusConfig:
             kw["interface"] = self.interface
         if self.channel is not None:
             kw["channel"] = self.channel
-        if self.interface not in ("virtual",):
+        if self.interface not in _NO_BITRATE:
             kw.setdefault("bitrate", self.bitrate)
         if self.fd:
             kw["fd"] = True
-            if self.data_bitrate and self.interface not in ("virtual", "socketcan", "udp_multicast"):
+            if self.data_bitrate and self.interface not in (*_NO_BITRATE, "socketcan"):
                 kw.setdefault("data_bitrate", self.data_bitrate)
         kw["receive_own_messages"] = self.receive_own_messages
         return kw
