@@ -744,7 +744,7 @@ def _mat_table(path, spec, time_s, index, cols) -> _Table:
         bad = np.flatnonzero(np.isinf(v))
         if bad.size:
             raise InputFileError(f"{where(int(bad[0]))}: variable {name!r}: expected a finite "
-                                 f"number, got {v[bad[0]]!r}")
+                                 f"number, got {float(v[bad[0]])!r}")
     if not np.all(np.isfinite(time_s)):
         i = int(np.flatnonzero(~np.isfinite(time_s))[0])
         raise InputFileError(f"{path} sample {i + 1}: time is not a finite number")
@@ -769,7 +769,7 @@ def _load_mat(path: str) -> dict:
         return scipy.io.loadmat(path, simplify_cells=True)
     except NotImplementedError:  # scipy: "Please use HDF reader for matlab v7.3 files"
         return _load_mat73(path)
-    except (ValueError, TypeError, OSError) as err:
+    except Exception as err:  # scipy raises MatReadError, ValueError, TypeError, OSError, ...
         raise InputFileError(f"{path}: not a MATLAB .mat file scipy can read: {err}") from err
 
 
@@ -830,7 +830,7 @@ def _encode_tables(tables: list[_Table], protocol: Protocol) -> list[can.Message
                 values = dict(const)
                 e2e = {}
                 for c, v in raw:
-                    v = v * c.scale + c.offset
+                    v = float(v) * c.scale + c.offset
                     if c.py_name in ("counter", "crc") and c.signal in _E2E:
                         if v != int(v):
                             raise InputFileError(f"{tab.where(i)}: column {c.column!r}: "

@@ -1,0 +1,200 @@
+"""Broken recordings and mappings: each is refused whole with an error naming file and record.
+
+The table gives each broken file, named after its fault, and the exact error text (``{p}`` is the
+file's path, ``{m}`` the mapping's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.io
+
+from vsis_hil.errors import InputFileError
+from vsis_hil.replay.inputs import load_recording
+
+RATES_MAPPING = ("time: t\nsignals:\n  q: {signal: SensorRates.Q, unit: deg/s}\n"
+                 "  p: SensorRates.P\n  r: SensorRates.R\n")
+GOOD_LOG = "(1.000000) fbw 040#8ED00A1F153F0000\n"
+ASC_HEAD = "date Thu Jan 01 00:00:00.000 2026\nbase hex  timestamps absolute\nno internal events logged\n"
+
+TEXT_CASES = [
+    ("bad_line.log", GOOD_LOG + "garbage\n", None,
+     "{p} line 2: not a candump frame: 'garbage'"),
+    ("odd_hex_digits.log", GOOD_LOG + "(1.1) fbw 040#00112\n", None,
+     "{p} line 2: not a candump frame: '(1.1) fbw 040#00112'"),
+    ("short_id.log", GOOD_LOG + "(1.1) fbw 04#0011\n", None,
+     "{p} line 2: not a candump frame: '(1.1) fbw 04#0011'"),
+    ("unmapped_channel.log", "(1.0) vcan0 040#00112233\n(1.1) vcan0 100#0011\n", None,
+     "{p}: channel 'vcan0' maps to no bus (its frame ids fit no single bus); map it, e.g. "
+     "--map vcan0=fbw"),
+    ("bad_hex.asc", ASC_HEAD + " 0.000000 1  40  Rx   d 2 zz 00\n", None,
+     "{p} line 4: cannot read frame: ValueError: invalid literal for int() with base 16: 'zz'"),
+    ("cut_line.asc", ASC_HEAD + " 0.000000 1  40  R\n", None,
+     "{p} line 4: not a frame python-can's asc reader understands: '0.000000 1  40  R'"),
+    ("missing_bytes.asc", ASC_HEAD + " 0.000000 1  40  Rx   d 8 00 11 22\n", None,
+     "{p} line 4: DLC 8 but 3 data bytes"),
+    ("bad_cell.csv", "t,p,q,r\n0.0,0,1,0\n0.001,0,abc,0\n", RATES_MAPPING,
+     "{p} line 3: column 'q': expected a number, got 'abc'"),
+    ("out_of_range.csv", "t,p,q,r\n0.0,0,1,0\n0.001,0,500,0\n", RATES_MAPPING,
+     "{p} line 3: SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s, got 8.726646259971648"),
+    ("time_backwards.csv", "t,p,q,r\n0.0,0,1,0\n-0.001,0,5,0\n", RATES_MAPPING,
+     "{p} line 3: time -0.001 s is before the previous row's 0 s"),
+    ("missing_column.csv", "t,p,r\n0.0,0,1\n", RATES_MAPPING,
+     "{p} line 1: no column 'q' (the mapping {m} names it)"),
+    ("short_row.csv", "t,p,q,r\n0.0,0,1,0\n0.001,0,1\n", RATES_MAPPING,
+     "{p} line 3: expected 4 fields as in the header (line 1), got 3"),
+    ("partly_filled.csv", "t,p,q,r\n0.0,0,,0\n", RATES_MAPPING,
+     "{p} line 2: message SensorRates is partly filled: column 'q' empty"),
+    ("incomplete_header.csv", "time_s,SensorRates.P,SensorRates.Q\n0,0,0\n", None,
+     "{p}: message SensorRates: signal(s) R neither mapped to a column nor given under constants"),
+    ("ambiguous_message.csv", "time_s,Clock.Tick\n0,0\n", None,
+     "{p}: column 'Clock.Tick' (no mapping given, so columns must be named Message.Signal): "
+     "message 'Clock' is on several buses (fbw, sim); name the bus"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignals:\n  q: {signal: SensorRates.Q, unit: furlong}\n",
+     "{m}: signals.q.unit: expected a known unit (rad, deg, rad/s, deg/s, rad/s^2, deg/s^2, m, "
+     "ft, km, m/s, ft/min, ft/s, kt, km/h, g, m/s^2, N, lbf, N.m, A, s, ms, us, min), got 'furlong'"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignals:\n  q: {signal: SensorRates.Q, unit: ft}\n",
+     "{m}: signals.q.unit: cannot convert 'ft' (length) to the DBC unit 'rad/s' (angular rate)"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignals:\n  q: SensorRates.Q\n",
+     "{m}: message SensorRates: signal(s) P, R neither mapped to a column nor given under constants"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignals: [a, b\n",
+     "{m} line 3: not valid YAML: expected ',' or ']', but got '<stream end>'"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignal:\n  q: SensorRates.Q\n",
+     "{m}: unknown key 'signal' (expected constants, files, index, signals, time)"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignals:\n  q: {signal: SensorRates.Q, gain: 2}\n",
+     "{m}: signals.q: unknown key 'gain' (expected signal, unit, scale, offset)"),
+    ("ok.csv", "t,p,q,r\n0,0,1,0\n", "time: t\nsignals:\n  q: SensorRates.Qq\n",
+     "{m}: signals.q: message SensorRates has no signal 'Qq' (has Crc, Counter, P, Q, R)"),
+    ("no_header_end.asc", "date Thu Jan 01 00:00:00.000 2026\n 0.000000 1  40  Rx   d 1 00\n", None,
+     "{p} line 2: not a frame python-can's asc reader understands: '0.000000 1  40  Rx   d 1 00'"),
+    ("unknown.foo", "abc", None,
+     "{p}: unknown recording format '.foo'; expected one of .log, .asc, .blf, .trc, .mcap, .csv, "
+     ".mat, .yaml, .yml"),
+]
+
+
+@pytest.mark.parametrize("name, text, mapping, expected", TEXT_CASES,
+                         ids=[f"{c[0]}-{i}" for i, c in enumerate(TEXT_CASES)])
+def test_broken_text_inputs(tmp_path, name, text, mapping, expected):
+    p = tmp_path / name
+    p.write_text(text)
+    m = None
+    if mapping is not None:
+        m = tmp_path / "mapping.yaml"
+        m.write_text(mapping)
+    with pytest.raises(InputFileError) as err:
+        load_recording(p, mapping=m)
+    assert str(err.value) == expected.format(p=p, m=m)
+
+
+RATES = {"time": "t", "signals": {"q": "SensorRates.Q"},
+         "constants": {"SensorRates.P": 0, "SensorRates.R": 0}}
+V73_HEADER = (b"MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: Thu Jan  1 00:00:00 2026 "
+              b"HDF5 schema 1.00 .").ljust(116) + b"\0" * 8 + b"\x00\x02IM"
+
+
+def _mat(path, **variables):
+    scipy.io.savemat(path, variables)
+
+
+@pytest.mark.parametrize("name, make, expected", [
+    ("length_mismatch.mat", lambda p: _mat(p, t=np.arange(3.0), q=np.zeros(2)),
+     "{p}: variable 'q' has 2 samples, the time vector 3"),
+    ("infinite.mat", lambda p: _mat(p, t=np.arange(3.0), q=np.array([0, 0, np.inf])),
+     "{p} sample 3 (t=2 s): variable 'q': expected a finite number, got inf"),
+    ("out_of_range.mat", lambda p: _mat(p, t=np.arange(3.0), q=np.array([0, 0, 9.0])),
+     "{p} sample 3 (t=2 s): SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s, got 9.0"),
+    ("missing_variable.mat", lambda p: _mat(p, t=np.arange(3.0)),
+     "{p}: no variable 'q' (the mapping <mapping> names it)"),
+    ("not_a_mat.mat", lambda p: p.write_bytes(b"garbage" * 30),
+     "{p}: not a MATLAB .mat file scipy can read: Unknown mat file type, version 103, 101"),
+])
+def test_broken_mat_inputs(tmp_path, name, make, expected):
+    p = tmp_path / name
+    make(p)
+    with pytest.raises(InputFileError) as err:
+        load_recording(p, mapping=RATES)
+    assert str(err.value) == expected.format(p=p)
+
+
+def test_mat_v73_names_the_missing_package(tmp_path):
+    pytest.importorskip("scipy")
+    try:
+        import h5py  # noqa: F401
+        pytest.skip("h5py is installed: v7.3 files are read")
+    except ImportError:
+        pass
+    p = tmp_path / "v73.mat"
+    p.write_bytes(V73_HEADER + b"\0" * 400)
+    with pytest.raises(InputFileError) as err:
+        load_recording(p, mapping=RATES)
+    assert str(err.value) == (f"{p}: MATLAB v7.3 (HDF5) file; reading it needs the h5py package "
+                              f"(pip install h5py), or save it with -v7")
+
+
+def test_mat_v73_read_with_h5py(tmp_path, protocol):
+    h5py = pytest.importorskip("h5py")
+    p = tmp_path / "v73.mat"
+    with h5py.File(p, "w", userblock_size=512) as f:
+        f["t"] = np.arange(3.0).reshape(1, 3)
+        f["q"] = np.array([[0.0, 0.1, 0.2]])
+    with open(p, "r+b") as f:
+        f.write(V73_HEADER)
+    rec = load_recording(p, mapping=RATES, protocol=protocol)
+    assert [protocol.message("SensorRates").decode(m.data)["q_rad_s"] for m in rec.frames] == \
+        pytest.approx([0.0, 0.1, 0.2])
+
+
+def test_truncated_blf(tmp_path, synth_files):
+    data = open(synth_files["blf"], "rb").read()
+    p = tmp_path / "truncated.blf"
+    p.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputFileError, match=rf"^{p}: truncated: the header says {len(data)} bytes, "
+                                             rf"the file has {len(data) // 2} \(read \d+ frames\)$"):
+        load_recording(p)
+
+
+def test_not_a_blf(tmp_path):
+    p = tmp_path / "bad_magic.blf"
+    p.write_bytes(b"XXXX" + bytes(200))
+    with pytest.raises(InputFileError) as err:
+        load_recording(p)
+    assert str(err.value) == f"{p}: not a BLF file: BLFParseError: Unexpected file format"
+
+
+def test_bad_trc_line(tmp_path, synth_files):
+    lines = open(synth_files["trc"]).read().splitlines()
+    first = next(i for i, line in enumerate(lines) if not line.startswith(";"))
+    lines[first + 1] = lines[first + 1].replace(" DT ", " XX ")
+    p = tmp_path / "bad_type.trc"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputFileError, match=rf"^{p} line {first + 2}: not a frame python-can's trc "
+                                             r"reader understands: '"):
+        load_recording(p)
+
+
+def test_not_an_mcap(tmp_path):
+    p = tmp_path / "x.mcap"
+    p.write_bytes(b"hello world")
+    with pytest.raises(InputFileError) as err:
+        load_recording(p)
+    assert str(err.value) == f"{p}: not an MCAP file (bad magic b'hello wo')"
+
+
+def test_mcap_without_frames_or_dbc_topics(tmp_path):
+    from vsis_hil.mcaplog import McapLogger
+
+    p = tmp_path / "diag_only.mcap"
+    with McapLogger(p) as log:
+        log.log("/diag/x", {"a": 1.0})
+    with pytest.raises(InputFileError) as err:
+        load_recording(p)
+    assert str(err.value) == (f"{p}: neither raw frames nor decoded topics of the DBC's messages "
+                              f"(/can/<bus>/<Message>)")
+
+
+def test_no_such_file(tmp_path):
+    with pytest.raises(InputFileError) as err:
+        load_recording(tmp_path / "nope.log")
+    assert str(err.value) == f"{tmp_path / 'nope.log'}: no such file"
