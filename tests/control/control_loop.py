@@ -77,19 +77,22 @@ def measured(out, u: tuple[float, float, float, float, float], **others) -> LawI
 
 
 RECORD = ("t", "q", "theta", "phi", "phi_dot", "theta_dot", "p", "r", "beta", "de", "da", "dr",
+          "de_applied",
           "theta_dot_ref", "theta_ref", "phi_dot_ref", "phi_ref", "nu_h_q", "nu_h_p", "engaged")
 
 
 def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
         active: Callable[[float], bool] = lambda t: True,
         on_tick: Callable[[int, float, ControlLaw], None] | None = None,
-        manual: Callable[[float], tuple[float, float, float]] | None = None) -> dict[str, np.ndarray]:
+        manual: Callable[[float], tuple[float, float, float]] | None = None,
+        authority_rad: tuple[float, float, float] | None = None) -> dict[str, np.ndarray]:
     """Fly ``duration_s`` from trim; returns true motion, commands and reference signals per tick.
 
     ``stick(t) -> (pitch_deg, roll_deg)``; ``active(t)`` is the servos' active flag; ``on_tick``
     is called before each law step (e.g. to commit a setting at a given tick). While the servos are
     not active the surfaces stay where they are, or follow ``manual(t) -> (de, da, dr)`` increments
-    from trim (the safety pilot flying).
+    from trim (the safety pilot flying). ``authority_rad`` limits each surface to trim +- that much
+    (a position-saturating actuator that raises its saturation flag while clamped).
     """
     sim = PlantSimulator(cond.plant_params, cond.trim, DT)
     u = list(cond.trim.inputs.as_tuple())
@@ -97,6 +100,8 @@ def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
     log = {k: np.zeros(n) for k in RECORD}
     out = sim.step(u)
     law.reset(measured(out, u))
+    trim_u = cond.trim.inputs.as_tuple()
+    sat = [False, False, False]
     for k in range(n):
         t = k * DT
         tr = out.truth
@@ -104,7 +109,7 @@ def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
         if on_tick is not None:
             on_tick(k, t, law)
         cmd, d = law.step(measured(out, u, stick_pitch=sp, stick_roll=sr, hands_on=True,
-                                   servo_active=active(t)), DT)
+                                   servo_active=active(t), sat_de=sat[0], sat_da=sat[1], sat_dr=sat[2]), DT)
         sphi, cphi = math.sin(tr["phi_rad"]), math.cos(tr["phi_rad"])
         ttheta = math.tan(tr["theta_rad"])
         log["t"][k] = t
@@ -126,10 +131,16 @@ def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
         log["engaged"][k] = d["engaged"]
         if d["engaged"]:
             u[0], u[1], u[2] = cmd.de_cmd_rad, cmd.da_cmd_rad, cmd.dr_cmd_rad
+            if authority_rad is not None:
+                for i in range(3):
+                    lo, hi = trim_u[i] - authority_rad[i], trim_u[i] + authority_rad[i]
+                    sat[i] = not lo <= u[i] <= hi
+                    u[i] = min(max(u[i], lo), hi)
         elif manual is not None:
             m = manual(t)
             u[0], u[1], u[2] = (cond.trim.inputs.de_rad + m[0], cond.trim.inputs.da_rad + m[1],
                                 cond.trim.inputs.dr_rad + m[2])
+        log["de_applied"][k] = u[0]
         out = sim.step(u)
     return log
 

@@ -147,3 +147,30 @@ def test_settings_switch_mid_manoeuvre_is_bumpless(cond):
     # steady value without overshoot (the old zeta 0.15 model oscillated)
     assert np.all(np.diff(log["theta_dot_ref"][switch_k + 200:]) > 0.0)
     assert np.any(np.diff(log["theta_dot_ref"][1000:switch_k]) < 0.0)
+
+
+def test_pch_slows_the_reference_under_saturation(cond, capsys):
+    """Elevator authority of +-1 deg around trim (the flight test's figure), full-stick doublet at
+    CAP 0.25, zeta_q 0.15: with PCH the reference model is hedged by what the elevator could not
+    deliver, so it asks for less, the aircraft stays closer to it and saturates for less time."""
+    authority = (1.0 * DEG, 5.6 * DEG, 5.0 * DEG)
+    stick = lambda t: (doublet(t, start_s=1.0, width_s=1.0, amp=20.0), 0.0)
+    results = {}
+    for pch in (True, False):
+        log = run(cond, law_for(cond, cap=0.25, zeta_q=0.15, pch=pch), stick, 10.0, authority_rad=authority)
+        saturated = np.abs(log["de_applied"] - cond.trim.inputs.de_rad) >= authority[0] - 1e-12
+        results[pch] = dict(ref_peak=np.max(np.abs(log["theta_dot_ref"])), error=nrmse(log["q"], log["theta_dot_ref"]),
+                            sat_s=saturated.sum() * DT, asked=np.ptp(log["de"]), log=log, saturated=saturated)
+    on, off = results[True], results[False]
+    with capsys.disabled():
+        for name, r in (("on", on), ("off", off)):
+            print(f"\n  PCH {name}: reference peak {r['ref_peak'] / DEG:.2f} deg/s, NRMSE {100 * r['error']:.1f} %, "
+                  f"elevator saturated {r['sat_s']:.2f} s, elevator asked {r['asked'] / DEG:.2f} deg peak to peak")
+    assert on["ref_peak"] < 0.8 * off["ref_peak"]
+    assert on["error"] < 0.7 * off["error"]
+    assert on["sat_s"] < off["sat_s"]
+    assert on["asked"] < off["asked"]
+    # the hedge acts only where the servo falls short: nothing before the doublet
+    hedge = on["log"]["nu_h_q"]
+    assert np.max(np.abs(hedge[:900])) < 1e-9
+    assert np.max(np.abs(hedge[on["saturated"]])) > 0.05
