@@ -183,17 +183,22 @@ class ServoBank:
     dt : float
         Sample time, s.
     surface_rad : mapping of axis name to initial surface position, rad (default 0).
+    hinge_moment_nm : mapping of axis name to the initial hinge moment, N m (default 0): the
+        controls then start off the surface by the cable stretch, at rest.
     """
 
     def __init__(self, params: ServoParams, dt: float = 1e-3,
-                 surface_rad: Mapping[str, float] | None = None) -> None:
+                 surface_rad: Mapping[str, float] | None = None,
+                 hinge_moment_nm: Mapping[str, float] | None = None) -> None:
         self.params = params
         init = dict(surface_rad or {})
-        unknown = set(init) - set(params.axes())
-        if unknown:
-            raise KeyError(f"surface_rad: no fitted axis {sorted(unknown)}")
+        loads = dict(hinge_moment_nm or {})
+        for label, given in (("surface_rad", init), ("hinge_moment_nm", loads)):
+            unknown = set(given) - set(params.axes())
+            if unknown:
+                raise KeyError(f"{label}: no fitted axis {sorted(unknown)}")
         self.axes: dict[str, ServoAxis] = {
-            name: ServoAxis(p, dt, params.model, init.get(name, 0.0))
+            name: ServoAxis(p, dt, params.model, init.get(name, 0.0), loads.get(name, 0.0))
             for name, p in params.axes().items()}
         self.model = params.model
 

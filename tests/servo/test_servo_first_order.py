@@ -112,8 +112,13 @@ def test_bank_steps_the_fitted_axes_and_switches_models():
     assert set(bank.nonlinear_outputs()) == set(bank.axes)
     bank.set_model("nonlinear")
     assert all(a.model == "nonlinear" for a in bank.axes.values())
-    with pytest.raises(KeyError, match="no fitted axis"):
+    with pytest.raises(KeyError, match="surface_rad: no fitted axis"):
         ServoBank(ServoParams(), DT, surface_rad={"rudder": 0.0})
+    loaded = ServoBank(ServoParams(), DT, surface_rad={"elevator": 0.01},
+                       hinge_moment_nm={"elevator": -30.0})
+    st = loaded.axes["elevator"].state
+    assert st.surface_rad == pytest.approx(0.01)
+    assert st.servo_rad == pytest.approx(0.01 + 30.0 / ELEV.cable_stiffness_nm_rad)
 
 
 def test_models_order_matches_the_dbc_actuator_model_table():
