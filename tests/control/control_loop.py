@@ -19,7 +19,6 @@ from typing import Callable
 
 import numpy as np
 
-from sim_plant.eom import ControlInputs
 from sim_plant.params import PlantParams
 from sim_plant.simulator import PlantSimulator
 from sim_plant.trim import TrimResult, trim
@@ -153,4 +152,4 @@ def law_for(cond: Condition, params: ControlParams | None = None, **settings) ->
 
 
 __all__ = ["CONDITIONS", "DT", "Condition", "doublet", "pulse", "nrmse", "rms_ratio", "make_condition",
-           "run", "law_for", "measured", "ControlInputs"]
+           "run", "law_for", "measured"]

@@ -9,8 +9,6 @@ and a doublet's stick steps are all acceleration (docs/control.md discusses it).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
-
 import numpy as np
 import pytest
 

@@ -61,7 +61,7 @@ def bare_pitch_loes(plant_params: Any, trim: Any, ref: ReferenceParams | None = 
 def bare_roll_loes(plant_params: Any, trim: Any, lo_rad_s: float = 0.5, hi_rad_s: float = 10.0,
                    n: int = 20, lin: Any = None) -> RollLoes:
     """First-order roll LOES of the bare aircraft ``p/delta_a`` (lateral block of the linearisation)."""
-    from sim_plant.linearise import ASYMMETRIC, LX
+    from sim_plant.linearise import ASYMMETRIC
 
     lin = lin or _linearisation(plant_params, trim)
     a, b = lin.block(ASYMMETRIC, ("da_rad",))

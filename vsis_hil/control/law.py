@@ -24,7 +24,7 @@ settings (stage / commit, applied bumplessly at the next step) and reset.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Mapping, NamedTuple
 
 import numpy as np
@@ -279,7 +279,7 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
         normalised stick, dynamic pressure and ``Mc`` entries, requested increment ``du_*``,
         commanded vs achieved deflection, the integrators, and the flags.
     """
-    p_ = c.params
+    prm = c.params
     st = c.settings
     # 1. conditioning: one second-order filter for angular accelerations and deflections (sync)
     y1, f1 = c.lp1.step(s.f1, np.array((x.p_rad_s, x.q_rad_s, x.r_rad_s, x.phi_rad, x.theta_rad,
@@ -295,11 +295,11 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
 
     # 2. allocation at the measured dynamic pressure
     qbar = 0.5 * isa_density(alt) * tas * tas
-    if qbar < p_.indi.qbar_min_pa:
-        qbar = p_.indi.qbar_min_pa
+    if qbar < prm.indi.qbar_min_pa:
+        qbar = prm.indi.qbar_min_pa
     alloc = s.alloc
-    if abs(qbar - alloc.qbar_pa) > p_.indi.qbar_threshold_rel * alloc.qbar_pa:
-        alloc = allocation(c.model, qbar, p_.indi.rudder_servo)
+    if abs(qbar - alloc.qbar_pa) > prm.indi.qbar_threshold_rel * alloc.qbar_pa:
+        alloc = allocation(c.model, qbar, prm.indi.rudder_servo)
 
     # 3. stick: requested input (eq. 14 and 16 inputs)
     sp, sr, buf, idx, sp_now, sr_now = stick_requests(c, s.stick_buf, s.stick_idx, x.stick_pitch,
@@ -336,13 +336,13 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
     (phi_ref, phi_dot_ref, phi_dd_ref), roll_next = c.roll.step(roll_state, u_p, phi_h)
 
     # 6. sideslip controller (eq. 12)
-    sb = p_.sideslip
+    sb = prm.sideslip
     beta_err = x.beta_cmd_rad - beta
     r_mod = yaw_rate_demand(sb.k_beta, sb.k_beta_i, beta_err, s.int_beta, p, tas, alpha, beta, ny,
-                            sphi, ctheta, p_.reference.g_m_s2)
+                            sphi, ctheta, prm.reference.g_m_s2)
 
     # 7. linear controller (eq. 18-20) and the Euler-to-body mapping
-    g = p_.gains
+    g = prm.gains
     e_phi = wrap_pi(phi_ref - phi)
     e_theta = theta_ref - theta
     nu_phi = (g.k_phi * e_phi + g.k_phi_i * s.int_phi + g.k_phi_dot * (phi_dot_ref - phi_dot)
@@ -353,13 +353,13 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
     # without a rudder the yaw acceleration is the airframe's: map with the measured one
     nu_p, nu_q, _ = body_accel_from_euler(nu_phi, nu_theta, nu_r if alloc.three_axis else rd0, q, r,
                                           sphi, cphi, ttheta, ctheta, phi_dot, theta_dot,
-                                          p_.indi.euler_cos_min)
+                                          prm.indi.euler_cos_min)
 
     # 8. INDI (eq. 11); not engaged, the command follows the measured surfaces (zero increment),
     #    and at engage it fades from them to the INDI command
     du_a, du_e, du_r = indi.increment(alloc, nu_p - pd0, nu_q - qd0, nu_r - rd0)
     if engaged:
-        t_fade = p_.indi.engage_fade_s
+        t_fade = prm.indi.engage_fade_s
         fade = 1.0 if t_fade <= 0.0 else min(1.0, s.fade + dt / t_fade)
         req_r = dr0 + du_r if alloc.three_axis else dr0
         if fade < 1.0:
