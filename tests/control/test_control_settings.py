@@ -6,7 +6,8 @@ import pytest
 
 from vsis_hil.control.law import ControlLaw, LawInputs
 from vsis_hil.control.params import ControlParams, StickParams, TrimInfo, VssSettings
-from vsis_hil.control.settings import SETTING_FIELDS, SETTING_IDS, SettingsBuffer, SettingStatus
+from vsis_hil.control.settings import (FOREIGN_SETTINGS, SETTING_FIELDS, SETTING_IDS, SettingsBuffer,
+                                      SettingStatus)
 
 TRIM = TrimInfo(tas_m_s=110.0, alt_m=4000.0, k_theta=10.0, t_theta2_s=0.8)
 
@@ -18,7 +19,7 @@ TRIM = TrimInfo(tas_m_s=110.0, alt_m=4000.0, k_theta=10.0, t_theta2_s=0.8)
     ("STICK_DELAY", -0.01, SettingStatus.REJECTED_RANGE, "stick_delay_s: expected >= 0.0, got -0.01"),
     ("PCH", 0.5, SettingStatus.REJECTED_RANGE, "pch: expected 0 or 1 (false/true), got 0.5"),
     ("CAP", "high", SettingStatus.REJECTED_RANGE, "cap: expected a number, got 'high'"),
-    ("ACTUATOR_MODEL", 1, SettingStatus.REJECTED_UNKNOWN, "unknown setting 'ACTUATOR_MODEL'"),
+    ("ACTUATOR_MODEL", 1, SettingStatus.REJECTED_UNKNOWN, "ACTUATOR_MODEL is not the control law's"),
     (99, 1.0, SettingStatus.REJECTED_UNKNOWN, "unknown setting 99"),
 ])
 def test_bad_values_are_rejected_with_a_reason(key, value, status, reason):
@@ -55,6 +56,14 @@ def test_a_transaction_with_a_rejected_value_applies_nothing():
     buf.stage("CAP", 0.25)
     answer, new = buf.commit()
     assert answer.status == SettingStatus.APPLIED and new.cap == 0.25 and new.omega_p_rad_s == 1.35
+
+
+def test_a_servo_setting_in_the_same_transaction_does_not_spoil_it():
+    buf = SettingsBuffer(VssSettings())
+    buf.stage("CAP", 0.9)
+    assert buf.stage(9, 1).status == SettingStatus.REJECTED_UNKNOWN     # ACTUATOR_MODEL by id
+    answer, new = buf.commit()
+    assert answer.status == SettingStatus.APPLIED and new.cap == 0.9
 
 
 def test_commit_without_staged_values_is_a_state_error():
@@ -96,3 +105,4 @@ def test_codes_match_the_dbc_contract():
         assert DBC_IDS[name] == setting_id
     # every setting of the DBC is the law's, except the servos' actuator-model switch
     assert set(DBC_IDS) - set(SETTING_FIELDS) == {"ACTUATOR_MODEL", "COMMIT"}
+    assert DBC_IDS["ACTUATOR_MODEL"] == FOREIGN_SETTINGS["ACTUATOR_MODEL"]

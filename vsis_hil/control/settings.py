@@ -25,7 +25,8 @@ from vsis_hil.control.params import VssSettings
 from vsis_hil.errors import ConfigError
 from vsis_hil.schema import check_constraints
 
-__all__ = ["SettingStatus", "SettingAnswer", "SettingsBuffer", "SETTING_FIELDS", "SETTING_IDS"]
+__all__ = ["SettingStatus", "SettingAnswer", "SettingsBuffer", "SETTING_FIELDS", "SETTING_IDS",
+           "FOREIGN_SETTINGS"]
 
 
 class SettingStatus(IntEnum):
@@ -55,7 +56,11 @@ SETTING_FIELDS: dict[str, str] = {
 SETTING_IDS: dict[str, int] = {"CAP": 1, "ZETA_Q": 2, "OMEGA_P": 3, "ZETA_P": 4,
                                "STICK_GAIN_PITCH": 5, "STICK_GAIN_ROLL": 6, "STICK_DELAY": 7,
                                "PCH": 8, "CAPR_MODE": 10}
+#: settings of the same DBC message that other nodes own (the servos' actuator-model switch): the
+#: law answers them REJECTED_UNKNOWN but they do not spoil its transaction
+FOREIGN_SETTINGS: dict[str, int] = {"ACTUATOR_MODEL": 9}
 _FIELD_BY_ID = {i: SETTING_FIELDS[n] for n, i in SETTING_IDS.items()}
+_FOREIGN_IDS = {i: n for n, i in FOREIGN_SETTINGS.items()}
 _FIELDS = {f.name: f for f in dataclasses.fields(VssSettings)}
 
 
@@ -130,8 +135,14 @@ class SettingsBuffer:
     def stage(self, key: str | int, value: Any) -> SettingAnswer:
         """Stage one value (by DBC name, DBC id, or field name).
 
-        A rejected value is not staged and makes the next :meth:`commit` apply nothing.
+        A rejected value is not staged and makes the next :meth:`commit` apply nothing; a setting
+        another node owns (:data:`FOREIGN_SETTINGS`) is answered ``REJECTED_UNKNOWN`` and ignored.
         """
+        foreign = _FOREIGN_IDS.get(key) if isinstance(key, int) else (
+            key.upper() if isinstance(key, str) and key.upper() in FOREIGN_SETTINGS else None)
+        if foreign is not None:
+            return SettingAnswer(SettingStatus.REJECTED_UNKNOWN, foreign,
+                                 f"{foreign} is not the control law's (the servos own it)")
         name = _field_name(key)
         if name is None:
             answer = SettingAnswer(SettingStatus.REJECTED_UNKNOWN, str(key),
