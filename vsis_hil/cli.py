@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "servo_emulator.cli",
     "vsis_hil.mcaplog.cli",
     "vsis_hil.replay.cli",
+    "vsis_hil.control.cli",
     "vsis_hil.bench.cli",
 )
 

@@ -5,9 +5,10 @@ All sources are pure and seeded: ``step(t_s, observation) -> (pitch_deg, roll_de
 
 Pilot model (McRuer's crossover model, DESIGN 3 / paper section IV): for each axis
 
-    Y_p(s) = K_p (1 + T_L s) e^(-tau s) / (1 + T_N s)
+    Y_p(s) = K_p (1 + T_L s) e^(-tau s) / ((1 + T_N s) (1 + T_P s))
 
-acting on the tracking error (rate of climb error for pitch, bank angle error for roll), plus an
+acting on the tracking error as displayed (``T_P``: the instrument's and the eye's lag, which also
+keeps sensor noise out of the stick) (rate of climb error for pitch, bank angle error for roll), plus an
 optional remnant (seeded band-limited noise, a fraction of the control signal's scale). The gain is
 set automatically so that the open loop ``Y_p(jw) G(jw)`` crosses 0 dB at the requested crossover
 frequency, with ``G`` the controlled element the pilot sees (stick to rate of climb through the
@@ -40,6 +41,8 @@ class PilotAxisParams:
     lead_s: float = field(default=0.5, metadata={"ge": 0, "unit": "s", "doc": "lead time constant T_L"})
     delay_s: float = field(default=0.2, metadata={"ge": 0, "le": 1, "unit": "s", "doc": "effective time delay tau"})
     neuromuscular_s: float = field(default=0.1, metadata={"gt": 0, "unit": "s", "doc": "neuromuscular lag T_N"})
+    perception_s: float = field(default=0.3, metadata={"ge": 0, "unit": "s",
+                                                       "doc": "first-order lag of the displayed error (instrument and eye: the pilot does not see sensor noise)"})
     gain: float | None = field(default=None, metadata={"doc": "fixed gain K_p (deg per unit error); null = from the crossover"})
     remnant: float = field(default=0.0, metadata={"ge": 0, "doc": "remnant noise, standard deviation in deg"})
 
@@ -65,7 +68,8 @@ class StickParams:
     source: Literal["pilot", "script", "replay", "none"] = field(default="pilot", metadata={
         "doc": "pilot: crossover pilot model flying the task; script: scripted manoeuvres; replay: a recorded stick file"})
     pitch: PilotAxisParams = field(default_factory=PilotAxisParams)
-    roll: PilotAxisParams = field(default_factory=lambda: PilotAxisParams(crossover_rad_s=1.5, lead_s=0.3))
+    roll: PilotAxisParams = field(default_factory=lambda: PilotAxisParams(crossover_rad_s=0.5, lead_s=1.0),
+                                  metadata={"doc": "wings-level regulation: a low crossover keeps the bank loop well damped"})
     script: tuple[ScriptedInput, ...] = ()
     replay_file: str | None = field(default=None, metadata={"doc": "CSV with columns t_s, pitch_deg, roll_deg[, hands_on]"})
     hands_on_from_s: float = field(default=0.0, metadata={"ge": 0, "unit": "s",
@@ -104,7 +108,7 @@ def bank_controlled_element(omega_rad_s: np.ndarray, *, stick_gain: float, c1: f
 
 def pilot_shape(omega_rad_s, p: PilotAxisParams) -> np.ndarray:
     s = 1j * np.asarray(omega_rad_s, dtype=float)
-    return (1 + p.lead_s * s) * np.exp(-p.delay_s * s) / (1 + p.neuromuscular_s * s)
+    return (1 + p.lead_s * s) * np.exp(-p.delay_s * s) / ((1 + p.neuromuscular_s * s) * (1 + p.perception_s * s))
 
 
 def crossover_gain(p: PilotAxisParams, element: Callable[[np.ndarray], np.ndarray]) -> float:
@@ -137,6 +141,8 @@ class PilotAxis:
         self.x_prev = 0.0
         self.y_prev = 0.0
         self.rng = rng
+        self.perc_a = math.exp(-dt_s / p.perception_s) if p.perception_s > 0 else 0.0
+        self.perceived = 0.0
         self.remnant = 0.0
         # remnant: white noise through a 10 rad/s first-order filter, scaled to the requested sd
         self.rem_a = math.exp(-10.0 * dt_s)
@@ -145,10 +151,12 @@ class PilotAxis:
     def reset(self) -> None:
         self.buf = [0.0] * (self.n_delay + 1)
         self.x_prev = self.y_prev = 0.0
+        self.perceived = 0.0
 
     def step(self, error: float) -> float:
-        # delay the perceived error, then the lead-lag shaping
-        self.buf[self.idx] = error
+        # perceive (lag), delay, then the lead-lag shaping
+        self.perceived = self.perc_a * self.perceived + (1.0 - self.perc_a) * error
+        self.buf[self.idx] = self.perceived
         self.idx = (self.idx + 1) % len(self.buf)
         delayed = self.buf[self.idx]
         y = self.b0 * delayed + self.b1 * self.x_prev - self.a1 * self.y_prev

@@ -144,8 +144,13 @@ def run(cond: Condition, law: ControlLaw, stick: StickFn, duration_s: float,
     return log
 
 
+#: the actuators here are instantaneous: PCH's actuator model is then the previous command itself
+IDEAL_ACTUATOR_MODEL = {"pch_actuator_tau_s": 0.0, "pch_delay_s": 0.0}
+
+
 def law_for(cond: Condition, params: ControlParams | None = None, **settings) -> ControlLaw:
     params = params or ControlParams()
+    params = replace(params, indi=replace(params.indi, **IDEAL_ACTUATOR_MODEL))
     if settings:
         params = replace(params, settings=replace(params.settings, **settings))
     return ControlLaw(params, cond.trim_info)

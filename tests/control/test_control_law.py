@@ -117,8 +117,13 @@ def test_not_engaged_tracks_the_aircraft_with_zero_increments():
     assert d["int_theta"] == d["int_phi"] == d["int_beta"] == 0.0
 
 
+IDEAL = dict(pch_actuator_tau_s=0.0, pch_delay_s=0.0)
+
+
 def test_hedge_is_zero_when_the_servo_achieves_the_command_and_measures_a_stuck_one():
-    law, x = law_at()
+    # an instantaneous actuator model: the hedge compares with the previous command itself
+    p = ControlParams()
+    law, x = law_at(replace(p, indi=replace(p.indi, **IDEAL)))
     active = replace(x, servo_active=True, hands_on=True, stick_pitch=10.0)
     cmd, _ = law.step(active, DT)
     # the servo achieved last tick's command: nothing to hedge
@@ -207,3 +212,34 @@ def test_equal_factors_on_inertia_and_effectiveness_cancel():
         a, _ = nominal.step(x, DT)
         b, _ = scaled.step(x, DT)
     assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
+def _lagging_servo_run(params: ControlParams, n: int = 1500) -> np.ndarray:
+    """The law against a servo with the bench's lags (4 ticks, then 13 rad/s) and no aircraft."""
+    law, x = law_at(params)
+    active = replace(x, servo_active=True, hands_on=True, stick_roll=5.0, stick_pitch=5.0)
+    line = [(x.da_rad, x.de_rad)] * 4
+    da, de = x.da_rad, x.de_rad
+    a = np.exp(-13.0 * DT)
+    out = []
+    for _ in range(n):
+        cmd, _ = law.step(replace(active, da_rad=da, de_rad=de), DT)
+        line.append((cmd.da_cmd_rad, cmd.de_cmd_rad))
+        ca, ce = line.pop(0)
+        da, de = a * da + (1 - a) * ca, a * de + (1 - a) * ce
+        out.append((cmd.da_cmd_rad, cmd.de_cmd_rad))
+    return np.array(out)
+
+
+def test_pch_with_a_lagging_servo_does_not_oscillate():
+    """PCH compares with the actuator model: no tick-to-tick oscillation against a lagging servo.
+
+    Hedging the raw previous command instead closes a one-tick loop of gain K_phi_ddot = 1.05
+    through the acceleration feed-forward: the aileron command then alternates and diverges.
+    """
+    p = ControlParams()
+    good = _lagging_servo_run(p)
+    assert np.all(np.isfinite(good))
+    assert np.abs(np.diff(good, axis=0)).max() < 1e-3  # rad per tick
+    raw = _lagging_servo_run(replace(p, indi=replace(p.indi, **IDEAL)))
+    assert np.abs(np.diff(raw[:, 0])).max() > 1e-2 or not np.all(np.isfinite(raw))

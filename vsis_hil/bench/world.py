@@ -186,7 +186,9 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
             src = StickSource(sp, cfg.control.dt_s, pitch_gain=world.pitch_gain, roll_gain=world.roll_gain)
             out[name] = StickNode(src, sc.task, roc_offset_m_s=cfg.condition.roc_m_s)
         elif name == "controller":
-            out[name] = ControllerNode(cfg.control, world.trim_info, rudder_servo=rudder,
+            # the law allocates to a rudder only when a rudder servo is fitted (2-axis otherwise)
+            control = dataclasses.replace(cfg.control, indi=dataclasses.replace(cfg.control.indi, rudder_servo=rudder))
+            out[name] = ControllerNode(control, world.trim_info, rudder_servo=rudder,
                                        diag_every_ticks=cfg.logging.diag_every_ticks)
         elif name == "servo":
             u = world.trim.inputs

@@ -142,6 +142,8 @@ class LawState(NamedTuple):
     int_phi: float          # integral of phi_ref - phi, rad s
     int_beta: float         # integral of beta_cmd - beta, rad s
     u_prev: tuple           # previous command (da, de, dr), rad
+    u_hist: tuple           # commands in flight (oldest first), the actuator model's delay line
+    u_model: tuple          # actuator model output: the deflection expected from the commands, rad
     alloc: Allocation
     stick_buf: np.ndarray   # (buffer_len, 2) normalised stick history
     stick_idx: int          # next write position in stick_buf
@@ -211,6 +213,32 @@ def _measured_euler(x: LawInputs) -> tuple[float, float]:
     return euler_rates(x.p_rad_s, x.q_rad_s, x.r_rad_s, sphi, cphi, math.tan(x.theta_rad))
 
 
+def _delay_line(params: ControlParams, u: tuple) -> tuple:
+    n = int(round(params.indi.pch_delay_s / params.dt_s))
+    return (u,) * n
+
+
+def _actuator_model(params: ControlParams, s: "LawState", cmd: tuple, measured: tuple, engaged: bool,
+                    dt: float) -> tuple[tuple, tuple]:
+    """Advance the PCH actuator model one step: delay line, then first-order lag.
+
+    Not engaged, the model follows the measured surfaces so the hedge starts from zero.
+    """
+    if not engaged:
+        return _delay_line(params, measured), measured
+    hist = s.u_hist
+    if hist:
+        delayed, hist = hist[0], hist[1:] + (cmd,)
+    else:
+        delayed = cmd
+    tau = params.indi.pch_actuator_tau_s
+    if tau <= 0.0:
+        return hist, delayed
+    a = math.exp(-dt / tau)
+    m = s.u_model
+    return hist, (a * m[0] + (1 - a) * delayed[0], a * m[1] + (1 - a) * delayed[1], a * m[2] + (1 - a) * delayed[2])
+
+
 def initial_state(c: LawCoefficients, x: LawInputs) -> LawState:
     """State at a steady condition given by the measurement ``x`` (filters settled, reference
     models tracking the measured attitude and rates, integrators zero, increments zero)."""
@@ -224,6 +252,8 @@ def initial_state(c: LawCoefficients, x: LawInputs) -> LawState:
         roll=reference.track(c.roll, x.phi_rad, phi_dot, 0.0, 0.0),
         int_theta=0.0, int_phi=0.0, int_beta=0.0,
         u_prev=(x.da_rad, x.de_rad, x.dr_rad),
+        u_hist=_delay_line(c.params, (x.da_rad, x.de_rad, x.dr_rad)),
+        u_model=(x.da_rad, x.de_rad, x.dr_rad),
         alloc=allocation(c.model, qbar, c.params.indi.rudder_servo),
         stick_buf=np.zeros((c.buffer_len, 2)), stick_idx=0, engaged=False,
         u_req=(0.0, 0.0), h_euler=(0.0, 0.0), fade=0.0)
@@ -310,11 +340,15 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
     engaged = x.servo_active and not st.capr_mode
     free_reference = engaged or st.capr_mode
 
-    # 4. pseudo-control hedging (eq. 13): previous command vs achieved deflection. Computed whenever
-    #    the previous command went to active servos, applied only with PCH on (a switch of PCH is
-    #    then rebased with the hedge it removes or adds)
+    # 4. pseudo-control hedging (eq. 13): the deflection the commands should have produced by now
+    #    (actuator model: transport delay and the servo's nominal lag) vs the achieved deflection.
+    #    Comparing the raw previous command instead closes a one-tick loop through the hedge and the
+    #    acceleration feed-forward whose gain is K_ddot: with K_phi_ddot = 1.05 and any actuator lag
+    #    the command then oscillates at the Nyquist frequency and diverges. Computed whenever the
+    #    previous command went to active servos, applied only with PCH on (a switch of PCH is then
+    #    rebased with the hedge it removes or adds)
     if engaged and s.engaged:
-        ua, ue, ur = s.u_prev
+        ua, ue, ur = s.u_model
         ph, qh, rh = indi.hedge(alloc, ua - x.da_rad, ue - x.de_rad, ur - x.dr_rad)
         phi_hc, theta_hc = hedge_to_euler(ph, qh, rh, sphi, cphi, ttheta)
     else:
@@ -380,8 +414,11 @@ def law_step(c: LawCoefficients, s: LawState, x: LawInputs, dt: float
     else:
         int_theta = int_phi = int_beta = 0.0
 
+    u_hist, u_model = _actuator_model(prm, s, (cmd_a, cmd_e, cmd_r), (x.da_rad, x.de_rad, x.dr_rad),
+                                      engaged, dt)
     state = LawState(f1=f1, f2=f2, pitch=pitch_next, roll=roll_next, int_theta=int_theta,
-                     int_phi=int_phi, int_beta=int_beta, u_prev=(cmd_a, cmd_e, cmd_r), alloc=alloc,
+                     int_phi=int_phi, int_beta=int_beta, u_prev=(cmd_a, cmd_e, cmd_r),
+                     u_hist=u_hist, u_model=u_model, alloc=alloc,
                      stick_buf=buf, stick_idx=idx, engaged=engaged, u_req=(u_q, u_p),
                      h_euler=(theta_hc, phi_hc), fade=fade)
     mq = alloc.qbar_pa

@@ -128,6 +128,15 @@ class IndiParams:
     euler_cos_min: float = field(default=0.1, metadata={
         "gt": 0, "lt": 1, "doc": "floor of |cos(phi)|, |cos(theta)| in the Euler-rate mapping "
                                  "(its singularity at 90 deg bank or pitch)"})
+    pch_actuator_tau_s: float = field(default=0.077, metadata={
+        "ge": 0, "le": 1.0, "unit": "s",
+        "doc": "time constant of the actuator model PCH compares the achieved deflection with (the "
+               "servo's nominal response, 1/13 s); 0: compare with the previous command itself"})
+    pch_delay_s: float = field(default=0.004, metadata={
+        "ge": 0, "le": 0.1, "unit": "s",
+        "doc": "transport delay of the actuator model: command frame to the servo, the servo's "
+               "command delay, status frame back (4 ticks on the bench); an unmodelled lag makes PCH "
+               "hedge deflection that is merely late (the paper's caveat)"})
 
 
 @dataclass(frozen=True)

@@ -161,23 +161,27 @@ class E2EChecker:
 
     def _record(self, outcome: E2EOutcome, now: float) -> E2EOutcome:
         self.counts[outcome.name] += 1
-        good = outcome in (E2EOutcome.OK, E2EOutcome.LOST)
-        self._recent.append(not good)
-        if len(self._recent) > self.window:
-            del self._recent[0]
+        good = outcome is E2EOutcome.OK or outcome is E2EOutcome.LOST
+        recent = self._recent
+        recent.append(not good)
+        if len(recent) > self.window:
+            del recent[0]
+        state = self.state
         if good:
             self._ok_run += 1
-            if self.state is E2EState.NODATA:
-                self.state = E2EState.INIT
-            if self.state in (E2EState.INIT, E2EState.INVALID) and self._ok_run >= self.min_ok:
+            if state is E2EState.VALID:
+                return outcome
+            if state is E2EState.NODATA:
+                self.state = state = E2EState.INIT
+            if self._ok_run >= self.min_ok:
                 self.state = E2EState.VALID
-                self._recent = []
+                recent.clear()
         else:
             self._ok_run = 0
             if outcome is E2EOutcome.TIMEOUT:
-                if self.state is not E2EState.NODATA:
+                if state is not E2EState.NODATA:
                     self.state = E2EState.INVALID
-            elif self.state is E2EState.VALID and sum(self._recent) >= self.max_errors:
+            elif state is E2EState.VALID and sum(recent) >= self.max_errors:
                 self.state = E2EState.INVALID
         return outcome
 

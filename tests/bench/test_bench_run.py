@@ -1,0 +1,82 @@
+"""The bench end to end: outputs, offline vs lock-step agreement, the paper's qualitative results."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from vsis_hil.bench.run import run_bench
+from vsis_hil.cli import main
+from vsis_hil.config import load_config
+from vsis_hil.mcaplog.reader import iter_decoded
+
+# a compressed engage sequence so short runs reach the task
+SHORT = {
+    "scenario": {"duration_s": 3.0, "task": {"start_s": 1.0},
+                 "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}},
+}
+
+
+def cfg_with(extra=None, **deployment):
+    from vsis_hil.schema import merge
+
+    over = merge(SHORT, extra or {})
+    if deployment:
+        over = merge(over, {"deployment": deployment})
+    return load_config(overrides=over)
+
+
+def surface_commands(path):
+    return [(m.log_time_ns, tuple(round(v, 5) for v in (m.data["de_cmd_rad"], m.data["da_cmd_rad"], m.data["dr_cmd_rad"])))
+            for m in iter_decoded(path, "/can/fbw/SurfaceCmd")]
+
+
+def test_bench_writes_log_summary_and_figure(tmp_path):
+    res = run_bench(cfg_with(mode="offline"), tmp_path)
+    assert (tmp_path / "run.mcap").exists() and (tmp_path / "summary.json").exists()
+    assert (tmp_path / "run.png").stat().st_size > 10_000
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("performance_ratio", "pitch_control_activity_deg2", "saturation", "increment", "tracking",
+                "interlock_events"):
+        assert key in summary["metrics"], key
+    assert [e["reason"] for e in summary["metrics"]["interlock_events"]] == ["ARMED", "ENGAGED"]
+    # the plain mcap reader sees every bus frame and every node's diagnostics
+    topics = {}
+    with open(res.mcap_path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            topics[channel.topic] = topics.get(channel.topic, 0) + 1
+    assert topics["/can/fbw/SurfaceCmd"] == 3000 and topics["/can/sim/SensorRates"] == 3000
+    assert topics["/can/fbw/raw"] > 9000 and topics["/can/sim/raw"] > 9000
+    for t in ("/diag/controller", "/diag/servo", "/plant/truth", "/events/servo"):
+        assert t in topics, t
+
+
+def test_offline_and_lockstep_agree(tmp_path):
+    """Same seeded scenario: identical surface commands frame for frame, metrics within 1 %."""
+    off = run_bench(cfg_with(mode="offline"), tmp_path / "off", figures=False)
+    ls = run_bench(cfg_with(mode="lockstep"), tmp_path / "ls", figures=False)
+    a, b = surface_commands(off.mcap_path), surface_commands(ls.mcap_path)
+    assert len(a) == len(b) == 3000
+    assert [v for _, v in a] == [v for _, v in b]
+    ma, mb = off.summary["metrics"], ls.summary["metrics"]
+    assert mb["performance_ratio"] == pytest.approx(ma["performance_ratio"], rel=0.01)
+    assert mb["tracking"]["pitch"]["nrms"] == pytest.approx(ma["tracking"]["pitch"]["nrms"], rel=0.01)
+    # unquantised offline (the batch path) agrees with the bus path to the signal quantisation
+    raw = run_bench(cfg_with(mode="offline", quantise_offline=False), tmp_path / "raw", figures=False)
+    c = surface_commands(raw.mcap_path)
+    diff = np.abs(np.array([v for _, v in a]) - np.array([v for _, v in c]))
+    assert diff.max() <= 2e-4  # radians: a few LSB of 1e-5 rad after the closed loop
+    assert raw.summary["metrics"]["performance_ratio"] == pytest.approx(ma["performance_ratio"], abs=0.02)
+
+
+def test_bench_cli_json_and_error(tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert main(["bench", "--mode", "offline", "--duration", "1", "--out", str(out), "--no-figures", "--json",
+                 "--set", "scenario.task.start_s=0.5"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["scenario"]["mode"] == "offline" and doc["files"]["mcap"].endswith("run.mcap")
+    assert main(["bench", "--out", str(out), "--set", "scenario.duration_s=-1"]) == 1
+    assert capsys.readouterr().err == "error: scenario.duration_s: expected > 0, got -1.0\n"
