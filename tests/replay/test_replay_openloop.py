@@ -1,0 +1,125 @@
+"""sensors and commands modes against recorded bench runs.
+
+A bench run recorded with this code base, replayed open loop into the live node logics, must
+reproduce the recorded outputs to within the DBC quantisation (one count): the control law, the
+servo models and the plant are deterministic given their inputs.
+"""
+
+from __future__ import annotations
+
+import json
+
+import can
+import pytest
+
+from vsis_hil.bench.run import run_bench
+from vsis_hil.cli import main
+from vsis_hil.config import load_config
+from vsis_hil.replay.export import write_frames
+from vsis_hil.replay.frames import Recording
+from vsis_hil.replay.inputs import load_recording
+from vsis_hil.replay.openloop import emit_ticks, replay_commands, replay_sensors
+
+DURATION_S = 3.0  # the default engage sequence engages at 2 s: the last second is closed loop
+
+
+def _run(tmp_path_factory, mode):
+    cfg = load_config(None, overrides={"scenario": {"duration_s": DURATION_S},
+                                       "deployment": {"mode": mode}})
+    out = tmp_path_factory.mktemp(f"bench_{mode}")
+    return run_bench(cfg, out, figures=False).mcap_path
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory):
+    return _run(tmp_path_factory, "lockstep")
+
+
+@pytest.fixture(scope="module")
+def offline_run(tmp_path_factory):
+    return _run(tmp_path_factory, "offline")
+
+
+def _assert_reproduced(result, n_expected):
+    assert result["within_quantisation"], result["signals"]
+    for key, v in result["signals"].items():
+        assert v["samples"] >= n_expected, key
+        assert v["max_error_counts"] <= 1.0, key
+
+
+def test_sensors_replay_of_a_lockstep_run_reproduces_the_commands(lockstep_run, tmp_path):
+    rec = load_recording(lockstep_run)
+    result = replay_sensors(rec, plot=tmp_path / "cmp.png")
+    assert result["tick_source"] == "clock"
+    assert result["live_nodes"] == ["controller"]
+    _assert_reproduced(result, int(DURATION_S * 1000))
+    assert "sim.SensorRates" in result["fed_messages"] and "fbw.Stick" in result["fed_messages"]
+    assert "fbw.SurfaceCmd" not in result["fed_messages"]
+    assert (tmp_path / "cmp.png").stat().st_size > 10_000
+
+
+def test_sensors_replay_from_an_exported_candump_log(lockstep_run, tmp_path):
+    """The same run as a candump log (no configuration inside: the shipped default, which the
+    run used) still carries the clock frames, so the ticks are exact."""
+    rec = load_recording(lockstep_run)
+    log = tmp_path / "run.log"
+    write_frames(rec.frames, log, "candump")
+    result = replay_sensors(load_recording(log))
+    assert result["config"] == "shipped default"
+    _assert_reproduced(result, int(DURATION_S * 1000))
+
+
+def test_commands_replay_of_an_offline_run_reproduces_servos_and_plant(offline_run):
+    result = replay_commands(load_recording(offline_run))
+    assert result["tick_source"] == "t0"
+    assert result["live_nodes"] == ["servo", "plant"]
+    _assert_reproduced(result, int(DURATION_S * 1000) // 5)
+    assert "fbw.SurfaceCmd" in result["fed_messages"]
+    assert not any(m.endswith("ServoStatus") for m in result["fed_messages"])
+
+
+def test_a_changed_sensor_value_shows_as_a_difference(offline_run):
+    """One SensorRates frame with q off by 0.05 rad/s at 2.5 s (engaged) changes the commands."""
+    rec = load_recording(offline_run)
+    from vsis_hil.protocol import load_protocol
+
+    codec = load_protocol().message("SensorRates")
+    t_first = rec.frames[0].timestamp
+    i = next(i for i, m in enumerate(rec.frames) if m.channel == "sim" and m.arbitration_id == 0x100
+             and m.timestamp - t_first >= 2.5)
+    m = rec.frames[i]
+    v = codec.decode(m.data)
+    v["q_rad_s"] += 0.05
+    data = codec.encode(v, codec.counter_of(m.data))
+    frames = list(rec.frames)
+    frames[i] = can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id, data=data,
+                            channel="sim", is_extended_id=False)
+    result = replay_sensors(Recording(rec.path, rec.format, frames))
+    assert not result["within_quantisation"]
+    assert result["signals"]["SurfaceCmd.de_cmd_rad"]["max_error_counts"] > 10
+
+
+def test_emit_ticks_from_clock_frames(protocol):
+    clock = protocol.message("Clock", "fbw")
+
+    def frame(frame_id, data):
+        return can.Message(arbitration_id=frame_id, data=data, channel="fbw", is_extended_id=False)
+
+    frames = [frame(0x702, b"\x00\x10"),  # start-up heartbeat before the first clock frame
+              frame(0x10, clock.encode({"tick": 0})), frame(0x40, bytes(8)),
+              frame(0x10, clock.encode({"tick": 1})), frame(0x40, bytes(8)),
+              frame(0x10, clock.encode({"tick": 0xFFFFFFFF}))]  # the clock's stop frame
+    ticks, source = emit_ticks(frames, protocol, 0.001)
+    assert source == "clock"
+    assert ticks.tolist() == [-1, 0, 0, 1, 1, 1]
+
+
+def test_cli_sensors_json_and_plot(offline_run, tmp_path, capsys):
+    png = tmp_path / "s.png"
+    assert main(["replay", "sensors", str(offline_run), "--plot", str(png), "--end", "1.0",
+                 "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["within_quantisation"] is True
+    assert data["ticks"] == [0, 1000]
+    assert data["signals"]["SurfaceCmd.de_cmd_rad"]["samples"] == 1001  # window ends inclusive
+    assert png.exists()
