@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.mcaplog.cli",
     "vsis_hil.replay.cli",
     "vsis_hil.control.cli",
+    "vsis_hil.vcan_cli",
     "vsis_hil.bench.cli",
 )
 

@@ -24,6 +24,7 @@ import numpy as np
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank
 from vsis_hil.nodes.offline import heartbeat_outputs
+from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
 
@@ -101,6 +102,9 @@ class BusRunner:
         self.timing = TimingStats(period_s=dt_s)
         self.error_frames = 0
         self.send_errors = 0
+        self.send_retries = 0
+        #: per bus: error frames, their classes, the last and the worst fault confinement state
+        self.bus_errors: dict[str, dict] = {}
         self.summary: dict = {}
         # frame id -> message name, per bus, for the messages this node consumes
         self._dispatch: dict[str, dict[int, str]] = {b: {} for b in self.buses}
@@ -143,8 +147,9 @@ class BusRunner:
         data = ch.encode(values)
         msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
         try:
-            self.buses[ch.codec.bus].send(msg)
+            self.send_retries += send_frame(self.buses[ch.codec.bus], msg)
         except can.CanError as err:
+            self.send_retries += getattr(err, "retries", 0)
             self.send_errors += 1
             self._event("send_error", {"message": name, "error": str(err)})
 
@@ -156,12 +161,33 @@ class BusRunner:
     def _send_raw(self, bus: str, frame_id: int, data: bytes) -> None:
         import can
 
-        self.buses[bus].send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        self.send_retries += send_frame(self.buses[bus], can.Message(arbitration_id=frame_id, data=data,
+                                                                      is_extended_id=False))
+
+    def _bus_error(self, bus: str, msg) -> None:
+        """Count an error frame; an event when the bus's state or its error classes change."""
+        self.error_frames += 1
+        info = decode_error_frame(msg.arbitration_id, msg.data)
+        st = self.bus_errors.setdefault(bus, {"error_frames": 0, "classes": {}, "state": None,
+                                              "worst_state": None})
+        st["error_frames"] += 1
+        new_class = False
+        for c in info.classes:
+            new_class |= c not in st["classes"]
+            st["classes"][c] = st["classes"].get(c, 0) + 1
+        if info.tx_errors is not None:
+            st["tx_errors"], st["rx_errors"] = info.tx_errors, info.rx_errors
+        changed = info.state is not None and info.state != st["state"]
+        if changed:
+            st["state"] = info.state
+            if st["worst_state"] is None or BUS_STATES.index(info.state) > BUS_STATES.index(st["worst_state"]):
+                st["worst_state"] = info.state
+        if changed or new_class:
+            self._event("bus_error", {"bus": bus, **info.as_dict()})
 
     def _handle(self, bus: str, msg) -> None:
         if msg.is_error_frame:
-            self.error_frames += 1
-            self._event("bus_error_frame", {"bus": bus, "id": msg.arbitration_id})
+            self._bus_error(bus, msg)
             return
         name = self._dispatch[bus].get(msg.arbitration_id)
         if name is None:
@@ -324,6 +350,8 @@ class BusRunner:
             self.summary["rx"] = vars(self.inbox.stats).copy()
             self.summary["error_frames"] = self.error_frames
             self.summary["send_errors"] = self.send_errors
+            self.summary["send_retries"] = self.send_retries
+            self.summary["bus_errors"] = self.bus_errors
             if self.mode == "realtime":
                 self.summary["timing"] = self.timing.summary()
         return self.summary
@@ -361,7 +389,7 @@ class ClockNode:
 
         for b, bus in self.buses.items():
             data = bytes(self.protocol.message("Clock", b).encode({"tick": tick}))
-            bus.send(can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
+            send_frame(bus, can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
 
     def _wait_heartbeats(self) -> None:
         # a node's heartbeat is on its home bus: wait for each node on any bus

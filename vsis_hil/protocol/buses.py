@@ -4,19 +4,40 @@ No interface name appears in code paths: a deployment names its buses (``fbw``, 
 each a python-can interface, channel and bitrate. ``interface: null`` leaves the choice to
 python-can's own configuration (``~/.canrc``, ``CAN_INTERFACE`` / ``CAN_CHANNEL``), as its tools do.
 Errors from python-can are wrapped in :class:`~vsis_hil.errors.BusError` naming the bus.
+
+SocketCAN specifics (``docs/vcan.md``):
+
+- receive buffer: :attr:`BusConfig.receive_buffer_bytes` sets ``SO_RCVBUF`` of each socketcan socket
+  (python-can has no option for it). A socket that falls behind loses frames silently once its
+  buffer is full; the kernel default (``net.core.rmem_default``, 208 KiB) holds only a few hundred
+  frames, about 10 ms of the lock-step bench's traffic for a logger that sees every frame.
+- ``ENOBUFS`` on send (the interface's transmit queue is full) is transient: :func:`send_frame`
+  retries it a bounded number of times and says how many retries it took.
+- error frames: python-can's socketcan bus reports ``state`` ACTIVE whatever the controller says;
+  :func:`decode_error_frame` reads bus-off, error-passive and error-warning from the error
+  frame's class bits and controller byte (``linux/can/error.h``).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import logging
+import socket
+import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from vsis_hil.errors import BusError, ConfigError
 
 
 #: interfaces without a bitrate (simulated or kernel-configured buses)
 _NO_BITRATE = ("virtual", "vsis_local", "udp_multicast", "socketcan")
+
+_log = logging.getLogger(__name__)
+
+#: SO_RCVBUFFORCE (linux/asm-generic/socket.h): as SO_RCVBUF, but past net.core.rmem_max (root only)
+_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
 
 
 @dataclass(frozen=True)
@@ -34,6 +55,10 @@ class BusConfig:
     budget_pct: float = field(default=60.0, metadata={"gt": 0, "le": 100, "unit": "%",
                                                        "doc": "refuse a deployment whose worst-case load exceeds this"})
     receive_own_messages: bool = False
+    receive_buffer_bytes: int | None = field(default=1_048_576, metadata={
+        "gt": 0, "unit": "B",
+        "doc": "SO_RCVBUF of socketcan sockets (other interfaces ignore it); the kernel caps it at "
+               "net.core.rmem_max unless the process is root; null = the kernel default"})
     kwargs: dict[str, Any] = field(default_factory=dict, metadata={
         "doc": "extra keyword arguments passed to can.Bus (e.g. receive buffer size)"})
 
@@ -66,10 +91,140 @@ def open_bus(name: str, cfg: BusConfig, **overrides: Any):
     kwargs = cfg.bus_kwargs()
     kwargs.update(overrides)
     try:
-        return can.Bus(**kwargs)
+        bus = can.Bus(**kwargs)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as err:
         shown = {k: v for k, v in kwargs.items() if k in ("interface", "channel", "bitrate", "fd")}
         raise BusError(f"cannot open bus {name!r} ({shown}): {err}") from err
+    sock = getattr(bus, "socket", None)
+    if kwargs.get("interface") == "socketcan" and cfg.receive_buffer_bytes and sock is not None:
+        got = set_receive_buffer(sock, cfg.receive_buffer_bytes)
+        if got < cfg.receive_buffer_bytes:
+            _log.warning("bus %r: receive buffer %d B, asked for %d B (raise net.core.rmem_max or run as root)",
+                         name, got, cfg.receive_buffer_bytes)
+    return bus
+
+
+def set_receive_buffer(sock: socket.socket, nbytes: int) -> int:
+    """Set ``SO_RCVBUF`` of ``sock`` to ``nbytes``; return the usable size the kernel granted.
+
+    Tries ``SO_RCVBUFFORCE`` first (root: not capped by ``net.core.rmem_max``), then ``SO_RCVBUF``.
+    The kernel doubles the value it stores for its own bookkeeping and reports the doubled figure;
+    the returned size is half of it, comparable with ``nbytes``.
+    """
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_RCVBUFFORCE, nbytes)
+    except OSError:  # not root
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, nbytes)
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) // 2
+
+
+# -- sending ---------------------------------------------------------------------------------------------
+
+#: retries of a send the interface refused for a full transmit queue, and the first back-off;
+#: the back-off doubles, so the retries of one frame add at most 0.7 ms (less than a 1 kHz tick)
+SEND_RETRIES = 3
+SEND_BACKOFF_S = 1e-4
+
+
+def _transient(err: Exception) -> bool:
+    code = getattr(err, "error_code", None)
+    if code in (errno.ENOBUFS, errno.EAGAIN):
+        return True
+    # python-can's socketcan bus raises this, without an errno, when the socket is not writable
+    return code is None and "buffer full" in str(err).lower()
+
+
+def send_frame(bus, msg, *, retries: int = SEND_RETRIES, backoff_s: float = SEND_BACKOFF_S,
+               sleep: Callable[[float], None] = time.sleep) -> int:
+    """Send ``msg`` on ``bus``, retrying a full transmit queue (``ENOBUFS``) up to ``retries`` times.
+
+    Returns
+    -------
+    int
+        The retries the frame needed (0: sent at the first attempt).
+
+    Raises
+    ------
+    can.CanError
+        any other send error at once; a full queue after the last retry. Its ``retries``
+        attribute holds the retries made.
+    """
+    import can
+
+    delay = backoff_s
+    for attempt in range(retries + 1):
+        try:
+            bus.send(msg)
+            return attempt
+        except can.CanError as err:
+            if attempt == retries or not _transient(err):
+                err.retries = attempt
+                raise
+        sleep(delay)
+        delay *= 2
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+# -- error frames ----------------------------------------------------------------------------------------
+
+#: error classes in the can_id of a SocketCAN error frame (linux/can/error.h, CAN_ERR_*)
+ERROR_CLASSES: dict[int, str] = {
+    0x001: "tx_timeout", 0x002: "lost_arbitration", 0x004: "controller", 0x008: "protocol",
+    0x010: "transceiver", 0x020: "no_ack", 0x040: "bus_off", 0x080: "bus_error", 0x100: "restarted",
+    0x200: "error_counters",
+}
+#: controller status bits in data[1] of an error frame of class "controller" (CAN_ERR_CRTL_*)
+CONTROLLER_STATUS: dict[int, str] = {
+    0x01: "rx_overflow", 0x02: "tx_overflow", 0x04: "rx_warning", 0x08: "tx_warning",
+    0x10: "rx_passive", 0x20: "tx_passive", 0x40: "active",
+}
+#: fault confinement states, least to most severe (ISO 11898-1 error counters 96 / 128 / 256)
+BUS_STATES = ("error_active", "error_warning", "error_passive", "bus_off")
+
+
+@dataclass(frozen=True)
+class ErrorFrameInfo:
+    """What one SocketCAN error frame says.
+
+    ``state`` is the fault confinement state the frame reports, or None when it reports none
+    (a protocol or ACK error alone); ``tx_errors`` / ``rx_errors`` are the controller's error
+    counters when the driver sends them (class ``error_counters``).
+    """
+
+    classes: tuple[str, ...]
+    controller: tuple[str, ...]
+    state: str | None
+    tx_errors: int | None = None
+    rx_errors: int | None = None
+
+    def as_dict(self) -> dict:
+        return {"classes": list(self.classes), "controller": list(self.controller), "state": self.state,
+                "tx_errors": self.tx_errors, "rx_errors": self.rx_errors}
+
+
+def decode_error_frame(can_id: int, data: bytes | bytearray) -> ErrorFrameInfo:
+    """Decode a SocketCAN error frame: ``can_id`` without CAN_ERR_FLAG (python-can's
+    ``arbitration_id``) and its 8 data bytes."""
+    data = bytes(data) + bytes(max(0, 8 - len(data)))
+    classes = tuple(name for bit, name in ERROR_CLASSES.items() if can_id & bit)
+    ctrl = tuple(name for bit, name in CONTROLLER_STATUS.items() if data[1] & bit) if can_id & 0x004 else ()
+    tx = rx = None
+    if can_id & 0x200:
+        tx, rx = data[6], data[7]
+    if can_id & 0x040:
+        state = "bus_off"
+    elif "tx_passive" in ctrl or "rx_passive" in ctrl:
+        state = "error_passive"
+    elif "tx_warning" in ctrl or "rx_warning" in ctrl:
+        state = "error_warning"
+    elif "active" in ctrl or can_id & 0x100:
+        state = "error_active"
+    elif tx is not None:
+        worst = max(tx, rx)
+        state = "error_passive" if worst >= 128 else "error_warning" if worst >= 96 else "error_active"
+    else:
+        state = None
+    return ErrorFrameInfo(classes, ctrl, state, tx, rx)
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
