@@ -250,9 +250,10 @@ class StickSource:
     """Stick value per tick from the configured source."""
 
     def __init__(self, params: StickParams, dt_s: float, *, pitch_gain: float | None = None,
-                 roll_gain: float | None = None) -> None:
+                 roll_gain: float | None = None, limit_deg: float = STICK_LIMIT_DEG) -> None:
         self.params = params
         self.dt = dt_s
+        self.limit = min(limit_deg, STICK_LIMIT_DEG)
         rng = np.random.default_rng(params.seed)
         self.pitch_gain = params.pitch.gain if params.pitch.gain is not None else pitch_gain
         self.roll_gain = params.roll.gain if params.roll.gain is not None else roll_gain
@@ -275,19 +276,21 @@ class StickSource:
         hands = self.hands_on(t_s)
         if p.source == "none":
             return 0.0, 0.0, hands
+        lim = self.limit
         if p.source == "replay":
             pq, pr, ho = self.recording.at(t_s)
-            return _clip(pq), _clip(pr), ho
+            return _clip(pq, lim), _clip(pr, lim), ho
         if p.source == "script":
             pq = sum(scripted_value(s, t_s) for s in p.script if s.axis == "pitch")
             pr = sum(scripted_value(s, t_s) for s in p.script if s.axis == "roll")
-            return _clip(pq), _clip(pr), hands
+            return _clip(pq, lim), _clip(pr, lim), hands
         if not (obs.task_active and hands):
             self.pitch.reset()
             self.roll.reset()
             return 0.0, 0.0, hands
-        return _clip(self.pitch.step(obs.roc_error_m_s)), _clip(self.roll.step(obs.phi_error_rad)), hands
+        return _clip(self.pitch.step(obs.roc_error_m_s), lim), _clip(self.roll.step(obs.phi_error_rad), lim), hands
 
 
-def _clip(v: float) -> float:
-    return max(-STICK_LIMIT_DEG, min(STICK_LIMIT_DEG, v))
+def _clip(v: float, limit: float) -> float:
+    """The stick's travel: a pilot cannot push past the stops."""
+    return max(-limit, min(limit, v))

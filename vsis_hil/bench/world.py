@@ -183,7 +183,11 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
         elif name == "stick":
             sp = dataclasses.replace(sc.stick, hands_off_window=(eng.hands_off_s, eng.hands_on_s),
                                      seed=sc.seed if sc.stick.seed == 1 else sc.stick.seed)
-            src = StickSource(sp, cfg.control.dt_s, pitch_gain=world.pitch_gain, roll_gain=world.roll_gain)
+            travel = min(cfg.control.stick.pitch_full_travel, cfg.control.stick.roll_full_travel)
+            if cfg.control.stick.unit != "deg":
+                travel = 30.0
+            src = StickSource(sp, cfg.control.dt_s, pitch_gain=world.pitch_gain, roll_gain=world.roll_gain,
+                              limit_deg=travel)
             out[name] = StickNode(src, sc.task, roc_offset_m_s=cfg.condition.roc_m_s)
         elif name == "controller":
             # the law allocates to a rudder only when a rudder servo is fitted (2-axis otherwise)
