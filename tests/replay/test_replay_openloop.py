@@ -123,3 +123,18 @@ def test_cli_sensors_json_and_plot(offline_run, tmp_path, capsys):
     assert data["ticks"] == [0, 1000]
     assert data["signals"]["SurfaceCmd.de_cmd_rad"]["samples"] == 1001  # window ends inclusive
     assert png.exists()
+
+
+@pytest.mark.parametrize("fmt", ["candump", "asc", "blf", "trc", "csv", "mat"])
+def test_bench_run_exported_and_read_back_is_the_same_frame_sequence(lockstep_run, tmp_path, fmt):
+    """The first second of a lock-step bench run (clock, acknowledgements, every node's frames)
+    through each export format."""
+    from conftest import frame_keys
+    from vsis_hil.replay.export import EXPORT_FORMATS
+
+    frames = load_recording(lockstep_run).frames
+    frames = [m for m in frames if m.timestamp - frames[0].timestamp <= 1.0]
+    out = tmp_path / f"run{EXPORT_FORMATS[fmt]}"
+    write_frames(frames, out, fmt)
+    back = load_recording(out / "index.yaml" if fmt == "csv" else out).frames
+    assert frame_keys(back) == frame_keys(frames)
