@@ -1,0 +1,108 @@
+"""Helpers of the interface-tier tests: lock-step runs of node logics on real buses, bench
+configurations on the tier's buses, and reading surface commands back from a run's log."""
+
+from __future__ import annotations
+
+import threading
+from typing import Mapping, Sequence
+
+import can
+
+from vsis_hil.config import load_config
+from vsis_hil.nodes.base import NodeLogic
+from vsis_hil.nodes.runner import BusRunner, ClockNode
+from vsis_hil.protocol import load_protocol
+
+PROTOCOL = load_protocol()
+#: one step of the 17-bit surface command signals, rad
+SURFACE_LSB_RAD = 1e-5
+
+
+def open_buses(channels: Mapping[str, dict], names: Sequence[str] = ("fbw", "sim")) -> dict[str, can.BusABC]:
+    return {b: can.Bus(**channels[b]) for b in names}
+
+
+def run_lockstep(channels: Mapping[str, dict], logics: Mapping[NodeLogic, Sequence[str]], n_ticks: int, *,
+                 wrap=None, log=None, before_start=None):
+    """Run ``logics`` (each on its buses) for ``n_ticks`` under a :class:`ClockNode`, one thread each.
+
+    ``wrap(bus_name, bus)`` may replace a node's bus (fault injection); ``before_start(runners)``
+    runs after every bus is open and filtered, before any node thread starts. Returns
+    ``(ticks done, runners)``; a node's exception fails the run.
+    """
+    opened: list = []
+    runners: list[BusRunner] = []
+    for logic, names in logics.items():
+        bs = open_buses(channels, names)
+        opened += bs.values()
+        if wrap is not None:
+            bs = {b: wrap(b, bus) for b, bus in bs.items()}
+        runners.append(BusRunner(logic, PROTOCOL, bs, mode="lockstep", log=log))
+    used = sorted({b for names in logics.values() for b in names})
+    cbuses = open_buses(channels, used)
+    opened += cbuses.values()
+    expected = {b: {lg.dbc_nodes[0] for lg, names in logics.items() if b in names} for b in used}
+    clock = ClockNode(PROTOCOL, cbuses, expected)
+    if before_start is not None:
+        before_start(runners)
+    errors: list[BaseException] = []
+
+    def target(r):
+        try:
+            r.run()
+        except BaseException as err:  # re-raised by the test thread
+            errors.append(err)
+
+    threads = [threading.Thread(target=target, args=(r,), name=f"node-{r.logic.name}") for r in runners]
+    try:
+        for t in threads:
+            t.start()
+        done = clock.run(n_ticks)
+    finally:
+        for t in threads:
+            t.join(timeout=20)
+        for b in opened:
+            b.shutdown()
+    if errors:
+        raise errors[0]
+    return done, runners
+
+
+def bus_configs(channels: Mapping[str, dict]) -> dict[str, dict]:
+    """The ``buses`` section of a bench configuration for the tier's channels."""
+    out = {}
+    for name, kw in channels.items():
+        kw = dict(kw)
+        out[name] = {"interface": kw.pop("interface"), "channel": kw.pop("channel"), "kwargs": kw}
+    return out
+
+
+def short_bench_config(channels: Mapping[str, dict] | None, duration_s: float, mode: str = "lockstep", **extra):
+    """The default scenario with the crew's engage sequence early enough for a short run:
+    triggers at 50 / 100 ms, hands off at 200 ms, back on at 250 ms."""
+    over = {"scenario": {"duration_s": duration_s,
+                         "engage": {"sp_triggers_s": 0.05, "exp_triggers_s": 0.1, "hands_off_s": 0.2,
+                                    "hands_on_s": 0.25}},
+            "deployment": {"mode": mode, "placement": "threads", "startup_timeout_s": 60.0,
+                           "tick_timeout_s": 30.0}}
+    if channels is not None:
+        over["buses"] = bus_configs(channels)
+    for k, v in extra.items():
+        over.setdefault(k, {}).update(v)
+    return load_config(None, overrides=over)
+
+
+def surface_commands(mcap_path) -> list[tuple[float, float, float]]:
+    """Every logged ``SurfaceCmd`` frame of a run, decoded, in log order."""
+    from vsis_hil.mcaplog.reader import iter_decoded
+
+    return [(m.data["de_cmd_rad"], m.data["da_cmd_rad"], m.data["dr_cmd_rad"])
+            for m in iter_decoded(mcap_path, "/can/fbw/SurfaceCmd")]
+
+
+def interlock_states(mcap_path) -> list[tuple[int, int, int]]:
+    """Every logged ``InterlockStatus`` frame as (state, armed_pitch, armed_roll)."""
+    from vsis_hil.mcaplog.reader import iter_decoded
+
+    return [(m.data["state"], m.data["armed_pitch"], m.data["armed_roll"])
+            for m in iter_decoded(mcap_path, "/can/fbw/InterlockStatus")]
