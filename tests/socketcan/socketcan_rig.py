@@ -7,6 +7,7 @@ import threading
 from typing import Mapping, Sequence
 
 import can
+import pytest
 
 from vsis_hil.config import load_config
 from vsis_hil.nodes.base import NodeLogic
@@ -106,3 +107,25 @@ def interlock_states(mcap_path) -> list[tuple[int, int, int]]:
 
     return [(m.data["state"], m.data["armed_pitch"], m.data["armed_roll"])
             for m in iter_decoded(mcap_path, "/can/fbw/InterlockStatus")]
+
+
+def _vcan_present() -> bool:
+    import socket
+
+    try:
+        return "vcan0" in {name for _, name in socket.if_nameindex()}
+    except OSError:
+        return False
+
+
+VCAN_PRESENT = _vcan_present()
+
+
+def socketcan_only(fn):
+    """Mark a test of the socketcan tier: it needs the real vcan0/vcan1 (same rule as the tier fixture)."""
+    fn = pytest.mark.skipif(not VCAN_PRESENT, reason="no vcan0 interface (this kernel has no SocketCAN; "
+                                                     "run under vcan-vm)")(fn)
+    return pytest.mark.socketcan(fn)
+
+SOCKETCAN_CHANNELS = {"fbw": {"interface": "socketcan", "channel": "vcan0"},
+                      "sim": {"interface": "socketcan", "channel": "vcan1"}}
