@@ -33,7 +33,7 @@ def register_cli(sub) -> None:
                        epilog=BENCH_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="bench configuration YAML (default: the shipped default scenario)")
     p.add_argument("--mode", choices=("offline", "lockstep", "realtime"), help="time mode")
-    p.add_argument("--placement", choices=("threads", "processes"), help="node placement")
+    p.add_argument("--placement", choices=("threads", "executive", "processes"), help="node placement")
     p.add_argument("--duration", type=float, metavar="S", help="scenario duration, s")
     p.add_argument("--model", choices=("FULL", "CAPR"), help="FULL (servos + aircraft) or CAPR (reference model alone)")
     p.add_argument("--out", default="vsis-run", metavar="DIR", help="output folder (default ./vsis-run)")

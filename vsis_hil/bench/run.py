@@ -140,7 +140,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
                                       "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}) as log:
         if mode == "offline":
             node_summaries = _run_offline(world, log, decoders, sim, n_ticks, bar, t0_ns)
-        elif cfg.deployment.placement == "threads":
+        elif cfg.deployment.placement in ("threads", "executive"):
             node_summaries = _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns)
         else:
             node_summaries, extra_logs = _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out)
@@ -267,6 +267,15 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
                     errors.append((name, err))
                 stop.set()
 
+        if mode == "realtime" and cfg.deployment.placement == "executive":
+            from vsis_hil.nodes.runner import Executive
+
+            try:
+                return Executive(list(runners.values()), duration_s=cfg.scenario.duration_s, dt_s=dt,
+                                 stop=stop).run()
+            except KeyboardInterrupt:
+                stop.set()
+                raise
         threads = [threading.Thread(target=target, args=(n, r), name=f"node-{n}", daemon=True)
                    for n, r in runners.items()]
         if mode == "realtime":

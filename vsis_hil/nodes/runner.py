@@ -43,6 +43,7 @@ class TimingStats:
     lateness_s: list = field(default_factory=list)
     compute_s: list = field(default_factory=list)
     misses: int = 0
+    skipped: int = 0  # ticks never run: the loop fell behind and skipped ahead
 
     def summary(self) -> dict:
         if not self.lateness_s:
@@ -52,7 +53,8 @@ class TimingStats:
         return {
             "loops": int(late.size),
             "deadline_misses": int(self.misses),
-            "deadline_miss_rate": float(self.misses / late.size),
+            "ticks_skipped": int(self.skipped),
+            "deadline_miss_rate": float((self.misses + self.skipped) / (late.size + self.skipped)),
             "jitter_mean_us": float(late.mean() * 1e6),
             "jitter_p99_us": float(np.percentile(late, 99) * 1e6),
             "jitter_max_us": float(late.max() * 1e6),
@@ -319,13 +321,7 @@ class BusRunner:
             while time.monotonic() < scheduled:
                 pass
             t_start = time.monotonic()
-            self.tick = k
-            self.inbox.begin_tick()
-            self._drain()
-            self.inbox.poll_timeouts()
-            outputs = dict(self.logic.step(k, self.inbox))
-            outputs.update(heartbeat_outputs(self.logic, k))
-            self._send_outputs(outputs)
+            self.realtime_tick(k)
             t_end = time.monotonic()
             timing.lateness_s.append(t_start - scheduled)
             timing.compute_s.append(t_end - t_start)
@@ -335,8 +331,28 @@ class BusRunner:
             # a loop that fell more than 10 periods behind skips ahead instead of bursting
             behind = int((time.monotonic() - start) / period) - k
             if behind > 10:
-                timing.misses += behind
+                timing.skipped += behind
                 k += behind
+
+    def realtime_tick(self, k: int) -> None:
+        """One real-time tick: take what arrived, step the logic, send."""
+        self.tick = k
+        self.inbox.begin_tick()
+        self._drain()
+        self.inbox.poll_timeouts()
+        outputs = dict(self.logic.step(k, self.inbox))
+        outputs.update(heartbeat_outputs(self.logic, k))
+        self._send_outputs(outputs)
+
+    def finish_summary(self) -> dict:
+        self.summary = dict(self.logic.finish() or {})
+        self.summary["rx"] = vars(self.inbox.stats).copy()
+        for key in ("error_frames", "send_errors", "send_retries", "bus_errors"):
+            if hasattr(self, key):
+                self.summary[key] = getattr(self, key)
+        if self.mode == "realtime":
+            self.summary["timing"] = self.timing.summary()
+        return self.summary
 
     def run(self) -> dict:
         """Run until the clock stops the run (lock-step) or the duration/stop event (real time)."""
@@ -346,15 +362,63 @@ class BusRunner:
             else:
                 self._run_realtime()
         finally:
-            self.summary = dict(self.logic.finish() or {})
-            self.summary["rx"] = vars(self.inbox.stats).copy()
-            self.summary["error_frames"] = self.error_frames
-            self.summary["send_errors"] = self.send_errors
-            self.summary["send_retries"] = self.send_retries
-            self.summary["bus_errors"] = self.bus_errors
-            if self.mode == "realtime":
-                self.summary["timing"] = self.timing.summary()
+            self.finish_summary()
         return self.summary
+
+
+class Executive:
+    """Several nodes on one real-time loop: a cyclic executive, as HIL rigs run models on one core.
+
+    Every tick steps each node in turn (frames still go over the buses), so in one Python process
+    the nodes do not fight over the interpreter lock the way one thread per node does. Each node's
+    timing records the lateness of its own slot (the scheduled tick plus the nodes stepped before it).
+    """
+
+    def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
+                 stop: threading.Event | None = None, spin_s: float = 0.0) -> None:
+        self.runners = list(runners)
+        self.duration_s = duration_s
+        self.dt_s = dt_s
+        self.stop = stop or threading.Event()
+        self.spin_s = spin_s
+        self.misses = 0
+        self.loops = 0
+
+    def run(self) -> dict[str, dict]:
+        period = self.dt_s
+        try:
+            for r in self.runners:
+                r._heartbeat("WAITING")
+            start = time.monotonic()
+            end = start + self.duration_s
+            k = 0
+            while not self.stop.is_set():
+                scheduled = start + k * period
+                if scheduled >= end:
+                    break
+                wait = scheduled - time.monotonic()
+                if wait > self.spin_s:
+                    time.sleep(wait - self.spin_s)
+                while time.monotonic() < scheduled:
+                    pass
+                for r in self.runners:
+                    t0 = time.monotonic()
+                    r.realtime_tick(k)
+                    t1 = time.monotonic()
+                    r.timing.lateness_s.append(t0 - scheduled)
+                    r.timing.compute_s.append(t1 - t0)
+                    if t1 > scheduled + period:
+                        r.timing.misses += 1
+                k += 1
+                self.loops += 1
+                behind = int((time.monotonic() - start) / period) - k
+                if behind > 10:
+                    for r in self.runners:
+                        r.timing.skipped += behind
+                    k += behind
+        finally:
+            out = {r.logic.name: r.finish_summary() for r in self.runners}
+        return out
 
 
 class ClockNode:

@@ -37,21 +37,29 @@ class LocalBus(can.BusABC):
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._open = True
         self._masks: list[tuple[int, int, bool | None]] | None = None
+        self._ids: frozenset[int] | None = None
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
         with _LOCK:
             _CHANNELS.setdefault(self.channel_id, []).append(self)
 
     def _apply_filters(self, filters) -> None:
+        self._ids = None
         if not filters:
             self._masks = None
-        else:
-            self._masks = [(f["can_id"], f["can_mask"], f.get("extended")) for f in filters]
+            return
+        self._masks = [(f["can_id"], f["can_mask"], f.get("extended")) for f in filters]
+        # the usual case, exact standard ids: a set lookup at send time
+        if all(m == 0x7FF and ext is False for _, m, ext in self._masks):
+            self._ids = frozenset(i for i, _, _ in self._masks)
 
     def _accepts(self, msg: can.Message) -> bool:
         masks = self._masks
         if masks is None:
             return True
         aid = msg.arbitration_id
+        ids = self._ids
+        if ids is not None:
+            return aid in ids and not msg.is_extended_id
         for can_id, mask, ext in masks:
             if ext is not None and ext != msg.is_extended_id:
                 continue
