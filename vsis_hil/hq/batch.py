@@ -1,0 +1,666 @@
+"""The bench's closed loop for N independent runs at once: the offline batch path (DESIGN 4).
+
+One run is what :func:`vsis_hil.bench.run.run_bench` flies offline without quantisation: the
+6-DOF plant with its sensors, the elevator and aileron servos, the control law, the pilot model
+(or a stick program) and the engage sequence, stepped at 1 kHz. Here N runs share every numpy
+operation (a leading batch axis; the plant's :class:`sim_plant.batch.BatchPlantModel`, the servo of
+:mod:`vsis_hil.hq.vservo`, the law of :mod:`vsis_hil.hq.vlaw`), so a grid of settings or flight
+conditions costs little more per tick than one run.
+
+**Timing is the bench's.** Every node sees at tick ``k`` what the others sent at ticks ``< k``
+(:mod:`vsis_hil.nodes.base`), each message at its DBC cycle and held in between: the rates and
+angular accelerations every tick, the attitude every 5 ticks, air data, altitude and rate of climb
+every 10, the stick every 10, the servo status every tick. Values are limited to their DBC ranges
+as the nodes limit them. The sensors are the plant's (noise from the same seeded generator, bias,
+quantisation); the saturation flags are the servo model's, as on the bench. The engage interlock
+runs once (:mod:`servo_emulator.interlock`) on the crew's schedule, which every run shares; a run
+whose servo reports a fault latches out as the interlock would latch it.
+
+Scope (checked, :class:`~vsis_hil.errors.ConfigError` otherwise): FULL model, non-linear servo
+model, no rudder servo, no turbulence or wind, no sensor delay, no settings changes during the run,
+a pilot without remnant (or an open-loop stick: script, replay, none, or a stick program), and one
+time line (duration, engage schedule, task) for the whole batch. ``tests/hq`` holds a batch against
+:func:`~vsis_hil.bench.run.run_bench` (offline, unquantised): docs/hq.md gives the figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from servo_emulator.interlock import INTERLOCK, InterlockInputs
+from servo_emulator.interlock import initial_state as interlock_initial_state
+from sim_plant import atmosphere as isa_mod
+from sim_plant.batch import batch_from_trims
+from sim_plant.params import SENSOR_NAMES
+from vsis_hil.bench.world import World, build_world
+from vsis_hil.config import BenchConfig
+from vsis_hil.control.law import LawInputs, design_coefficients
+from vsis_hil.errors import ConfigError
+from vsis_hil.hq.vlaw import LP1_CHANNELS, BatchLaw
+from vsis_hil.hq.vservo import BatchServoAxis
+from vsis_hil.nodes.base import HEARTBEAT_TICKS
+from vsis_hil.protocol import load_protocol
+from vsis_hil.stick import STICK_LIMIT_DEG, StickObservation, StickSource
+from vsis_hil.task import longest_run_s
+
+__all__ = ["BatchBench", "BatchResult", "RECORDABLE", "run_batch", "world_key", "build_worlds"]
+
+#: signals :class:`BatchBench` can record (``record=``), each shape (n_records, N)
+RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "theta_rad", "phi_rad", "alt_m", "tas_m_s", "de_rad",
+              "da_rad", "de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "u_req_q_rad", "u_req_p_rad_s",
+              "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "stick_pitch_deg", "stick_roll_deg",
+              "de_saturated", "da_saturated", "de_current_a", "engaged")
+
+_SENSOR_FRAMES = {
+    "SensorRates": ("p_rad_s", "q_rad_s", "r_rad_s"),
+    "SensorAngAccel": ("p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2"),
+    "SensorAttitude": ("phi_rad", "theta_rad", "psi_rad"),
+    "SensorAirData": ("tas_m_s", "alpha_rad", "beta_rad"),
+    "SensorAirData2": ("ias_m_s", "alt_m", "roc_m_s"),
+    "SensorLoadFactor": ("nx_g", "ny_g", "nz_g"),
+}
+_SI = {n: i for i, n in enumerate(SENSOR_NAMES)}
+_LP1_IDX = np.array([_SI[n] for n in LP1_CHANNELS])
+_ACC_IDX = np.array([_SI["p_dot_rad_s2"], _SI["q_dot_rad_s2"], _SI["r_dot_rad_s2"]])
+_NOISE_BLOCK = 1024
+
+
+def _key(*parts: Any) -> str:
+    import json
+
+    from vsis_hil.schema import to_dict
+
+    return json.dumps([to_dict(p) for p in parts], sort_keys=True)
+
+
+def world_key(cfg: BenchConfig) -> str:
+    """What a run's world (trim, LOES, pilot gains) depends on, as a hashable key."""
+    return _key(cfg.condition, cfg.plant, cfg.control, cfg.scenario.stick)
+
+
+def build_worlds(cfgs: Sequence[BenchConfig], cache: dict | None = None) -> list[World]:
+    """:func:`vsis_hil.bench.world.build_world` per run, computed once per distinct condition and law.
+
+    The trim and the bare aircraft's LOES depend on the condition, the plant and the LOES band
+    only; the pilot gains also on the law's settings and the pilot model.
+    """
+    from vsis_hil.bench.world import pilot_gains, trim_for
+    from vsis_hil.control.design import trim_info_from_plant
+
+    cache = {} if cache is None else cache
+    protocol = load_protocol()
+    out = []
+    for cfg in cfgs:
+        key = world_key(cfg)
+        w = cache.get(key)
+        if w is None:
+            tkey = "trim:" + _key(cfg.condition, cfg.plant, cfg.control.reference)
+            base = cache.get(tkey)
+            if base is None:
+                tr = trim_for(cfg)
+                info, fit = trim_info_from_plant(cfg.plant, tr, cfg.control.reference)
+                base = cache[tkey] = (tr, info, fit)
+            tr, info, fit = base
+            kq, kp = pilot_gains(cfg, info)
+            w = cache[key] = World(cfg=cfg, protocol=protocol, trim=tr, trim_info=info, loes=fit,
+                                   pitch_gain=kq, roll_gain=kp)
+        out.append(w if w.cfg is cfg else dataclasses.replace(w, cfg=cfg))
+    return out
+
+
+@dataclass
+class BatchResult:
+    """Per-run measures of a batch, and the recorded signals.
+
+    ``metrics`` has one dict per run with the keys of the bench's ``summary.json`` metrics that a
+    batch computes (``performance_ratio``, ``pitch_control_activity_deg2``, ``saturation`` per axis
+    with ``max_continuous_s``, ``total_s``, ``combined_max_continuous_s``, ``combined_total_s``,
+    ``increment`` per axis with ``max_achieved_deg`` and ``max_requested_deg``), measured at every
+    tick (the bench's summary uses its 100 Hz log). ``records`` maps each recorded signal to an array
+    of shape (n_records, N), sampled every ``record_every`` ticks from tick 0.
+    """
+
+    metrics: list[dict]
+    records: dict[str, np.ndarray] = field(default_factory=dict)
+    record_every: int = 10
+    n_ticks: int = 0
+    wall_s: float = 0.0
+    worlds: list = field(default_factory=list, repr=False)
+
+
+def _check_batch(cfgs: Sequence[BenchConfig], have_program: bool) -> None:
+    c0 = cfgs[0]
+    for i, c in enumerate(cfgs):
+        where = f"run {i}: "
+        if c.scenario.model != "FULL":
+            raise ConfigError("scenario.model", f"{where}expected FULL in the batch path (CAPR is the reference "
+                                                f"model alone), got {c.scenario.model}")
+        if c.servo.model != "nonlinear":
+            raise ConfigError("servo.model", f"{where}expected 'nonlinear' in the batch path, got {c.servo.model!r}")
+        if c.servo.rudder is not None:
+            raise ConfigError("servo.rudder", f"{where}expected no rudder servo in the batch path, got one")
+        if c.plant.turbulence.intensity != "off" or any(c.plant.turbulence.wind_ned_m_s):
+            raise ConfigError("plant.turbulence", f"{where}expected no turbulence and no wind in the batch path, got "
+                                                  f"{c.plant.turbulence.intensity}, wind {list(c.plant.turbulence.wind_ned_m_s)}")
+        if any(c.plant.sensors.channel(n).delay_samples for n in SENSOR_NAMES):
+            raise ConfigError("plant.sensors", f"{where}expected no sensor delay in the batch path, got one")
+        if c.scenario.settings_changes:
+            raise ConfigError("scenario.settings_changes", f"{where}expected none in the batch path (settings are "
+                                                           f"fixed per run), got {len(c.scenario.settings_changes)}")
+        if not have_program and c.scenario.stick.source == "pilot":
+            for axis in ("pitch", "roll"):
+                if getattr(c.scenario.stick, axis).remnant > 0:
+                    raise ConfigError(f"scenario.stick.{axis}.remnant", f"{where}expected 0 in the batch path (a "
+                                                                        f"seeded remnant per run is not vectorised), got "
+                                                                        f"{getattr(c.scenario.stick, axis).remnant}")
+        for key, a, b in (("control.dt_s", c.control.dt_s, c0.control.dt_s),
+                          ("scenario.duration_s", c.scenario.duration_s, c0.scenario.duration_s),
+                          ("scenario.engage", c.scenario.engage, c0.scenario.engage),
+                          ("scenario.task", c.scenario.task, c0.scenario.task),
+                          ("scenario.stick.source", c.scenario.stick.source, c0.scenario.stick.source),
+                          ("scenario.stick.hands_on_from_s", c.scenario.stick.hands_on_from_s,
+                           c0.scenario.stick.hands_on_from_s),
+                          ("plant.sensors", c.plant.sensors, c0.plant.sensors),
+                          ("interlock", c.interlock, c0.interlock)):
+            if a != b:
+                raise ConfigError(key, f"{where}expected the same value in every run of a batch, got {a!r} and {b!r}")
+
+
+def _clip_ranges(protocol, message: str, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    sigs = {s.py_name: s for s in protocol.message(message).signals}
+    lo = np.array([sigs[n].minimum for n in names])[:, None]
+    hi = np.array([sigs[n].maximum for n in names])[:, None]
+    return lo, hi
+
+
+class BatchBench:
+    """N bench runs stepped together.
+
+    Parameters
+    ----------
+    cfgs : sequence of N BenchConfig
+        One per run (settings, condition, pilot crossover may differ; see the module's scope).
+    worlds : sequence of N World, optional
+        Their worlds (default :func:`build_worlds`).
+    stick_program : ndarray, shape (n_ticks, N, 2), optional
+        Pitch and roll stick in deg per tick, replacing each run's stick source (hands on as the
+        scenario's stick schedule says). It must be centred while the hands are off.
+    record : sequence of str
+        Signals to record (:data:`RECORDABLE`).
+    record_every : int
+        Record every this many ticks.
+    """
+
+    def __init__(self, cfgs: Sequence[BenchConfig], worlds: Sequence[World] | None = None, *,
+                 stick_program: np.ndarray | None = None, record: Sequence[str] = (),
+                 record_every: int = 10) -> None:
+        cfgs = list(cfgs)
+        if not cfgs:
+            raise ConfigError("runs", "expected at least one run, got none")
+        _check_batch(cfgs, stick_program is not None)
+        unknown = [r for r in record if r not in RECORDABLE]
+        if unknown:
+            raise ConfigError("record", f"expected signals among {', '.join(RECORDABLE)}, got {', '.join(unknown)}")
+        self.cfgs = cfgs
+        self.n = n = len(cfgs)
+        self.worlds = list(worlds) if worlds is not None else build_worlds(cfgs)
+        c0 = cfgs[0]
+        self.dt = c0.control.dt_s
+        self.n_ticks = int(round(c0.scenario.duration_s / self.dt))
+        if stick_program is not None:
+            stick_program = np.asarray(stick_program, dtype=float)
+            if stick_program.shape != (self.n_ticks, n, 2):
+                raise ConfigError("stick_program", f"expected shape ({self.n_ticks}, {n}, 2), got {stick_program.shape}")
+        self.program = stick_program
+        self.record = tuple(record)
+        self.record_every = int(record_every)
+        self.protocol = load_protocol()
+        self._build()
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def _build(self) -> None:
+        n, dt, cfgs, worlds = self.n, self.dt, self.cfgs, self.worlds
+        proto = self.protocol
+        trims = [w.trim for w in worlds]
+        self.model, X, U = batch_from_trims([c.plant for c in cfgs], trims)
+        self.X = np.ascontiguousarray(X.T)          # (14, N)
+        self.U = np.ascontiguousarray(U.T)          # (5, N)
+        self.G = np.zeros((3, n))
+        self.trim_de = np.array([t.de_rad for t in trims])
+        self.trim_da = np.array([t.inputs.da_rad for t in trims])
+        self.trim_dr = np.array([t.inputs.dr_rad for t in trims])
+        self.tas_trim = np.array([t.tas_m_s for t in trims])
+        ar = np.array([t.reference.alpha_rad for t in trims])
+        self.ca, self.sa = np.cos(ar), np.sin(ar)
+        self.h2, self.s2 = np.cos(0.5 * ar), np.sin(0.5 * ar)
+        self.alpha_ref = ar
+        self.g = np.array([c.plant.aircraft.g_m_s2 for c in cfgs])
+        he = [c.plant.hinge.elevator for c in cfgs]
+        ha = [c.plant.hinge.aileron for c in cfgs]
+        self.he_s = np.array([h.area_m2 for h in he])
+        self.he_l = np.array([h.chord_m for h in he])
+        self.he_c = np.array([[h.ch0, h.ch_alpha, h.ch_delta, h.ch_tab] for h in he]).T
+        self.ha_s = np.array([h.area_m2 for h in ha])
+        self.ha_l = np.array([h.chord_m for h in ha])
+        self.ha_c = np.array([[h.ch0, h.ch_alpha, h.ch_delta] for h in ha]).T
+        # sensors: one parameter set for the batch, so one noise sequence serves every run
+        sp = cfgs[0].plant.sensors
+        ch = [sp.channel(nm) for nm in SENSOR_NAMES]
+        self.noise_sd = (np.array([c.noise_sd for c in ch]) if sp.noise else np.zeros(len(ch)))
+        self.bias = np.array([c.bias for c in ch])
+        self.quantum = np.array([c.quantum for c in ch])
+        self.has_q = self.quantum > 0
+        self.q_safe = np.where(self.has_q, self.quantum, 1.0)
+        self.inv_q = 1.0 / self.q_safe
+        self.any_noise = bool(np.any(self.noise_sd > 0))
+        self.rng = np.random.default_rng(sp.seed)
+        self.noise = None
+        self.noise_row = _NOISE_BLOCK
+        # frames: cycles and DBC ranges
+        from vsis_hil.nodes.plant import cycle_ticks
+
+        self.frames = []
+        for m, names in _SENSOR_FRAMES.items():
+            lo, hi = _clip_ranges(proto, m, names)
+            self.frames.append((cycle_ticks(proto, m, dt), np.array([_SI[x] for x in names]), lo, hi))
+        self.loads_lo, self.loads_hi = _clip_ranges(proto, "SurfaceLoads", ("he_nm", "ha_nm"))
+        self.cmd_lo, self.cmd_hi = _clip_ranges(proto, "SurfaceCmd", ("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad"))
+        self.el_lo, self.el_hi = _clip_ranges(proto, "ElevatorServoStatus", ("surface_rad",))
+        self.ai_lo, self.ai_hi = _clip_ranges(proto, "AileronServoStatus", ("surface_rad",))
+        self.stick_cycle = cycle_ticks(proto, "Stick", dt)
+        # servos, declutched at the trim (the servo node starts its bank there, no hinge moment)
+        self.el = BatchServoAxis([c.servo.elevator for c in cfgs], n, dt, surface_rad=self.trim_de)
+        self.ai = BatchServoAxis([c.servo.aileron for c in cfgs], n, dt, surface_rad=self.trim_da)
+        # the law, reset from the controller's first inputs (no frame received yet: the trim)
+        coeffs = []
+        first = []
+        for c, w in zip(cfgs, worlds):
+            control = dataclasses.replace(c.control, indi=dataclasses.replace(c.control.indi, rudder_servo=False))
+            coeffs.append(design_coefficients(control, w.trim_info))
+            ti = w.trim_info
+            first.append(LawInputs(tas_m_s=ti.tas_m_s, ias_m_s=ti.tas_m_s, alt_m=ti.alt_m, theta_rad=ti.theta_rad,
+                                   alpha_rad=ti.alpha_rad, de_rad=ti.de_rad, da_rad=ti.da_rad, dr_rad=ti.dr_rad))
+        self.law = BatchLaw(coeffs, first)
+        x0 = first
+        self.first_s1 = np.array([[getattr(x, nm) for x in x0] for nm in LP1_CHANNELS])
+        # the crew: one engage time line for the whole batch
+        self.active_nominal = self._interlock_timeline()
+        # the pilot
+        self._build_stick()
+
+    def _interlock_timeline(self) -> np.ndarray:
+        """Interlock ``active`` per tick on the crew's schedule (panel, experimenter, hands)."""
+        c = self.cfgs[0]
+        eng = c.scenario.engage
+        dt = self.dt
+        proto = self.protocol
+        from vsis_hil.nodes.plant import cycle_ticks
+
+        sp_cyc = cycle_ticks(proto, "SafetyPilotPanel", dt)
+        ex_cyc = cycle_ticks(proto, "ExperimenterTriggers", dt)
+        hands = self._hands_schedule()
+
+        def held(t, on, off):
+            return on is not None and t >= on and (off is None or t < off)
+
+        state = interlock_initial_state()
+        params = c.interlock
+        out = np.zeros(self.n_ticks, dtype=bool)
+        sp = ex = None
+        st_hands = None
+        for k in range(self.n_ticks):
+            j = k - 1
+            if j >= 0:
+                tj = j * dt
+                if j % sp_cyc == 0:
+                    disc = eng.disconnect_s is not None and eng.disconnect_s <= tj < eng.disconnect_s + 0.5
+                    sp = (held(tj, eng.sp_triggers_s, eng.release_s), disc)
+                if j % ex_cyc == 0:
+                    ex = held(tj, eng.exp_triggers_s, None)
+                if j % self.stick_cycle == 0:
+                    st_hands = bool(hands[j])
+            trig_sp = bool(sp and sp[0])
+            trig_ex = bool(ex)
+            inp = InterlockInputs(sp_trig_pitch=trig_sp, sp_trig_roll=trig_sp, exp_trig_pitch=trig_ex,
+                                  exp_trig_roll=trig_ex, sp_disconnect=bool(sp and sp[1]),
+                                  hands_on=True if st_hands is None else st_hands,
+                                  cmd_ok=k >= 1, heartbeat_ok=k >= 1 and (k - 1) % HEARTBEAT_TICKS == 0)
+            o, state = INTERLOCK.step(params, state, inp)
+            out[k] = o.active
+        return out
+
+    def _hands_schedule(self) -> np.ndarray:
+        c = self.cfgs[0]
+        eng = c.scenario.engage
+        lo, hi = eng.hands_off_s, eng.hands_on_s
+        t = np.arange(self.n_ticks) * self.dt
+        return ~((t >= lo) & (t < hi)) & (t >= c.scenario.stick.hands_on_from_s)
+
+    def _build_stick(self) -> None:
+        n, cfgs = self.n, self.cfgs
+        c0 = cfgs[0]
+        self.hands = self._hands_schedule()
+        task = c0.scenario.task
+        t = np.arange(self.n_ticks) * self.dt
+        self.task_active = np.array([task.active(x) for x in t]) & (task.kind != "none")
+        self.task_cmd = np.array([task.command_m_s(x) for x in t])
+        self.roc_offset = np.array([c.condition.roc_m_s for c in cfgs])
+        self.pilot = None
+        if self.program is not None:
+            prog = self.program.copy()
+            prog[~self.hands] = 0.0
+            self.program = np.clip(prog, -STICK_LIMIT_DEG, STICK_LIMIT_DEG)
+            return
+        src = c0.scenario.stick.source
+        if src == "pilot":
+            self.pilot = _BatchPilot([c.scenario.stick for c in cfgs], [w.pitch_gain for w in self.worlds],
+                                     [w.roll_gain for w in self.worlds], self.dt)
+            return
+        # open-loop sources do not look at the aircraft: their stick is known before the run
+        prog = np.zeros((self.n_ticks, n, 2))
+        for i, c in enumerate(cfgs):
+            s = StickSource(c.scenario.stick, self.dt)
+            obs = StickObservation()
+            for k in range(self.n_ticks):
+                pq, pr, _ = s.step(k * self.dt, obs)
+                prog[k, i] = (pq, pr)
+        prog[~self.hands] = 0.0
+        self.program = prog
+
+    # -- the loop --------------------------------------------------------------------------------
+    def _noise(self) -> np.ndarray:
+        if self.noise_row >= _NOISE_BLOCK:
+            self.noise = (self.rng.standard_normal((_NOISE_BLOCK, len(SENSOR_NAMES))) * self.noise_sd
+                          + self.bias)[:, :, None]
+            self.noise_row = 0
+        row = self.noise[self.noise_row]
+        self.noise_row += 1
+        return row
+
+    def _plant_outputs(self, X: np.ndarray, U: np.ndarray):
+        """Derivative, true readings (18, N) and hinge moments at the start of the step."""
+        k1 = self.model._rhs(X, U, self.G)
+        uu, vv, ww, p, q, r, q0, q1, q2, q3, _n, _e, h, _thr = X
+        v2 = (uu * uu + ww * ww) + vv * vv
+        V = np.sqrt(v2)
+        alpha_b = np.arctan2(ww, uu)
+        beta = np.arcsin(vv * (1.0 / V))
+        if h.max() <= isa_mod.H_TROPOPAUSE_M:
+            rho = isa_mod.RHO0_KG_M3 * (1.0 - isa_mod.LAPSE_K_M * h / isa_mod.T0_K) ** isa_mod.EXP_RHO
+        else:
+            rho = isa_mod.isa_array(h)[2]
+        qbar = 0.5 * rho * v2
+        c23 = 2.0 * (q2 * q3 + q0 * q1)
+        fy = k1[1] - (p * ww - r * uu + self.g * c23)
+        ca, sa = self.ca, self.sa
+        tr = np.empty((len(SENSOR_NAMES), self.n))
+        tr[0] = p * ca - r * sa
+        tr[1] = q
+        tr[2] = p * sa + r * ca
+        tr[3] = k1[3] * ca - k1[5] * sa
+        tr[4] = k1[4]
+        tr[5] = k1[3] * sa + k1[5] * ca
+        h2, s2 = self.h2, self.s2
+        a0, a1, a2, a3 = q0 * h2 - q2 * s2, q1 * h2 + q3 * s2, q2 * h2 + q0 * s2, q3 * h2 - q1 * s2
+        tr[6] = np.arctan2(2.0 * (a2 * a3 + a0 * a1), a0 * a0 - a1 * a1 - a2 * a2 + a3 * a3)
+        tr[7] = -np.arcsin(np.clip(2.0 * (a1 * a3 - a0 * a2), -1.0, 1.0))
+        tr[8] = 0.0            # heading: not read by the law or the pilot
+        tr[9] = V
+        alpha_f = alpha_b + self.alpha_ref
+        tr[10] = alpha_f
+        tr[11] = beta
+        tr[12] = V             # indicated airspeed: not read by the law or the pilot
+        tr[13] = h
+        tr[14] = k1[12]
+        tr[15] = 0.0           # longitudinal and normal load factor: not read either
+        tr[16] = fy / self.g
+        tr[17] = 1.0
+        de, da, tab = U[0], U[1], U[3]
+        hc = self.he_c
+        he = qbar * self.he_s * self.he_l * (hc[0] + hc[1] * alpha_f + hc[2] * de + hc[3] * tab)
+        ac = self.ha_c
+        ha = qbar * self.ha_s * self.ha_l * (ac[0] + ac[1] * alpha_f + ac[2] * da)
+        return k1, tr, he, ha
+
+    def _rk4(self, X, U, k1):
+        f = self.model._rhs
+        h2 = 0.5 * self.dt
+        k2 = f(X + h2 * k1, U, self.G)
+        k3 = f(X + h2 * k2, U, self.G)
+        k4 = f(X + self.dt * k3, U, self.G)
+        Y = X + (self.dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        Y[6:10] *= 1.0 / np.sqrt(Y[6] * Y[6] + Y[7] * Y[7] + Y[8] * Y[8] + Y[9] * Y[9])
+        return Y
+
+    def run(self, progress: bool = False, desc: str = "batch") -> BatchResult:
+        """Fly every run to the end of the scenario; returns the measures and the records."""
+        import time
+
+        n, dt, nt = self.n, self.dt, self.n_ticks
+        wall0 = time.perf_counter()
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=nt, desc=desc, unit="tick", unit_scale=True, leave=False)
+        law = self.law
+        # message holds: what each node received up to the previous tick
+        sens = np.zeros((len(SENSOR_NAMES), n))
+        sens[_LP1_IDX] = self.first_s1
+        have_sens = False
+        roc_seen = np.zeros(n)
+        phi_seen = np.zeros(n)
+        alt_seen = np.zeros(n)
+        stick_seen = np.zeros((2, n))
+        hands_seen = False
+        cmd_prev = None
+        loads_prev = np.zeros((2, n))
+        surf_de = self.trim_de.copy()
+        surf_da = self.trim_da.copy()
+        status_seen = False
+        active_prev = np.zeros(n, dtype=bool)
+        sat_de_prev = np.zeros(n, dtype=bool)
+        sat_da_prev = np.zeros(n, dtype=bool)
+        latched = np.zeros(n, dtype=bool)
+        # measures
+        run_e = np.zeros(n)
+        run_a = np.zeros(n)
+        run_ce = np.zeros(n)
+        run_ca = np.zeros(n)
+        stat = {k: np.zeros(n) for k in ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca",
+                                         "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "req_e", "req_a")}
+        n_task = 0
+        rec = {r: [] for r in self.record}
+        band = self.cfgs[0].scenario.task.band_frac
+        dr_defl = self.trim_dr
+        stick_now = np.zeros((2, n))
+        for k in range(nt):
+            t = k * dt
+            # -- stick node: what the pilot sees, the stick this tick
+            if self.pilot is not None:
+                if self.task_active[k] and self.hands[k]:
+                    err_roc = self.task_cmd[k] + self.roc_offset - roc_seen
+                    stick_now = self.pilot.step(err_roc, -phi_seen)
+                else:
+                    self.pilot.reset()
+                    stick_now = np.zeros((2, n))
+            else:
+                stick_now = self.program[k].T
+            # -- controller node
+            if have_sens:
+                s1 = sens[_LP1_IDX]
+                s2 = sens[_ACC_IDX]
+            else:
+                s1 = self.first_s1
+                s2 = np.zeros((3, n))
+            defl = np.stack((surf_da, surf_de, dr_defl))
+            servo_active = active_prev if status_seen else np.zeros(n, dtype=bool)
+            out = law.step(s1, s2, stick_seen[0], stick_seen[1], np.full(n, hands_seen), defl, servo_active,
+                           sat_de_prev & status_seen, sat_da_prev & status_seen)
+            cmd = np.stack((out["de_cmd_rad"], out["da_cmd_rad"], out["dr_cmd_rad"]))
+            cmd = np.minimum(np.maximum(cmd, self.cmd_lo), self.cmd_hi)
+            # -- servo node: last tick's command, loads and altitude; clutch from the interlock
+            engaged = active_prev
+            if cmd_prev is None:
+                c_de, c_da = self.trim_de, self.trim_da
+            else:
+                c_de, c_da = cmd_prev[0], cmd_prev[1]
+            eo = self.el.step(c_de, loads_prev[0], alt_seen, engaged, self.trim_de)
+            ao = self.ai.step(c_da, loads_prev[1], alt_seen, engaged, self.trim_da)
+            latched |= eo.fault | ao.fault
+            active = self.active_nominal[k] & ~latched
+            # -- plant node: last tick's surfaces
+            U = self.U
+            U[0] = surf_de
+            U[1] = surf_da
+            k1, truth, he, ha = self._plant_outputs(self.X, U)
+            meas = truth + self._noise() if self.any_noise else truth + self.bias[:, None]
+            if self.has_q.all():
+                meas = np.round(meas * self.inv_q[:, None]) * self.quantum[:, None]
+            else:
+                meas = np.where(self.has_q[:, None], np.round(meas * self.inv_q[:, None]) * self.q_safe[:, None], meas)
+            # -- measures of this tick
+            sat_e, sat_a = eo.saturated, ao.saturated
+            q_true, p_true = truth[1], truth[0]
+            comb_e = sat_e & (out["u_req_q_rad"] * q_true < 0)
+            comb_a = sat_a & (out["u_req_p_rad_s"] * p_true < 0)
+            for r_arr, flag, mx, tot in ((run_e, sat_e, "max_e", "tot_e"), (run_a, sat_a, "max_a", "tot_a"),
+                                         (run_ce, comb_e, "max_ce", "tot_ce"), (run_ca, comb_a, "max_ca", "tot_ca")):
+                r_arr += flag
+                r_arr *= flag
+                np.maximum(stat[mx], r_arr, out=stat[mx])
+                stat[tot] += flag
+            if self.task_active[k]:
+                n_task += 1
+                cmd_roc = self.task_cmd[k]
+                stat["inside"] += np.abs(truth[14] - cmd_roc) <= band * abs(cmd_roc)
+                stat["stick_s1"] += stick_seen[0]
+                stat["stick_s2"] += stick_seen[0] * stick_seen[0]
+            eng_now = out["engaged"]
+            if eng_now.any():
+                np.maximum(stat["inc_e"], np.where(eng_now, np.abs(surf_de - self.trim_de), 0.0), out=stat["inc_e"])
+                np.maximum(stat["inc_a"], np.where(eng_now, np.abs(surf_da - self.trim_da), 0.0), out=stat["inc_a"])
+                np.maximum(stat["req_e"], np.where(eng_now, np.abs(out["de_req_rad"] - self.trim_de), 0.0), out=stat["req_e"])
+                np.maximum(stat["req_a"], np.where(eng_now, np.abs(out["da_req_rad"] - self.trim_da), 0.0), out=stat["req_a"])
+            if self.record and k % self.record_every == 0:
+                self._record(rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a)
+            # -- advance: the plant integrates, every message sent this tick becomes visible
+            self.X = self._rk4(self.X, U, k1)
+            for cyc, idx, lo, hi in self.frames:
+                if k % cyc == 0:
+                    sens[idx] = np.minimum(np.maximum(meas[idx], lo), hi)
+            have_sens = True
+            roc_seen = sens[_SI["roc_m_s"]]
+            phi_seen = sens[_SI["phi_rad"]]
+            alt_seen = sens[_SI["alt_m"]].copy()
+            loads_prev = np.minimum(np.maximum(np.stack((he, ha)), self.loads_lo), self.loads_hi)
+            if k % self.stick_cycle == 0:
+                stick_seen = stick_now.copy()
+                hands_seen = bool(self.hands[k])
+            cmd_prev = cmd
+            surf_de = np.minimum(np.maximum(eo.surface_rad, self.el_lo[0]), self.el_hi[0])
+            surf_da = np.minimum(np.maximum(ao.surface_rad, self.ai_lo[0]), self.ai_hi[0])
+            status_seen = True
+            active_prev = active
+            sat_de_prev, sat_da_prev = sat_e, sat_a
+            if bar is not None and k % 1000 == 999:
+                bar.update(1000)
+        if bar is not None:
+            bar.update(nt - bar.n)
+            bar.close()
+        metrics = []
+        for i in range(n):
+            mean = stat["stick_s1"][i] / n_task if n_task else math.nan
+            var = stat["stick_s2"][i] / n_task - mean * mean if n_task else math.nan
+            metrics.append({
+                "performance_ratio": float(stat["inside"][i] / n_task) if n_task else None,
+                "pitch_control_activity_deg2": float(var) if n_task else None,
+                "saturation": {
+                    "elevator": {"max_continuous_s": float(stat["max_e"][i] * dt), "total_s": float(stat["tot_e"][i] * dt),
+                                 "combined_max_continuous_s": float(stat["max_ce"][i] * dt),
+                                 "combined_total_s": float(stat["tot_ce"][i] * dt)},
+                    "aileron": {"max_continuous_s": float(stat["max_a"][i] * dt), "total_s": float(stat["tot_a"][i] * dt),
+                                "combined_max_continuous_s": float(stat["max_ca"][i] * dt),
+                                "combined_total_s": float(stat["tot_ca"][i] * dt)}},
+                "increment": {"elevator": {"max_achieved_deg": math.degrees(stat["inc_e"][i]),
+                                           "max_requested_deg": math.degrees(stat["req_e"][i])},
+                              "aileron": {"max_achieved_deg": math.degrees(stat["inc_a"][i]),
+                                          "max_requested_deg": math.degrees(stat["req_a"][i])}},
+                "servo_fault": bool(latched[i]),
+                "task_s": n_task * dt,
+            })
+        records = {k: np.array(v) for k, v in rec.items()}
+        return BatchResult(metrics=metrics, records=records, record_every=self.record_every, n_ticks=nt,
+                           wall_s=time.perf_counter() - wall0, worlds=self.worlds)
+
+    def _record(self, rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a) -> None:
+        values = {"t_s": lambda: np.full(self.n, t), "roc_m_s": lambda: truth[14], "q_rad_s": lambda: truth[1],
+                  "p_rad_s": lambda: truth[0], "theta_rad": lambda: truth[7], "phi_rad": lambda: truth[6],
+                  "alt_m": lambda: truth[13], "tas_m_s": lambda: truth[9], "de_rad": lambda: surf_de,
+                  "da_rad": lambda: surf_da, "de_cmd_rad": lambda: cmd[0], "da_cmd_rad": lambda: cmd[1],
+                  "de_req_rad": lambda: out["de_req_rad"], "da_req_rad": lambda: out["da_req_rad"],
+                  "u_req_q_rad": lambda: out["u_req_q_rad"], "u_req_p_rad_s": lambda: out["u_req_p_rad_s"],
+                  "theta_dot_ref_rad_s": lambda: out["theta_dot_ref_rad_s"],
+                  "phi_dot_ref_rad_s": lambda: out["phi_dot_ref_rad_s"],
+                  "stick_pitch_deg": lambda: stick_seen[0], "stick_roll_deg": lambda: stick_seen[1],
+                  "de_saturated": lambda: sat_e.astype(float), "da_saturated": lambda: sat_a.astype(float),
+                  "de_current_a": lambda: eo.current_a, "engaged": lambda: out["engaged"].astype(float)}
+        for r in self.record:
+            rec[r].append(np.array(values[r](), dtype=float))
+
+
+class _BatchPilot:
+    """:class:`vsis_hil.stick.PilotAxis` for both axes of N runs (per-run gains and shapes)."""
+
+    def __init__(self, sticks, pitch_gains, roll_gains, dt_s: float) -> None:
+        self.axes = []
+        for axis, gains in (("pitch", pitch_gains), ("roll", roll_gains)):
+            ps = [getattr(s, axis) for s in sticks]
+            gain = np.array([p.gain if p.gain is not None else g for p, g in zip(ps, gains)], dtype=float)
+            k = 2.0 / dt_s
+            a0 = np.array([1 + p.neuromuscular_s * k for p in ps])
+            b0 = np.array([1 + p.lead_s * k for p in ps]) / a0
+            b1 = np.array([1 - p.lead_s * k for p in ps]) / a0
+            a1 = np.array([1 - p.neuromuscular_s * k for p in ps]) / a0
+            nd = np.array([max(0, int(round(p.delay_s / dt_s))) for p in ps])
+            perc = np.array([math.exp(-dt_s / p.perception_s) if p.perception_s > 0 else 0.0 for p in ps])
+            self.axes.append({"gain": gain, "b0": b0, "b1": b1, "a1": a1, "nd": nd, "perc": perc,
+                              "len": int(nd.max()) + 1})
+        self.n = len(sticks)
+        self.cols = np.arange(self.n)
+        self.idx = 0
+        self.reset()
+
+    def reset(self) -> None:
+        for ax in self.axes:
+            ax["buf"] = np.zeros((ax["len"], self.n))
+            ax["x"] = np.zeros(self.n)
+            ax["y"] = np.zeros(self.n)
+            ax["p"] = np.zeros(self.n)
+
+    def step(self, err_pitch: np.ndarray, err_roll: np.ndarray) -> np.ndarray:
+        out = np.empty((2, self.n))
+        for i, (ax, err) in enumerate(zip(self.axes, (err_pitch, err_roll))):
+            ax["p"] = ax["perc"] * ax["p"] + (1.0 - ax["perc"]) * err
+            L = ax["len"]
+            w = self.idx % L
+            ax["buf"][w] = ax["p"]
+            delayed = ax["buf"][(w - ax["nd"]) % L, self.cols]
+            y = ax["b0"] * delayed + ax["b1"] * ax["x"] - ax["a1"] * ax["y"]
+            ax["x"], ax["y"] = delayed, y
+            out[i] = np.clip(ax["gain"] * y, -STICK_LIMIT_DEG, STICK_LIMIT_DEG)
+        self.idx += 1
+        return out
+
+
+def run_batch(cfgs: Sequence[BenchConfig], *, worlds: Sequence[World] | None = None,
+              stick_program: np.ndarray | None = None, record: Sequence[str] = (), record_every: int = 10,
+              progress: bool = False, desc: str = "batch") -> BatchResult:
+    """Fly ``cfgs`` as one batch (:class:`BatchBench`) and return its :class:`BatchResult`."""
+    bench = BatchBench(cfgs, worlds, stick_program=stick_program, record=record, record_every=record_every)
+    return bench.run(progress=progress, desc=desc)
