@@ -40,6 +40,12 @@ def offline_run(tmp_path_factory):
     return _run(tmp_path_factory, "offline")
 
 
+@pytest.fixture(scope="module")
+def lockstep_first_second(lockstep_run):
+    frames = load_recording(lockstep_run).frames
+    return [m for m in frames if m.timestamp - frames[0].timestamp <= 1.0]
+
+
 def _assert_reproduced(result, n_expected):
     assert result["within_quantisation"], result["signals"]
     for key, v in result["signals"].items():
@@ -126,14 +132,14 @@ def test_cli_sensors_json_and_plot(offline_run, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("fmt", ["candump", "asc", "blf", "trc", "csv", "mat"])
-def test_bench_run_exported_and_read_back_is_the_same_frame_sequence(lockstep_run, tmp_path, fmt):
+def test_bench_run_exported_and_read_back_is_the_same_frame_sequence(lockstep_first_second,
+                                                                     tmp_path, fmt):
     """The first second of a lock-step bench run (clock, acknowledgements, every node's frames)
     through each export format."""
     from conftest import frame_keys
     from vsis_hil.replay.export import EXPORT_FORMATS
 
-    frames = load_recording(lockstep_run).frames
-    frames = [m for m in frames if m.timestamp - frames[0].timestamp <= 1.0]
+    frames = lockstep_first_second
     out = tmp_path / f"run{EXPORT_FORMATS[fmt]}"
     write_frames(frames, out, fmt)
     back = load_recording(out / "index.yaml" if fmt == "csv" else out).frames
