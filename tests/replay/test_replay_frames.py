@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import can
 import numpy as np
 import pytest
 
@@ -148,3 +149,24 @@ def test_cli_bad_file_sends_nothing(tmp_path, synth_files, virtual_buses, capsys
     assert capsys.readouterr().err.strip() == (
         f"error: {bad} line {len(lines) + 1}: not a candump frame: '(1.5) fbw 040#0011223'")
     assert drain(rx) == []
+
+
+def test_cli_skip_messages(virtual_buses, tmp_path, protocol, capsys):
+    """--skip leaves a message out, e.g. the clock frames of a lock-step log."""
+    from vsis_hil.replay.export import write_frames
+    from vsis_hil.replay.synth import scripted_frames
+
+    tx, rx = virtual_buses
+    clock = protocol.message("Clock", "fbw")
+    frames = scripted_frames(0.01, protocol=protocol)
+    frames.insert(0, can.Message(timestamp=frames[0].timestamp, arbitration_id=0x10,
+                                 data=clock.encode({"tick": 0}), channel="fbw", is_extended_id=False))
+    log = tmp_path / "ls.log"
+    write_frames(frames, log, "candump", protocol)
+    code = main(["replay", "frames", str(log), "--afap", "--skip", "Clock", "-i", "virtual", "-c",
+                 f"{tx['fbw'].channel_id},{tx['sim'].channel_id}"])
+    assert code == 0
+    got = drain(rx)
+    assert len(got) == len(frames) - 1 and all(m.arbitration_id != 0x10 for m in got)
+    assert main(["replay", "frames", str(log), "--skip", "Clok"]) == 1
+    assert capsys.readouterr().err.strip().endswith("--skip: expected DBC message names, got 'Clok'")

@@ -126,3 +126,16 @@ def test_write_frames_reports_undecodable_frames_in_csv(tmp_path, synth_frames, 
                                                    arbitration_id=0x7FF, data=b"\x01", channel="fbw")]
     rep = write_frames(extra, tmp_path / "c", "csv", protocol)
     assert rep["skipped_frames"] == 1 and rep["frames"] == 10
+
+
+def test_mcap_decoded_topics_are_encoded_back_to_the_same_frames(synth_files, synth_frames, protocol):
+    """An MCAP file read through its decoded topics (``--mcap-source decoded``, or a log without
+    raw frames): values encoded through the DBC, alive counters from 0 as the recording's were."""
+    rec = load_recording(synth_files["mcap"], protocol=protocol, mcap_source="decoded")
+    assert rec.encoded
+    assert frame_keys(rec.frames) == frame_keys(synth_frames)
+
+
+def test_log_export_unknown_bus(synth_files, capsys):
+    assert main(["log", "export", synth_files["mcap"], "--to", "candump", "--bus", "can9"]) == 1
+    assert capsys.readouterr().err.strip() == "error: --bus: expected a bus name (fbw, sim), got 'can9'"

@@ -37,6 +37,9 @@ def register_cli(subparsers) -> None:
                         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     _input_arguments(fr)
     _timing_arguments(fr)
+    fr.add_argument("--skip", action="append", default=[], metavar="MESSAGE",
+                    help="leave out this DBC message (repeatable), e.g. --skip Clock --skip ClockAck "
+                         "so a lock-step log does not step lock-step nodes on the bus")
     fr.add_argument("--config", help="bench configuration YAML whose buses to use (default: shipped)")
     from vsis_hil.protocol.buses import add_bus_arguments
 
@@ -136,6 +139,11 @@ def cmd_frames(args) -> CommandResult:
     options = TimingOptions(speed=args.speed, afap=args.afap, start_s=args.start, end_s=args.end,
                             loop=args.loop, rt_priority=args.rt_priority)
     rec = _load(args)
+    if args.skip:
+        from vsis_hil.replay.frames import without_messages
+        from vsis_hil.protocol import load_protocol
+
+        rec.frames = without_messages(rec.frames, load_protocol(), args.skip)
     configs = apply_bus_arguments(load_config(args.config).buses, args)
     needed = sorted(rec.counts())
     with open_buses(configs, needed) as buses:

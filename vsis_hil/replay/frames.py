@@ -29,7 +29,8 @@ import can
 from vsis_hil.errors import InputFileError
 from vsis_hil.protocol.dbc import Protocol
 
-__all__ = ["Recording", "resolve_channels", "protocol_decoder", "decode_frames", "MessageSeries"]
+__all__ = ["Recording", "resolve_channels", "protocol_decoder", "decode_frames", "MessageSeries",
+           "without_messages"]
 
 
 @dataclass
@@ -171,3 +172,17 @@ def decode_frames(frames: Iterable[can.Message], protocol: Protocol
         for k, v in codec.decode(m.data).items():
             s.values[k].append(v)
     return out
+
+
+def without_messages(frames: Iterable[can.Message], protocol: Protocol, names: Iterable[str]) -> list:
+    """``frames`` less those of the DBC messages ``names`` (on any bus), e.g. ``Clock`` and
+    ``ClockAck`` of a lock-step log, which would step lock-step nodes listening on the bus."""
+    names = set(names)
+    known = {c.name for c in protocol.all_messages()}
+    unknown = sorted(names - known)
+    if unknown:
+        from vsis_hil.errors import ConfigError
+
+        raise ConfigError("--skip", f"expected DBC message names, got {unknown[0]!r}")
+    drop = {(c.bus, c.frame_id) for c in protocol.all_messages() if c.name in names}
+    return [m for m in frames if (m.channel, m.arbitration_id) not in drop]
