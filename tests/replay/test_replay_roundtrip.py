@@ -139,3 +139,22 @@ def test_mcap_decoded_topics_are_encoded_back_to_the_same_frames(synth_files, sy
 def test_log_export_unknown_bus(synth_files, capsys):
     assert main(["log", "export", synth_files["mcap"], "--to", "candump", "--bus", "can9"]) == 1
     assert capsys.readouterr().err.strip() == "error: --bus: expected a bus name (fbw, sim), got 'can9'"
+
+
+def test_truncated_mcap_replays_what_it_holds(synth_frames, tmp_path, protocol):
+    """A log whose writer was killed (no footer) gives the frames of its complete chunks and
+    says so."""
+    from vsis_hil.mcaplog import McapLogger
+
+    full = tmp_path / "full.mcap"
+    with McapLogger(full, chunk_bytes=20_000) as log:  # many small chunks
+        for m in synth_frames:
+            log.log_frame(m.channel, m)
+    data = full.read_bytes()
+    cut = tmp_path / "killed.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    rec = load_recording(cut, protocol=protocol)
+    assert rec.truncated and rec.summary()["truncated"]
+    assert 0 < len(rec.frames) < len(synth_frames)
+    assert frame_keys(rec.frames) == frame_keys(synth_frames)[: len(rec.frames)]
+    assert not load_recording(full, protocol=protocol).truncated

@@ -50,6 +50,9 @@ class Recording:
         rather than recorded as frames.
     channels : dict
         Source channel (as the file names it, as text) -> bus name.
+    truncated : bool
+        An MCAP log without its footer (its writer was killed): the frames up to its last
+        complete chunk.
     """
 
     path: str
@@ -57,6 +60,7 @@ class Recording:
     frames: list
     encoded: bool = False
     channels: dict = field(default_factory=dict)
+    truncated: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -74,7 +78,8 @@ class Recording:
     def summary(self) -> dict[str, Any]:
         return {"path": self.path, "format": self.format, "frames": len(self.frames),
                 "frames_per_bus": self.counts(), "duration_s": self.duration_s,
-                "encoded_from_signals": self.encoded, "channels": dict(self.channels)}
+                "encoded_from_signals": self.encoded, "channels": dict(self.channels),
+                "truncated": self.truncated}
 
 
 def _key(channel: Any) -> str:

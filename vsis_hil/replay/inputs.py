@@ -145,9 +145,11 @@ def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
         channels = resolve_channels(frames, protocol, channel_map, path)
         return Recording(path, kind, frames, False, channels)
     if kind == "mcap":
+        from vsis_hil.mcaplog.reader import McapLog
+
         frames, encoded = read_mcap_frames(path, protocol, mcap_source)
         channels = resolve_channels(frames, protocol, channel_map, path) if not encoded else {}
-        return Recording(path, kind, frames, encoded, channels)
+        return Recording(path, kind, frames, encoded, channels, truncated=McapLog(path).truncated)
     if kind == "yaml":
         if mapping is not None:
             raise InputFileError(f"{path}: a mapping file is the recording itself; give no "
