@@ -255,7 +255,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         for name, logic in logics.items():
             nb = {b: bus(b) for b in NODE_BUSES[name]}
             runners[name] = BusRunner(logic, world.protocol, nb, mode=mode, log=diag, t0_ns=t0_ns, stop=stop,
-                                      startup_timeout_s=cfg.deployment.startup_timeout_s,
+                                      startup_timeout_s=cfg.deployment.startup_timeout_s + cfg.deployment.tick_timeout_s,
                                       tick_timeout_s=cfg.deployment.tick_timeout_s,
                                       duration_s=cfg.scenario.duration_s if mode == "realtime" else None, dt_s=dt)
 
@@ -280,6 +280,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
                    for n, r in runners.items()]
         if mode == "realtime":
             sys.setswitchinterval(0.0005)
+        clock_error: NodeError | None = None
         for t in threads:
             t.start()
         try:
@@ -300,10 +301,10 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
                                   tick_timeout_s=cfg.deployment.tick_timeout_s)
                 try:
                     clock.run(n_ticks)
-                except NodeError:
+                except NodeError as err:
+                    # the clock sees the whole bench: its error names the node that is missing
+                    clock_error = err
                     stop.set()
-                    if not errors:
-                        raise
             else:
                 t_start = time.monotonic()
                 while any(t.is_alive() for t in threads):
@@ -317,6 +318,8 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             stop.set()
             for t in threads:
                 t.join(timeout=cfg.deployment.tick_timeout_s + 5)
+        if clock_error is not None:
+            raise clock_error
         if errors:
             name, err = errors[0]
             raise NodeError(f"node {name} failed: {err}") from err

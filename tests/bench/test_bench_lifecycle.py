@@ -1,0 +1,103 @@
+"""Start-up, shutdown and failure of bench runs: missing peers, Ctrl-C, real-time mode, processes."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from mcap.reader import make_reader
+
+from conftest import MULTICAST_OK, MULTICAST_WHY
+from vsis_hil.bench.run import run_bench
+from vsis_hil.config import load_config
+from vsis_hil.errors import NodeError
+from vsis_hil.mcaplog.reader import McapLog, iter_decoded
+from vsis_hil.schema import merge
+
+SHORT = {"scenario": {"duration_s": 2.0, "task": {"start_s": 1.0},
+                      "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}}}
+
+
+def test_missing_node_is_a_clear_error(tmp_path):
+    cfg = load_config(overrides=merge(SHORT, {"deployment": {"external": ["plant"], "startup_timeout_s": 1.0}}))
+    with pytest.raises(NodeError, match=r"no heartbeat from PLANT within 1 s"):
+        run_bench(cfg, tmp_path, figures=False)
+    # the log is still a finished, readable file
+    assert McapLog(tmp_path / "run.mcap").complete
+
+
+@pytest.mark.parametrize("placement", ["executive", "threads"])
+def test_realtime_run_measures_its_loops(tmp_path, placement):
+    cfg = load_config(overrides=merge(SHORT, {"deployment": {"mode": "realtime", "placement": placement}}))
+    res = run_bench(cfg, tmp_path, figures=False)
+    rt = res.summary["realtime"]
+    assert set(rt) == {"panel", "experimenter", "stick", "controller", "servo", "plant"}
+    for node, t in rt.items():
+        assert t["loops"] > 500 and 0.0 <= t["deadline_miss_rate"] <= 1.0, node
+        assert t["jitter_p99_us"] >= t["jitter_mean_us"] >= 0.0
+    frames = sum(1 for _ in iter_decoded(res.mcap_path, "/can/fbw/SurfaceCmd"))
+    assert frames > 500
+
+
+def test_interrupt_finishes_the_log(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--duration", "60", "--out", str(out),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not (out / "run.mcap").exists() or (out / "run.mcap").stat().st_size < 50_000:
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    log = McapLog(out / "run.mcap")
+    assert log.complete and not log.truncated
+    with open(out / "run.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages(topics=["/can/fbw/SurfaceCmd"])) > 100
+
+
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_processes_over_multicast_match_offline(tmp_path):
+    buses = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.1", "kwargs": {"port": 43501}},
+             "sim": {"interface": "udp_multicast", "channel": "239.74.163.2", "kwargs": {"port": 43502}}}
+    ls = run_bench(load_config(overrides=merge(SHORT, {"buses": buses, "deployment": {
+        "mode": "lockstep", "placement": "processes"}})), tmp_path / "mc", figures=False)
+    off = run_bench(load_config(overrides=merge(SHORT, {"deployment": {"mode": "offline"}})), tmp_path / "off",
+                    figures=False)
+    a = [tuple(m.data.values()) for m in iter_decoded(ls.mcap_path, "/can/fbw/SurfaceCmd")]
+    b = [tuple(m.data.values()) for m in iter_decoded(off.mcap_path, "/can/fbw/SurfaceCmd")]
+    assert len(a) == len(b) == 2000 and a == b
+    assert set(ls.summary["nodes"]) == {"panel", "experimenter", "stick", "controller", "servo", "plant"}
+
+
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_killed_node_process_is_named(tmp_path):
+    buses = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.3", "kwargs": {"port": 43503}},
+             "sim": {"interface": "udp_multicast", "channel": "239.74.163.4", "kwargs": {"port": 43504}}}
+    cfg = load_config(overrides=merge(SHORT, {"buses": buses, "scenario": {"duration_s": 30.0},
+                                              "deployment": {"mode": "lockstep", "placement": "processes",
+                                                             "tick_timeout_s": 3.0}}))
+    import threading
+
+    def killer():
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            out = subprocess.run(["pgrep", "-f", "vsis_hil node servo"], capture_output=True, text=True).stdout.split()
+            if out and (tmp_path / "nodes" / "servo.mcap").exists():
+                time.sleep(1.0)
+                os.kill(int(out[0]), signal.SIGKILL)
+                return
+            time.sleep(0.1)
+
+    t = threading.Thread(target=killer)
+    t.start()
+    with pytest.raises(NodeError, match=r"servo \(exit -9"):
+        run_bench(cfg, tmp_path, figures=False)
+    t.join()
