@@ -44,13 +44,3 @@ def virtual_buses():
     yield tx, rx
     for b in opened:
         b.shutdown()
-
-
-def frame_keys(frames):
-    """(bus, id, data) of every frame, in order: what a replay must reproduce exactly."""
-    return [(m.channel, m.arbitration_id, bytes(m.data)) for m in frames]
-
-
-def relative_times(frames):
-    t0 = frames[0].timestamp
-    return [m.timestamp - t0 for m in frames]
