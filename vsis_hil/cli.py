@@ -26,6 +26,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.replay.cli",
     "vsis_hil.control.cli",
     "vsis_hil.vcan_cli",
+    "vsis_hil.verify.cli",
     "vsis_hil.bench.cli",
 )
 

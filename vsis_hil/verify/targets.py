@@ -1,0 +1,319 @@
+"""What the verification runs against: the servo emulator (thread or process) or an external box.
+
+A target has a name, a start/stop life cycle and optional capabilities the suite uses where a
+requirement cannot be driven from the bus alone:
+
+``power_cycle``
+    restart the servos (IL-03: triggers already held at power-up);
+``servo_fault``
+    raise and clear a servo's built-in-test fault (IL-12). On the emulator this sets
+    ``AxisInputs.fault_inject``, the bench's fault-injection input; a real servo box needs its own
+    means (a test connector), so an external target has neither capability and the suite reports
+    those checks as skipped, with the reason.
+
+:class:`EmulatorThread` runs :class:`vsis_hil.nodes.servo.ServoNode` under
+:class:`vsis_hil.nodes.runner.BusRunner` in this process, on its own bus objects of the same
+channels (the in-process interfaces ``virtual`` and ``vsis_local`` need that). :class:`EmulatorProcess`
+runs the same node in a child process (``python -m vsis_hil.verify.emulator``), for cross-process
+interfaces (SocketCAN, UDP multicast); its fault port is the child's stdin.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from typing import Mapping
+
+from servo_emulator.interlock import INTERLOCK, Interlock
+from servo_emulator.params import InterlockParams, ServoParams
+from vsis_hil.errors import NodeError
+
+__all__ = ["Target", "ExternalTarget", "EmulatorThread", "EmulatorProcess", "FaultableServoNode",
+           "IN_PROCESS_INTERFACES", "emulator_target"]
+
+#: python-can interfaces whose buses exist only inside one process
+IN_PROCESS_INTERFACES = ("virtual", "vsis_local")
+
+
+class Target:
+    """Base: a target that needs no starting (whatever answers on the bus)."""
+
+    name = "external"
+    capabilities: frozenset[str] = frozenset()
+
+    def start(self) -> None:
+        """Start the target (no-op for an external one)."""
+
+    def stop(self) -> dict:
+        """Stop the target; returns its summary (empty for an external one)."""
+        return {}
+
+    def restart(self) -> None:
+        raise NodeError(f"target {self.name}: no power control")
+
+    def set_servo_fault(self, axis: str, on: bool) -> None:
+        raise NodeError(f"target {self.name}: no servo-fault injection")
+
+    def alive(self) -> bool:
+        return True
+
+    def describe(self) -> str:
+        return self.name
+
+
+class ExternalTarget(Target):
+    """Whatever answers on the bus: a real servo box, an FBW computer, or a node started elsewhere."""
+
+
+class _FaultBank:
+    """A :class:`~servo_emulator.first_order.ServoBank` whose axes can be given a built-in-test fault."""
+
+    def __init__(self, bank, faults: Mapping[str, bool]) -> None:
+        self._bank = bank
+        self._faults = faults
+
+    def step(self, inputs):
+        if any(self._faults.values()):
+            inputs = {a: (i._replace(fault_inject=True) if self._faults.get(a) else i) for a, i in inputs.items()}
+        return self._bank.step(inputs)
+
+    def __getattr__(self, name):
+        return getattr(self._bank, name)
+
+
+class FaultableServoNode:
+    """Factory of :class:`~vsis_hil.nodes.servo.ServoNode` instances with a fault port.
+
+    The node is the shipped one; only its servo bank is wrapped so that ``faults[axis] = True``
+    raises that axis's built-in-test fault (``AxisInputs.fault_inject``) from the next tick on.
+    """
+
+    def __init__(self, servo: ServoParams, interlock: InterlockParams, *, interlock_logic: Interlock = INTERLOCK,
+                 trim_rad: Mapping[str, float] | None = None) -> None:
+        self.servo = servo
+        self.interlock = interlock
+        self.interlock_logic = interlock_logic
+        self.trim_rad = dict(trim_rad or {"elevator": 0.0, "aileron": 0.0, "rudder": 0.0})
+        self.faults: dict[str, bool] = {}
+
+    def build(self):
+        from vsis_hil.nodes.servo import ServoNode
+
+        faults = self.faults
+
+        class _Node(ServoNode):
+            def init(self, ctx) -> None:
+                super().init(ctx)
+                self.bank = _FaultBank(self.bank, faults)
+
+        return _Node(self.servo, self.interlock, trim_rad=self.trim_rad, interlock_logic=self.interlock_logic)
+
+
+class EmulatorThread(Target):
+    """The servo emulator node in a thread of this process.
+
+    Parameters
+    ----------
+    protocol : the compiled DBC.
+    bus_kwargs : python-can keyword arguments per bus name (``fbw``, ``sim``); the emulator opens
+        its own bus objects with them.
+    mode : "realtime" or "lockstep".
+    """
+
+    name = "emulator (thread)"
+    capabilities = frozenset({"power_cycle", "servo_fault"})
+
+    def __init__(self, protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
+                 servo: ServoParams | None = None, interlock: InterlockParams | None = None,
+                 interlock_logic: Interlock = INTERLOCK, startup_timeout_s: float = 20.0) -> None:
+        self.protocol = protocol
+        self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
+        self.mode = mode
+        self.factory = FaultableServoNode(servo or ServoParams(), interlock or InterlockParams(),
+                                          interlock_logic=interlock_logic)
+        self.startup_timeout_s = startup_timeout_s
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._buses: list = []
+        self._error: BaseException | None = None
+        self.runner = None
+        self.summaries: list[dict] = []
+
+    def describe(self) -> str:
+        logic = self.factory.interlock_logic
+        return f"servo emulator (thread), interlock {logic.name}"
+
+    def start(self) -> None:
+        import can
+
+        from vsis_hil.nodes.runner import BusRunner
+
+        if self._thread is not None:
+            return
+        self._stop = threading.Event()
+        self._error = None
+        buses = {}
+        try:
+            for b, kw in self.bus_kwargs.items():
+                buses[b] = can.Bus(**kw)
+                self._buses.append(buses[b])
+        except (can.CanError, OSError, ValueError) as err:
+            self._close_buses()
+            raise NodeError(f"emulator: cannot open its buses: {err}") from err
+        self.runner = BusRunner(self.factory.build(), self.protocol, buses, mode=self.mode, stop=self._stop,
+                                startup_timeout_s=self.startup_timeout_s)
+
+        def run():
+            try:
+                self.runner.run()
+            except BaseException as err:  # reported by stop() and alive()
+                self._error = err
+
+        self._thread = threading.Thread(target=run, name="verify-emulator", daemon=True)
+        self._thread.start()
+
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def stop(self) -> dict:
+        if self._thread is None:
+            return {}
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        hung = self._thread.is_alive()
+        self._thread = None
+        self._close_buses()
+        if hung:
+            raise NodeError("emulator thread did not stop within 5 s")
+        summary = dict(self.runner.summary) if self.runner is not None else {}
+        self.summaries.append(summary)
+        if self._error is not None and not isinstance(self._error, NodeError):
+            raise NodeError(f"emulator failed: {self._error!r}") from self._error
+        return summary
+
+    def restart(self) -> None:
+        self.stop()
+        self.start()
+
+    def set_servo_fault(self, axis: str, on: bool) -> None:
+        self.factory.faults[axis] = bool(on)
+
+    def _close_buses(self) -> None:
+        for bus in self._buses:
+            bus.shutdown()
+        self._buses = []
+
+
+class EmulatorProcess(Target):
+    """The servo emulator node in a child process (``python -m vsis_hil.verify.emulator``).
+
+    The child's stdin is its fault port: ``fault AXIS 0|1`` lines, each acknowledged with ``ok`` on
+    its stdout once applied.
+    """
+
+    name = "emulator (process)"
+    capabilities = frozenset({"power_cycle", "servo_fault"})
+
+    def __init__(self, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
+                 servo: ServoParams | None = None, interlock: InterlockParams | None = None,
+                 mutant: str | None = None, startup_timeout_s: float = 20.0) -> None:
+        from vsis_hil.schema import to_dict
+
+        self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
+        self.mode = mode
+        self.config = {"servo": to_dict(servo or ServoParams()), "interlock": to_dict(interlock or InterlockParams())}
+        self.mutant = mutant
+        self.startup_timeout_s = startup_timeout_s
+        self.proc: subprocess.Popen | None = None
+        self.summaries: list[dict] = []
+
+    def describe(self) -> str:
+        return f"servo emulator (process), interlock {self.mutant or 'default'}"
+
+    def command(self) -> list[str]:
+        cmd = [sys.executable, "-m", "vsis_hil.verify.emulator", "--mode", self.mode,
+               "--buses-json", json.dumps(self.bus_kwargs), "--config-json", json.dumps(self.config),
+               "--startup-timeout", str(self.startup_timeout_s)]
+        if self.mutant:
+            cmd += ["--mutant", self.mutant]
+        return cmd
+
+    def start(self) -> None:
+        if self.proc is not None:
+            return
+        self.proc = subprocess.Popen(self.command(), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True, bufsize=1)
+        line = self.proc.stdout.readline().strip()
+        if line != "ready":
+            err = self._finish()
+            raise NodeError(f"emulator process did not start: {line!r} {err.strip()}")
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def set_servo_fault(self, axis: str, on: bool) -> None:
+        if not self.alive():
+            raise NodeError("emulator process is not running")
+        self.proc.stdin.write(f"fault {axis} {int(bool(on))}\n")
+        self.proc.stdin.flush()
+        answer = self.proc.stdout.readline().strip()
+        if answer != "ok":
+            raise NodeError(f"emulator process refused the fault command: {answer!r}")
+
+    def stop(self) -> dict:
+        if self.proc is None:
+            return {}
+        err = self._finish()
+        summary = {"returncode": self.proc.returncode}
+        if err.strip():
+            summary["stderr"] = err.strip()[-2000:]
+        self.summaries.append(summary)
+        self.proc = None
+        return summary
+
+    def restart(self) -> None:
+        self.stop()
+        self.start()
+
+    def _finish(self) -> str:
+        p = self.proc
+        if p.poll() is None:
+            try:
+                p.stdin.close()
+            except OSError:
+                pass
+            p.terminate()
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5.0)
+        try:
+            return p.stderr.read() or ""
+        finally:
+            p.stdout.close()
+            p.stderr.close()
+
+
+def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, placement: str | None = None,
+                    servo: ServoParams | None = None, interlock: InterlockParams | None = None,
+                    mutant: str | None = None) -> Target:
+    """The emulator as a thread (in-process interfaces) or a process (cross-process ones)."""
+    from servo_emulator import mutants
+
+    interfaces = {kw.get("interface") for kw in bus_kwargs.values()}
+    if placement is None:
+        placement = "thread" if interfaces <= set(IN_PROCESS_INTERFACES) else "process"
+    if placement not in ("thread", "process"):
+        raise ValueError(f"placement: expected 'thread' or 'process', got {placement!r}")
+    if placement == "process":
+        if interfaces & set(IN_PROCESS_INTERFACES):
+            from vsis_hil.errors import ConfigError
+            raise ConfigError("--placement", f"expected a cross-process interface for an emulator process, got "
+                                             f"{', '.join(sorted(i for i in interfaces if i))}")
+        return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant)
+    logic = mutants.build(mutant) if mutant else INTERLOCK
+    return EmulatorThread(protocol, bus_kwargs, mode=mode, servo=servo, interlock=interlock, interlock_logic=logic)
+
