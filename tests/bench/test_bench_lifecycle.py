@@ -101,3 +101,25 @@ def test_killed_node_process_is_named(tmp_path):
     with pytest.raises(NodeError, match=r"servo \(exit -9"):
         run_bench(cfg, tmp_path, figures=False)
     t.join()
+
+
+def test_controller_fails_silent_when_its_sensors_stop(tmp_path):
+    """The plant stops sending mid-run: the controller sends no more commands and the servo
+    interlock declutches on the stale command (COMMAND_STALE)."""
+    from vsis_hil.bench.world import build_world, make_logics
+    from vsis_hil.nodes.offline import OfflineRouter
+
+    cfg = load_config(overrides=merge(SHORT, {"scenario": {"duration_s": 3.0}}))
+    world = build_world(cfg)
+    logics = make_logics(world)
+    plant = logics["plant"]
+    original = plant.step
+    plant.step = lambda tick, inbox: original(tick, inbox) if tick < 1500 else {}
+    router = OfflineRouter(world.protocol, list(logics.values()))
+    router.run(3000)
+    summary = router.finish()
+    assert 1400 <= summary["controller"]["fail_silent_ticks"] <= 1500
+    reasons = [e["reason"] for e in summary["servo"]["interlock_events"]]
+    assert reasons == ["ARMED", "ENGAGED", "COMMAND_STALE"]
+    stale = summary["servo"]["interlock_events"][-1]["tick"]
+    assert 1500 < stale < 1515  # sensor timeout (3 ms) + one tick per link + command timeout (3 ticks)

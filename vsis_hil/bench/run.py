@@ -66,6 +66,19 @@ def make_decoder(protocol, bus: str):
     return decode
 
 
+def drain_listeners(log, settle_s: float = 0.1, limit_s: float = 3.0) -> None:
+    """Let the logger's receive threads take the last frames before they stop: wait until the
+    frame count has not moved for ``settle_s`` (at most ``limit_s``)."""
+    deadline = time.monotonic() + limit_s
+    last = None
+    while time.monotonic() < deadline:
+        count = sum(log.stats["frames"].values())
+        if count == last:
+            return
+        last = count
+        time.sleep(settle_s)
+
+
 def check_bus_budget(cfg: BenchConfig, protocol) -> list:
     reports = [bus_load(protocol.bus(name), bitrate=b.bitrate, fd=b.fd, data_bitrate=b.data_bitrate,
                         budget_pct=b.budget_pct, present_nodes=cfg.present_nodes())
@@ -325,6 +338,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             raise NodeError(f"node {name} failed: {err}") from err
         return {n: r.summary for n, r in runners.items()}
     finally:
+        drain_listeners(log)
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:
@@ -423,6 +437,7 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
                     p.wait(timeout=5)
                 except subprocess.TimeoutExpired:
                     p.kill()
+        drain_listeners(log)
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:

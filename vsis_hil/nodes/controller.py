@@ -10,6 +10,7 @@ the node's summary.
 
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 from vsis_hil.control.law import ControlLaw, LawInputs
@@ -55,6 +56,8 @@ class ControllerNode(NodeLogic):
         self.foreign_staged = False
         self.setting_answers: list[dict] = []
         self.limited = 0
+        self.silent = False
+        self.silent_ticks = 0
         self.diag: dict = {}
 
     def _inputs(self, inbox: Inbox) -> LawInputs:
@@ -108,12 +111,32 @@ class ControllerNode(NodeLogic):
         self.ctx.event("setting", ev)
         out["VssSettingAck"] = {"setting_id": sid, "status": int(status), "sequence": seq}
 
+    def _sensors_lost(self, inbox: Inbox) -> bool:
+        """The 1 kHz sensor frames timed out (after having arrived): the law flies blind."""
+        for m in ("SensorRates", "SensorAngAccel"):
+            chk = inbox.checker(m)
+            if chk is not None and chk.state.name != "NODATA" and not chk.fresh:
+                return True
+        return False
+
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
         out: dict[str, dict] = {}
         self._settings(inbox, out)
         x = self._inputs(inbox)
         cmd, diag = self.law.step(x, self.ctx.dt_s)
         values = {"de_cmd_rad": cmd.de_cmd_rad, "da_cmd_rad": cmd.da_cmd_rad, "dr_cmd_rad": cmd.dr_cmd_rad}
+        # fail silent: without fresh sensors, or with a non-finite command, send no command at all;
+        # the servos' stale-command watchdog then declutches them (IL-09)
+        lost = self._sensors_lost(inbox)
+        if lost or not all(math.isfinite(v) for v in values.values()):
+            if not self.silent:
+                self.silent = True
+                self.ctx.event("fail_silent", {"tick": tick, "reason": "sensors lost" if lost else "non-finite command"})
+            self.silent_ticks += 1
+            return out
+        if self.silent:
+            self.silent = False
+            self.ctx.event("commands_resumed", {"tick": tick})
         clipped = self.cmd_codec.clip(values)
         if clipped != values:
             self.limited += 1
@@ -129,6 +152,7 @@ class ControllerNode(NodeLogic):
         return out
 
     def finish(self) -> dict:
-        return {"commands_limited": self.limited, "settings": list(self.setting_answers),
+        return {"commands_limited": self.limited, "fail_silent_ticks": self.silent_ticks,
+                "settings": list(self.setting_answers),
                 "final_settings": {k: getattr(self.law.settings, k) for k in
                                    ("cap", "zeta_q", "omega_p_rad_s", "zeta_p", "pch")}}
