@@ -39,8 +39,11 @@ def test_realtime_run_measures_its_loops(tmp_path, placement):
     for node, t in rt.items():
         assert t["loops"] > 500 and 0.0 <= t["deadline_miss_rate"] <= 1.0, node
         assert t["jitter_p99_us"] >= t["jitter_mean_us"] >= 0.0
+    # on a loaded machine one thread per node can miss so many ticks that the interlock drops the
+    # mode and the controller goes quiet; the controller still sent commands every loop it ran
     frames = sum(1 for _ in iter_decoded(res.mcap_path, "/can/fbw/SurfaceCmd"))
-    assert frames > 500
+    sent = rt["controller"]["loops"] - res.summary["nodes"]["controller"]["fail_silent_ticks"]
+    assert frames >= 0.9 * sent > 0
 
 
 def test_interrupt_finishes_the_log(tmp_path):

@@ -168,7 +168,7 @@ def cmd_config_show(args) -> CommandResult:
 
 
 def cmd_node(args) -> CommandResult:
-    from vsis_hil.bench.run import NODE_BUSES, make_decoder
+    from vsis_hil.bench.run import NODE_BUSES, log_record, make_decoder
     from vsis_hil.bench.world import build_world, make_logics
     from vsis_hil.nodes.runner import BusRunner
     from vsis_hil.protocol.buses import open_bus
@@ -223,7 +223,7 @@ def cmd_node(args) -> CommandResult:
 
             def diag(topic, data, t_ns):
                 if logger is not None:
-                    logger.log(topic, data, t_ns)
+                    log_record(logger, topic, data, t_ns)
             runner = BusRunner(logic, world.protocol, buses, mode=mode, log=diag, t0_ns=args.t0_ns, stop=stop,
                                startup_timeout_s=cfg.deployment.startup_timeout_s,
                                tick_timeout_s=cfg.deployment.tick_timeout_s,

@@ -41,7 +41,9 @@ def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[di
             if m.topic in DIAG_TOPICS:
                 rows[m.topic].append((m.log_time_ns, m.data))
             elif m.topic.startswith("/events/"):
-                events.append({"topic": m.topic, "log_time_ns": m.log_time_ns, **m.data})
+                rec = dict(m.data)
+                rec.setdefault("event", rec.get("name"))
+                events.append({"topic": m.topic, "log_time_ns": m.log_time_ns, **rec})
     if t0_ns is None:
         firsts = [r[0][0] for r in rows.values() if r]
         t0_ns = min(firsts) if firsts else 0

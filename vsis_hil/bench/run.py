@@ -66,6 +66,16 @@ def make_decoder(protocol, bus: str):
     return decode
 
 
+def log_record(log, topic: str, data: dict, log_time_ns: int) -> None:
+    """Node diagnostics to their topic; events (``/events/<node>``) through the logger's event schema."""
+    if topic.startswith("/events/"):
+        fields = dict(data)
+        name = fields.pop("event", "event")
+        log.event(topic[len("/events/"):], name, log_time_ns=log_time_ns, **fields)
+    else:
+        log.log(topic, data, log_time_ns)
+
+
 def drain_listeners(log, settle_s: float = 0.1, limit_s: float = 3.0) -> None:
     """Let the logger's receive threads take the last frames before they stop: wait until the
     frame count has not moved for ``settle_s`` (at most ``limit_s``)."""
@@ -221,7 +231,7 @@ def _run_offline(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         log.log_frame(bus, msg, decoders[bus])
 
     def diag(topic: str, data: dict, tick: int) -> None:
-        log.log(topic, data, t0_ns + round(tick * dt * 1e9))
+        log_record(log, topic, data, t0_ns + round(tick * dt * 1e9))
 
     router = OfflineRouter(world.protocol, logics, quantise=cfg.deployment.quantise_offline,
                            frame_sink=frame_sink if raw else None, log=diag, dt_s=dt)
@@ -252,7 +262,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
     lock = threading.Lock()
 
     def diag(topic: str, data: dict, log_time_ns: int) -> None:
-        log.log(topic, data, log_time_ns)
+        log_record(log, topic, data, log_time_ns)
 
     def bus(name: str):
         b = open_bus(name, buses_cfg[name])
