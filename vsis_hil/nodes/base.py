@@ -115,6 +115,19 @@ class Inbox:
             self.on_fault(name, outcome)
 
 
+def fault_logger(event: Callable[[str, dict], None], cap: int = 50) -> Callable[[str, E2EOutcome], None]:
+    """An ``Inbox.on_fault`` that logs each E2E fault as an ``e2e_fault`` event, at most ``cap``
+    per message (the counts in :class:`RxStats` keep counting past it)."""
+    seen: dict[str, int] = {}
+
+    def on_fault(name: str, outcome: E2EOutcome) -> None:
+        n = seen.get(name, 0)
+        if n < cap:
+            seen[name] = n + 1
+            event("e2e_fault", {"message": name, "outcome": outcome.name, "capped": n + 1 == cap})
+    return on_fault
+
+
 @dataclass
 class NodeContext:
     """What a node's logic gets at start-up."""

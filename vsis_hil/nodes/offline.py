@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Callable, Iterable, Mapping, Sequence
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank
+from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import NODE_STATES
 
@@ -46,6 +46,7 @@ class OfflineRouter:
             self._inboxes.append(inbox)
             for name in logic.consumes:
                 self._routes.setdefault(name, []).append(i)
+            inbox.on_fault = fault_logger(self._event_for(logic))
             logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode="offline",
                                    log=self._logger_for(logic), event=self._event_for(logic)))
 

@@ -22,7 +22,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank
+from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
 from vsis_hil.protocol.dbc import Protocol
@@ -101,6 +101,7 @@ class BusRunner:
         self._wall0 = time.monotonic()
         clock = self._sim_time if mode == "lockstep" else time.monotonic
         self.inbox = Inbox(protocol, logic.consumes, clock=clock)
+        self.inbox.on_fault = fault_logger(self._event)
         self.timing = TimingStats(period_s=dt_s)
         self.error_frames = 0
         self.send_errors = 0
@@ -244,6 +245,7 @@ class BusRunner:
                     ticks[b] = t
         # what came before tick 0 was start-up traffic: start from a clean slate, as offline does
         self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
+        self.inbox.on_fault = fault_logger(self._event)
         self._tx = TxBank(self.protocol)
         while True:
             ks = set(ticks.values())
