@@ -270,6 +270,9 @@ def test_receive_buffer_configuration():
 @socketcan_only
 @pytest.mark.parametrize("nbytes", [None, 1 << 20, 4 << 20])
 def test_socketcan_bus_gets_its_receive_buffer(nbytes):
+    rmem_max = int(open("/proc/sys/net/core/rmem_max").read())
+    if nbytes and nbytes > rmem_max and os.geteuid() != 0:
+        pytest.skip(f"{nbytes} B is over net.core.rmem_max ({rmem_max} B): only root may set it")
     bus = open_bus("fbw", BusConfig(interface="socketcan", channel="vcan0", receive_buffer_bytes=nbytes))
     try:
         got = bus.socket.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)

@@ -94,6 +94,7 @@ def test_up_on_a_kernel_without_vcan_says_so(capsys):
 
 
 @socketcan_only
+@pytest.mark.skipif(os.geteuid() != 0, reason="creating interfaces needs root")
 def test_up_and_down_in_the_vcan_guest(capsys):
     """In the guest (root, vcan loaded): up creates vcan2 for classic CAN, --fd changes its MTU,
     up again changes nothing, down deletes it; each step is said."""
