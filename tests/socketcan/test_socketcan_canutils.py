@@ -6,8 +6,8 @@
   bench's E2E code) arms the servo emulator node; the same frames with a wrong CRC do not;
 - ``canplayer`` replays an exported candump log into a running controller node, which takes every
   frame it consumes, in sequence;
-- ``canbusload`` measures the bus load of one second of the DBC's worst-case schedule within 10 %
-  of our bus-load figure.
+- ``canbusload`` measures the bus load of one second of the DBC's worst-case schedule within 1 %
+  of our bus-load figure (10 % asked).
 """
 
 from __future__ import annotations
@@ -283,7 +283,7 @@ def _controller_consumes() -> dict[str, str]:
 def test_canbusload_agrees_with_our_bus_load_figure():
     """One second of the fbw bus's worst-case schedule (every message at its DBC cycle time, event
     messages at their minimum interval), sent as a burst: canbusload's bits total agrees with our
-    worst-case bus-load figure within 10 %."""
+    worst-case bus-load figure (within 1 %; 10 % asked)."""
     from vsis_hil.config import load_config
     from vsis_hil.protocol.busload import bus_load
 
@@ -308,4 +308,6 @@ def test_canbusload_agrees_with_our_bus_load_figure():
     bits = sum(int(r[2]) for r in rows)
     assert frames == len(schedule)
     measured_pct = 100.0 * bits / 1_000_000  # the schedule is one second of traffic
-    assert measured_pct == pytest.approx(report.total_pct, rel=0.10)
+    # asked: within 10 %; canbusload's default (worst-case stuffing) is the same formula as ours
+    # (Davis et al. 2007) and measured equal, so a 1 % bound catches a drift in either
+    assert measured_pct == pytest.approx(report.total_pct, rel=0.01)

@@ -283,6 +283,20 @@ def test_socketcan_bus_gets_its_receive_buffer(nbytes):
     assert got == (default if nbytes is None else 2 * nbytes)
 
 
+@socketcan_only
+def test_a_capped_receive_buffer_is_warned_about_once(monkeypatch, caplog):
+    import vsis_hil.protocol.buses as buses
+
+    monkeypatch.setattr(buses, "set_receive_buffer", lambda sock, n: 212992)
+    monkeypatch.setattr(buses, "_warned", set())
+    cfg = BusConfig(interface="socketcan", channel="vcan0", receive_buffer_bytes=1 << 20)
+    for name in ("fbw", "fbw2"):
+        open_bus(name, cfg).shutdown()
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert warnings == ["bus 'fbw': receive buffer 212992 B, asked for 1048576 B "
+                        "(raise net.core.rmem_max or run as root)"]
+
+
 # -- error frames on the bus -----------------------------------------------------------------------
 
 @socketcan_only

@@ -38,6 +38,8 @@ _log = logging.getLogger(__name__)
 
 #: SO_RCVBUFFORCE (linux/asm-generic/socket.h): as SO_RCVBUF, but past net.core.rmem_max (root only)
 _SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)
+_AF_CAN = getattr(socket, "AF_CAN", 29)
+_warned: set[tuple[int, int]] = set()
 
 
 @dataclass(frozen=True)
@@ -95,10 +97,11 @@ def open_bus(name: str, cfg: BusConfig, **overrides: Any):
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as err:
         shown = {k: v for k, v in kwargs.items() if k in ("interface", "channel", "bitrate", "fd")}
         raise BusError(f"cannot open bus {name!r} ({shown}): {err}") from err
-    sock = getattr(bus, "socket", None)
-    if kwargs.get("interface") == "socketcan" and cfg.receive_buffer_bytes and sock is not None:
+    sock = getattr(bus, "socket", None)  # a SocketCAN bus, also when python-can's own configuration chose it
+    if cfg.receive_buffer_bytes and isinstance(sock, socket.socket) and sock.family == _AF_CAN:
         got = set_receive_buffer(sock, cfg.receive_buffer_bytes)
-        if got < cfg.receive_buffer_bytes:
+        if got < cfg.receive_buffer_bytes and (got, cfg.receive_buffer_bytes) not in _warned:
+            _warned.add((got, cfg.receive_buffer_bytes))  # once per process, not per node's bus
             _log.warning("bus %r: receive buffer %d B, asked for %d B (raise net.core.rmem_max or run as root)",
                          name, got, cfg.receive_buffer_bytes)
     return bus
