@@ -3,7 +3,8 @@
 The same node as ``vsis-hil node servo`` (:class:`vsis_hil.nodes.servo.ServoNode` under
 :class:`~vsis_hil.nodes.runner.BusRunner`), with three additions the verification needs: the bus
 keyword arguments and the servo/interlock parameters come as JSON (so every python-can option,
-e.g. a multicast port, passes through exactly), ``--mutant`` runs a deliberately broken interlock
+e.g. a multicast port, passes through exactly; the buses are read through
+:class:`~vsis_hil.verify.buswrap.ReadFilteredBus`), ``--mutant`` runs a deliberately broken interlock
 (:mod:`servo_emulator.mutants`), and stdin is a fault port: a line ``fault AXIS 0|1`` sets or
 clears that axis's built-in-test fault and is answered ``ok`` once applied. ``ready`` on stdout
 means the buses are open. SIGTERM (or stdin closing) stops the node.
@@ -35,6 +36,7 @@ def main(argv=None) -> int:
     from vsis_hil.nodes.runner import BusRunner
     from vsis_hil.protocol import load_protocol
     from vsis_hil.schema import from_dict
+    from vsis_hil.verify.buswrap import ReadFilteredBus
     from vsis_hil.verify.targets import FaultableServoNode
 
     cfg = json.loads(args.config_json)
@@ -44,7 +46,7 @@ def main(argv=None) -> int:
     protocol = load_protocol()
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
-    buses = {b: can.Bus(**kw) for b, kw in json.loads(args.buses_json).items()}
+    buses = {b: ReadFilteredBus(can.Bus(**kw)) for b, kw in json.loads(args.buses_json).items()}
     runner = BusRunner(factory.build(), protocol, buses, mode=args.mode, stop=stop,
                        startup_timeout_s=args.startup_timeout)
 

@@ -39,6 +39,8 @@ class Condition:
     name: str
     set: Setter
     """realise the condition (True/False) in the state and input keyword dicts"""
+    applies: Callable[[InterlockParams], bool] = lambda p: True
+    """False: the parameters switch the condition off, so it must not affect the outcome"""
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,7 @@ class Decision:
 class ConditionResult:
     name: str
     independent: bool
+    applies: bool = True
     vector_true: str = ""
     vector_false: str = ""
     outcome_true: bool | None = None
@@ -82,7 +85,8 @@ class DecisionResult:
 
     @property
     def covered(self) -> int:
-        return sum(c.independent for c in self.conditions)
+        """Conditions shown to act independently (or, switched off by the parameters, shown not to act)."""
+        return sum(c.independent == c.applies for c in self.conditions)
 
     @property
     def passed(self) -> bool:
@@ -192,7 +196,7 @@ def decisions() -> list[Decision]:
          Condition("hand off the stick", _inp("hands_on", False, True)),
          Condition("pitch stick in the deadband", _stick("pitch")),
          Condition("roll stick in the deadband", _stick("roll")),
-         Condition("hand seen on the stick while ARMED", _seen),
+         Condition("hand seen on the stick while ARMED", _seen, lambda p: p.require_hands_on_first),
          Condition("heartbeat fresh", _hb_fresh),
          Condition("commands fresh", _cmd_fresh),
          Condition("E2E failures within the limit", _e2e_ok),
@@ -270,14 +274,15 @@ def analyse(lock: Interlock = INTERLOCK, params: InterlockParams | None = None) 
                 if out.event != first or out.fault_latched != latched:
                     res.reason_errors.append((_vector(combo), f"{out.event.name}, latched {int(out.fault_latched)}",
                                               f"{first.name}, latched {int(latched)}"))
-        for i, name in enumerate(names):
-            cr = ConditionResult(name, False)
+        for i, (name, cond) in enumerate(zip(names, d.conditions)):
+            applies = bool(cond.applies(p))
+            cr = ConditionResult(name, False, applies)
             for combo, got in outcomes.items():
                 if not combo[i]:
                     continue
                 other = combo[:i] + (False,) + combo[i + 1:]
                 if outcomes[other] != got:
-                    cr = ConditionResult(name, True, _vector(combo), _vector(other), got, outcomes[other])
+                    cr = ConditionResult(name, True, applies, _vector(combo), _vector(other), got, outcomes[other])
                     break
             res.conditions.append(cr)
         results.append(res)
@@ -291,7 +296,11 @@ def rows(result: McdcResult) -> list[list]:
         for i, c in enumerate(d.conditions):
             pair = (f"{c.vector_true} -> {int(c.outcome_true)}, {c.vector_false} -> {int(c.outcome_false)}"
                     if c.independent else "no pair flips the outcome")
-            out.append([d.name, i + 1, c.name, pair, "yes" if c.independent else "NO"])
+            if c.applies:
+                shown = "yes" if c.independent else "NO"
+            else:
+                shown = "off by parameter" if not c.independent else "NO (acts although off)"
+            out.append([d.name, i + 1, c.name, pair, shown])
     return out
 
 
@@ -303,7 +312,7 @@ def to_json(result: McdcResult) -> dict:
             "conditions": list(d.condition_names), "rows": d.rows, "covered": d.covered, "passed": d.passed,
             "mismatches": [{"vector": v, "outcome": g, "expected": w} for v, g, w in d.mismatches],
             "reason_errors": [{"vector": v, "observed": o, "expected": e} for v, o, e in d.reason_errors],
-            "pairs": [{"condition": c.name, "independent": c.independent, "true": c.vector_true,
+            "pairs": [{"condition": c.name, "independent": c.independent, "applies": c.applies, "true": c.vector_true,
                        "false": c.vector_false, "outcome_true": c.outcome_true, "outcome_false": c.outcome_false}
                       for c in d.conditions],
         } for d in result.decisions],

@@ -587,10 +587,11 @@ def fi04(ctx: Ctx) -> None:
     start = t.now_ms()
     for _ in range(3):
         bus.add(FaultRule("drop", cmd_id, count=n_ok))
-        t.sleep(10)
+        t.sleep(n_ok + 10)
     gap = max_gap_ms(t.sent_frames("SurfaceCmd", since_ms=start))
     ctx.require(gap <= p.cmd_timeout_ticks, f"tester's own command gap {gap:.1f} ms exceeded the timeout")
-    ctx.expect_active_for("IL-09", f"{n_ok} frame(s) dropped, three times: tolerated", start, 30 + ctx.v.hold_ms)
+    ctx.expect_active_for("IL-09", f"{n_ok} frame(s) dropped, three times: tolerated", start,
+                          3 * (n_ok + 10) + ctx.v.hold_ms)
     n_bad = p.cmd_timeout_ticks + 2
     start = t.now_ms()
     bus.add(FaultRule("drop", cmd_id, count=n_bad))

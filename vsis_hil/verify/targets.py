@@ -15,7 +15,8 @@ requirement cannot be driven from the bus alone:
 :class:`vsis_hil.nodes.runner.BusRunner` in this process, on its own bus objects of the same
 channels (the in-process interfaces ``virtual`` and ``vsis_local`` need that). :class:`EmulatorProcess`
 runs the same node in a child process (``python -m vsis_hil.verify.emulator``), for cross-process
-interfaces (SocketCAN, UDP multicast); its fault port is the child's stdin.
+interfaces (SocketCAN, UDP multicast); its fault port is the child's stdin. Both read their buses
+through :class:`~vsis_hil.verify.buswrap.ReadFilteredBus` (see there why).
 """
 
 from __future__ import annotations
@@ -149,6 +150,7 @@ class EmulatorThread(Target):
         import can
 
         from vsis_hil.nodes.runner import BusRunner
+        from vsis_hil.verify.buswrap import ReadFilteredBus
 
         if self._thread is not None:
             return
@@ -157,7 +159,7 @@ class EmulatorThread(Target):
         buses = {}
         try:
             for b, kw in self.bus_kwargs.items():
-                buses[b] = can.Bus(**kw)
+                buses[b] = ReadFilteredBus(can.Bus(**kw))
                 self._buses.append(buses[b])
         except (can.CanError, OSError, ValueError) as err:
             self._close_buses()

@@ -38,6 +38,7 @@ from vsis_hil.errors import NodeError
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
+from vsis_hil.verify.buswrap import ReadFilteredBus
 from vsis_hil.verify.faults import FaultInjectingBus
 
 __all__ = ["Stimulus", "Obs", "Edge", "BusTester", "OBSERVED", "CLOCK_ID", "ACK_ID"]
@@ -204,7 +205,7 @@ class BusTester:
         self.buses: dict[str, FaultInjectingBus] = {}
         for b, bus in buses.items():
             ids = {m.frame_id: m.data_id for m in protocol.bus(b).messages.values() if m.protected}
-            self.buses[b] = FaultInjectingBus(bus, ids, self.now_ms)
+            self.buses[b] = FaultInjectingBus(ReadFilteredBus(bus), ids, self.now_ms)
         from vsis_hil.nodes.base import TxBank
 
         self._txbank = TxBank(protocol)

@@ -1,0 +1,66 @@
+"""Every requirement of the interlock table passes against the servo emulator, over every bus tier.
+
+Lock-step runs use the emulator's default thresholds and are exact to the tick; real-time runs
+measure wall-clock reaction times (with the relaxed command timeout of verify_helpers, see there).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from servo_emulator.params import InterlockParams
+from vsis_hil.verify.suite import SCENARIOS, select
+
+from verify_helpers import (KNOWN_DEFECTS, REALTIME_INTERLOCK, REALTIME_VERIFY, failures, measured,
+                            requirement_ids, run)
+
+
+def test_every_requirement_of_the_table_has_a_scenario():
+    ids = requirement_ids()
+    assert ids == [f"IL-{i:02d}" for i in range(1, 19)]
+    covered = {r for s in select() for r in s.requirements}
+    assert set(ids) <= covered
+    assert all(sid in SCENARIOS for sid in ids)
+
+
+def test_every_requirement_passes_in_lockstep(bus_interface, bus_channels):
+    res = run(bus_channels, mode="lockstep")
+    assert not failures(res), "\n".join(failures(res))
+    assert not res.target_e2e_errors
+    reqs_passed = {c.requirement for c in res.checks if c.status == "pass"}
+    assert set(requirement_ids()) <= reqs_passed
+    p = InterlockParams()
+    # lock-step is exact: the reactions come in the tick the stimulus reaches the servo
+    assert set(measured(res, "IL-06", "elevator Active cleared")) == {0.0}
+    assert set(measured(res, "IL-07", "elevator Active cleared")) == {0.0}
+    assert measured(res, "IL-09", "elevator Active cleared") == [p.cmd_timeout_ticks + 1]
+    assert measured(res, "IL-09", "declutched") == [p.cmd_timeout_ticks + 2]  # the clutch opens the tick after
+    assert measured(res, "IL-11", "elevator Active cleared") == [p.heartbeat_timeout_ticks + 1]
+    assert measured(res, "IL-13", "elevator Active cleared") == [p.overpower_ticks - 1]
+    assert measured(res, "IL-10", "elevator Active cleared") == [0.0]
+    for sid in ("FI-04", "FI-05", "FI-07", "FI-09"):
+        assert measured(res, sid, "elevator Active cleared") == [p.cmd_timeout_ticks + 1], sid
+    skipped = [c for c in res.checks if c.status == "skip"]
+    assert {c.scenario for c in skipped} <= {"FI-08", "FI-09"}  # real time only; bus-off
+
+
+@pytest.mark.xfail(strict=True, reason="known emulator defect (KNOWN_DEFECTS): the power-up inhibit of IL-03 is "
+                                       "cleared before the first trigger frame arrives")
+def test_power_up_with_triggers_held_does_not_arm(bus_channels):
+    res = run(bus_channels, mode="lockstep", only=["IL-03"])
+    bad = [c for c in res.checks if (c.requirement, c.name) in KNOWN_DEFECTS]
+    assert bad and all(c.status == "pass" for c in bad), [c.observed for c in bad]
+
+
+def test_reaction_times_in_real_time(bus_interface, bus_channels):
+    """Wall-clock reaction times: trigger release, stale command, overpower, dead controller."""
+    res = run(bus_channels, mode="realtime", only=["IL-06", "IL-09", "IL-13"],
+              params=REALTIME_INTERLOCK, verify=REALTIME_VERIFY)
+    assert not failures(res), "\n".join(failures(res) + [n for s in res.scenarios for n in s.notes])
+    p = REALTIME_INTERLOCK
+    release = measured(res, "IL-06", "elevator Active cleared")
+    assert len(release) == 2 and all(0.0 <= m <= 21.0 for m in release)
+    # every scenario resting on IL-09: stopped, dropped, delayed, dead, killed, among error frames
+    stale = [m for sid in ("IL-09", "FI-04", "FI-05", "FI-07", "FI-08", "FI-09")
+             for m in measured(res, sid, "elevator Active cleared")]
+    assert len(stale) == 6 and all(p.cmd_timeout_ticks - 2 <= m <= p.cmd_timeout_ticks + 22 for m in stale)
