@@ -63,10 +63,12 @@ def main() -> None:
             show_speed("offline, unquantised, no frame log", run("off raw", {"scenario": {"duration_s": d},
                        "deployment": {"mode": "offline", "quantise_offline": False}, "logging": {"raw_frames": False}}, tmp))
         if "lockstep" in parts:
+            show_speed("lockstep, executive on vsis_local (default)", run("ls exec", {"scenario": {"duration_s": d},
+                       "deployment": {"mode": "lockstep", "placement": "executive"}}, tmp))
             show_speed("lockstep, threads on vsis_local", run("ls local", {"scenario": {"duration_s": d},
-                       "deployment": {"mode": "lockstep"}}, tmp))
+                       "deployment": {"mode": "lockstep", "placement": "threads"}}, tmp))
             show_speed("lockstep, threads on python-can virtual", run("ls virtual", {"scenario": {"duration_s": d},
-                       "deployment": {"mode": "lockstep"},
+                       "deployment": {"mode": "lockstep", "placement": "threads"},
                        "buses": {"fbw": {"interface": "virtual", "channel": "b_fbw"},
                                  "sim": {"interface": "virtual", "channel": "b_sim"}}}, tmp))
         if "realtime" in parts:

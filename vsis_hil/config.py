@@ -104,11 +104,11 @@ class DeploymentConfig:
 
     mode: Literal["offline", "lockstep", "realtime"] = field(default="lockstep", metadata={
         "choices": ("offline", "lockstep", "realtime")})
-    placement: Literal["threads", "executive", "processes"] = field(default="threads", metadata={
+    placement: Literal["threads", "executive", "processes"] = field(default="executive", metadata={
         "choices": ("threads", "executive", "processes"),
         "doc": "threads: every node in this process, a thread each; executive: every node in this process on "
-               "one real-time loop (real-time mode; lock-step runs it as threads); processes: one process per "
-               "node over a cross-process interface"})
+               "one thread (one real-time loop, or clock and nodes taking turns in lock-step); processes: one "
+               "process per node over a cross-process interface"})
     quantise_offline: bool = field(default=True, metadata={"doc": "offline mode passes values through the frame codec, as on the bus"})
     external: tuple[str, ...] = field(default=(), metadata={
         "doc": "nodes not started by the bench (a real device answers on the bus): controller, servo, plant, stick, panel, experimenter"})

@@ -16,6 +16,7 @@ def test_shipped_default_is_the_default_scenario():
     assert cfg.scenario.model == "FULL" and cfg.scenario.duration_s == 60.0
     assert cfg.scenario.stick.source == "pilot" and cfg.scenario.stick.pitch.crossover_rad_s == 2.0
     assert cfg.deployment.mode == "lockstep" and cfg.buses["fbw"].interface == "vsis_local"
+    assert cfg.deployment.placement == "executive"
 
 
 def test_yaml_then_overrides(tmp_path):

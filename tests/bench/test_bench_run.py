@@ -58,9 +58,10 @@ def test_offline_and_lockstep_agree(tmp_path):
     """Same seeded scenario: identical surface commands frame for frame, metrics within 1 %."""
     off = run_bench(cfg_with(mode="offline"), tmp_path / "off", figures=False)
     ls = run_bench(cfg_with(mode="lockstep"), tmp_path / "ls", figures=False)
-    a, b = surface_commands(off.mcap_path), surface_commands(ls.mcap_path)
-    assert len(a) == len(b) == 3000
-    assert [v for _, v in a] == [v for _, v in b]
+    th = run_bench(cfg_with(mode="lockstep", placement="threads"), tmp_path / "th", figures=False)
+    a, b, t = surface_commands(off.mcap_path), surface_commands(ls.mcap_path), surface_commands(th.mcap_path)
+    assert len(a) == len(b) == len(t) == 3000
+    assert [v for _, v in a] == [v for _, v in b] == [v for _, v in t]
     ma, mb = off.summary["metrics"], ls.summary["metrics"]
     assert mb["performance_ratio"] == pytest.approx(ma["performance_ratio"], rel=0.01)
     assert mb["tracking"]["pitch"]["nrms"] == pytest.approx(ma["tracking"]["pitch"]["nrms"], rel=0.01)

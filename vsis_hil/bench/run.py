@@ -290,6 +290,25 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
                     errors.append((name, err))
                 stop.set()
 
+        if mode == "lockstep" and cfg.deployment.placement == "executive":
+            from vsis_hil.nodes.runner import LockstepExecutive
+
+            expected = {b: {NODE_DBC[n] for n in runners if b in NODE_BUSES[n]} for b in cfg.buses}
+            cb = {b: bus(b) for b in cfg.buses}
+
+            def prog(k: int) -> None:
+                sim["tick"] = k
+                if k % 500 == 0:
+                    bar(k * dt)
+
+            clock = ClockNode(world.protocol, cb, expected, stop=stop, progress=prog,
+                              startup_timeout_s=cfg.deployment.startup_timeout_s,
+                              tick_timeout_s=cfg.deployment.tick_timeout_s)
+            try:
+                return LockstepExecutive(clock, list(runners.values())).run(n_ticks)
+            except KeyboardInterrupt:
+                stop.set()
+                raise
         if mode == "realtime" and cfg.deployment.placement == "executive":
             from vsis_hil.nodes.runner import Executive
 

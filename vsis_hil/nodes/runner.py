@@ -243,34 +243,46 @@ class BusRunner:
                 t = self._read_until_clock(b, time.monotonic() + 0.05)
                 if t is not None:
                     ticks[b] = t
-        # what came before tick 0 was start-up traffic: start from a clean slate, as offline does
+        self.lockstep_reset()
+        while self.lockstep_step(ticks):
+            ticks = self.read_clocks(time.monotonic() + self.tick_timeout_s)
+
+    def lockstep_reset(self) -> None:
+        """What came before tick 0 was start-up traffic: start from a clean slate, as offline does."""
         self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
         self.inbox.on_fault = fault_logger(self._event)
         self._tx = TxBank(self.protocol)
-        while True:
-            ks = set(ticks.values())
-            if len(ks) != 1:
-                raise NodeError(f"node {self.logic.name}: clock frames disagree across buses: {ticks}")
-            k = ks.pop()
-            if k == STOP_TICK:
-                return
-            self.tick = k
-            self.inbox.poll_timeouts()
-            outputs = dict(self.logic.step(k, self.inbox))
-            outputs.update(heartbeat_outputs(self.logic, k))
-            self._send_outputs(outputs)
-            self.inbox.begin_tick()
-            ack = self.protocol.message("ClockAck", next(iter(self.buses)))
-            payload = bytes(ack.encode({"node_id": self._node_id, "tick": k}))
-            for b in self.buses:
-                self._send_raw(b, ACK_ID, payload)
-            deadline = time.monotonic() + self.tick_timeout_s
-            for b in self.buses:
-                t = self._read_until_clock(b, deadline)
-                if t is None:
-                    raise NodeError(f"node {self.logic.name}: clock stopped after tick {k} "
-                                    f"(no clock frame on bus {b} for {self.tick_timeout_s:g} s)")
-                ticks[b] = t
+
+    def read_clocks(self, deadline: float) -> dict[str, int]:
+        """The next clock frame of each bus, consuming the frames before it."""
+        ticks = {}
+        for b in self.buses:
+            t = self._read_until_clock(b, deadline)
+            if t is None:
+                raise NodeError(f"node {self.logic.name}: clock stopped after tick {self.tick} "
+                                f"(no clock frame on bus {b} for {self.tick_timeout_s:g} s)")
+            ticks[b] = t
+        return ticks
+
+    def lockstep_step(self, ticks: dict[str, int]) -> bool:
+        """Step the tick the clock frames name, send, acknowledge; False on the stop frame."""
+        ks = set(ticks.values())
+        if len(ks) != 1:
+            raise NodeError(f"node {self.logic.name}: clock frames disagree across buses: {ticks}")
+        k = ks.pop()
+        if k == STOP_TICK:
+            return False
+        self.tick = k
+        self.inbox.poll_timeouts()
+        outputs = dict(self.logic.step(k, self.inbox))
+        outputs.update(heartbeat_outputs(self.logic, k))
+        self._send_outputs(outputs)
+        self.inbox.begin_tick()
+        ack = self.protocol.message("ClockAck", next(iter(self.buses)))
+        payload = bytes(ack.encode({"node_id": self._node_id, "tick": k}))
+        for b in self.buses:
+            self._send_raw(b, ACK_ID, payload)
+        return True
 
     # -- real time -------------------------------------------------------------------------------------
     def _drain(self) -> None:
@@ -366,6 +378,42 @@ class BusRunner:
         finally:
             self.finish_summary()
         return self.summary
+
+
+class LockstepExecutive:
+    """Lock-step with every node on one thread: the clock and the nodes take turns each tick.
+
+    The frames, the clock and the acknowledgements go over the buses exactly as with one thread per
+    node (the result is the same frame for frame); only the thread switches are gone.
+    """
+
+    def __init__(self, clock: "ClockNode", runners: list[BusRunner]) -> None:
+        self.clock = clock
+        self.runners = list(runners)
+
+    def run(self, n_ticks: int) -> dict[str, dict]:
+        clock = self.clock
+        try:
+            for r in self.runners:
+                r._heartbeat("WAITING")
+            clock._wait_heartbeats()
+            for r in self.runners:
+                r.lockstep_reset()
+            for k in range(n_ticks):
+                if clock.stop.is_set():
+                    break
+                clock._send_clock(k)
+                deadline = time.monotonic() + clock.tick_timeout_s
+                for r in self.runners:
+                    r.lockstep_step(r.read_clocks(deadline))
+                clock._wait_acks(k)
+                clock.ticks_done = k + 1
+                if clock.progress is not None:
+                    clock.progress(k + 1)
+        finally:
+            clock._send_clock(STOP_TICK)
+            out = {r.logic.name: r.finish_summary() for r in self.runners}
+        return out
 
 
 class Executive:
