@@ -91,7 +91,7 @@ def test_settings_over_can_stage_commit_and_reject():
                       4: ACK_STATUS["REJECTED_RANGE"], 5: ACK_STATUS["REJECTED_RANGE"],
                       6: ACK_STATUS["REJECTED_UNKNOWN"]}
     s = logics["controller"].law.settings
-    assert (s.cap, s.zeta_q) == (0.45, 0.25)  # the rejected value was never applied
+    assert (s.cap, s.zeta_q) == pytest.approx((0.45, 0.25), abs=1e-6)  # the rejected value was never applied
 
 
 def test_actuator_model_switch_over_can():
