@@ -95,7 +95,9 @@ class ScenarioConfig:
     task: RocTaskParams = field(default_factory=RocTaskParams)
     stick: StickParams = field(default_factory=lambda: StickParams(hands_on_from_s=0.0))
     settings_changes: tuple[SettingChange, ...] = ()
-    seed: int = field(default=1, metadata={"doc": "seed of sensor noise, turbulence and pilot remnant"})
+    seed: int | None = field(default=None, metadata={
+        "doc": "one seed for the whole run: sensor noise (seed), turbulence (seed + 1) and the pilot's "
+               "remnant (seed + 2); null keeps plant.sensors.seed, plant.turbulence.seed, scenario.stick.seed"})
 
 
 @dataclass(frozen=True)

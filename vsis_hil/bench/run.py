@@ -24,14 +24,14 @@ import time
 import uuid
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import yaml
 
 from vsis_hil.bench.metrics import aligned, compute_metrics, series_from_mcap
 from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics
 from vsis_hil.config import BenchConfig, effective_config
-from vsis_hil.errors import BusLoadError, NodeError
+from vsis_hil.errors import NodeError
 from vsis_hil.nodes.offline import OfflineRouter
 from vsis_hil.nodes.runner import BusRunner, ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
@@ -139,6 +139,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     world = world or build_world(cfg)
+    cfg = world.cfg  # the effective configuration, seeds applied
     protocol = world.protocol
     loads = check_bus_budget(cfg, protocol)
     mode = cfg.deployment.mode

@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 
 from sim_plant.trim import TrimResult, mistrim, trim
 from vsis_hil.config import BenchConfig
@@ -86,8 +85,20 @@ def pilot_gains(cfg: BenchConfig, trim_info: TrimInfo) -> tuple[float, float]:
     return crossover_gain(sp.pitch, roc), crossover_gain(sp.roll, bank)
 
 
+def seeded(cfg: BenchConfig) -> BenchConfig:
+    """``scenario.seed``, when given, seeds sensor noise, turbulence and the pilot's remnant."""
+    seed = cfg.scenario.seed
+    if seed is None:
+        return cfg
+    r = dataclasses.replace
+    plant = r(cfg.plant, sensors=r(cfg.plant.sensors, seed=seed), turbulence=r(cfg.plant.turbulence, seed=seed + 1))
+    scenario = r(cfg.scenario, stick=r(cfg.scenario.stick, seed=seed + 2))
+    return r(cfg, plant=plant, scenario=scenario)
+
+
 def build_world(cfg: BenchConfig, protocol: Protocol | None = None) -> World:
     protocol = protocol or load_protocol()
+    cfg = seeded(cfg)
     tr = trim_for(cfg)
     info, fit = trim_info_from_plant(cfg.plant, tr, cfg.control.reference)
     kq, kp = pilot_gains(cfg, info)
@@ -181,8 +192,7 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
         elif name == "experimenter":
             out[name] = ExperimenterNode(eng.exp_triggers_s, [(c.t_s, c.setting, c.value) for c in sc.settings_changes])
         elif name == "stick":
-            sp = dataclasses.replace(sc.stick, hands_off_window=(eng.hands_off_s, eng.hands_on_s),
-                                     seed=sc.seed if sc.stick.seed == 1 else sc.stick.seed)
+            sp = dataclasses.replace(sc.stick, hands_off_window=(eng.hands_off_s, eng.hands_on_s))
             travel = min(cfg.control.stick.pitch_full_travel, cfg.control.stick.roll_full_travel)
             if cfg.control.stick.unit != "deg":
                 travel = 30.0
@@ -206,6 +216,3 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
             raise ValueError(f"unknown node {name!r} (expected one of {', '.join(NODE_NAMES)})")
     return out
 
-
-def frequency_grid() -> np.ndarray:
-    return np.logspace(-1, 1, 20)

@@ -22,7 +22,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger
+from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
 from vsis_hil.protocol.dbc import Protocol
