@@ -77,7 +77,16 @@ def test_dry_run_needs_no_root_and_changes_nothing(capsys):
     assert rep["links"] == {"vcan7": None}
 
 
-@pytest.mark.skipif(module_loaded("vcan") or VCAN_PRESENT, reason="this kernel has the vcan module")
+def _kernel_has_vcan() -> bool:
+    if module_loaded("vcan") or VCAN_PRESENT:
+        return True
+    try:  # modprobe's dry run finds a module that is available but not loaded
+        return subprocess.run(["modprobe", "-n", "-q", "vcan"], capture_output=True).returncode == 0
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(_kernel_has_vcan(), reason="this kernel has the vcan module")
 def test_up_on_a_kernel_without_vcan_says_so(capsys):
     """This machine's kernel has no CAN: ``vcan up`` stops with one error line naming the missing
     module, and creates nothing."""
