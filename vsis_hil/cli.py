@@ -27,6 +27,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.control.cli",
     "vsis_hil.vcan_cli",
     "vsis_hil.verify.cli",
+    "vsis_hil.hq.cli",
     "vsis_hil.bench.cli",
 )
 
