@@ -1,0 +1,149 @@
+"""The vectorised closed loop against the scalar cores and against the node-based offline bench."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from servo_emulator import model as nl
+from servo_emulator.params import AileronServoParams, ElevatorServoParams
+from vsis_hil.bench.metrics import series_from_mcap
+from vsis_hil.bench.run import run_bench
+from vsis_hil.config import load_config
+from vsis_hil.control.law import LawInputs, design_coefficients, initial_state, law_step
+from vsis_hil.control.params import ControlParams, TrimInfo, VssSettings
+from vsis_hil.errors import ConfigError
+from vsis_hil.hq.batch import BatchBench, run_batch
+from vsis_hil.hq.vlaw import LP1_CHANNELS, BatchLaw
+from vsis_hil.hq.vservo import BatchServoAxis
+
+SHORT = {"scenario": {"duration_s": 3.0, "task": {"start_s": 1.0},
+                      "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}}}
+#: three runs: two settings at the paper's authority, one with a weak elevator servo that saturates
+RUNS = [{"control": {"settings": {"cap": 0.9, "zeta_q": 0.5}}},
+        {"control": {"settings": {"cap": 0.45, "zeta_q": 0.25, "stick_delay_s": 0.05}}},
+        {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}, "servo": {"elevator": {"i_max_a": 0.5}}}]
+
+
+def _cfg(extra, **more):
+    from vsis_hil.schema import merge
+
+    return load_config(overrides=merge(merge(SHORT, extra), more))
+
+
+def test_batch_servo_equals_the_scalar_model():
+    """Engage, command steps beyond the current band, hinge load and the FL135 crossing: 1e-12 rad."""
+    rng = np.random.default_rng(3)
+    params = [ElevatorServoParams(), ElevatorServoParams(i_max_a=1.2, cmd_delay_s=0.002), AileronServoParams()]
+    params[2] = dataclasses.replace(params[2], cmd_delay_s=0.002)
+    n, dt, steps = len(params), 1e-3, 2500
+    batch = BatchServoAxis(params, n, dt, surface_rad=[-0.01, 0.0, 0.02], hinge_moment_nm=[5.0, 0.0, -3.0])
+    states = [nl.initial_state(p, s, h) for p, s, h in zip(params, (-0.01, 0.0, 0.02), (5.0, 0.0, -3.0))]
+    coeffs = [nl.prepare(p, dt) for p in params]
+    cmd = np.repeat(rng.uniform(-0.06, 0.06, (steps // 250, n)), 250, axis=0)
+    worst = {"surface": 0.0, "current": 0.0}
+    flags = 0
+    for k in range(steps):
+        engaged = np.array([200 <= k < 2200, k >= 300, 100 <= k])
+        hinge = -2000.0 * cmd[k] + 30.0 * np.sin(k * dt * 3)
+        alt = np.full(n, 4000.0 + 0.2 * k)       # crosses FL135 (4114.8 m) at about k = 574
+        bo = batch.step(cmd[k], hinge, alt, engaged, np.array([-0.01, 0.0, 0.02]))
+        for i in range(n):
+            so, states[i] = nl.step(coeffs[i], states[i], nl.AxisInputs(
+                cmd_rad=float(cmd[k, i]), hinge_moment_nm=float(hinge[i]), pressure_alt_m=float(alt[i]),
+                engaged=bool(engaged[i]), mech_rad=(-0.01, 0.0, 0.02)[i]), dt)
+            worst["surface"] = max(worst["surface"], abs(so.surface_rad - bo.surface_rad[i]))
+            worst["current"] = max(worst["current"], abs(so.current_a - bo.current_a[i]))
+            assert so.saturated == bo.saturated[i] and so.reduction_active == bo.reduction_active[i], (k, i)
+            assert so.rate_limited == bo.rate_limited[i] and so.torque_limited == bo.torque_limited[i]
+            flags += so.saturated
+    assert worst["surface"] < 1e-12 and worst["current"] < 1e-9, worst
+    assert flags > 100  # the commands drive the servos into their current band
+
+
+def test_batch_law_equals_the_scalar_law():
+    """Three settings (one with a stick delay) through engage: the commands agree to 1e-12 rad."""
+    trim = TrimInfo(tas_m_s=110.0, alt_m=4000.0, de_rad=-0.0116, theta_rad=0.059, alpha_rad=0.059,
+                    k_theta=10.08, t_theta2_s=0.807)
+    base = ControlParams()
+    params = [dataclasses.replace(base, settings=VssSettings(cap=c, zeta_q=z, stick_delay_s=d))
+              for c, z, d in ((0.9, 0.5, 0.0), (0.45, 0.25, 0.03), (0.25, 1.0, 0.0))]
+    params = [dataclasses.replace(p, indi=dataclasses.replace(p.indi, rudder_servo=False)) for p in params]
+    coeffs = [design_coefficients(p, trim) for p in params]
+    x0 = LawInputs(tas_m_s=110.0, alt_m=4000.0, theta_rad=0.059, alpha_rad=0.059, de_rad=-0.0116)
+    batch = BatchLaw(coeffs, [x0] * 3)
+    states = [initial_state(c, x0) for c in coeffs]
+    worst = 0.0
+    for k in range(1500):
+        t = k * 1e-3
+        x = dataclasses.replace(
+            x0, q_rad_s=0.01 * math.sin(2 * t), p_rad_s=0.02 * math.sin(3 * t), q_dot_rad_s2=0.02 * math.cos(2 * t),
+            p_dot_rad_s2=0.06 * math.cos(3 * t), phi_rad=0.05 * math.sin(t), theta_rad=0.059 + 0.01 * math.sin(t),
+            tas_m_s=110.0 + math.sin(t), stick_pitch=5.0 * math.sin(4 * t), stick_roll=2.0, hands_on=k > 100,
+            servo_active=k >= 300, de_rad=-0.0116 + 0.002 * math.sin(5 * t), da_rad=0.001 * math.sin(6 * t),
+            sat_de=700 < k < 800)
+        s1 = np.array([[getattr(x, nm)] * 3 for nm in LP1_CHANNELS])
+        s2 = np.array([[x.p_dot_rad_s2] * 3, [x.q_dot_rad_s2] * 3, [x.r_dot_rad_s2] * 3])
+        defl = np.array([[x.da_rad] * 3, [x.de_rad] * 3, [x.dr_rad] * 3])
+        out = batch.step(s1, s2, np.full(3, x.stick_pitch), np.full(3, x.stick_roll), np.full(3, x.hands_on),
+                         defl, np.full(3, x.servo_active), np.full(3, x.sat_de), np.zeros(3, bool))
+        for i in range(3):
+            cmd, states[i], _ = law_step(coeffs[i], states[i], x, 1e-3)
+            worst = max(worst, abs(cmd.de_cmd_rad - out["de_cmd_rad"][i]), abs(cmd.da_cmd_rad - out["da_cmd_rad"][i]))
+    assert worst < 1e-12
+
+
+@pytest.fixture(scope="module")
+def bench_vs_batch(tmp_path_factory):
+    cfgs = [_cfg(r) for r in RUNS]
+    batch = run_batch(cfgs, record=("de_cmd_rad", "da_cmd_rad", "roc_m_s", "de_saturated"), record_every=10)
+    bench = []
+    for i, r in enumerate(RUNS):
+        cfg = _cfg(r, deployment={"mode": "offline", "quantise_offline": False}, logging={"raw_frames": False})
+        res = run_bench(cfg, tmp_path_factory.mktemp(f"bench{i}"), figures=False)
+        series, _, _ = series_from_mcap([res.mcap_path], t0_ns=None)
+        bench.append((res.summary["metrics"], series))
+    return batch, bench
+
+
+def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
+    """Same scenario, N = 3: surface commands within 1e-9 rad, rate of climb within 1e-6 of its range,
+    the servo model's saturation flag sample for sample; the weak servo does saturate."""
+    batch, bench = bench_vs_batch
+    for i, (metrics, series) in enumerate(bench):
+        ct, pt, sv = series["/diag/controller"], series["/plant/truth"], series["/diag/servo"]
+        n = len(ct["de_cmd_rad"])
+        assert n == batch.records["de_cmd_rad"].shape[0] == 300
+        np.testing.assert_allclose(batch.records["de_cmd_rad"][:, i], ct["de_cmd_rad"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.records["da_cmd_rad"][:, i], ct["da_cmd_rad"], rtol=0, atol=1e-9)
+        roc_range = np.ptp(pt["roc_m_s"])
+        np.testing.assert_allclose(batch.records["roc_m_s"][:, i], pt["roc_m_s"], rtol=0, atol=1e-6 * roc_range)
+        np.testing.assert_array_equal(batch.records["de_saturated"][:, i], sv["de_saturated"])
+        bm = batch.metrics[i]
+        # the bench's measures come from its 100 Hz log, the batch's from every tick
+        assert bm["saturation"]["elevator"]["total_s"] == pytest.approx(
+            metrics["saturation"]["elevator"]["total_s"], abs=0.02)
+        assert bm["increment"]["elevator"]["max_requested_deg"] == pytest.approx(
+            metrics["increment"]["elevator"]["max_requested_deg"], rel=0.01)
+    assert bench[2][0]["saturation"]["elevator"]["total_s"] > 0.1
+    assert batch.metrics[2]["saturation"]["elevator"]["max_continuous_s"] > 0.1
+    assert batch.metrics[0]["saturation"]["elevator"]["total_s"] == 0.0
+
+
+@pytest.mark.parametrize("extra, key", [
+    ({"plant": {"turbulence": {"intensity": "light"}}}, "plant.turbulence"),
+    ({"servo": {"model": "first_order"}}, "servo.model"),
+    ({"scenario": {"model": "CAPR"}}, "scenario.model"),
+    ({"scenario": {"stick": {"pitch": {"remnant": 0.5}}}}, "scenario.stick.pitch.remnant"),
+])
+def test_batch_refuses_what_it_does_not_model(extra, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        BatchBench([_cfg(extra)])
+
+
+def test_batch_refuses_mixed_time_lines():
+    with pytest.raises(ConfigError, match=r"scenario\.duration_s: run 1: expected the same value"):
+        BatchBench([_cfg({}), _cfg({"scenario": {"duration_s": 2.0}})])
