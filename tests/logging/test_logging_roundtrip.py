@@ -228,6 +228,9 @@ def test_notifier_threads_of_two_buses_log_concurrently(tmp_path, bus_interface,
             for i in range(n):
                 senders["fbw"].send(sensor_frame(i, time.time()))
                 senders["sim"].send(command_frame(i, time.time()))
+                # at the bench's own pace (2 frames per ms): a burst overruns udp_multicast's socket
+                # buffers on a loaded machine, which is the transport's loss, not the logger's
+                time.sleep(0.001)
             deadline = time.monotonic() + 10.0
             while time.monotonic() < deadline and sum(lg.stats["frames"].values()) < 2 * n:
                 time.sleep(0.01)
