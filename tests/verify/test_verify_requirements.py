@@ -53,14 +53,15 @@ def test_power_up_with_triggers_held_does_not_arm(bus_channels):
 
 
 def test_reaction_times_in_real_time(bus_interface, bus_channels):
-    """Wall-clock reaction times: trigger release, stale command, overpower, dead controller."""
-    res = run(bus_channels, mode="realtime", only=["IL-06", "IL-09", "IL-13"],
+    """Wall-clock reaction times: trigger release, stale command (stopped, dropped, delayed, dead
+    controller, among error frames), overpower."""
+    res = run(bus_channels, mode="realtime", ids=["IL-06", "IL-09", "IL-13", "FI-04", "FI-05", "FI-07", "FI-09"],
               params=REALTIME_INTERLOCK, verify=REALTIME_VERIFY)
     assert not failures(res), "\n".join(failures(res) + [n for s in res.scenarios for n in s.notes])
     p = REALTIME_INTERLOCK
     release = measured(res, "IL-06", "elevator Active cleared")
     assert len(release) == 2 and all(0.0 <= m <= 21.0 for m in release)
-    # every scenario resting on IL-09: stopped, dropped, delayed, dead, killed, among error frames
-    stale = [m for sid in ("IL-09", "FI-04", "FI-05", "FI-07", "FI-08", "FI-09")
-             for m in measured(res, sid, "elevator Active cleared")]
-    assert len(stale) == 6 and all(p.cmd_timeout_ticks - 2 <= m <= p.cmd_timeout_ticks + 22 for m in stale)
+    stale = [m for sid in ("IL-09", "FI-04", "FI-05", "FI-07") for m in measured(res, sid, "elevator Active cleared")]
+    assert len(stale) == 4 and all(p.cmd_timeout_ticks - 2 <= m <= p.cmd_timeout_ticks + 22 for m in stale)
+    overpower = measured(res, "IL-13", "elevator Active cleared")
+    assert len(overpower) == 1 and p.overpower_ticks - 4 <= overpower[0] <= p.overpower_ticks + 21

@@ -16,7 +16,7 @@ import os
 
 import hypothesis.strategies as st
 import pytest
-from hypothesis import HealthCheck, Phase, given, note, settings
+from hypothesis import HealthCheck, Phase, given, settings
 
 from servo_emulator import mutants
 from servo_emulator.interlock import INTERLOCK, InterlockInputs, Reason, State, initial_state
@@ -94,18 +94,18 @@ def run_back_to_back(lock, params, data: bytes, seen: set | None = None) -> int:
                         out.last_reason, out.event_count) != ref:
                     f = next(f for f in FIELDS if getattr(out, f) != getattr(ref, f))
                     raise AssertionError(f"tick {ticks}: {f} is {getattr(out, f)!r}, the requirement table says "
-                                         f"{getattr(ref, f)!r}; inputs {inp}")
+                                         f"{getattr(ref, f)!r}; inputs {inp}; segments {decode(data)}")
     return ticks
 
 
-def _run(lock, params, n, seen: set | None = None) -> dict:
+def _run(lock, params, n, seen: set | None = None, shrink: bool = True) -> dict:
     counted = {"sequences": 0, "ticks": 0}
 
     @settings(max_examples=n, deadline=None, database=None, derandomize=True,
-              phases=[Phase.generate, Phase.shrink], suppress_health_check=list(HealthCheck))
+              phases=[Phase.generate, Phase.shrink] if shrink else [Phase.generate],
+              suppress_health_check=list(HealthCheck))
     @given(SEQUENCES)
     def prop(data):
-        note(f"segments: {decode(data)}")
         counted["ticks"] += run_back_to_back(lock, params, data, seen)
         counted["sequences"] += 1
 
@@ -131,4 +131,4 @@ def test_interlock_matches_the_requirement_table_with_default_thresholds():
 @pytest.mark.parametrize("name", sorted(mutants.MUTANTS))
 def test_the_back_to_back_property_catches_mutant(name):
     with pytest.raises(AssertionError, match="the requirement table says"):
-        _run(mutants.build(name), SHORT, 2000)
+        _run(mutants.build(name), SHORT, 2000, shrink=False)

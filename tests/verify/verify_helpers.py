@@ -9,7 +9,8 @@ import can
 
 from servo_emulator.params import InterlockParams
 from vsis_hil.protocol import load_protocol
-from vsis_hil.verify.suite import VerifyParams, run_suite, select
+from vsis_hil.verify import scenarios as _registered  # noqa: F401  (fills SCENARIOS)
+from vsis_hil.verify.suite import SCENARIOS, VerifyParams, run_suite, select
 from vsis_hil.verify.targets import emulator_target
 from vsis_hil.verify.tester import BusTester
 
@@ -33,10 +34,14 @@ def requirement_ids() -> list[str]:
     return sorted(set(re.findall(r"^\| (IL-\d\d) \|", text, flags=re.M)))
 
 
-def run(channels: dict, *, mode: str = "lockstep", only=None, params: InterlockParams | None = None,
+def run(channels: dict, *, mode: str = "lockstep", only=None, ids=None, params: InterlockParams | None = None,
         verify: VerifyParams | None = None, mutant: str | None = None, fail_fast: bool = False,
         power_cycle: bool = True, placement: str | None = None):
-    """Run the suite against a fresh emulator on ``channels``; returns the SuiteResult."""
+    """Run the suite against a fresh emulator on ``channels``; returns the SuiteResult.
+
+    ``only`` selects scenarios as the CLI does (scenario or requirement ids), ``ids`` by exact
+    scenario id.
+    """
     params = params or InterlockParams()
     buses = {b: can.Bus(**kw) for b, kw in channels.items()}
     tester = BusTester(PROTOCOL, buses, mode=mode, bus_kwargs=channels)
@@ -47,7 +52,8 @@ def run(channels: dict, *, mode: str = "lockstep", only=None, params: InterlockP
         tester.start()
         target.start()
         tester.wait_target_ready(20.0)
-        return run_suite(tester, target, params, verify=verify, scenarios=select(only), fail_fast=fail_fast,
+        scenarios = [SCENARIOS[i] for i in ids] if ids else select(only)
+        return run_suite(tester, target, params, verify=verify, scenarios=scenarios, fail_fast=fail_fast,
                          interface=channels["fbw"]["interface"])
     finally:
         tester.stop()

@@ -41,6 +41,8 @@ def register_cli(sub) -> None:
                    help="override one configuration value, e.g. interlock.cmd_timeout_ticks=20")
     p.add_argument("--latency-ms", type=float, help="allowance for bus and loop latency (default 10 real time, 0 lock-step)")
     p.add_argument("--retries", type=int, help="real time: repeats of an attempt the run's own stalls disturbed (default 2)")
+    p.add_argument("--startup-timeout", type=float, default=20.0, metavar="S",
+                   help="longest wait for the target to answer on the bus (default 20 s)")
     p.add_argument("--controller", choices=("standin", "node"), default="standin",
                    help="FI-08's controller process: a stand-in, or vsis-hil node controller (cross-process buses)")
     p.add_argument("--report", metavar="FILE", help="write a Markdown report")
@@ -131,7 +133,7 @@ def cmd_verify(args) -> CommandResult:
     if args.target == "external" and args.mutant:
         raise ConfigError("--mutant", "expected only with --target emulator, got an external target")
     cfg = _params(args)
-    vp = VerifyParams(controller_kind=args.controller)
+    vp = VerifyParams(controller_kind=args.controller, startup_timeout_s=args.startup_timeout)
     if args.latency_ms is not None:
         vp = replace(vp, latency_ms=args.latency_ms)
     if args.retries is not None:

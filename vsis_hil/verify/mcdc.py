@@ -245,13 +245,16 @@ def _vector(values: Sequence[bool]) -> str:
     return "".join("1" if v else "0" for v in values)
 
 
-def analyse(lock: Interlock = INTERLOCK, params: InterlockParams | None = None) -> McdcResult:
-    """MC/DC analysis of ``lock`` under ``params`` (default thresholds)."""
+def analyse(lock: Interlock = INTERLOCK, params: InterlockParams | None = None,
+            only: Sequence[str] | None = None) -> McdcResult:
+    """MC/DC analysis of ``lock`` under ``params`` (default thresholds); ``only``: decision names."""
     from servo_emulator.interlock import InterlockState
 
     p = params or InterlockParams()
     results = []
     for d in decisions():
+        if only is not None and d.name not in only:
+            continue
         names = tuple(c.name for c in d.conditions)
         outcomes: dict[tuple[bool, ...], bool] = {}
         res = DecisionResult(d.name, d.requirements, d.formula, names, rows=0, reasons_checked=d.reasons)
