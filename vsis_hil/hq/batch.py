@@ -503,7 +503,7 @@ class BatchBench:
             out = law.step(s1, s2, stick_seen[0], stick_seen[1], np.full(n, hands_seen), defl, servo_active,
                            sat_de_prev & status_seen, sat_da_prev & status_seen)
             cmd = np.stack((out["de_cmd_rad"], out["da_cmd_rad"], out["dr_cmd_rad"]))
-            cmd = np.minimum(np.maximum(cmd, self.cmd_lo), self.cmd_hi)
+            np.minimum(np.maximum(cmd, self.cmd_lo, out=cmd), self.cmd_hi, out=cmd)
             # -- servo node: last tick's command, loads and altitude; clutch from the interlock
             engaged = active_prev
             if cmd_prev is None:
@@ -512,6 +512,7 @@ class BatchBench:
                 c_de, c_da = cmd_prev[0], cmd_prev[1]
             eo = self.el.step(c_de, loads_prev[0], alt_seen, engaged, self.trim_de)
             ao = self.ai.step(c_da, loads_prev[1], alt_seen, engaged, self.trim_da)
+
             latched |= eo.fault | ao.fault
             active = self.active_nominal[k] & ~latched
             # -- plant node: last tick's surfaces

@@ -116,8 +116,7 @@ def _band_image(ax, m: LimitMap, i: int, xs, ys, alpha: float = 0.6):
 
     bands = m.bands[i].astype(float)
     bands[bands < 0] = np.nan
-    cmap = ListedColormap(_BAND_COLOURS)
-    cmap.set_bad("0.6")
+    cmap = ListedColormap(_BAND_COLOURS).with_extremes(bad="0.6")
     xe, ye = _edges(xs, log=m.kind == "settings"), _edges(ys, log=m.kind == "settings")
     ax.pcolormesh(xe, ye, np.ma.masked_invalid(bands), cmap=cmap, norm=BoundaryNorm(np.arange(-0.5, 5.5), 5),
                   alpha=alpha, shading="flat", zorder=2)

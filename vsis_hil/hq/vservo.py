@@ -107,13 +107,15 @@ class BatchServoAxis:
         Same meaning as :class:`servo_emulator.model.AxisInputs`.
         """
         n = self.n
-        cmd = np.broadcast_to(np.asarray(cmd_rad, dtype=float), (n,))
-        h = np.broadcast_to(np.asarray(hinge_moment_nm, dtype=float), (n,))
-        alt = np.broadcast_to(np.asarray(pressure_alt_m, dtype=float), (n,))
+        cmd = np.asarray(cmd_rad, dtype=float)
+        h = np.asarray(hinge_moment_nm, dtype=float)
+        alt = np.asarray(pressure_alt_m, dtype=float)
         eng = np.broadcast_to(np.asarray(engaged, dtype=bool), (n,))
-        mech_in = np.broadcast_to(np.asarray(mech_rad, dtype=float), (n,))
-        t_sp = np.broadcast_to(np.asarray(sp_force_n, dtype=float), (n,)) * self.gearing
-        fault = np.broadcast_to(np.asarray(fault_inject, dtype=bool), (n,)).copy()
+        mech_in = np.asarray(mech_rad, dtype=float)
+        no_force = np.isscalar(sp_force_n) and sp_force_n == 0.0
+        t_sp = 0.0 if no_force else np.asarray(sp_force_n, dtype=float) * self.gearing
+        fault = np.zeros(n, dtype=bool) if fault_inject is False else np.array(
+            np.broadcast_to(np.asarray(fault_inject, dtype=bool), (n,)))
 
         # torque reduction above FL135, with hysteresis
         red = np.where(self.reduction, alt > self.red_off_m, alt >= self.red_on_m)
@@ -163,7 +165,10 @@ class BatchServoAxis:
             we = p_[12] * x + p_[13] * v + p_[14] * d + p_[15] * w + q_[6] * u + q_[7] * h
             lmag = np.abs(load)
             tl_e = (lmag >= self.hyst * i_max) | (self.torque_limited & (lmag >= self.hyst_off * i_max))
-            op_e = tl_e & (np.abs(t_sp) >= self.op_min * g * i_max) & ((t_sp > 0.0) == (load < 0.0))
+            if no_force:
+                op_e = zeros
+            else:
+                op_e = tl_e & (np.abs(t_sp) >= self.op_min * g * i_max) & ((t_sp > 0.0) == (load < 0.0))
             err = np.abs(cmd_d - xe)
             watch = ~(rate_lim_e | sat_e) & (err > self.mon_err)
             mon_e = np.where(watch, self.monitor_s + self.dt, 0.0)
@@ -182,13 +187,13 @@ class BatchServoAxis:
             fault |= fault_e
             mech = xe
         elif not any_eng:
-            x, v, d, w = mech_in.copy(), vm, dd, wd
+            x, v, d, w = np.array(np.broadcast_to(mech_in, (n,))), vm, dd, wd
             integ = np.zeros(n)
             i = np.zeros(n)
-            cmd_out = cmd.copy()
+            cmd_out = np.array(np.broadcast_to(cmd, (n,)))
             saturated = torque_limited = overpowered = rate_limited = zeros
             monitor_s = np.zeros(n)
-            mech = mech_in.copy()
+            mech = x.copy()
         else:
             x = np.where(eng, xe, mech_in)
             v = np.where(eng, ve, vm)
@@ -214,7 +219,7 @@ class BatchServoAxis:
         self.x, self.v, self.d, self.w, self.integ = x, v, d, w, integ
         self.engaged = eng.copy()
         self.saturated, self.torque_limited, self.reduction = saturated, torque_limited, red
-        self.mech, self.monitor_s, self.hinge = mech, monitor_s, h.copy()
+        self.mech, self.monitor_s, self.hinge = mech, monitor_s, np.array(np.broadcast_to(h, (n,)))
         return BatchServoOutputs(surface_rad=d, servo_rad=x, current_a=i, i_max_a=i_max, saturated=saturated,
                                  torque_limited=torque_limited, reduction_active=red, overpowered=overpowered,
                                  fault=fault, cmd_delayed_rad=cmd_out, rate_limited=rate_limited,
