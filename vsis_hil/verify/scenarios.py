@@ -15,6 +15,9 @@ from vsis_hil.verify.suite import Abort, Ctx, scenario, state_text
 
 EL, AI, IL = Ctx.EL, Ctx.AI, Ctx.IL
 TRIGGERS = ("sp_pitch", "sp_roll", "exp_pitch", "exp_roll")
+#: how long a crew action (a trigger release, a hand put on the stick) is held before the next:
+#: long enough for a real-time target to see it in at least one of its ticks
+ACTION_MS = 10.0
 
 
 def _triggers(**held) -> dict:
@@ -115,6 +118,7 @@ def il03(ctx: Ctx) -> None:
         ctx.hold_il("IL-03", "power-up with the triggers held: nothing armed", start, hold_unarmed,
                     "armed 0/0, DECLUTCHED", for_ms=max(ctx.v.hold_ms, 2 * ctx.il_cycle_ms))
         t.set(sp_pitch=False, sp_roll=False)
+        t.sleep(ACTION_MS)
         e = t.set(sp_pitch=True, sp_roll=True)
         ctx.expect_il("IL-03", "power-up: released and pressed again: ARMED", e, _is(State.ARMED), "ARMED")
     else:
@@ -130,6 +134,7 @@ def il03(ctx: Ctx) -> None:
     ctx.hold_il("IL-03", "disconnect released, triggers still held: nothing armed", e, hold_unarmed,
                 "armed 0/0, DECLUTCHED")
     t.set(sp_pitch=False, exp_roll=False)
+    t.sleep(ACTION_MS)
     e = t.set(sp_pitch=True, exp_roll=True)
     ctx.expect_il("IL-03", "after the disconnect: released and pressed again: ARMED", e, _is(State.ARMED), "ARMED")
     # after a fault reset
@@ -147,6 +152,7 @@ def il03(ctx: Ctx) -> None:
     ctx.hold_il("IL-03", "after the reset, triggers still held: nothing armed", e, hold_unarmed,
                 "armed 0/0, DECLUTCHED")
     t.set(exp_pitch=False, sp_roll=False)
+    t.sleep(ACTION_MS)
     e = t.set(exp_pitch=True, sp_roll=True)
     ctx.expect_il("IL-03", "after the reset: released and pressed again: ARMED", e, _is(State.ARMED), "ARMED")
 
@@ -222,7 +228,7 @@ def il05(ctx: Ctx) -> None:
     ctx.expect_not_active_for("IL-05", "hands off already when ARMED: no initiation, not engaged", o.t_ms,
                               ctx.v.hold_ms, state=State.ARMED)
     t.set(hands_on=True)
-    t.sleep(3)
+    t.sleep(ACTION_MS)
     e = t.set(hands_on=False)
     ctx.expect_il("IL-05", "hand on, then off: engages at once", e, _is(State.ACTIVE, Reason.ENGAGED),
                   "ACTIVE, ENGAGED")
@@ -289,7 +295,7 @@ def _e2e_detect(ctx: Ctx, req: str, what: str, rule: FaultRule, action: str) -> 
     if nth is None:
         ctx.check(req, f"{what}: {n} damaged frames sent", f"{n} frames", "fewer", False)
         return
-    ctx.expect_disengage(req, f"{what} (from the {n}th damaged frame)", nth, Reason.COMMAND_E2E_FAILED,
+    ctx.expect_disengage(req, f"{what} (from damaged frame {n})", nth, Reason.COMMAND_E2E_FAILED,
                          latched=True, nominal_ms=0)
 
 
