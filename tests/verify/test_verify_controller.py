@@ -16,11 +16,12 @@ from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.verify.suite import VerifyParams
 from vsis_hil.verify.targets import IN_PROCESS_INTERFACES
 
-from verify_helpers import REALTIME_INTERLOCK, REALTIME_VERIFY, failures, measured, run
+from verify_helpers import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
 
 PROTOCOL = load_protocol()
 
 
+@pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_stand_in_controller_killed(bus_interface, bus_channels):
     res = run(bus_channels, mode="realtime", ids=["FI-08"], params=REALTIME_INTERLOCK, verify=REALTIME_VERIFY)
     assert not failures(res), "\n".join(failures(res) + res.scenarios[0].notes)
@@ -31,6 +32,7 @@ def test_stand_in_controller_killed(bus_interface, bus_channels):
     assert p.cmd_timeout_ticks - 2 <= m <= p.cmd_timeout_ticks + 22
 
 
+@pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_vsis_hil_node_controller_killed(bus_interface, bus_channels):
     """The bench's own controller process (vsis-hil node controller), on a cross-process bus."""
     if bus_interface in IN_PROCESS_INTERFACES:

@@ -11,8 +11,8 @@ import pytest
 from servo_emulator.params import InterlockParams
 from vsis_hil.verify.suite import SCENARIOS, select
 
-from verify_helpers import (KNOWN_DEFECTS, REALTIME_INTERLOCK, REALTIME_VERIFY, failures, measured,
-                            requirement_ids, run)
+from verify_helpers import (KNOWN_DEFECTS, REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures,
+                            measured, requirement_ids, run)
 
 
 def test_every_requirement_of_the_table_has_a_scenario():
@@ -52,6 +52,7 @@ def test_power_up_with_triggers_held_does_not_arm(bus_channels):
     assert bad and all(c.status == "pass" for c in bad), [c.observed for c in bad]
 
 
+@pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_reaction_times_in_real_time(bus_interface, bus_channels):
     """Wall-clock reaction times: trigger release, stale command (stopped, dropped, delayed, dead
     controller, among error frames), overpower."""
@@ -65,3 +66,30 @@ def test_reaction_times_in_real_time(bus_interface, bus_channels):
     assert len(stale) == 4 and all(p.cmd_timeout_ticks - 2 <= m <= p.cmd_timeout_ticks + 22 for m in stale)
     overpower = measured(res, "IL-13", "elevator Active cleared")
     assert len(overpower) == 1 and p.overpower_ticks - 4 <= overpower[0] <= p.overpower_ticks + 21
+
+
+def test_a_target_that_stops_answering_fails_the_run_and_ends_it():
+    import can
+
+    from vsis_hil.verify.suite import run_suite
+    from vsis_hil.verify.targets import emulator_target
+    from vsis_hil.verify.tester import BusTester
+
+    from verify_helpers import PROTOCOL
+
+    ch = {"fbw": {"interface": "vsis_local", "channel": "dead_fbw"},
+          "sim": {"interface": "vsis_local", "channel": "dead_sim"}}
+    tester = BusTester(PROTOCOL, {b: can.Bus(**kw) for b, kw in ch.items()}, mode="realtime")
+    target = emulator_target(PROTOCOL, ch, mode="realtime")
+    try:
+        tester.start()
+        target.start()
+        tester.wait_target_ready(10.0)
+        target.stop()
+        res = run_suite(tester, target, InterlockParams(), scenarios=select(["IL-06", "IL-07", "IL-08"]))
+    finally:
+        tester.stop()
+        tester.close()
+    assert not res.passed and res.stopped_early
+    assert [s.id for s in res.scenarios] == ["IL-06"]
+    assert res.checks[-1].observed == "none from the target"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -26,6 +27,9 @@ KNOWN_DEFECTS = {("IL-03", "power-up with the triggers held: nothing armed")}
 #: the emulator a 25-tick command timeout (the lock-step tests use the defaults)
 REALTIME_INTERLOCK = InterlockParams(cmd_timeout_ticks=25)
 REALTIME_VERIFY = VerifyParams(latency_ms=20.0, retries=4)
+#: a 1 kHz tester loop beside a 1 kHz emulator needs two CPUs (the vcan-vm guest has one)
+REALTIME_OK = (os.cpu_count() or 1) >= 2
+REALTIME_WHY = f"real-time runs need two CPUs, this host has {os.cpu_count()}"
 
 
 def requirement_ids() -> list[str]:

@@ -542,7 +542,9 @@ def run_suite(tester, target, params: InterlockParams, *, verify: VerifyParams |
         result.scenarios.append(r)
         if progress is not None:
             progress(r)
-        if fail_fast and r.status == "fail":
+        lost = not target.alive() or any(c.name == "target on the bus" for c in r.checks)
+        if lost or (fail_fast and r.status == "fail"):
+            # a target that stopped answering fails every later scenario by timeout: say so once
             result.stopped_early = True
             break
     result.duration_s = time.perf_counter() - t0
