@@ -10,7 +10,11 @@ pitch stick, small enough that no servo saturates. Its pitch-rate response per r
 
     CAP = omega_sp^2 / (n/alpha),   n/alpha = V / (g T_theta2)                      (DESIGN 1.2)
 
-with ``omega_sp`` and ``T_theta2`` of the fit and ``V`` the true airspeed of the trim. CAPR, the
+with ``omega_sp`` and ``T_theta2`` of the fit and ``V`` the true airspeed of the trim. Beside it,
+``cap_t2_airframe`` comes from a fit with ``T_theta2`` held at the bare airframe's (the lift lag,
+which the control system cannot change; MIL-STD-1797A's practice when ``n_z`` is not fitted too):
+the free fit shortens ``T_theta2`` to absorb the closed loop's lag, the held one puts that lag into
+``omega_sp`` and ``tau_e``. CAPR, the
 reference model alone, is fitted from the same requested input the same way; it must give back the
 requested CAP and damping exactly (to the identification's accuracy, well inside 1 %). The roll
 axis gets one sweep of the roll stick per roll setting: the first-order roll LOES of ``p / u_req_p``
@@ -241,6 +245,7 @@ def verify(base: BenchConfig, grid: Sequence[tuple[float, float]] = PAPER_GRID, 
                               zeta_sp=float(zeta_req), tau_s=0.05, cost=full.cost, ee_cost=full.ee_cost,
                               n_points=full.n_points)
             full = fit_pitch_fixed_t2(w, fr.response, bare_t2, start)
+        held = full if t2_fixed else fit_pitch_fixed_t2(w, fr.response, bare_t2, full)
         capr_q = _discrete_rate(coeffs.pitch, rec["u_req_q_rad"][:, i])[win]
         fr_c = sweep_response(u, capr_q, dt, w, sweep.band_fraction, decimate=sweep.decimate)
         capr = fit_pitch_loes(w, fr_c.response)
@@ -254,6 +259,8 @@ def verify(base: BenchConfig, grid: Sequence[tuple[float, float]] = PAPER_GRID, 
             "full": {"cap": full_cap, "zeta": full.zeta_sp, "omega_sp_rad_s": full.omega_sp_rad_s,
                      "tau_e_s": full.tau_s, "t_theta2_s": full.t_theta2_s, "t_theta2_fixed": t2_fixed,
                      "k": full.k, "mismatch": full.cost,
+                     "cap_t2_airframe": held.cap(tas, g), "zeta_t2_airframe": held.zeta_sp,
+                     "mismatch_t2_airframe": held.cost,
                      "cap_error_pct": 100.0 * (full_cap / cap_req - 1.0),
                      "zeta_error_pct": 100.0 * (full.zeta_sp / zeta_req - 1.0),
                      "levels": {c: cap_zeta_level(full_cap, full.zeta_sp, c) for c in categories},
