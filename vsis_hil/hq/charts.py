@@ -53,6 +53,7 @@ def _levels(ax, category: str, legend: bool = True) -> None:
     ax.axvline(LEVEL3_ZETA_MIN, color="0.2", lw=1.0, ls=":", zorder=5)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    _plain_log_ticks(ax)
     ax.set_xlim(*ZETA_RANGE)
     ax.set_ylim(*CAP_RANGE)
     ax.set_xlabel("short-period damping ζ_sp (–)")
@@ -63,6 +64,17 @@ def _levels(ax, category: str, legend: bool = True) -> None:
         handles = [Patch(color=_LEVEL_COLOURS[k], label=t) for k, t in
                    ((1, "Level 1"), (2, "Level 2"), (3, "Level 3"), (4, "worse than Level 3"))]
         ax._level_handles = handles
+
+
+def _plain_log_ticks(ax) -> None:
+    """Ticks at 1-2-5 steps written as plain numbers (log minor labels would overlap)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+    steps = [m * 10.0 ** e for e in range(-3, 3) for m in (1, 2, 5)]
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(FixedLocator(steps))
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        axis.set_minor_formatter(NullFormatter())
 
 
 def cap_zeta_chart(path: str | Path, requested: Sequence[tuple[float, float]],
