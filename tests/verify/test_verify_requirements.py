@@ -93,3 +93,49 @@ def test_a_target_that_stops_answering_fails_the_run_and_ends_it():
     assert not res.passed and res.stopped_early
     assert [s.id for s in res.scenarios] == ["IL-06"]
     assert res.checks[-1].observed == "none from the target"
+
+
+@pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
+def test_the_shipped_servo_node_process_as_an_external_target(bus_interface, bus_channels, tmp_path, request):
+    """`vsis-hil node servo`, started as the bench starts it, verified black-box (--target external).
+
+    On UDP multicast its real-time loop falls behind (a node reads back its own frames there, and
+    BusRunner's drain stops at the first frame its filter rejects: docs/verify.md, Findings), so it
+    answers late and the checks fail; the emulator targets of the suite read through
+    ReadFilteredBus and pass."""
+    import subprocess
+    import sys
+
+    import can
+
+    from servo_emulator.params import InterlockParams as IP
+    from vsis_hil.schema import to_dict
+    from vsis_hil.verify.controller import write_bench_config
+    from vsis_hil.verify.suite import run_suite
+    from vsis_hil.verify.targets import IN_PROCESS_INTERFACES, ExternalTarget
+    from vsis_hil.verify.tester import BusTester
+
+    from verify_helpers import PROTOCOL
+
+    if bus_interface in IN_PROCESS_INTERFACES:
+        pytest.skip(f"vsis-hil node servo cannot join an in-process {bus_interface} bus")
+    if bus_interface == "udp_multicast":
+        request.applymarker(pytest.mark.xfail(strict=True, reason="known runner defect: real-time drain stops at "
+                                                                  "a filtered frame, the node falls behind"))
+    cfg = write_bench_config(tmp_path / "servo.yaml", bus_channels, interlock=to_dict(REALTIME_INTERLOCK))
+    node = subprocess.Popen([sys.executable, "-m", "vsis_hil", "node", "servo", "--config", str(cfg)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    tester = BusTester(PROTOCOL, {b: can.Bus(**kw) for b, kw in bus_channels.items()}, mode="realtime")
+    try:
+        tester.start()
+        tester.wait_target_ready(60.0)
+        res = run_suite(tester, ExternalTarget(), IP(**to_dict(REALTIME_INTERLOCK)), verify=REALTIME_VERIFY,
+                        scenarios=select(["IL-02", "IL-06", "IL-09", "IL-13", "IL-16", "FI-03"]))
+    finally:
+        tester.stop()
+        tester.close()
+        node.terminate()
+        node.wait(timeout=10)
+        node.stderr.close()
+    assert not failures(res), "\n".join(failures(res))
+    assert {s.id for s in res.scenarios if s.status == "pass"} >= {"IL-02", "IL-06", "IL-09", "IL-13", "IL-16"}

@@ -30,7 +30,25 @@ from pathlib import Path
 from vsis_hil.errors import NodeError
 from vsis_hil.verify.targets import IN_PROCESS_INTERFACES
 
-__all__ = ["ControllerProcess"]
+__all__ = ["ControllerProcess", "write_bench_config"]
+
+
+def write_bench_config(path: Path, bus_kwargs: dict, **sections) -> Path:
+    """A bench configuration YAML that puts a ``vsis-hil node`` on the buses given as python-can
+    keyword arguments (real time), with further top-level ``sections`` (e.g. ``interlock``)."""
+    import yaml
+
+    buses = {}
+    for b, kw in bus_kwargs.items():
+        kw = dict(kw)
+        entry = {"interface": kw.pop("interface", None), "channel": kw.pop("channel", None)}
+        kw.pop("receive_own_messages", None)
+        if kw:
+            entry["kwargs"] = kw
+        buses[b] = entry
+    doc = {"buses": buses, "deployment": {"mode": "realtime"}, **sections}
+    Path(path).write_text(yaml.safe_dump(doc))
+    return Path(path)
 
 
 class ControllerProcess:
@@ -87,20 +105,8 @@ class ControllerProcess:
         return cmd + ["--bus-json", json.dumps(self.kwargs["fbw"])]
 
     def _config_file(self) -> Path:
-        import yaml
-
         self._tmp = tempfile.TemporaryDirectory(prefix="vsis-verify-")
-        buses = {}
-        for b, kw in self.kwargs.items():
-            kw = dict(kw)
-            entry = {"interface": kw.pop("interface", None), "channel": kw.pop("channel", None)}
-            kw.pop("receive_own_messages", None)
-            if kw:
-                entry["kwargs"] = kw
-            buses[b] = entry
-        path = Path(self._tmp.name) / "controller.yaml"
-        path.write_text(yaml.safe_dump({"buses": buses, "deployment": {"mode": "realtime"}}))
-        return path
+        return write_bench_config(Path(self._tmp.name) / "controller.yaml", self.kwargs)
 
     def start(self) -> None:
         stdout = subprocess.PIPE if (self.in_process and self._kind == "standin") else subprocess.DEVNULL
