@@ -117,21 +117,31 @@ def cap_zeta_chart(path: str | Path, requested: Sequence[tuple[float, float]],
     return out
 
 
-def _band_legend():
+def _band_legend(clear_none: bool = False):
     from matplotlib.patches import Patch
 
-    return [Patch(color=c, label=f"{n} (ΔCH {d})") for c, n, d in zip(_BAND_COLOURS, BAND_NAMES, CH_DIFFERENCE)]
+    out = [Patch(color=c, label=f"{n} (ΔCH {d})") for c, n, d in zip(_BAND_COLOURS, BAND_NAMES, CH_DIFFERENCE)]
+    if clear_none:
+        out[0] = Patch(facecolor="none", edgecolor="0.3", label=f"{BAND_NAMES[0]} (ΔCH {CH_DIFFERENCE[0]}): levels show")
+    return out
 
 
 def _band_image(ax, m: LimitMap, i: int, xs, ys, alpha: float = 0.6):
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
+    from matplotlib.colors import to_rgba
+
     bands = m.bands[i].astype(float)
     bands[bands < 0] = np.nan
-    cmap = ListedColormap(_BAND_COLOURS).with_extremes(bad="0.6")
+    no_trim = (0.6, 0.6, 0.6, 1.0)
+    if m.kind == "settings":
+        # no saturation is left clear, so the level regions show through where the servos keep up
+        bands[bands == 0] = np.nan
+        no_trim = (1.0, 1.0, 1.0, 0.0)
+    cmap = ListedColormap([to_rgba(c, alpha) for c in _BAND_COLOURS]).with_extremes(bad=no_trim)
     xe, ye = _edges(xs, log=m.kind == "settings"), _edges(ys, log=m.kind == "settings")
     ax.pcolormesh(xe, ye, np.ma.masked_invalid(bands), cmap=cmap, norm=BoundaryNorm(np.arange(-0.5, 5.5), 5),
-                  alpha=alpha, shading="flat", zorder=2)
+                  shading="flat", zorder=2)
     longest = m.longest_s[i]
     if np.nanmax(longest) >= LIMIT_S > np.nanmin(longest):
         cs = ax.contour(xs, ys, longest, levels=[LIMIT_S], colors="k", linewidths=2.0, zorder=4)
@@ -164,8 +174,9 @@ def limits_chart(path: str | Path, m: LimitMap, *, category: str = "A", title: s
         xe, ye = _edges(m.x, True), _edges(m.y, True)
         ax.set_xlim(xe[0], xe[-1])
         ax.set_ylim(ye[0], ye[-1])
+        _plain_log_ticks(ax)
         ax.set_title(f"Category {category}, pilot crossover {wc:g} rad/s", fontsize=10)
-        handles = _band_legend() + [Line2D([], [], color="k", lw=2, label=f"longest saturation = {LIMIT_S} s")]
+        handles = _band_legend(clear_none=True) + [Line2D([], [], color="k", lw=2, label=f"longest saturation = {LIMIT_S} s")]
         ax.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.9)
     fig.suptitle(title or f"Elevator saturation, ROC task, {m.fixed.get('alt_m', 0):.0f} m, "
                           f"{m.fixed.get('tas_m_s') or 0:.0f} m/s TAS ({m.task_s:.0f} s of task)", fontsize=10)

@@ -179,13 +179,14 @@ def _map_text(m, label_x: str, label_y: str) -> str:
             cells = []
             for k in range(len(m.x)):
                 L = m.longest_s[i, j, k]
-                cells.append("  n/a " if bands[i, j, k] < 0 else f"{L:5.2f}{BAND_NAMES[bands[i, j, k]][0]}")
+                cells.append("  n/a  " if bands[i, j, k] < 0 else f"{L:5.2f}:{bands[i, j, k]}")
             rows.append([yv, " ".join(cells)])
-        parts.append(f"crossover {wc:g} rad/s: longest elevator saturation, s (band initial), rows {label_y}, "
+        parts.append(f"crossover {wc:g} rad/s: longest elevator saturation, s : band, rows {label_y}, "
                      f"columns {label_x} = {' '.join(f'{x:g}' for x in m.x)}\n"
                      + table([label_y, "longest s / band"], rows))
     src = "cache" if m.from_cache else f"{m.wall_s:.1f} s"
-    return "\n\n".join(parts) + f"\n({len(m.x) * len(m.y) * len(m.crossovers)} runs, {src}; key {m.key})"
+    legend = "bands: " + ", ".join(f"{i} {n}" for i, n in enumerate(BAND_NAMES))
+    return "\n\n".join(parts) + "\n" + legend + f"\n({len(m.x) * len(m.y) * len(m.crossovers)} runs, {src}; key {m.key})"
 
 
 def _grid_options(args) -> dict:
