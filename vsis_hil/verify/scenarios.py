@@ -109,7 +109,9 @@ def il02(ctx: Ctx) -> None:
 @scenario("IL-03", "held triggers arm only after a release: power-up, disconnect, fault reset")
 def il03(ctx: Ctx) -> None:
     t = ctx.t
-    hold_unarmed = lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED  # noqa: E731
+
+    def hold_unarmed(x) -> bool:
+        return _armed(0, 0)(x) and x["state"] == State.DECLUTCHED
     # power-up with all four triggers held
     if "power_cycle" in ctx.capabilities:
         ctx.arm()

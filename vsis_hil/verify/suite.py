@@ -306,7 +306,7 @@ class Ctx:
         if ok is None:
             raise Abort(self.scenario.requirements[0], "baseline", "DECLUTCHED, not latched, nothing armed",
                         state_text(t.latest(self.IL)))
-        # earlier E2E failures leave the window, and the surfaces settle on the mechanical controls
+        # earlier E2E failures leave the window before the scenario acts
         t.sleep(max(self.p.e2e_window_ticks + 2, 5))
 
     def arm(self, requirement: str | None = None) -> float:
