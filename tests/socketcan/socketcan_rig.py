@@ -78,14 +78,17 @@ def bus_configs(channels: Mapping[str, dict]) -> dict[str, dict]:
     return out
 
 
-def short_bench_config(channels: Mapping[str, dict] | None, duration_s: float, mode: str = "lockstep", **extra):
+def short_bench_config(channels: Mapping[str, dict] | None, duration_s: float, mode: str = "lockstep",
+                       placement: str | None = "threads", **extra):
     """The default scenario with the crew's engage sequence early enough for a short run:
-    triggers at 50 / 100 ms, hands off at 200 ms, back on at 250 ms."""
+    triggers at 50 / 100 ms, hands off at 200 ms, back on at 250 ms. ``placement`` None keeps the
+    shipped default."""
     over = {"scenario": {"duration_s": duration_s,
                          "engage": {"sp_triggers_s": 0.05, "exp_triggers_s": 0.1, "hands_off_s": 0.2,
                                     "hands_on_s": 0.25}},
-            "deployment": {"mode": mode, "placement": "threads", "startup_timeout_s": 60.0,
-                           "tick_timeout_s": 30.0}}
+            "deployment": {"mode": mode, "startup_timeout_s": 60.0, "tick_timeout_s": 30.0}}
+    if placement is not None:
+        over["deployment"]["placement"] = placement
     if channels is not None:
         over["buses"] = bus_configs(channels)
     for k, v in extra.items():

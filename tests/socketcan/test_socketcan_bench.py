@@ -17,6 +17,7 @@ def test_five_seconds_lockstep_over_socketcan_equal_the_in_process_run(tmp_path)
     from vsis_hil.bench.run import run_bench
 
     n = 5000
+    # a thread per node: each node's own sockets and receive path, as separate processes have them
     can_run = run_bench(short_bench_config(SOCKETCAN_CHANNELS, 5.0), tmp_path / "socketcan", figures=False)
     local = run_bench(short_bench_config(None, 5.0), tmp_path / "vsis_local", figures=False)
     got, ref = surface_commands(can_run.mcap_path), surface_commands(local.mcap_path)
