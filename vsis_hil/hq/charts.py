@@ -195,7 +195,7 @@ def conditions_chart(path: str | Path, m: LimitMap, *, title: str = "",
 
     plt = _plt()
     n = len(m.crossovers)
-    fig, axes = plt.subplots(1, n, figsize=(6.0 * n, 5.0), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(8.6 * n, 5.0), squeeze=False)
     for i, (ax, wc) in enumerate(zip(axes[0], m.crossovers)):
         _band_image(ax, m, i, m.x, m.y, alpha=0.9)
         extra = [Line2D([], [], color="k", lw=2, label=f"longest saturation = {LIMIT_S} s")]
@@ -212,7 +212,7 @@ def conditions_chart(path: str | Path, m: LimitMap, *, title: str = "",
         ax.set_title(f"CAP {m.fixed.get('cap')}, ζ_q {m.fixed.get('zeta_q')}, crossover {wc:g} rad/s")
         ax.grid(True, lw=0.3, alpha=0.5)
         ax.legend(handles=_band_legend() + extra + [Line2D([], [], marker="s", color="0.6", ls="none", label="no trim")],
-                  loc="upper left", fontsize=7, framealpha=0.9)
+                  loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, framealpha=0.9)
     fig.suptitle(title or f"Elevator saturation, ROC task, over the flight envelope ({m.task_s:.0f} s of task)",
                  fontsize=10)
     fig.tight_layout()

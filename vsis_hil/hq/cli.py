@@ -16,7 +16,7 @@ EPILOG = """examples:
   vsis-hil hq limits                               10 x 10 CAP x zeta grid at crossovers 1 and 2 rad/s
   vsis-hil hq limits --grid 5x4 --crossover 2 --duration 25
   vsis-hil hq limits --grid 20x20 --scheduler local --workers 2     (Dask, optional extra)
-  vsis-hil hq conditions --alt-range 1000 6000 --tas-range 80 150 --grid 6x6
+  vsis-hil hq conditions --alt-range 1000 6000 --tas-range 80 150 --grid 6x8 --cap 0.45
 """
 
 
@@ -78,13 +78,14 @@ def register_cli(sub) -> None:
     common(co, "vsis-hq")
     grid_runs(co)
     co.add_argument("--crossover", type=float, nargs="+", default=[2.0], metavar="RAD_S")
-    co.add_argument("--grid", default="6x6", metavar="NALTxNTAS", help="grid size (default 6x6)")
-    co.add_argument("--alt-range", type=float, nargs=2, default=[1000.0, 6000.0], metavar=("LO", "HI"),
-                    help="pressure altitude range, m (default 1000 6000)")
+    co.add_argument("--grid", default="7x6", metavar="NALTxNTAS", help="grid size (default 7x6)")
+    co.add_argument("--alt-range", type=float, nargs=2, default=[2500.0, 5500.0], metavar=("LO", "HI"),
+                    help="pressure altitude range, m (default 2500 5500: FL135 lies inside)")
     co.add_argument("--tas-range", type=float, nargs=2, default=[80.0, 150.0], metavar=("LO", "HI"),
                     help="true airspeed range, m/s (default 80 150)")
-    co.add_argument("--cap", type=float, help="CAP (default the configuration's)")
-    co.add_argument("--zeta", type=float, help="zeta_q (default the configuration's)")
+    co.add_argument("--cap", type=float, default=0.25,
+                    help="CAP (default 0.25, the paper's lowest, where the authority matters)")
+    co.add_argument("--zeta", type=float, default=0.5, help="zeta_q (default 0.5)")
     co.set_defaults(func=cmd_conditions)
 
 
