@@ -6,6 +6,8 @@ measure wall-clock reaction times (with the relaxed command timeout of verify_he
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from servo_emulator.params import InterlockParams
@@ -44,18 +46,20 @@ def test_every_requirement_passes_in_lockstep(bus_interface, bus_channels):
     assert {c.scenario for c in skipped} <= {"FI-08", "FI-09"}  # real time only; bus-off
 
 
-@pytest.mark.xfail(strict=True, reason="known emulator defect (KNOWN_DEFECTS): the power-up inhibit of IL-03 is "
-                                       "cleared before the first trigger frame arrives")
 def test_power_up_with_triggers_held_does_not_arm(bus_channels):
     res = run(bus_channels, mode="lockstep", only=["IL-03"])
-    bad = [c for c in res.checks if (c.requirement, c.name) in KNOWN_DEFECTS]
-    assert bad and all(c.status == "pass" for c in bad), [c.observed for c in bad]
+    power_up = [c for c in res.checks if (c.requirement, c.name) == ("IL-03", "power-up with the triggers held: nothing armed")]
+    assert power_up and all(c.status == "pass" for c in power_up), [c.observed for c in power_up]
 
 
 @pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_reaction_times_in_real_time(bus_interface, bus_channels):
     """Wall-clock reaction times: trigger release, stale command (stopped, dropped, delayed, dead
     controller, among error frames), overpower."""
+    if bus_interface in ("virtual", "vsis_local") and os.environ.get("VSIS_REALTIME_INPROCESS") != "1":
+        pytest.skip("tester and emulator threads share one interpreter lock: in-process wall-clock timing on a "
+                    "shared host is not a measurement (the multicast tier measures it between processes; "
+                    "VSIS_REALTIME_INPROCESS=1 runs it here)")
     res = run(bus_channels, mode="realtime", ids=["IL-06", "IL-09", "IL-13", "FI-04", "FI-05", "FI-07", "FI-09"],
               params=REALTIME_INTERLOCK, verify=REALTIME_VERIFY)
     assert not failures(res), "\n".join(failures(res) + [n for s in res.scenarios for n in s.notes])
@@ -119,9 +123,6 @@ def test_the_shipped_servo_node_process_as_an_external_target(bus_interface, bus
 
     if bus_interface in IN_PROCESS_INTERFACES:
         pytest.skip(f"vsis-hil node servo cannot join an in-process {bus_interface} bus")
-    if bus_interface == "udp_multicast":
-        request.applymarker(pytest.mark.xfail(strict=True, reason="known runner defect: real-time drain stops at "
-                                                                  "a filtered frame, the node falls behind"))
     cfg = write_bench_config(tmp_path / "servo.yaml", bus_channels, interlock=to_dict(REALTIME_INTERLOCK))
     node = subprocess.Popen([sys.executable, "-m", "vsis_hil", "node", "servo", "--config", str(cfg)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

@@ -18,10 +18,9 @@ from vsis_hil.verify.tester import BusTester
 PROTOCOL = load_protocol()
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 
-#: checks the shipped emulator fails, reported to the owners of vsis_hil/nodes/servo.py: before the
-#: first SafetyPilotPanel / ExperimenterTriggers frame arrives the node feeds "released" into the
-#: interlock, which clears the power-up inhibit of IL-03; the held triggers then arm at once.
-KNOWN_DEFECTS = {("IL-03", "power-up with the triggers held: nothing armed")}
+#: checks the shipped emulator is known to fail (none: the IL-03 power-up case, where the node fed
+#: "released" into the interlock before the first trigger frame arrived, is fixed)
+KNOWN_DEFECTS: set[tuple[str, str]] = set()
 
 #: real-time runs on a shared CI host: a Python 1 kHz loop misses 3 ms there, so the real-time tests give
 #: the emulator a 25-tick command timeout (the lock-step tests use the defaults)

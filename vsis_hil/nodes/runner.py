@@ -35,6 +35,23 @@ ACK_ID = 0x011
 LogFn = Callable[[str, dict, int], None]  # (topic, data, log_time_ns)
 
 
+def set_receive_filters(bus, ids) -> bool:
+    """Receive only ``ids`` where the interface filters before the reader (SocketCAN's kernel
+    filters, vsis_local's send-side filters). Where python-can would filter in ``recv`` itself the
+    filters are left off: ``recv(timeout=0)`` returns None at the first rejected frame even with
+    accepted frames queued behind it, which would leave frames waiting a tick; the node's own
+    dispatch ignores what it does not consume anyway. Returns whether filters were set."""
+    import can
+
+    if isinstance(bus, can.BusABC) and type(bus)._apply_filters is can.BusABC._apply_filters:
+        return False
+    set_filters = getattr(bus, "set_filters", None)  # wrappers around a bus filter as they see fit
+    if set_filters is None:
+        return False
+    set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)])
+    return True
+
+
 @dataclass
 class TimingStats:
     """Real-time loop figures of one node."""
@@ -120,9 +137,7 @@ class BusRunner:
         peer_hb = [0x700 + NODE_IDS[p] for p in logic.peers]
         for b, bus in self.buses.items():
             ids = sorted({*self._dispatch[b], CLOCK_ID, *peer_hb})
-            set_filters = getattr(bus, "set_filters", None)
-            if set_filters is not None:
-                set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids])
+            set_receive_filters(bus, ids)
         logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode=mode, log=self._diag, event=self._event))
 
     # -- time and logging --------------------------------------------------------------------------------
@@ -494,9 +509,7 @@ class ClockNode:
         self._names = {v: k for k, v in NODE_IDS.items()}
         wanted = sorted({ACK_ID, *(0x700 + i for i in set().union(*self.expected.values()))})
         for bus in self.buses.values():
-            set_filters = getattr(bus, "set_filters", None)
-            if set_filters is not None:
-                set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in wanted])
+            set_receive_filters(bus, wanted)
 
     def _send_clock(self, tick: int) -> None:
         import can

@@ -64,15 +64,31 @@ class ServoNode(NodeLogic):
         self.active_ticks = 0
 
     # -- inputs ------------------------------------------------------------------------------------
+    @staticmethod
+    def _triggers(inbox: Inbox, name: str) -> tuple[dict, bool, bool]:
+        """A trigger frame's values and its pitch/roll triggers as the interlock must see them.
+
+        Before the first frame the triggers' state is unknown: they read as held, which keeps the
+        power-up inhibit (IL-03) until a real frame shows them released. A frame stream that stops
+        (its E2E timeout) reads as released: losing a crew station disengages.
+        """
+        values = inbox.get(name)
+        if values is None:
+            return {}, True, True
+        chk = inbox.checker(name)
+        # (a checker that never saw a frame: values delivered unchecked, offline without the codec)
+        if chk is not None and chk.state.name != "NODATA" and not chk.fresh:
+            return values, False, False
+        return values, bool(values["trigger_pitch"]), bool(values["trigger_roll"])
+
     def _interlock_inputs(self, inbox: Inbox, faults: bool, overpowered: bool) -> InterlockInputs:
-        sp = inbox.get("SafetyPilotPanel") or {}
-        ex = inbox.get("ExperimenterTriggers") or {}
+        sp, sp_p, sp_r = self._triggers(inbox, "SafetyPilotPanel")
+        ex, ex_p, ex_r = self._triggers(inbox, "ExperimenterTriggers")
         st = inbox.get("Stick") or {}
         hb_fresh = inbox.fresh.get("Heartbeat_CONTROLLER", 0) > 0
         hb = inbox.get("Heartbeat_CONTROLLER") or {}
         return InterlockInputs(
-            sp_trig_pitch=bool(sp.get("trigger_pitch", 0)), sp_trig_roll=bool(sp.get("trigger_roll", 0)),
-            exp_trig_pitch=bool(ex.get("trigger_pitch", 0)), exp_trig_roll=bool(ex.get("trigger_roll", 0)),
+            sp_trig_pitch=sp_p, sp_trig_roll=sp_r, exp_trig_pitch=ex_p, exp_trig_roll=ex_r,
             sp_disconnect=bool(sp.get("disconnect", 0)),
             hands_on=bool(st.get("hands_on", 1)),
             stick_pitch_deg=float(st.get("pitch_deg", 0.0)), stick_roll_deg=float(st.get("roll_deg", 0.0)),
