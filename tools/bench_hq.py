@@ -50,6 +50,8 @@ def main() -> None:
     print(f"hq limits {args.grid} x 2 crossovers ({runs} runs x {args.duration:g} s): {wall:6.1f} s "
           f"(goal 120 s: {'met' if wall <= 120 else 'NOT met'})  {rate:9.0f} run-ticks/s  "
           f"ratio to the node path {rate / node_rate:6.1f}x")
+    limited = int((m.longest_s >= 0.2).sum())
+    print(f"          runs with elevator saturation of 0.2 s or more: {limited} of {runs}")
     if args.verify:
         from vsis_hil.hq.verify import verify
 

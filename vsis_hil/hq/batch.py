@@ -37,7 +37,7 @@ from servo_emulator.interlock import initial_state as interlock_initial_state
 from sim_plant import atmosphere as isa_mod
 from sim_plant.batch import batch_from_trims
 from sim_plant.params import SENSOR_NAMES
-from vsis_hil.bench.world import World, build_world
+from vsis_hil.bench.world import World
 from vsis_hil.config import BenchConfig
 from vsis_hil.control.law import LawInputs, design_coefficients
 from vsis_hil.errors import ConfigError
@@ -46,7 +46,6 @@ from vsis_hil.hq.vservo import BatchServoAxis
 from vsis_hil.nodes.base import HEARTBEAT_TICKS
 from vsis_hil.protocol import load_protocol
 from vsis_hil.stick import STICK_LIMIT_DEG, StickObservation, StickSource
-from vsis_hil.task import longest_run_s
 
 __all__ = ["BatchBench", "BatchResult", "RECORDABLE", "run_batch", "world_key", "build_worlds"]
 

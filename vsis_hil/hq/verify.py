@@ -24,7 +24,6 @@ exact frequency response. The response estimate is :func:`sweep_response`. Level
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -315,7 +314,3 @@ def verify(base: BenchConfig, grid: Sequence[tuple[float, float]] = PAPER_GRID, 
     wall = time.perf_counter() - wall0
     data["wall_s"] = wall
     return VerifyResult(data=data, wall_s=wall, frequencies=w, responses=responses)
-
-
-def replace_sweep(sweep: SweepParams, **changes: Any) -> SweepParams:
-    return dataclasses.replace(sweep, **changes)
