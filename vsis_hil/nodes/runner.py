@@ -262,6 +262,14 @@ class BusRunner:
         while self.lockstep_step(ticks):
             ticks = self.read_clocks(time.monotonic() + self.tick_timeout_s)
 
+    def discard_pending(self) -> int:
+        """Drop every frame queued on this node's buses; returns how many."""
+        n = 0
+        for bus in self.buses.values():
+            while bus.recv(timeout=0.0) is not None:
+                n += 1
+        return n
+
     def lockstep_reset(self) -> None:
         """What came before tick 0 was start-up traffic: start from a clean slate, as offline does."""
         self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
@@ -413,6 +421,7 @@ class LockstepExecutive:
                 r._heartbeat("WAITING")
             clock._wait_heartbeats()
             for r in self.runners:
+                r.discard_pending()  # start-up traffic, as a threaded node reads it before Clock(0)
                 r.lockstep_reset()
             for k in range(n_ticks):
                 if clock.stop.is_set():
