@@ -143,9 +143,11 @@ def heartbeats(bus, node: str):
     return bus.send_periodic(frames, (codec.cycle_time_ms or 100) / 1000.0)
 
 
-def cansend(*frames: str, iface: str = "vcan0") -> None:
-    for f in frames:
-        subprocess.run(["cansend", iface, f], check=True)
+def cansend_pairs(pairs, iface: str = "vcan0") -> None:
+    """``cansend`` each pair of frames at once (two processes started together), pair after pair:
+    the two crew stations' frames arrive within each other's E2E timeout however slow the machine."""
+    script = "set -e\n" + "".join(f"cansend {iface} {a} & cansend {iface} {b} & wait\n" for a, b in pairs)
+    subprocess.run(["bash", "-c", script], check=True, timeout=60)
 
 
 # -- candump and cantools decode ---------------------------------------------------------------------
@@ -213,14 +215,21 @@ def test_cansend_triggers_arm_the_servo_emulator_and_a_bad_crc_does_not(tmp_path
                     out.append((v["state"], v["armed_pitch"], v["armed_roll"]))
             return out
 
-        triggers = {12: 1, 13: 1}
-        # both crew stations press both triggers; the safety pilot's frames carry a wrong CRC
-        cansend(*[f for k in range(4) for f in (protected_frame(exp.data_id, triggers, exp.dlc, k),
-                                                protected_frame(panel.data_id, triggers, panel.dlc, k, corrupt=True))])
+        held, released = {12: 1, 13: 1}, {12: 0, 13: 0}
+
+        def pairs(bits, exp_counters, panel_counters, corrupt_panel=False):
+            return [(protected_frame(exp.data_id, bits, exp.dlc, ke),
+                     protected_frame(panel.data_id, bits, panel.dlc, kp, corrupt=corrupt_panel))
+                    for ke, kp in zip(exp_counters, panel_counters)]
+
+        # power-up: both stations report their triggers released (clears the power-up inhibit)
+        cansend_pairs(pairs(released, range(0, 4), range(0, 4)))
+        # both press both triggers; the safety pilot's frames carry a wrong CRC
+        cansend_pairs(pairs(held, range(4, 8), range(4, 8), corrupt_panel=True))
         before = armed_flags(0.5)
         assert before and all(s == (0, 0, 0) for s in before)
-        cansend(*[f for k in range(4, 8) for f in (protected_frame(exp.data_id, triggers, exp.dlc, k),
-                                                   protected_frame(panel.data_id, triggers, panel.dlc, k - 4))])
+        # the same frames with the right CRC (the panel's counter goes on from its last valid frame)
+        cansend_pairs(pairs(held, range(8, 12), range(4, 8)))
         after = armed_flags(0.5)
         assert (1, 1, 1) in after  # ARMED, pitch and roll
     finally:

@@ -194,23 +194,33 @@ def test_a_frame_still_refused_after_the_retries_is_counted_lost(bus_interface, 
 
 # -- receive filters -------------------------------------------------------------------------------
 
+class Chatter(NodeLogic):
+    """Sends, every tick, two fbw messages the Listener does not consume."""
+
+    name = "panel"
+    dbc_nodes = ("SP_PANEL",)
+    consumes: dict = {}
+
+    def step(self, tick, inbox):
+        return {"InterlockStatus": {"state": 0, "reason": 0, "armed_pitch": 0, "armed_roll": 0, "fault_latched": 0,
+                                    "event_count": 0},
+                "Stick": {"pitch_deg": 0.0, "roll_deg": 0.0, "hands_on": 1}}
+
+
 def test_a_node_receives_only_what_it_consumes(bus_interface, bus_channels):
-    """Frames a node does not consume (other DBC messages, unknown ids) never reach its logic; on
-    SocketCAN the kernel drops them (the bus reports its filters as applied)."""
-    noise_bus = can.Bus(**bus_channels["fbw"])
-
-    def noise(runners):
-        for fid in (0x050, 0x051, 0x123, 0x7FF, 0x048):
-            noise_bus.send(can.Message(arbitration_id=fid, data=bytes(8), is_extended_id=False))
-
-    talker, listener = Talker(), Listener()
-    try:
-        _, runners = run_lockstep(bus_channels, {talker: ("fbw",), listener: ("fbw",)}, 30, before_start=noise)
-    finally:
-        noise_bus.shutdown()
+    """Frames a node does not consume never reach its logic. Where the interface filters before the
+    reader (SocketCAN's kernel filters, vsis_local's send-side filters) they never reach the node's
+    runner either; elsewhere the runner's dispatch drops them."""
+    n = 40
+    talker, listener, chatter = Talker(), Listener(), Chatter()
+    _, runners = run_lockstep(bus_channels, {talker: ("fbw",), listener: ("fbw",), chatter: ("fbw",)}, n)
     rx = runners[1].summary["rx"]
-    assert rx["ignored"] == 0 and rx["unknown_id"] == 0
-    assert rx["frames"] == 30  # the commands of every tick
+    assert rx["frames"] == n  # the commands of every tick, nothing else decoded
+    assert listener.cmds == [None] + [round(k * 1e-5, 5) for k in range(n - 1)]
+    if bus_interface in ("socketcan", "vsis_local"):
+        assert rx["ignored"] == 0 and rx["unknown_id"] == 0
+    else:
+        assert rx["ignored"] >= 2 * n  # the chatter's frames reached the runner and were dropped there
 
 
 def _kernel_filters(bus) -> list[tuple[int, int]]:
