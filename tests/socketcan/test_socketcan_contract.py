@@ -17,7 +17,6 @@ from servo_emulator.interlock import Reason, State
 from servo_emulator.params import InterlockParams, ServoParams
 from socketcan_rig import (PROTOCOL, SURFACE_LSB_RAD, interlock_states, open_buses, run_lockstep,
                            short_bench_config, surface_commands)
-from vsis_hil.mcaplog.reader import iter_decoded
 from vsis_hil.nodes.base import NodeLogic
 from vsis_hil.nodes.cockpit import ExperimenterNode, PanelNode
 from vsis_hil.nodes.offline import OfflineRouter
@@ -182,12 +181,6 @@ def test_short_lockstep_bench_run_equals_offline(bus_interface, bus_channels, pl
     assert il_got == il_ref[:len(il_got)] and len(il_got) >= len(il_ref) - 1
     events = bus.summary["nodes"]["servo"]["interlock_events"]
     assert [e["reason"] for e in events] == ["ARMED", "ENGAGED"]
-    faults = [(m.data["message"], m.data["outcome"]) for m in iter_decoded(bus.mcap_path, "/events")
-              if m.data.get("name") == "e2e_fault"]
-    if placement == "executive" and faults and all(f[0].startswith("Heartbeat_") and f[1] == "REPEATED"
-                                                   for f in faults):
-        pytest.xfail("LockstepExecutive resets the nodes' alive counters before their start-up heartbeats "
-                     f"are read, so a heartbeat repeats a counter after tick 0: {faults}")
     for name, node in bus.summary["nodes"].items():
         assert node["rx"]["e2e_errors"] == 0, name
         assert node["send_errors"] == 0, name
