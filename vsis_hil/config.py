@@ -28,6 +28,9 @@ from vsis_hil.schema import from_dict, merge, to_dict
 from vsis_hil.stick import StickParams
 from vsis_hil.task import RocTaskParams
 
+#: the bench's nodes (vsis_hil.bench.world.NODE_NAMES)
+NODE_NAMES = ("panel", "experimenter", "stick", "controller", "servo", "plant")
+
 SETTING_NAMES = ("CAP", "ZETA_Q", "OMEGA_P", "ZETA_P", "STICK_GAIN_PITCH", "STICK_GAIN_ROLL", "STICK_DELAY",
                  "PCH", "ACTUATOR_MODEL", "CAPR_MODE")
 
@@ -88,7 +91,7 @@ class EngageSchedule:
 class ScenarioConfig:
     """What is flown."""
 
-    duration_s: float = field(default=60.0, metadata={"gt": 0, "le": 3600, "unit": "s"})
+    duration_s: float = field(default=60.0, metadata={"ge": 0.05, "le": 3600, "unit": "s"})
     model: Literal["FULL", "CAPR"] = field(default="FULL", metadata={
         "choices": ("FULL", "CAPR"), "doc": "FULL: reference model + INDI + servos + aircraft; CAPR: the reference model alone"})
     engage: EngageSchedule = field(default_factory=EngageSchedule)
@@ -140,9 +143,18 @@ class BenchConfig:
     logging: LoggingConfig = field(default_factory=LoggingConfig)
 
     def __post_init__(self) -> None:
-        missing = [b for b in ("fbw", "sim") if b not in self.buses]
-        if missing:
-            raise ConfigError("buses", f"expected buses fbw and sim, got {', '.join(self.buses) or 'none'}")
+        unknown = [b for b in self.buses if b not in ("fbw", "sim")]
+        if unknown:
+            raise ConfigError(f"buses.{unknown[0]}", "unknown bus (expected fbw, sim: the DBC's buses)")
+        unknown = [n for n in self.deployment.external if n not in NODE_NAMES]
+        if unknown:
+            raise ConfigError("deployment.external", f"expected node names ({', '.join(NODE_NAMES)}), got {unknown[0]!r}")
+        if self.deployment.placement == "processes":
+            local = [b for b, c in self.buses.items() if c.interface in ("vsis_local", "virtual")]
+            if local:
+                raise ConfigError(f"buses.{local[0]}.interface",
+                                  f"expected a cross-process interface (socketcan, udp_multicast, an adapter) for "
+                                  f"placement 'processes', got {self.buses[local[0]].interface!r} (in-process only)")
 
     @property
     def rudder_servo(self) -> bool:

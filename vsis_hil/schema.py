@@ -152,7 +152,14 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     for name, f in fields.items():
         sub = _join(path, name)
         if name in data:
-            value = _convert(hints[name], data[name], sub)
+            given = data[name]
+            # a partial mapping for a nested section keeps the section's own defaults (a
+            # default_factory can set other values than the nested class's field defaults)
+            if isinstance(given, Mapping) and f.default_factory is not dataclasses.MISSING:
+                default = f.default_factory()
+                if dataclasses.is_dataclass(default) or isinstance(default, dict):
+                    given = merge(to_dict(default), given)
+            value = _convert(hints[name], given, sub)
             check_constraints(sub, value, f.metadata)
             kwargs[name] = value
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:

@@ -207,7 +207,8 @@ class RecordedStick:
     def from_csv(cls, path: str | Path) -> "RecordedStick":
         p = Path(path)
         try:
-            rows = list(csv.DictReader(p.open(newline="")))
+            with p.open(newline="") as f:
+                rows = list(csv.DictReader(f))
         except FileNotFoundError:
             raise InputFileError(f"{p}: stick recording not found") from None
         need = ("t_s", "pitch_deg", "roll_deg")
@@ -225,6 +226,8 @@ class RecordedStick:
                 ho.append(float(row.get("hands_on") or 1.0))
             except (TypeError, ValueError):
                 raise InputFileError(f"{p}: line {i}: expected numbers, got {row}") from None
+            if not all(math.isfinite(v) for v in (t[-1], pq[-1], pr[-1], ho[-1])):
+                raise InputFileError(f"{p}: line {i}: expected finite numbers, got {row}")
             if len(t) > 1 and t[-1] <= t[-2]:
                 raise InputFileError(f"{p}: line {i}: time must increase, got {t[-1]} after {t[-2]}")
         return cls(np.array(t), np.array(pq), np.array(pr), np.array(ho))

@@ -19,6 +19,14 @@ def test_shipped_default_is_the_default_scenario():
     assert cfg.deployment.placement == "executive"
 
 
+def test_partial_sections_keep_their_own_defaults():
+    cfg = load_config(overrides={"scenario": {"stick": {"roll": {"remnant": 0.1}}},
+                                 "buses": {"fbw": {"budget_pct": 70}}})
+    assert cfg.scenario.stick.roll.crossover_rad_s == 0.5 and cfg.scenario.stick.roll.remnant == 0.1
+    assert cfg.buses["fbw"].budget_pct == 70 and cfg.buses["fbw"].channel == "vsis_fbw"
+    assert cfg.buses["sim"].channel == "vsis_sim"
+
+
 def test_yaml_then_overrides(tmp_path):
     f = tmp_path / "bench.yaml"
     f.write_text("plant:\n  aircraft:\n    mass_kg: 5500\nscenario:\n  duration_s: 10\n")
@@ -35,7 +43,7 @@ def test_yaml_then_overrides(tmp_path):
     ({"buses": {"fbw": {"bitrate": 2_000_000}}}, "buses.fbw.bitrate: expected <= 1000000, got 2000000"),
     ({"nope": 1}, "nope: unknown key (expected one of: buses, condition, control, deployment, interlock, "
                   "logging, plant, scenario, servo)"),
-    ({"scenario": {"duration_s": 0}}, "scenario.duration_s: expected > 0, got 0.0"),
+    ({"scenario": {"duration_s": 0}}, "scenario.duration_s: expected >= 0.05, got 0.0"),
     ({"scenario": {"settings_changes": [{"t_s": 1, "setting": "CAPX", "value": 1}]}},
      "scenario.settings_changes[0].setting: expected one of 'CAP', 'ZETA_Q', 'OMEGA_P', 'ZETA_P', "
      "'STICK_GAIN_PITCH', 'STICK_GAIN_ROLL', 'STICK_DELAY', 'PCH', 'ACTUATOR_MODEL', 'CAPR_MODE', got 'CAPX'"),
@@ -45,7 +53,12 @@ def test_yaml_then_overrides(tmp_path):
     ({"scenario": {"engage": {"hands_on_s": 1.0}}}, "scenario.engage.hands_on_s: expected >= hands_off_s (2.0), got 1.0"),
     ({"buses": {"fbw": {"fd": False, "data_bitrate": 5_000_000}}},
      "buses.fbw.data_bitrate: expected only with fd: true, got a data bitrate on a classic bus"),
-    ({"buses": {"can0": {}}}, "buses: expected buses fbw and sim, got can0"),
+    ({"buses": {"can0": {}}}, "buses.can0: unknown bus (expected fbw, sim: the DBC's buses)"),
+    ({"deployment": {"external": ["servoo"]}},
+     "deployment.external: expected node names (panel, experimenter, stick, controller, servo, plant), got 'servoo'"),
+    ({"deployment": {"placement": "processes"}},
+     "buses.fbw.interface: expected a cross-process interface (socketcan, udp_multicast, an adapter) for "
+     "placement 'processes', got 'vsis_local' (in-process only)"),
     ({"logging": {"diag_every_ticks": 0}}, "logging.diag_every_ticks: expected >= 1, got 0"),
 ])
 def test_bad_config_names_key_expectation_and_value(override, message):

@@ -80,4 +80,4 @@ def test_bench_cli_json_and_error(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["scenario"]["mode"] == "offline" and doc["files"]["mcap"].endswith("run.mcap")
     assert main(["bench", "--out", str(out), "--set", "scenario.duration_s=-1"]) == 1
-    assert capsys.readouterr().err == "error: scenario.duration_s: expected > 0, got -1.0\n"
+    assert capsys.readouterr().err == "error: scenario.duration_s: expected >= 0.05, got -1.0\n"

@@ -15,7 +15,7 @@ from vsis_hil.cliutil import CommandResult, add_json_flag, table
 from vsis_hil.protocol.buses import add_bus_arguments, apply_bus_arguments
 
 BENCH_EPILOG = """examples:
-  vsis-hil bench                                  default scenario, lock-step on virtual buses, ./vsis-run
+  vsis-hil bench                                  default scenario, lock-step on the in-process buses, ./vsis-run
   vsis-hil bench --mode offline --duration 20 --out /tmp/run
   vsis-hil bench --model CAPR --json
   vsis-hil bench --set control.settings.cap=0.25 --set control.settings.zeta_q=0.15
@@ -128,6 +128,9 @@ def cmd_bench(args) -> CommandResult:
     res = run_bench(cfg, args.out, progress=not (args.quiet or args.json), figures=not args.no_figures)
     s = res.summary
     m = s["metrics"]
+    if "error" in m:
+        from vsis_hil.errors import NodeError
+        raise NodeError(f"run gave no measures ({m['error']}); outputs in {res.out_dir}")
     rows = [["performance ratio", m.get("performance_ratio")],
             ["pitch control activity [deg^2]", m.get("pitch_control_activity_deg2")],
             ["elevator saturation max / total [s]",
@@ -226,7 +229,7 @@ def cmd_node(args) -> CommandResult:
                                startup_timeout_s=cfg.deployment.startup_timeout_s,
                                tick_timeout_s=cfg.deployment.tick_timeout_s,
                                duration_s=cfg.scenario.duration_s if mode == "realtime" else None,
-                               spin_s=0.0002 if mode == "realtime" else 0.0)
+                               spin_s=0.0002 if mode == "realtime" else 0.0, dt_s=cfg.control.dt_s)
             summary = runner.run()
     finally:
         if logger is not None:

@@ -91,14 +91,16 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
 
 
 def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list[dict], *, task: RocTaskParams,
-                    trim_de_rad: float, trim_da_rad: float) -> dict[str, Any]:
+                    trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0) -> dict[str, Any]:
+    """The measures; the task's command is flown on top of the trimmed rate of climb ``roc_offset_m_s``
+    (as the pilot model flies it)."""
     a = aligned(series)
     if not a or len(a["t_s"]) < 2:
         return {"error": "no plant data in the log"}
     t = a["t_s"]
     dt = float(np.median(np.diff(t)))
-    cmd = np.array([task.command_m_s(x) for x in t])
     active_task = np.array([task.active(x) for x in t])
+    cmd = np.array([task.command_m_s(x) for x in t]) + np.where(active_task, roc_offset_m_s, 0.0)
     engaged = np.nan_to_num(a["servo_active"]) > 0.5
     m: dict[str, Any] = {"duration_s": float(t[-1] - t[0] + dt), "sample_s": dt}
     m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)

@@ -22,7 +22,7 @@ def _shade(ax, t, flag, color="tab:red", label=None):
 
 
 def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, title: str,
-               trim_de_rad: float, trim_da_rad: float) -> Path:
+               trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -34,7 +34,7 @@ def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, 
     sat_e, sat_a = a["de_saturated"], a["da_saturated"]
     # pitch column
     ax = axes[0, 0]
-    cmd = np.array([task.command_m_s(x) for x in t]) / FT_MIN_TO_M_S
+    cmd = np.array([task.command_m_s(x) + (roc_offset_m_s if task.active(x) else 0.0) for x in t]) / FT_MIN_TO_M_S
     ax.plot(t, a["roc_m_s"] / FT_MIN_TO_M_S, label="rate of climb")
     ax.plot(t, cmd, "k--", lw=1, label="command")
     band = task.band_frac * np.abs(cmd)

@@ -6,8 +6,8 @@ Three time modes (DESIGN 4) over one code path for the node logic:
 - ``lockstep``: every node on the buses, advanced tick by tick by the clock frame;
 - ``realtime``: every node on the buses, each on its own 1 ms loop of the wall clock.
 
-Node placement: ``threads`` (one thread per node on python-can buses in this process: the embedded
-default, ``virtual`` works on any machine) or ``processes`` (``vsis-hil node NAME`` per node over a
+Node placement: ``executive`` (the embedded default: every node on one thread of this process, on
+python-can buses, ``vsis_local`` by default), ``threads`` (one thread per node) or ``processes`` (``vsis-hil node NAME`` per node over a
 cross-process interface: socketcan, udp_multicast, a CAN adapter). Everything goes to ``run.mcap``:
 every bus frame raw and decoded, node diagnostics, events, the effective configuration.
 """
@@ -35,7 +35,7 @@ from vsis_hil.errors import NodeError
 from vsis_hil.nodes.offline import OfflineRouter
 from vsis_hil.nodes.runner import BusRunner, ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
-from vsis_hil.protocol.busload import bus_load, check_budget
+from vsis_hil.protocol.busload import check_budget
 
 #: buses each node is attached to
 NODE_BUSES: dict[str, tuple[str, ...]] = {
@@ -45,6 +45,12 @@ NODE_BUSES: dict[str, tuple[str, ...]] = {
 #: the DBC node each node acknowledges clock ticks as
 NODE_DBC = {"panel": "SP_PANEL", "experimenter": "EXP_STATION", "stick": "STICK", "controller": "CONTROLLER",
             "servo": "SERVO_ELEV", "plant": "PLANT"}
+
+
+def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
+    """DBC nodes the lock-step clock waits for on each bus: the bench's own and the external ones."""
+    nodes = [n for n in running] + [n for n in cfg.deployment.external if n not in running]
+    return {b: {NODE_DBC[n] for n in nodes if b in NODE_BUSES[n]} for b in cfg.buses}
 
 
 @dataclass
@@ -90,9 +96,9 @@ def drain_listeners(log, settle_s: float = 0.1, limit_s: float = 3.0) -> None:
 
 
 def check_bus_budget(cfg: BenchConfig, protocol) -> list:
-    reports = [bus_load(protocol.bus(name), bitrate=b.bitrate, fd=b.fd, data_bitrate=b.data_bitrate,
-                        budget_pct=b.budget_pct, present_nodes=cfg.present_nodes())
-               for name, b in cfg.buses.items() if name in protocol.buses]
+    from vsis_hil.protocol.cli import busload_reports
+
+    reports = busload_reports(cfg, cfg.buses, protocol)
     check_budget(reports)
     return reports
 
@@ -170,9 +176,12 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
             node_summaries, extra_logs = _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out)
     bar.close()
     wall = time.perf_counter() - wall0
-    series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=t0_ns)
+    # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
+    series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
     u = world.trim.inputs
-    metrics = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad)
+    roc0 = cfg.condition.roc_m_s
+    metrics = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad,
+                              roc_offset_m_s=roc0)
     summary = {
         "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
                      "duration_s": cfg.scenario.duration_s, "alt_m": cfg.condition.alt_m,
@@ -200,7 +209,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
             title = (f"{cfg.scenario.model}  CAP {cfg.control.settings.cap}  ζq {cfg.control.settings.zeta_q}  "
                      f"{cfg.condition.alt_m:.0f} m  {world.trim.tas_m_s:.0f} m/s TAS  ({mode})")
             figs.append(run_figure(a, cfg.scenario.task, out / "run.png", title=title,
-                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad))
+                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad, roc_offset_m_s=roc0))
     summary["files"]["figures"] = [str(f) for f in figs]
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
     return BenchResult(out_dir=out, mcap_path=mcap_path, summary=summary, figures=figs)
@@ -294,7 +303,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         if mode == "lockstep" and cfg.deployment.placement == "executive":
             from vsis_hil.nodes.runner import LockstepExecutive
 
-            expected = {b: {NODE_DBC[n] for n in runners if b in NODE_BUSES[n]} for b in cfg.buses}
+            expected = clock_expected(cfg, runners)
             cb = {b: bus(b) for b in cfg.buses}
 
             def prog(k: int) -> None:
@@ -321,6 +330,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
                 raise
         threads = [threading.Thread(target=target, args=(n, r), name=f"node-{n}", daemon=True)
                    for n, r in runners.items()]
+        switch = sys.getswitchinterval()
         if mode == "realtime":
             sys.setswitchinterval(0.0005)
         clock_error: NodeError | None = None
@@ -328,10 +338,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             t.start()
         try:
             if mode == "lockstep":
-                expected = {b: {NODE_DBC[n] for n in runners if b in NODE_BUSES[n]} for b in cfg.buses}
-                for n in external:
-                    for b in NODE_BUSES.get(n, ()):
-                        expected[b].add(NODE_DBC[n])
+                expected = clock_expected(cfg, runners)
                 cb = {b: bus(b) for b in cfg.buses}
 
                 def prog(k: int) -> None:
@@ -361,11 +368,12 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             stop.set()
             for t in threads:
                 t.join(timeout=cfg.deployment.tick_timeout_s + 5)
-        if clock_error is not None:
-            raise clock_error
-        if errors:
+            sys.setswitchinterval(switch)
+        if errors:  # a node's own failure is the cause; the clock's timeout only follows from it
             name, err = errors[0]
             raise NodeError(f"node {name} failed: {err}") from err
+        if clock_error is not None:
+            raise clock_error
         return {n: r.summary for n, r in runners.items()}
     finally:
         drain_listeners(log)
@@ -390,6 +398,7 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
     external = set(cfg.deployment.external)
     names = [n for n in NODE_NAMES if n not in external]
     procs: dict[str, subprocess.Popen] = {}
+    err_files: list = []
     opened = []
     notifiers = []
     try:
@@ -401,7 +410,8 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
             cmd = [sys.executable, "-m", "vsis_hil", "node", name, "--config", str(cfg_path),
                    "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
                    "--summary", str(nodes_dir / f"{name}.json")]
-            procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=open(nodes_dir / f"{name}.err", "wb"))
+            err_files.append(open(nodes_dir / f"{name}.err", "wb"))
+            procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err_files[-1])
         stop = threading.Event()
 
         def watchdog():
@@ -417,7 +427,7 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
         wd.start()
         try:
             if mode == "lockstep":
-                expected = {b: {NODE_DBC[n] for n in NODE_NAMES if b in NODE_BUSES[n]} for b in cfg.buses}
+                expected = clock_expected(cfg, names)
                 cb = {b: open_bus(b, cfg.buses[b]) for b in cfg.buses}
                 opened.extend(cb.values())
 
@@ -472,6 +482,8 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
             n.stop(timeout=1.0)
         for b in opened:
             b.shutdown()
+        for f in err_files:
+            f.close()
 
 
 def _dead_nodes(procs, nodes_dir: Path) -> str:

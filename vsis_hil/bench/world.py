@@ -16,7 +16,7 @@ from typing import Any
 
 
 from sim_plant.trim import TrimResult, mistrim, trim
-from vsis_hil.config import BenchConfig
+from vsis_hil.config import NODE_NAMES, BenchConfig
 from vsis_hil.control.capr import CaprModel
 from vsis_hil.control.design import trim_info_from_plant
 from vsis_hil.control.law import design_coefficients
@@ -24,10 +24,9 @@ from vsis_hil.control.params import TrimInfo
 from vsis_hil.nodes.base import Inbox, NodeLogic
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.protocol.names import SETTING_IDS
 from vsis_hil.stick import StickSource, bank_controlled_element, crossover_gain, roc_controlled_element
 
-#: node names of the bench, in the order they are stepped offline
-NODE_NAMES = ("panel", "experimenter", "stick", "controller", "servo", "plant")
 
 
 @dataclass
@@ -141,9 +140,9 @@ class CaprPlantNode(NodeLogic):
         if inbox.fresh.get("VssSetting"):
             s = inbox.get("VssSetting")
             sid = int(s["setting_id"])
-            if sid == 255:
+            if sid == SETTING_IDS["COMMIT"]:
                 self.model.commit()
-            elif sid != 9:
+            elif sid != SETTING_IDS["ACTUATOR_MODEL"]:  # the servos' setting
                 self.model.stage(sid, s["value"])
         st = inbox.get("Stick") or {}
         o = self.model.step(float(st.get("pitch_deg", 0.0)), float(st.get("roll_deg", 0.0)),

@@ -60,6 +60,7 @@ class PlantNode(NodeLogic):
         u = self.trim.inputs
         self.trim_u = u
         self.last = None
+        self.clipped = 0
 
     def surfaces(self, inbox: Inbox) -> ControlInputs:
         u = self.trim_u
@@ -82,8 +83,8 @@ class PlantNode(NodeLogic):
                 vals = {n: sens[n] for n in names}
                 if m == "SensorAttitude":
                     vals["psi_rad"] = vals["psi_rad"] % _TWO_PI
-                out[m] = self.codecs[m].clip(vals)
-        out["SurfaceLoads"] = self.codecs["SurfaceLoads"].clip({"he_nm": o.he_nm, "ha_nm": o.ha_nm, "hr_nm": o.hr_nm})
+                out[m] = self._clip(m, vals)
+        out["SurfaceLoads"] = self._clip("SurfaceLoads", {"he_nm": o.he_nm, "ha_nm": o.ha_nm, "hr_nm": o.hr_nm})
         if tick % self.cycles["MechControls"] == 0:
             t = self.trim_u
             out["MechControls"] = {"de_mech_rad": t.de_rad, "da_mech_rad": t.da_rad, "dr_mech_rad": t.dr_rad}
@@ -94,5 +95,11 @@ class PlantNode(NodeLogic):
             self.ctx.log("/plant/truth", truth)
         return out
 
+    def _clip(self, name: str, values: dict) -> dict:
+        out = self.codecs[name].clip(values)
+        if out != values:
+            self.clipped += sum(out[k] != values[k] for k in values)
+        return out
+
     def finish(self) -> dict:
-        return {"sensor_values_clipped": sum(c.clipped for c in self.codecs.values())}
+        return {"sensor_values_clipped": self.clipped}

@@ -112,6 +112,7 @@ class BusRunner:
         self.duration_s = duration_s
         self.spin_s = spin_s
         self.t0_ns = time.time_ns() if t0_ns is None else t0_ns
+        self.loop_t0_ns = self.t0_ns
         self._log = log
         self.tick = 0
         self._tx = TxBank(protocol)
@@ -145,9 +146,12 @@ class BusRunner:
         return self.tick * self.dt_s
 
     def log_time_ns(self) -> int:
+        """Lock-step: tick 0 at ``t0_ns``. Real time: the tick's scheduled time on the wall clock,
+        from the loop's start, so records line up with the tick-based timeline every node runs
+        (the scenario, the task) rather than with when the record happened to be written."""
         if self.mode == "lockstep":
             return self.t0_ns + round(self.tick * self.dt_s * 1e9)
-        return time.time_ns()
+        return self.loop_t0_ns + round(self.tick * self.dt_s * 1e9)
 
     def _diag(self, topic: str, data: dict) -> None:
         if self._log is not None:
@@ -249,7 +253,8 @@ class BusRunner:
             if now > start_deadline:
                 raise NodeError(f"node {self.logic.name}: no clock frame within {self.startup_timeout_s:g} s "
                                 f"on bus(es) {', '.join(b for b in self.buses if b not in ticks)}")
-            if now >= next_hb:
+            # once a clock frame is in, the clock has heard us: a heartbeat now would land after it
+            if now >= next_hb and not ticks:
                 self._heartbeat("WAITING")
                 next_hb = now + 0.05
             for b in self.buses:
@@ -297,8 +302,7 @@ class BusRunner:
             return False
         self.tick = k
         self.inbox.poll_timeouts()
-        outputs = dict(self.logic.step(k, self.inbox))
-        outputs.update(heartbeat_outputs(self.logic, k))
+        outputs = self._step_logic(k)
         self._send_outputs(outputs)
         self.inbox.begin_tick()
         ack = self.protocol.message("ClockAck", next(iter(self.buses)))
@@ -343,6 +347,7 @@ class BusRunner:
         self.wait_for_peers()
         period = self.dt_s
         start = time.monotonic()
+        self.loop_t0_ns = time.time_ns()
         self._wall0 = start
         end = None if self.duration_s is None else start + self.duration_s
         k = 0
@@ -377,9 +382,17 @@ class BusRunner:
         self.inbox.begin_tick()
         self._drain()
         self.inbox.poll_timeouts()
-        outputs = dict(self.logic.step(k, self.inbox))
+        self._send_outputs(self._step_logic(k))
+
+    def _step_logic(self, k: int) -> dict:
+        try:
+            outputs = dict(self.logic.step(k, self.inbox))
+        except NodeError:
+            raise
+        except Exception as err:
+            raise NodeError(f"node {self.logic.name} failed at tick {k}: {type(err).__name__}: {err}") from err
         outputs.update(heartbeat_outputs(self.logic, k))
-        self._send_outputs(outputs)
+        return outputs
 
     def finish_summary(self) -> dict:
         self.summary = dict(self.logic.finish() or {})
@@ -464,6 +477,9 @@ class Executive:
             for r in self.runners:
                 r._heartbeat("WAITING")
             start = time.monotonic()
+            t0_ns = time.time_ns()
+            for r in self.runners:
+                r.loop_t0_ns = t0_ns
             end = start + self.duration_s
             k = 0
             while not self.stop.is_set():
@@ -549,12 +565,14 @@ class ClockNode:
             pending = set(self.expected[b])
             ack = self.protocol.message("ClockAck", b)
             while pending:
+                if self.stop.is_set():
+                    raise NodeError(f"clock: stopped at tick {tick}")
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     names = ", ".join(sorted(self._names[i] for i in pending))
                     raise NodeError(f"clock: {names} did not finish tick {tick} within "
                                     f"{self.tick_timeout_s:g} s on bus {b} (node died or hung)")
-                msg = bus.recv(timeout=min(remaining, 0.5))
+                msg = bus.recv(timeout=min(remaining, 0.1))
                 if msg is None or msg.arbitration_id != ACK_ID:
                     continue
                 values = ack.decode(msg.data)

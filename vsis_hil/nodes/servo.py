@@ -85,6 +85,9 @@ class ServoNode(NodeLogic):
         sp, sp_p, sp_r = self._triggers(inbox, "SafetyPilotPanel")
         ex, ex_p, ex_r = self._triggers(inbox, "ExperimenterTriggers")
         st = inbox.get("Stick") or {}
+        chk = inbox.checker("Stick")
+        if chk is not None and chk.state.name != "NODATA" and not chk.fresh:
+            st = {}  # a stick stream that stopped cannot initiate: hands read as on (IL-05)
         hb_fresh = inbox.fresh.get("Heartbeat_CONTROLLER", 0) > 0
         hb = inbox.get("Heartbeat_CONTROLLER") or {}
         return InterlockInputs(

@@ -25,7 +25,7 @@ import errno
 import logging
 import socket
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 from vsis_hil.errors import BusError, ConfigError
@@ -254,16 +254,16 @@ def apply_bus_arguments(buses: Mapping[str, BusConfig], args: argparse.Namespace
     common: dict[str, Any] = {}
     if getattr(args, "interface", None):
         common["interface"] = args.interface
-    if getattr(args, "bitrate", None):
+    if getattr(args, "bitrate", None) is not None:
         common["bitrate"] = args.bitrate
     if getattr(args, "fd", None):
         common["fd"] = True
-    if getattr(args, "data_bitrate", None):
+    if getattr(args, "data_bitrate", None) is not None:
         common["data_bitrate"] = args.data_bitrate
         common["fd"] = True
     for n in names:
         if common:
-            out[n] = replace(out[n], **common)
+            out[n] = _validated(out[n], common, "--bus-flags")
     if getattr(args, "channel", None):
         chans = [c.strip() for c in args.channel.split(",")]
         if len(chans) not in (1, len(names)):
@@ -272,12 +272,24 @@ def apply_bus_arguments(buses: Mapping[str, BusConfig], args: argparse.Namespace
             raise ConfigError("--channel", f"expected one channel per bus ({', '.join(names)}), got 1; "
                                            f"use -c a,b or --bus NAME=CHANNEL")
         for n, c in zip(names, chans):
-            out[n] = replace(out[n], channel=c)
+            out[n] = _validated(out[n], {"channel": c}, "--channel")
     for item in getattr(args, "bus", []) or []:
         if "=" not in item:
             raise ConfigError("--bus", f"expected NAME=CHANNEL, got {item!r}")
         n, c = item.split("=", 1)
         if n not in out:
             raise ConfigError("--bus", f"expected a bus name ({', '.join(names)}), got {n!r}")
-        out[n] = replace(out[n], channel=c)
+        out[n] = _validated(out[n], {"channel": c}, "--bus")
     return out
+
+
+def _validated(cfg: BusConfig, changes: Mapping[str, Any], flag: str) -> BusConfig:
+    """``cfg`` with command-line ``changes``, checked like the YAML (ranges, types)."""
+    from vsis_hil.schema import from_dict, to_dict
+
+    data = to_dict(cfg)
+    data.update(changes)
+    try:
+        return from_dict(BusConfig, data)
+    except ConfigError as err:
+        raise ConfigError(flag, err.detail if err.path in changes else str(err)) from None

@@ -48,15 +48,16 @@ def _deployment(args):
     return cfg, buses
 
 
-def busload_reports(cfg, buses):
+def busload_reports(cfg, buses, protocol=None):
+    """Worst-case load of each configured bus with the deployment's nodes sending."""
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.busload import bus_load
 
-    protocol = load_protocol()
+    protocol = protocol or load_protocol()
     present = cfg.present_nodes()
     return [bus_load(protocol.bus(name), bitrate=b.bitrate, fd=b.fd, data_bitrate=b.data_bitrate,
                      budget_pct=b.budget_pct, present_nodes=present)
-            for name, b in buses.items()]
+            for name, b in buses.items() if name in protocol.buses]
 
 
 def cmd_busload(args) -> CommandResult:

@@ -48,7 +48,7 @@ class MessageCodec:
     """Encode and decode one DBC message; protected messages get counter and CRC."""
 
     __slots__ = ("name", "bus", "frame_id", "dlc", "is_extended", "cycle_time_ms", "min_interval_ms",
-                 "send_type", "senders", "receivers", "data_id", "signals", "comment", "lockstep_only", "clipped",
+                 "send_type", "senders", "receivers", "data_id", "signals", "comment", "lockstep_only",
                  "_enc", "_dec", "_py_names")
 
     def __init__(self, *, name: str, bus: str, frame_id: int, dlc: int, is_extended: bool,
@@ -68,7 +68,6 @@ class MessageCodec:
         self.signals = signals
         self.comment = comment
         self.lockstep_only = lockstep_only
-        self.clipped = 0
         self.receivers = tuple(sorted({r for s in signals for r in s.receivers}))
         payload = [s for s in signals if s.dbc_name not in _E2E_SIGNALS or data_id is None]
         self._py_names = frozenset(s.py_name for s in payload)
@@ -141,8 +140,8 @@ class MessageCodec:
     def clip(self, values: Mapping[str, float]) -> dict[str, float]:
         """``values`` limited to their signals' DBC ranges (a sensor or status at its range end).
 
-        Clipped signals are counted in :attr:`clipped`; non-finite values pass unchanged so that
-        :meth:`encode` still refuses them.
+        Non-finite values pass unchanged so that :meth:`encode` still refuses them; compare the
+        result with the input to count what was limited.
         """
         out = dict(values)
         for py, dbc, start, mask, scale, offset, lo, hi, sig in self._enc:
@@ -151,10 +150,8 @@ class MessageCodec:
                 continue
             if v < sig.minimum:
                 out[py] = sig.minimum
-                self.clipped += 1
             elif v > sig.maximum:
                 out[py] = sig.maximum
-                self.clipped += 1
         return out
 
     @staticmethod

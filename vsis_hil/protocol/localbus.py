@@ -77,7 +77,7 @@ class LocalBus(can.BusABC):
             dlc=msg.dlc, data=bytes(msg.data), is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,
             error_state_indicator=msg.error_state_indicator, channel=self.channel_id, is_rx=True,
             check=False)
-        for bus in _CHANNELS.get(self.channel_id, ()):
+        for bus in tuple(_CHANNELS.get(self.channel_id, ())):  # a snapshot: peers may shut down meanwhile
             if bus is self and not self.receive_own_messages:
                 continue
             if bus._accepts(shared):
