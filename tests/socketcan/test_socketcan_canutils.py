@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import signal
@@ -26,7 +25,7 @@ import can
 import pytest
 
 from socketcan_rig import PROTOCOL, SOCKETCAN_CHANNELS, short_bench_config, socketcan_only
-from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
+from vsis_hil.protocol.names import NODE_STATES
 
 ROOT = Path(__file__).resolve().parents[2]
 FBW_DBC = ROOT / "can_dbc" / "vsis_fbw.dbc"
