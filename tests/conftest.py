@@ -87,7 +87,8 @@ def no_leaked_threads():
     yield
     leaked = []
     for t in threading.enumerate():
-        if t.ident in before or not t.is_alive() or t.daemon and t.name.startswith("pydevd"):
+        # library-owned pools that live for the process (dask's offload thread) are not leaks
+        if t.ident in before or not t.is_alive() or t.daemon and t.name.startswith(("pydevd", "Dask-")):
             continue
         t.join(timeout=2.0)
         if t.is_alive():

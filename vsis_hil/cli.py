@@ -38,6 +38,9 @@ EPILOG = """examples:
   vsis-hil plant trim --alt-m 4000 --tas 110
   vsis-hil servo authority --alt-m 3962 --ias 115
   vsis-hil log info run.mcap
+  vsis-hil verify-interlocks --report interlocks.md
+  vsis-hil hq verify
+  sudo vsis-hil vcan up                  create vcan0/vcan1 for a bench on SocketCAN
 """
 
 
