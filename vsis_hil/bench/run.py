@@ -33,7 +33,7 @@ from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics
 from vsis_hil.config import BenchConfig, effective_config
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.offline import OfflineRouter
-from vsis_hil.nodes.runner import BusRunner, ClockNode
+from vsis_hil.nodes.runner import CLOCK_ID, BusRunner, ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
 from vsis_hil.protocol.busload import check_budget
 
@@ -82,10 +82,37 @@ def log_record(log, topic: str, data: dict, log_time_ns: int) -> None:
         log.log(topic, data, log_time_ns)
 
 
-def drain_listeners(log, settle_s: float = 0.1, limit_s: float = 3.0) -> None:
-    """Let the logger's receive threads take the last frames before they stop: wait until the
-    frame count has not moved for ``settle_s`` (at most ``limit_s``)."""
+class StopWatch:
+    """A listener beside the logger's on each bus: notes the lock-step clock's stop frame."""
+
+    def __init__(self, buses) -> None:
+        self.stopped = {b: threading.Event() for b in buses}
+
+    def listener(self, bus: str):
+        import can
+
+        event = self.stopped[bus]
+
+        class _Listener(can.Listener):
+            def on_message_received(self, msg) -> None:
+                if msg.arbitration_id == CLOCK_ID and bytes(msg.data[:4]) == b"\xff\xff\xff\xff":
+                    event.set()
+
+        return _Listener()
+
+
+def drain_listeners(log, settle_s: float = 0.1, limit_s: float = 3.0, stop_watch: StopWatch | None = None) -> None:
+    """Let the logger's receive threads take the last frames before they stop.
+
+    Lock-step: wait until the clock's stop frame has reached the logger on every bus (every frame
+    of the run was sent before it). Otherwise: until the frame count has not moved for ``settle_s``.
+    At most ``limit_s`` either way.
+    """
     deadline = time.monotonic() + limit_s
+    if stop_watch is not None:
+        for ev in stop_watch.stopped.values():
+            ev.wait(max(0.0, deadline - time.monotonic()))
+        return
     last = None
     while time.monotonic() < deadline:
         count = sum(log.stats["frames"].values())
@@ -280,10 +307,14 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         return b
 
     notifiers = []
+    watch = StopWatch(cfg.buses) if mode == "lockstep" else None
     try:
         for name in cfg.buses:
             lb = bus(name)
-            notifiers.append(can.Notifier(lb, [log.listener_for(name, decoder=decoders[name])], timeout=0.05))
+            listeners = [log.listener_for(name, decoder=decoders[name])]
+            if watch is not None:
+                listeners.append(watch.listener(name))
+            notifiers.append(can.Notifier(lb, listeners, timeout=0.05))
         runners = {}
         for name, logic in logics.items():
             nb = {b: bus(b) for b in NODE_BUSES[name]}
@@ -376,7 +407,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             raise clock_error
         return {n: r.summary for n, r in runners.items()}
     finally:
-        drain_listeners(log)
+        drain_listeners(log, stop_watch=watch)
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:
@@ -401,11 +432,15 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
     err_files: list = []
     opened = []
     notifiers = []
+    watch = StopWatch(cfg.buses) if mode == "lockstep" else None
     try:
         for name in cfg.buses:
             lb = open_bus(name, cfg.buses[name])
             opened.append(lb)
-            notifiers.append(can.Notifier(lb, [log.listener_for(name, decoder=decoders[name])], timeout=0.05))
+            listeners = [log.listener_for(name, decoder=decoders[name])]
+            if watch is not None:
+                listeners.append(watch.listener(name))
+            notifiers.append(can.Notifier(lb, listeners, timeout=0.05))
         for name in names:
             cmd = [sys.executable, "-m", "vsis_hil", "node", name, "--config", str(cfg_path),
                    "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
@@ -477,7 +512,7 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
                     p.wait(timeout=5)
                 except subprocess.TimeoutExpired:
                     p.kill()
-        drain_listeners(log)
+        drain_listeners(log, stop_watch=watch)
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:
