@@ -9,43 +9,14 @@ so ``pytest -m multicast`` / ``-m socketcan`` select exactly that tier.
 
 from __future__ import annotations
 
-import os
 import threading
 import uuid
 
 import pytest
 
 
-def _interfaces() -> list[str]:
-    """Network interfaces of this process's namespace (sysfs may show the host's)."""
-    import socket
+from tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY  # noqa: E402
 
-    try:
-        return sorted(name for _, name in socket.if_nameindex())
-    except OSError:
-        return []
-
-
-def multicast_available() -> tuple[bool, str]:
-    if os.environ.get("VSIS_LOOPBACK_NS") != "1":
-        return False, "udp_multicast runs only inside a loopback-only namespace (VSIS_LOOPBACK_NS=1, see .ci/run)"
-    if _interfaces() != ["lo"]:
-        return False, f"udp_multicast needs lo as the only interface, found {_interfaces()}"
-    try:
-        import msgpack  # noqa: F401
-    except ImportError:
-        return False, "udp_multicast needs msgpack (python-can[multicast])"
-    return True, ""
-
-
-def socketcan_available() -> tuple[bool, str]:
-    if "vcan0" not in _interfaces():
-        return False, "no vcan0 interface (this kernel has no SocketCAN; run under vcan-vm)"
-    return True, ""
-
-
-MULTICAST_OK, MULTICAST_WHY = multicast_available()
-SOCKETCAN_OK, SOCKETCAN_WHY = socketcan_available()
 
 INTERFACE_PARAMS = [
     pytest.param("virtual", id="virtual"),

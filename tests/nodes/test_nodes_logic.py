@@ -132,3 +132,26 @@ def test_settings_change_mid_run_is_bumpless():
     around = steps[commit_tick - 20:commit_tick + 20]
     elsewhere = steps[700:commit_tick - 50]
     assert max(around) <= 3 * max(elsewhere) + 1e-5
+
+
+def test_every_setting_frame_of_a_tick_is_handled():
+    """Two setting frames drained in one real-time tick: both are staged, then committed."""
+    from vsis_hil.protocol.codec import TxChannel
+
+    w = world()
+    logics = make_logics(w, ["controller"])
+    ctl = logics["controller"]
+    router = OfflineRouter(w.protocol, [ctl])
+    router.run(5)
+    tx = TxChannel(w.protocol.message("VssSetting"))
+    inbox = router.inbox(ctl)
+    inbox.begin_tick()
+    for sid, value, seq in ((SETTING_IDS["CAP"], 0.45, 1), (SETTING_IDS["ZETA_Q"], 0.25, 2)):
+        inbox.deliver_frame("VssSetting", bytes(tx.encode({"setting_id": sid, "value": value, "sequence": seq})), 5)
+    ctl.step(5, inbox)
+    inbox.begin_tick()
+    inbox.deliver_frame("VssSetting", bytes(tx.encode({"setting_id": SETTING_IDS["COMMIT"], "value": 0.0,
+                                                        "sequence": 3})), 6)
+    ctl.step(6, inbox)
+    assert [a["status"] for a in ctl.setting_answers] == ["STAGED", "STAGED", "APPLIED"]
+    assert (ctl.law.settings.cap, ctl.law.settings.zeta_q) == pytest.approx((0.45, 0.25), abs=1e-6)

@@ -137,8 +137,7 @@ class CaprPlantNode(NodeLogic):
 
     def step(self, tick: int, inbox: Inbox):
         w = self.world
-        if inbox.fresh.get("VssSetting"):
-            s = inbox.get("VssSetting")
+        for s in inbox.events.get("VssSetting", ()):
             sid = int(s["setting_id"])
             if sid == SETTING_IDS["COMMIT"]:
                 self.model.commit()

@@ -34,7 +34,7 @@ class Inbox:
     """What a node has received: latest valid values per message, and this tick's E2E outcomes."""
 
     __slots__ = ("latest", "fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
-                 "_timeouts", "on_fault")
+                 "_timeouts", "on_fault", "events", "_event_names")
 
     def __init__(self, protocol: Protocol, consumes: Mapping[str, str], clock: Callable[[], float],
                  timeout_cycles: float = 3.0) -> None:
@@ -47,9 +47,14 @@ class Inbox:
         self.stats = RxStats()
         self._clock = clock
         self.on_fault: Callable[[str, E2EOutcome], None] | None = None
+        #: every valid frame of an event message (settings, acknowledgements) received this tick, in order
+        self.events: dict[str, list[dict]] = {}
+        self._event_names: set[str] = set()
         for name, bus in consumes.items():
             codec = protocol.message(name, bus)
             self._codecs[name] = codec
+            if codec.send_type == "Event":
+                self._event_names.add(name)
             if codec.protected:
                 period = (codec.cycle_time_ms or codec.min_interval_ms or 100) / 1000.0
                 # event messages have no freshness requirement: only their sequence is checked
@@ -66,6 +71,7 @@ class Inbox:
     def begin_tick(self) -> None:
         self.fresh.clear()
         self.errors.clear()
+        self.events.clear()
 
     def deliver_frame(self, name: str, data: bytes | bytearray, tick: int) -> None:
         """A received frame of message ``name``: check, decode, store. Never raises."""
@@ -106,6 +112,8 @@ class Inbox:
         self.latest[name] = values
         self.fresh[name] = self.fresh.get(name, 0) + 1
         self.last_tick[name] = tick
+        if name in self._event_names:
+            self.events.setdefault(name, []).append(values)
 
     def _error(self, name: str, outcome: E2EOutcome | None) -> None:
         if outcome is None:

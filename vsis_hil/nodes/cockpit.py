@@ -117,10 +117,8 @@ class ExperimenterNode(NodeLogic):
 
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
         out: dict[str, dict] = {}
-        if inbox.fresh.get("VssSettingAck"):
-            ack = dict(inbox.get("VssSettingAck"))
-            ack["tick"] = tick
-            self.acks.append(ack)
+        for a in inbox.events.get("VssSettingAck", ()):
+            self.acks.append({**a, "tick": tick})
         if self.queue and self.queue[0][0] <= tick:
             out["VssSetting"] = self.queue.pop(0)[1]
         if tick % self.cycle == 0:

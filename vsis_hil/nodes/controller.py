@@ -89,9 +89,10 @@ class ControllerNode(NodeLogic):
     def _settings(self, inbox: Inbox, out: dict) -> None:
         if inbox.errors.get("VssSetting"):
             out["VssSettingAck"] = {"setting_id": 0, "status": int(SettingStatus.REJECTED_E2E), "sequence": 0}
-        if not inbox.fresh.get("VssSetting"):
-            return
-        s = inbox.get("VssSetting")
+        for s in inbox.events.get("VssSetting", ()):
+            self._setting(s, out)
+
+    def _setting(self, s: dict, out: dict) -> None:
         sid, seq = int(s["setting_id"]), int(s["sequence"])
         if sid == SETTING_IDS["ACTUATOR_MODEL"]:
             self.foreign_staged = True  # the servos' setting: acknowledged, applied by the servos
@@ -109,6 +110,7 @@ class ControllerNode(NodeLogic):
               "reason": reason, "sequence": seq}
         self.setting_answers.append(ev)
         self.ctx.event("setting", ev)
+        # one acknowledgement frame per tick: the last answer of the tick (each is in the log)
         out["VssSettingAck"] = {"setting_id": sid, "status": int(status), "sequence": seq}
 
     def _sensors_lost(self, inbox: Inbox) -> bool:

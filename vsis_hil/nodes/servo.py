@@ -104,17 +104,15 @@ class ServoNode(NodeLogic):
         )
 
     def _settings(self, inbox: Inbox) -> None:
-        if not inbox.fresh.get("VssSetting"):
-            return
-        s = inbox.get("VssSetting")
-        sid = int(s["setting_id"])
-        if sid == SETTING_IDS["ACTUATOR_MODEL"]:
-            self.staged_model = "first_order" if round(s["value"]) == 1 else "nonlinear"
-        elif sid == SETTING_IDS["COMMIT"] and self.staged_model is not None:
-            if self.staged_model != self.bank.model:
-                self.bank.set_model(self.staged_model)
-                self.ctx.event("actuator_model", {"model": self.staged_model})
-            self.staged_model = None
+        for s in inbox.events.get("VssSetting", ()):
+            sid = int(s["setting_id"])
+            if sid == SETTING_IDS["ACTUATOR_MODEL"]:
+                self.staged_model = "first_order" if round(s["value"]) == 1 else "nonlinear"
+            elif sid == SETTING_IDS["COMMIT"] and self.staged_model is not None:
+                if self.staged_model != self.bank.model:
+                    self.bank.set_model(self.staged_model)
+                    self.ctx.event("actuator_model", {"model": self.staged_model})
+                self.staged_model = None
 
     # -- the tick ----------------------------------------------------------------------------------
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
