@@ -21,6 +21,23 @@ def _shade(ax, t, flag, color="tab:red", label=None):
                    label=label if i == 0 else None)
 
 
+def _surface_panels(ax_defl, ax_current, t, a, short: str, symbol: str, servo: str, trim_rad: float) -> None:
+    """One axis: surface requested / commanded / achieved from trim, and its servo current in the band."""
+    sat = a[f"{short}_saturated"]
+    for key, label, alpha in (("req", "requested (INDI)", 0.8), ("cmd", "commanded", 0.8), ("", "achieved", 1.0)):
+        name = f"{short}_{key}_rad" if key else f"{short}_rad"
+        ax_defl.plot(t, np.degrees(a[name] - trim_rad), label=f"{symbol} {label}", alpha=alpha)
+    _shade(ax_defl, t, sat, label="saturated")
+    ax_defl.set_ylabel(f"{symbol} − trim [deg]")
+    ax_defl.legend(loc="upper right", fontsize=8)
+    ax_current.plot(t, a[f"{short}_current_a"], label="servo current")
+    ax_current.plot(t, a[f"{short}_i_max_a"], "k:", lw=1, label="band edge ±I_max")
+    ax_current.plot(t, -a[f"{short}_i_max_a"], "k:", lw=1)
+    _shade(ax_current, t, sat)
+    ax_current.set_ylabel(f"{servo} servo [A]")
+    ax_current.legend(loc="upper right", fontsize=8)
+
+
 def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, title: str,
                trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0) -> Path:
     import matplotlib
@@ -31,7 +48,6 @@ def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, 
     t = a["t_s"]
     fig, axes = plt.subplots(5, 2, figsize=(13, 12), sharex=True)
     fig.suptitle(title)
-    sat_e, sat_a = a["de_saturated"], a["da_saturated"]
     # pitch column
     ax = axes[0, 0]
     cmd = np.array([task.command_m_s(x) + (roc_offset_m_s if task.active(x) else 0.0) for x in t]) / FT_MIN_TO_M_S
@@ -46,20 +62,7 @@ def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, 
     ax.plot(t, np.degrees(a["theta_ref_rad"]), "--", label="θ reference")
     ax.set_ylabel("pitch [deg]")
     ax.legend(loc="upper right", fontsize=8)
-    ax = axes[2, 0]
-    ax.plot(t, np.degrees(a["de_req_rad"] - trim_de_rad), label="δe requested (INDI)", alpha=0.8)
-    ax.plot(t, np.degrees(a["de_cmd_rad"] - trim_de_rad), label="δe commanded", alpha=0.8)
-    ax.plot(t, np.degrees(a["de_rad"] - trim_de_rad), label="δe achieved")
-    ax.set_ylabel("δe − trim [deg]")
-    _shade(ax, t, sat_e, label="saturated")
-    ax.legend(loc="upper right", fontsize=8)
-    ax = axes[3, 0]
-    ax.plot(t, a["de_current_a"], label="servo current")
-    ax.plot(t, a["de_i_max_a"], "k:", lw=1, label="band edge ±I_max")
-    ax.plot(t, -a["de_i_max_a"], "k:", lw=1)
-    _shade(ax, t, sat_e)
-    ax.set_ylabel("elevator servo [A]")
-    ax.legend(loc="upper right", fontsize=8)
+    _surface_panels(axes[2, 0], axes[3, 0], t, a, "de", "δe", "elevator", trim_de_rad)
     ax = axes[4, 0]
     ax.plot(t, a["stick_pitch_deg"], label="pitch stick")
     ax.set_ylabel("pilot input [deg]")
@@ -73,20 +76,7 @@ def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, 
     ax.plot(t, np.degrees(a["phi_ref_rad"]), "--", label="φ reference")
     ax.set_ylabel("bank [deg]")
     ax.legend(loc="upper right", fontsize=8)
-    ax = axes[2, 1]
-    ax.plot(t, np.degrees(a["da_req_rad"] - trim_da_rad), label="δa requested (INDI)", alpha=0.8)
-    ax.plot(t, np.degrees(a["da_cmd_rad"] - trim_da_rad), label="δa commanded", alpha=0.8)
-    ax.plot(t, np.degrees(a["da_rad"] - trim_da_rad), label="δa achieved")
-    _shade(ax, t, sat_a, label="saturated")
-    ax.set_ylabel("δa − trim [deg]")
-    ax.legend(loc="upper right", fontsize=8)
-    ax = axes[3, 1]
-    ax.plot(t, a["da_current_a"], label="servo current")
-    ax.plot(t, a["da_i_max_a"], "k:", lw=1, label="band edge ±I_max")
-    ax.plot(t, -a["da_i_max_a"], "k:", lw=1)
-    _shade(ax, t, sat_a)
-    ax.set_ylabel("aileron servo [A]")
-    ax.legend(loc="upper right", fontsize=8)
+    _surface_panels(axes[2, 1], axes[3, 1], t, a, "da", "δa", "aileron", trim_da_rad)
     ax = axes[4, 1]
     ax.plot(t, a["stick_roll_deg"], label="roll stick")
     ax.set_ylabel("pilot input [deg]")

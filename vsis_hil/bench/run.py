@@ -53,6 +53,22 @@ def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
     return {b: {NODE_DBC[n] for n in nodes if b in NODE_BUSES[n]} for b in cfg.buses}
 
 
+def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: dict, bar) -> ClockNode:
+    """The lock-step clock on ``buses``, waiting for ``running`` and the external nodes; it reports
+    each tick to the log clock (``sim``) and the progress display."""
+    cfg = world.cfg
+    dt = cfg.control.dt_s
+
+    def progress(k: int) -> None:
+        sim["tick"] = k
+        if k % 500 == 0:
+            bar(k * dt)
+
+    return ClockNode(world.protocol, buses, clock_expected(cfg, running), stop=stop, progress=progress,
+                     startup_timeout_s=cfg.deployment.startup_timeout_s,
+                     tick_timeout_s=cfg.deployment.tick_timeout_s)
+
+
 @dataclass
 class BenchResult:
     out_dir: Path
@@ -334,17 +350,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         if mode == "lockstep" and cfg.deployment.placement == "executive":
             from vsis_hil.nodes.runner import LockstepExecutive
 
-            expected = clock_expected(cfg, runners)
-            cb = {b: bus(b) for b in cfg.buses}
-
-            def prog(k: int) -> None:
-                sim["tick"] = k
-                if k % 500 == 0:
-                    bar(k * dt)
-
-            clock = ClockNode(world.protocol, cb, expected, stop=stop, progress=prog,
-                              startup_timeout_s=cfg.deployment.startup_timeout_s,
-                              tick_timeout_s=cfg.deployment.tick_timeout_s)
+            clock = make_clock(world, {b: bus(b) for b in cfg.buses}, runners, stop, sim, bar)
             try:
                 return LockstepExecutive(clock, list(runners.values())).run(n_ticks)
             except KeyboardInterrupt:
@@ -369,17 +375,7 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             t.start()
         try:
             if mode == "lockstep":
-                expected = clock_expected(cfg, runners)
-                cb = {b: bus(b) for b in cfg.buses}
-
-                def prog(k: int) -> None:
-                    sim["tick"] = k
-                    if k % 500 == 0:
-                        bar(k * dt)
-
-                clock = ClockNode(world.protocol, cb, expected, stop=stop, progress=prog,
-                                  startup_timeout_s=cfg.deployment.startup_timeout_s,
-                                  tick_timeout_s=cfg.deployment.tick_timeout_s)
+                clock = make_clock(world, {b: bus(b) for b in cfg.buses}, runners, stop, sim, bar)
                 try:
                     clock.run(n_ticks)
                 except NodeError as err:
@@ -420,7 +416,6 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
     import can
 
     cfg = world.cfg
-    dt = cfg.control.dt_s
     mode = cfg.deployment.mode
     nodes_dir = out / "nodes"
     nodes_dir.mkdir(exist_ok=True)
@@ -462,18 +457,9 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
         wd.start()
         try:
             if mode == "lockstep":
-                expected = clock_expected(cfg, names)
                 cb = {b: open_bus(b, cfg.buses[b]) for b in cfg.buses}
                 opened.extend(cb.values())
-
-                def prog(k: int) -> None:
-                    sim["tick"] = k
-                    if k % 500 == 0:
-                        bar(k * dt)
-
-                ClockNode(world.protocol, cb, expected, stop=stop, progress=prog,
-                          startup_timeout_s=cfg.deployment.startup_timeout_s,
-                          tick_timeout_s=cfg.deployment.tick_timeout_s).run(n_ticks)
+                make_clock(world, cb, names, stop, sim, bar).run(n_ticks)
             deadline = time.monotonic() + cfg.scenario.duration_s + cfg.deployment.startup_timeout_s + 30
             t_start = time.monotonic()
             for n, p in procs.items():

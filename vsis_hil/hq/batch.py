@@ -43,6 +43,7 @@ from vsis_hil.control.law import LawInputs, design_coefficients
 from vsis_hil.errors import ConfigError
 from vsis_hil.hq.vlaw import LP1_CHANNELS, BatchLaw
 from vsis_hil.hq.vservo import BatchServoAxis
+from vsis_hil.nodes.plant import SENSOR_FRAMES
 from vsis_hil.nodes.base import HEARTBEAT_TICKS
 from vsis_hil.protocol import load_protocol
 from vsis_hil.stick import STICK_LIMIT_DEG, StickObservation, StickSource
@@ -55,14 +56,6 @@ RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "theta_rad", "phi_rad", "a
               "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "stick_pitch_deg", "stick_roll_deg",
               "de_saturated", "da_saturated", "de_current_a", "engaged")
 
-_SENSOR_FRAMES = {
-    "SensorRates": ("p_rad_s", "q_rad_s", "r_rad_s"),
-    "SensorAngAccel": ("p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2"),
-    "SensorAttitude": ("phi_rad", "theta_rad", "psi_rad"),
-    "SensorAirData": ("tas_m_s", "alpha_rad", "beta_rad"),
-    "SensorAirData2": ("ias_m_s", "alt_m", "roc_m_s"),
-    "SensorLoadFactor": ("nx_g", "ny_g", "nz_g"),
-}
 _SI = {n: i for i, n in enumerate(SENSOR_NAMES)}
 _LP1_IDX = np.array([_SI[n] for n in LP1_CHANNELS])
 _ACC_IDX = np.array([_SI["p_dot_rad_s2"], _SI["q_dot_rad_s2"], _SI["r_dot_rad_s2"]])
@@ -264,7 +257,7 @@ class BatchBench:
         from vsis_hil.nodes.plant import cycle_ticks
 
         self.frames = []
-        for m, names in _SENSOR_FRAMES.items():
+        for m, names in SENSOR_FRAMES.items():  # the plant node's frames
             lo, hi = _clip_ranges(proto, m, names)
             self.frames.append((cycle_ticks(proto, m, dt), np.array([_SI[x] for x in names]), lo, hi))
         self.loads_lo, self.loads_hi = _clip_ranges(proto, "SurfaceLoads", ("he_nm", "ha_nm"))
