@@ -119,6 +119,14 @@ class DeploymentConfig:
         "doc": "nodes not started by the bench (a real device answers on the bus): controller, servo, plant, stick, panel, experimenter"})
     startup_timeout_s: float = field(default=20.0, metadata={"gt": 0, "unit": "s"})
     tick_timeout_s: float = field(default=10.0, metadata={"gt": 0, "unit": "s"})
+    rt_priority: int = field(default=50, metadata={
+        "ge": 0, "le": 99, "doc": "real time: SCHED_FIFO priority of the loop thread when the system permits "
+                                  "it (0: the normal scheduler)"})
+    rt_cpus: tuple[int, ...] = field(default=(), metadata={
+        "doc": "real time: CPUs the loop thread is pinned to (empty: no pinning)"})
+    rt_spin_us: float = field(default=200.0, metadata={
+        "ge": 0, "le": 1000, "unit": "us", "doc": "real time: the loop sleeps until this long before a tick's "
+                                                  "start and spins for the rest"})
 
 
 @dataclass(frozen=True)
@@ -127,6 +135,9 @@ class LoggingConfig:
                                                         "doc": "longest time a chunk stays open (what a killed run can lose)"})
     diag_every_ticks: int = field(default=10, metadata={"ge": 1, "doc": "log node diagnostics every N ticks"})
     raw_frames: bool = field(default=True, metadata={"doc": "log every bus frame raw as well as decoded"})
+    realtime_buffer_blocks: int = field(default=256, metadata={
+        "ge": 1, "doc": "real time: frame blocks (8192 frames each) the nodes may fill while the log writer "
+                        "catches up; beyond them frames are counted as dropped and the log's status says so"})
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,8 @@ NODE_BUSES: dict[str, tuple[str, ...]] = {
 #: the DBC node each node acknowledges clock ticks as
 NODE_DBC = {"panel": "SP_PANEL", "experimenter": "EXP_STATION", "stick": "STICK", "controller": "CONTROLLER",
             "servo": "SERVO_ELEV", "plant": "PLANT"}
+#: every DBC node a bench node speaks for, where it is more than its acknowledging one
+NODE_DBC_ALL = {"servo": ("SERVO_ELEV", "SERVO_AIL", "SERVO_RUD")}
 
 
 def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
@@ -53,7 +55,8 @@ def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
     return {b: {NODE_DBC[n] for n in nodes if b in NODE_BUSES[n]} for b in cfg.buses}
 
 
-def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: dict, bar) -> ClockNode:
+def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: dict, bar, *, recorder=None,
+               t0_ns: int = 0) -> ClockNode:
     """The lock-step clock on ``buses``, waiting for ``running`` and the external nodes; it reports
     each tick to the log clock (``sim``) and the progress display."""
     cfg = world.cfg
@@ -66,7 +69,7 @@ def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: d
 
     return ClockNode(world.protocol, buses, clock_expected(cfg, running), stop=stop, progress=progress,
                      startup_timeout_s=cfg.deployment.startup_timeout_s,
-                     tick_timeout_s=cfg.deployment.tick_timeout_s)
+                     tick_timeout_s=cfg.deployment.tick_timeout_s, recorder=recorder, t0_ns=t0_ns, dt_s=dt)
 
 
 @dataclass
@@ -98,40 +101,21 @@ def log_record(log, topic: str, data: dict, log_time_ns: int) -> None:
         log.log(topic, data, log_time_ns)
 
 
-class StopWatch:
-    """A listener beside the logger's on each bus: notes the lock-step clock's stop frame."""
+def _drain_taps(taps, *, lockstep: bool, limit_s: float, settle_s: float = 0.1) -> None:
+    """Let the taps' receive threads take the last frames before they stop.
 
-    def __init__(self, buses) -> None:
-        self.stopped = {b: threading.Event() for b in buses}
-
-    def listener(self, bus: str):
-        import can
-
-        event = self.stopped[bus]
-
-        class _Listener(can.Listener):
-            def on_message_received(self, msg) -> None:
-                if msg.arbitration_id == CLOCK_ID and bytes(msg.data[:4]) == b"\xff\xff\xff\xff":
-                    event.set()
-
-        return _Listener()
-
-
-def drain_listeners(log, settle_s: float = 0.1, limit_s: float = 3.0, stop_watch: StopWatch | None = None) -> None:
-    """Let the logger's receive threads take the last frames before they stop.
-
-    Lock-step: wait until the clock's stop frame has reached the logger on every bus (every frame
-    of the run was sent before it). Otherwise: until the frame count has not moved for ``settle_s``.
-    At most ``limit_s`` either way.
+    Lock-step: until the clock's stop frame has reached every tap (every frame of the run was sent
+    before it). Otherwise: until no tap has recorded a frame for ``settle_s``. At most ``limit_s``
+    either way; what a tap still missed then shows as a difference to the senders' counts.
     """
     deadline = time.monotonic() + limit_s
-    if stop_watch is not None:
-        for ev in stop_watch.stopped.values():
-            ev.wait(max(0.0, deadline - time.monotonic()))
+    if lockstep:
+        for tap in taps:
+            tap.stopped.wait(max(0.0, deadline - time.monotonic()))
         return
     last = None
     while time.monotonic() < deadline:
-        count = sum(log.stats["frames"].values())
+        count = sum(sum(t.recorder.recorded) for t in taps)
         if count == last:
             return
         last = count
@@ -183,7 +167,7 @@ def _private_buses(buses: dict[str, BusConfig], tag: str) -> dict[str, BusConfig
 def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = False,
               figures: bool = True, world: World | None = None) -> BenchResult:
     """Run ``cfg`` and write ``run.mcap``, ``summary.json`` and figures into ``out_dir``."""
-    from vsis_hil.mcaplog import McapLogger
+    from vsis_hil.mcaplog.recorder import LogWriterProcess, decode_tables
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -197,28 +181,38 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     n_ticks = world.n_ticks
     dt = cfg.control.dt_s
     sim = {"tick": 0}
-
-    def sim_clock() -> int:
-        return t0_ns + round(sim["tick"] * dt * 1e9)
-
-    clock = time.time_ns if mode == "realtime" else sim_clock
     bar = _Progress(cfg.scenario.duration_s, progress, f"{mode} {cfg.scenario.model}")
-    decoders = {b: make_decoder(protocol, b) for b in cfg.buses}
     wall0 = time.perf_counter()
     node_summaries: dict[str, Any] = {}
     extra_logs: list[Path] = []
-    with McapLogger(mcap_path, config=effective_config(cfg), clock=clock,
-                    chunk_seconds=cfg.logging.chunk_seconds,
-                    metadata={"run": {"mode": mode, "placement": cfg.deployment.placement,
-                                      "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}) as log:
+    # real time may not wait for the log writer: a bounded buffer, and frames it cannot take are
+    # counted as dropped; lock-step and offline runs wait instead and lose nothing
+    log = LogWriterProcess(mcap_path, list(cfg.buses), decode_tables(protocol, cfg.buses),
+                           logger_kwargs={"config": effective_config(cfg), "chunk_seconds": cfg.logging.chunk_seconds,
+                                          "metadata": {"run": {"mode": mode, "placement": cfg.deployment.placement,
+                                                               "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}},
+                           max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None)
+    status = "ok"
+    try:
         if mode == "offline":
-            node_summaries = _run_offline(world, log, decoders, sim, n_ticks, bar, t0_ns)
+            node_summaries = _run_offline(world, log, sim, n_ticks, bar, t0_ns)
         elif cfg.deployment.placement in ("threads", "executive"):
-            node_summaries = _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns)
+            node_summaries = _run_threads(world, log, sim, n_ticks, bar, t0_ns)
         else:
-            node_summaries, extra_logs = _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out)
-    bar.close()
+            node_summaries, extra_logs = _run_processes(world, log, sim, n_ticks, bar, t0_ns, out)
+    except BaseException as err:
+        status = f"exception: {type(err).__name__}: {err}"
+        raise
+    finally:
+        try:
+            log_stats = log.close(status)
+        finally:
+            bar.close()
     wall = time.perf_counter() - wall0
+    extras = {k: node_summaries.pop(k) for k in ("bus", "executive") if k in node_summaries}
+    log_summary = _log_summary(log_stats, node_summaries, extras.get("bus"))
+    if log_summary["status"] != "ok":
+        print(f"warning: the log is incomplete: {log_summary['status']}", file=sys.stderr)
     # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
     series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
     u = world.trim.inputs
@@ -236,10 +230,13 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
         "metrics": metrics,
         "nodes": node_summaries,
         "bus_load_pct": {r.bus: round(r.total_pct, 2) for r in loads},
+        "log": log_summary,
         "wall_s": wall,
         "speed_x_realtime": cfg.scenario.duration_s / wall if wall > 0 else None,
         "files": {"mcap": str(mcap_path)},
     }
+    if "executive" in extras:
+        summary["executive"] = extras["executive"]
     if mode == "realtime":
         summary["realtime"] = {n: s.get("timing", {}) for n, s in node_summaries.items()}
         summary["realtime_latency"] = {n: s.get("latency", {}) for n, s in node_summaries.items() if s.get("latency")}
@@ -270,38 +267,102 @@ def _json_default(o):
 
 # -- offline -------------------------------------------------------------------------------------------
 
-def _run_offline(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
-    import can
-
+def _run_offline(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     cfg = world.cfg
     dt = cfg.control.dt_s
+    dt_ns = round(dt * 1e9)
     logics = list(make_logics(world).values())
-    raw = cfg.logging.raw_frames
+    rec = log.recorder()
+    bus_i = rec.bus_index
+    frame = rec.frame
+    sent: dict[tuple[str, int], int] = {}
 
     def frame_sink(bus: str, frame_id: int, data: bytes, tick: int) -> None:
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
-                          timestamp=(t0_ns / 1e9) + tick * dt, channel=bus)
-        log.log_frame(bus, msg, decoders[bus])
+        key = (bus, frame_id)
+        sent[key] = sent.get(key, 0) + 1
+        frame(bus_i[bus], frame_id, data, tick, t0_ns + tick * dt_ns)
 
     def diag(topic: str, data: dict, tick: int) -> None:
-        log_record(log, topic, data, t0_ns + round(tick * dt * 1e9))
+        rec.record(topic, data, t0_ns + tick * dt_ns)
 
     router = OfflineRouter(world.protocol, logics, quantise=cfg.deployment.quantise_offline,
-                           frame_sink=frame_sink if raw else None, log=diag, dt_s=dt)
+                           frame_sink=frame_sink if cfg.logging.raw_frames else None, log=diag, dt_s=dt)
 
     def step_progress(tick: int) -> None:
         sim["tick"] = tick
+        rec.poll()
         if tick % 500 == 0:
             bar(tick * dt)
 
     router.run(n_ticks, progress=step_progress)
-    return router.finish()
+    out = router.finish()
+    # offline the router is the bus: what it handed on is what the nodes sent
+    tx: dict[str, dict[str, int]] = {}
+    for (bus, fid), n in sent.items():
+        tx.setdefault(bus, {})[world.protocol.bus(bus).by_id[fid].name] = n
+    out["bus"] = {"tx": tx}
+    return out
+
+
+def _external_ids(cfg: BenchConfig, protocol) -> dict[str, set[int]]:
+    """Frame ids sent by the configured external nodes, per bus."""
+    dbc_nodes = set()
+    for n in cfg.deployment.external:
+        dbc_nodes |= set(NODE_DBC_ALL.get(n, (NODE_DBC[n],)))
+    out: dict[str, set[int]] = {}
+    for b in cfg.buses:
+        ids = set()
+        for codec in protocol.bus(b).messages.values():
+            if set(codec.senders) & dbc_nodes:
+                ids.add(codec.frame_id)
+        out[b] = ids
+    return out
+
+
+def sent_frames(node_summaries: dict, bus_summary: dict | None = None) -> dict[str, dict[str, int]]:
+    """Frames the bench's own senders sent, per bus and message (their transmit counters)."""
+    tx: dict[str, dict[str, int]] = {}
+    sources = [s.get("tx", {}) for s in node_summaries.values() if isinstance(s, dict)]
+    if bus_summary:
+        sources.append(bus_summary.get("tx", {}))
+    for src in sources:
+        for b, counts in src.items():
+            into = tx.setdefault(b, {})
+            for name, n in counts.items():
+                into[name] = into.get(name, 0) + n
+    return tx
+
+
+def _log_summary(stats: dict, node_summaries: dict, bus_summary: dict | None) -> dict:
+    """The log's own figures, and whether it holds every frame the bench's nodes sent.
+
+    ``missing_frames`` lists, per bus and message, frames the senders counted that the log lacks;
+    any makes the status other than ``ok``.
+    """
+    dropped = stats.get("dropped_frames") or {}
+    logged = stats.get("frames_by_message") or {}
+    sent = sent_frames(node_summaries, bus_summary)
+    missing: dict[str, dict[str, int]] = {}
+    for b, counts in sent.items():
+        for name, n in counts.items():
+            have = logged.get(b, {}).get(name, 0)
+            if have < n:
+                missing.setdefault(b, {})[name] = n - have
+    status = stats.get("status", "unknown")
+    if missing and status == "ok":
+        n = sum(sum(c.values()) for c in missing.values())
+        status = f"frames missing: {n} sent frames are not in the log"
+    return {"status": status, "frames": stats.get("frames", {}), "frames_by_message": logged,
+            "sent_frames": sent, "missing_frames": missing, "dropped_frames": dropped,
+            "messages": stats.get("messages")}
 
 
 # -- threads on python-can buses ---------------------------------------------------------------------
 
-def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
+def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     import can
+
+    from vsis_hil.mcaplog.recorder import BusTap
 
     cfg = world.cfg
     dt = cfg.control.dt_s
@@ -313,9 +374,8 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
     stop = threading.Event()
     errors: list[tuple[str, BaseException]] = []
     lock = threading.Lock()
-
-    def diag(topic: str, data: dict, log_time_ns: int) -> None:
-        log_record(log, topic, data, log_time_ns)
+    one_thread = cfg.deployment.placement == "executive"
+    shared = log.recorder() if one_thread else None
 
     def bus(name: str):
         b = open_bus(name, buses_cfg[name])
@@ -323,21 +383,26 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         return b
 
     notifiers = []
-    watch = StopWatch(cfg.buses) if mode == "lockstep" else None
+    taps: list = []
     try:
-        for name in cfg.buses:
-            lb = bus(name)
-            listeners = [log.listener_for(name, decoder=decoders[name])]
-            if watch is not None:
-                listeners.append(watch.listener(name))
-            notifiers.append(can.Notifier(lb, listeners, timeout=0.05))
+        # frames of nodes outside this process (a real device) are recorded as they arrive
+        if external:
+            for name, ids in _external_ids(cfg, world.protocol).items():
+                if not ids:
+                    continue
+                tap = BusTap(log.recorder(), name, ids=ids, lockstep=mode == "lockstep", t0_ns=t0_ns,
+                             dt_ns=round(dt * 1e9))
+                taps.append(tap)
+                notifiers.append(can.Notifier(bus(name), [tap.listener], timeout=0.05))
         runners = {}
         for name, logic in logics.items():
             nb = {b: bus(b) for b in NODE_BUSES[name]}
-            runners[name] = BusRunner(logic, world.protocol, nb, mode=mode, log=diag, t0_ns=t0_ns, stop=stop,
+            rec = shared or log.recorder()
+            runners[name] = BusRunner(logic, world.protocol, nb, mode=mode, log=rec.record, t0_ns=t0_ns, stop=stop,
                                       startup_timeout_s=cfg.deployment.startup_timeout_s + cfg.deployment.tick_timeout_s,
                                       tick_timeout_s=cfg.deployment.tick_timeout_s,
-                                      duration_s=cfg.scenario.duration_s if mode == "realtime" else None, dt_s=dt)
+                                      duration_s=cfg.scenario.duration_s if mode == "realtime" else None, dt_s=dt,
+                                      recorder=rec)
 
         def target(name, runner):
             try:
@@ -347,21 +412,25 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
                     errors.append((name, err))
                 stop.set()
 
-        if mode == "lockstep" and cfg.deployment.placement == "executive":
+        def clock_for():
+            return make_clock(world, {b: bus(b) for b in cfg.buses}, runners, stop, sim, bar,
+                              recorder=shared or log.recorder(), t0_ns=t0_ns)
+
+        if mode == "lockstep" and one_thread:
             from vsis_hil.nodes.runner import LockstepExecutive
 
-            clock = make_clock(world, {b: bus(b) for b in cfg.buses}, runners, stop, sim, bar)
+            clock = clock_for()
             try:
-                return LockstepExecutive(clock, list(runners.values())).run(n_ticks)
+                return _with_tx(LockstepExecutive(clock, list(runners.values())).run(n_ticks), clock)
             except KeyboardInterrupt:
                 stop.set()
                 raise
-        if mode == "realtime" and cfg.deployment.placement == "executive":
-            from vsis_hil.nodes.runner import Executive
+        if mode == "realtime" and one_thread:
+            from vsis_hil.nodes.runner import Executive, RealtimeSettings
 
             try:
-                return Executive(list(runners.values()), duration_s=cfg.scenario.duration_s, dt_s=dt,
-                                 stop=stop).run()
+                return Executive(list(runners.values()), duration_s=cfg.scenario.duration_s, dt_s=dt, stop=stop,
+                                 settings=RealtimeSettings.from_config(cfg.deployment), recorder=shared).run()
             except KeyboardInterrupt:
                 stop.set()
                 raise
@@ -371,11 +440,12 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
         if mode == "realtime":
             sys.setswitchinterval(0.0005)
         clock_error: NodeError | None = None
+        clock = None
         for t in threads:
             t.start()
         try:
             if mode == "lockstep":
-                clock = make_clock(world, {b: bus(b) for b in cfg.buses}, runners, stop, sim, bar)
+                clock = clock_for()
                 try:
                     clock.run(n_ticks)
                 except NodeError as err:
@@ -401,19 +471,31 @@ def _run_threads(world, log, decoders, sim, n_ticks, bar, t0_ns) -> dict:
             raise NodeError(f"node {name} failed: {err}") from err
         if clock_error is not None:
             raise clock_error
-        return {n: r.summary for n, r in runners.items()}
+        return _with_tx({n: r.summary for n, r in runners.items()}, clock)
     finally:
-        drain_listeners(log, stop_watch=watch)
+        for tap in taps:
+            if mode == "lockstep":
+                tap.stopped.wait(min(30.0, cfg.deployment.tick_timeout_s))
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:
             b.shutdown()
 
 
+def _with_tx(summaries: dict, clock) -> dict:
+    """Node summaries plus the lock-step clock's transmit counts (``bus``)."""
+    if clock is not None:
+        summaries = dict(summaries)
+        summaries["bus"] = {"tx": {b: dict(c) for b, c in clock.tx_frames.items() if c}}
+    return summaries
+
+
 # -- one process per node ----------------------------------------------------------------------------
 
-def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
+def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
     import can
+
+    from vsis_hil.mcaplog.recorder import BusTap
 
     cfg = world.cfg
     mode = cfg.deployment.mode
@@ -427,15 +509,16 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
     err_files: list = []
     opened = []
     notifiers = []
-    watch = StopWatch(cfg.buses) if mode == "lockstep" else None
+    taps: list = []
     try:
+        # the nodes run elsewhere: a tap per bus records every frame, the clock's included
         for name in cfg.buses:
             lb = open_bus(name, cfg.buses[name])
             opened.append(lb)
-            listeners = [log.listener_for(name, decoder=decoders[name])]
-            if watch is not None:
-                listeners.append(watch.listener(name))
-            notifiers.append(can.Notifier(lb, listeners, timeout=0.05))
+            tap = BusTap(log.recorder(), name, lockstep=mode == "lockstep", t0_ns=t0_ns,
+                         dt_ns=round(cfg.control.dt_s * 1e9))
+            taps.append(tap)
+            notifiers.append(can.Notifier(lb, [tap.listener], timeout=0.05))
         for name in names:
             cmd = [sys.executable, "-m", "vsis_hil", "node", name, "--config", str(cfg_path),
                    "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
@@ -498,7 +581,7 @@ def _run_processes(world, log, decoders, sim, n_ticks, bar, t0_ns, out: Path):
                     p.wait(timeout=5)
                 except subprocess.TimeoutExpired:
                     p.kill()
-        drain_listeners(log, stop_watch=watch)
+        _drain_taps(taps, lockstep=mode == "lockstep", limit_s=cfg.deployment.tick_timeout_s)
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:

@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import json
 import os
+import io
 import struct
+import zlib
 from dataclasses import dataclass, field
 from typing import IO, Any, Iterable, Iterator
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader
 
 from vsis_hil.errors import InputFileError
@@ -179,29 +182,144 @@ class McapLog:
                     raise InputFileError(f"{self.path}: corrupt record: {err}") from err
                 yield record
 
+    def _summary_records(self) -> Iterator[Any]:
+        """Schema and Channel records of a complete file's summary section (none if it has none)."""
+        with open(self.path, "rb") as f:
+            footer_at = self.file_bytes - len(MAGIC) - (_HEADER.size + 20)
+            if footer_at < len(MAGIC):
+                return
+            f.seek(footer_at)
+            opcode, length = _HEADER.unpack(f.read(_HEADER.size))
+            if opcode != Opcode.FOOTER or length != 20:
+                return
+            summary_start, _, _ = struct.unpack("<QQI", f.read(20))
+            if summary_start == 0:
+                return
+            pos = summary_start
+            while pos + _HEADER.size <= footer_at:
+                f.seek(pos)
+                opcode, length = _HEADER.unpack(f.read(_HEADER.size))
+                body = pos + _HEADER.size
+                pos = body + length
+                if pos > footer_at:
+                    raise InputFileError(f"{self.path}: corrupt record: summary runs past the footer")
+                if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                    stream = ReadDataStream(io.BytesIO(f.read(length)))
+                    try:
+                        yield (Schema if opcode == Opcode.SCHEMA else Channel).read(stream)
+                    except (McapError, struct.error, ValueError) as err:
+                        raise InputFileError(f"{self.path}: corrupt record: {err}") from err
+
+    def _top_level(self, opcodes) -> Iterator[Any]:
+        """The top-level records of the readable part with one of ``opcodes``, parsed; every
+        other record (message indexes, statistics, summary) is skipped by its header alone."""
+        limit = self.file_bytes if self.complete else self.recovered_bytes
+        parsers = {Opcode.CHUNK: Chunk, Opcode.MESSAGE: Message, Opcode.CHANNEL: Channel,
+                   Opcode.SCHEMA: Schema}
+        wanted = {int(o) for o in opcodes}
+        with open(self.path, "rb") as f:
+            pos = len(MAGIC)
+            while pos + _HEADER.size <= limit:
+                f.seek(pos)
+                opcode, length = _HEADER.unpack(f.read(_HEADER.size))
+                body = pos + _HEADER.size
+                pos = body + length
+                if pos > limit:
+                    return
+                if opcode not in wanted:
+                    continue
+                raw = f.read(length)
+                if opcode == Opcode.MESSAGE_INDEX:
+                    if length < 6:
+                        raise InputFileError(f"{self.path}: corrupt record: short message index")
+                    cid, n = struct.unpack_from("<HI", raw, 0)
+                    yield cid, struct.unpack_from(f"<{n // 8}Q", raw, 6)
+                    continue
+                cls = parsers[opcode]
+                stream = ReadDataStream(io.BytesIO(raw))
+                try:
+                    yield cls.read(stream, length) if opcode == Opcode.MESSAGE else cls.read(stream)
+                except (McapError, struct.error, ValueError) as err:
+                    raise InputFileError(f"{self.path}: corrupt record: {err}") from err
+
     def messages(self, topic_prefix: str = "", topics: Iterable[str] | None = None
                  ) -> Iterator[LogMessage]:
         """Messages in file order whose topic starts with ``topic_prefix`` (and, if given, is
-        one of ``topics``)."""
+        one of ``topics``).
+
+        Chunks are opened here rather than by the stream reader, and only the messages of the
+        wanted channels are unpacked: a bench log is mostly frame records, and a reader after
+        one diagnostics topic should not pay for building every frame's record object.
+        """
         wanted = set(topics) if topics is not None else None
         channels: dict[int, tuple[str, str]] = {}
+        keep: dict[int, bool] = {}
         schema_names: dict[int, str] = {}
-        for record in self.records():
-            if isinstance(record, Message):
+
+        def channel(record: Channel) -> None:
+            channels[record.id] = (record.topic, schema_names.get(record.schema_id, ""))
+            keep[record.id] = record.topic.startswith(topic_prefix) and (wanted is None or record.topic in wanted)
+
+        if self.complete:
+            # the summary holds every schema and channel: with all of them known up front, a
+            # chunk whose indexes name no wanted channel is skipped without being opened
+            for record in self._summary_records():
+                if isinstance(record, Schema):
+                    schema_names[record.id] = record.name
+                else:
+                    channel(record)
+        pending: list = []  # a chunk and the message indexes that follow it
+
+        def flush() -> Iterator[LogMessage]:
+            chunk, indexes = pending[0], pending[1:]
+            pending.clear()
+            known = self.complete and indexes and all(cid in channels for cid, _ in indexes)
+            if known:
+                # the chunk's message indexes say which channels it holds: skip a chunk without
+                # wanted messages, and jump straight to the wanted ones in any other
+                offsets = [off for cid, entries in indexes if keep.get(cid) for off in entries[1::2]]
+                if not offsets:
+                    return
+                items = _chunk_messages(self.path, chunk, sorted(offsets))
+            else:
+                items = _chunk_records(self.path, chunk, keep)
+            for kind, item in items:
+                if kind == 0:
+                    cid, seq, log_time, publish_time, data = item
+                    if cid not in channels:
+                        raise InputFileError(f"{self.path}: message on unknown channel {cid}")
+                    if keep.get(cid):
+                        topic, schema_name = channels[cid]
+                        yield LogMessage(topic, log_time, publish_time, seq, data, schema_name)
+                elif kind == 1:
+                    channel(item)
+                else:
+                    schema_names[item.id] = item.name
+
+        for record in self._top_level((Opcode.CHUNK, Opcode.MESSAGE, Opcode.CHANNEL, Opcode.SCHEMA,
+                                       Opcode.MESSAGE_INDEX)):
+            if isinstance(record, tuple):  # a message index: (channel id, (time, offset, ...))
+                if pending:
+                    pending.append(record)
+                continue
+            if pending:
+                yield from flush()
+            if isinstance(record, Chunk):
+                pending.append(record)
+            elif isinstance(record, Message):
                 ch = channels.get(record.channel_id)
                 if ch is None:
                     raise InputFileError(f"{self.path}: message on unknown channel "
                                          f"{record.channel_id}")
-                topic, schema_name = ch
-                if not topic.startswith(topic_prefix) or (wanted is not None
-                                                          and topic not in wanted):
-                    continue
-                yield LogMessage(topic, record.log_time, record.publish_time, record.sequence,
-                                 record.data, schema_name)
+                if keep.get(record.channel_id):
+                    yield LogMessage(ch[0], record.log_time, record.publish_time, record.sequence,
+                                     record.data, ch[1])
             elif isinstance(record, Channel):
-                channels[record.id] = (record.topic, schema_names.get(record.schema_id, ""))
+                channel(record)
             elif isinstance(record, Schema):
                 schema_names[record.id] = record.name
+        if pending:
+            yield from flush()
 
     def metadata(self) -> dict[str, dict[str, str]]:
         """Metadata records by name (a later record of the same name wins)."""
@@ -294,3 +412,73 @@ def raw_frames(path: str | os.PathLike, bus: str | None = None) -> list:
             raise InputFileError(f"{path}: bad raw frame on {msg.topic} "
                                  f"(sequence {msg.sequence}): {err}") from err
     return out
+
+
+def _chunk_data(path: str, chunk: Chunk) -> bytes:
+    from mcap import stream_reader as sr
+
+    if chunk.compression == "zstd":
+        if sr.zstandard is None:
+            raise InputFileError(f"{path}: zstd chunks need the zstandard package")
+        data = sr.zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        if sr.lz4 is None:
+            raise InputFileError(f"{path}: lz4 chunks need the lz4 package")
+        data = sr.lz4.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise InputFileError(f"{path}: unknown chunk compression {chunk.compression!r}")
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise InputFileError(f"{path}: corrupt record: chunk CRC mismatch")
+    return data
+
+
+def _chunk_messages(path: str, chunk: Chunk, offsets: list[int]) -> Iterator[tuple[int, Any]]:
+    """The messages at ``offsets`` (from the chunk's message indexes) of ``chunk``, in order."""
+    data = _chunk_data(path, chunk)
+    view = memoryview(data)
+    head = _HEADER.unpack_from
+    msg = _MSG_HEAD.unpack_from
+    end = len(data)
+    try:
+        for off in offsets:
+            opcode, length = head(data, off)
+            body = off + 9
+            if opcode != 0x05 or body + length > end:
+                raise InputFileError(f"{path}: corrupt record: a message index points at no message")
+            cid, seq, log_time, publish_time = msg(data, body)
+            yield 0, (cid, seq, log_time, publish_time, bytes(view[body + 22: body + length]))
+    except struct.error as err:
+        raise InputFileError(f"{path}: corrupt record: {err}") from err
+
+
+_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _chunk_records(path: str, chunk: Chunk, keep: dict[int, bool]) -> Iterator[tuple[int, Any]]:
+    """The records of ``chunk``: ``(0, (channel, sequence, log, publish, data))`` for messages of
+    channels ``keep`` marks (and of channels not yet known, which are an error upstream),
+    ``(1, Channel)``, ``(2, Schema)``; other messages are skipped by their header alone."""
+    data = _chunk_data(path, chunk)
+    view = memoryview(data)
+    head = _HEADER.unpack_from
+    msg = _MSG_HEAD.unpack_from
+    pos, end = 0, len(data)
+    try:
+        while pos < end:
+            opcode, length = head(data, pos)
+            body = pos + 9
+            pos = body + length
+            if pos > end:
+                raise InputFileError(f"{path}: corrupt record: a record runs past its chunk")
+            if opcode == 0x05:
+                cid, seq, log_time, publish_time = msg(data, body)
+                if keep.get(cid, True):
+                    yield 0, (cid, seq, log_time, publish_time, bytes(view[body + 22: pos]))
+            elif opcode == 0x04:
+                yield 1, Channel.read(ReadDataStream(io.BytesIO(view[body:pos])))
+            elif opcode == 0x03:
+                yield 2, Schema.read(ReadDataStream(io.BytesIO(view[body:pos])))
+    except struct.error as err:
+        raise InputFileError(f"{path}: corrupt record: {err}") from err

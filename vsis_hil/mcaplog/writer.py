@@ -26,6 +26,7 @@ import dataclasses
 import json
 import os
 import platform
+import struct
 import threading
 import time
 from importlib import metadata as importlib_metadata
@@ -34,6 +35,8 @@ from typing import Any, Callable, Mapping, Optional, Tuple
 import can
 import yaml
 from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from vsis_hil.errors import ConfigError, VsisError
@@ -335,6 +338,48 @@ class McapLogger(can.Listener):
                     self._report_undecodable(bus, msg, failed, t)
                 self._after_add(size, 1)
 
+    def write_raw(self, bus: str, times_ns: list, payloads: list) -> None:
+        """Log pre-formatted raw frame records of ``bus`` (:data:`RAW_FRAME_SCHEMA` JSON bytes),
+        in order, at ``times_ns`` (the bulk path of :mod:`vsis_hil.mcaplog.recorder`)."""
+        with self._lock:
+            if self._closed:
+                raise LoggerClosedError(f"frames on bus {bus!r} after the logger of {self.path} was closed")
+            topic = self._raw.get(bus) or self._raw_topic(bus)
+            size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
+            topic.seq += len(payloads)
+            n = len(payloads)
+            self._frames[bus] = self._frames.get(bus, 0) + n
+            self._after_add(size, n)
+
+    def write_decoded(self, bus: str, name: str, times_ns: list, payloads: list,
+                      first: Mapping[str, Any]) -> None:
+        """Log pre-formatted decoded records of message ``name`` of ``bus``; ``first`` is the
+        first record's signals (registers the topic's schema)."""
+        with self._lock:
+            if self._closed:
+                raise LoggerClosedError(f"frames on bus {bus!r} after the logger of {self.path} was closed")
+            topic = self._decoded.get((bus, name)) or self._decoded_topic(bus, name, first)
+            keys = first.keys()
+            if (topic.allowed is not None and not keys <= topic.allowed) or not keys >= topic.required:
+                raise self._conflict(f"/can/{bus}/{name}", topic, keys)
+            size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
+            topic.seq += len(payloads)
+            self._after_add(size, len(payloads))
+
+    def note_undecodable(self, bus: str, frame_id: int, count: int, reason: str) -> None:
+        """Count ``count`` frames of ``bus`` the decoder does not know (logged raw only); the first
+        of each id is reported on ``/events/logger``."""
+        with self._lock:
+            self._undecodable[bus] = self._undecodable.get(bus, 0) + count
+            key = (bus, frame_id)
+            if key in self._reported_undecodable:
+                return
+            self._reported_undecodable.add(key)
+            topic = "/events/logger"
+            entry = self._topics.get(topic) or self._register(topic, S.EVENT_SCHEMA, {"node": "logger"})
+            record = {"name": "undecodable_frame", "bus": bus, "id": frame_id, "reason": reason}
+            self._append(entry, S.record_json(record), None)
+
     def log(self, topic: str, data: Mapping[str, Any], log_time_ns: int | None = None, *,
             schema: Mapping[str, Any] | None = None) -> None:
         """Log one record (node diagnostics: topic ``/diag/<node>``).
@@ -424,11 +469,12 @@ class McapLogger(can.Listener):
         return self._closed
 
     # ------------------------------------------------------------------ life cycle
-    def close(self, status: str = "ok") -> None:
+    def close(self, status: str = "ok", extra: Mapping[str, Any] | None = None) -> None:
         """Finish the file: the last chunk, a ``logger_stats`` record, summary and footer.
 
         Idempotent. ``status`` is written into ``logger_stats`` (``__exit__`` passes the
-        exception that ended the ``with`` block).
+        exception that ended the ``with`` block), with the fields of ``extra`` (the recorder's
+        counts of recorded and dropped frames).
         """
         with self._lock:
             if self._closed:
@@ -443,7 +489,8 @@ class McapLogger(can.Listener):
                          "undecodable_frames": self._undecodable,
                          "decoder_errors": self._decoder_errors,
                          "messages": self._messages,
-                         "chunks": self._chunks + (self._open_since is not None)}
+                         "chunks": self._chunks + (self._open_since is not None),
+                         **dict(extra or {})}
                 self._writer.add_metadata(_STATS_NAME, self._metadata_strings(stats))
                 self._writer.finish()
                 self._file.flush()
@@ -590,3 +637,75 @@ class McapLogger(can.Listener):
 
 _RAW_SCHEMA_BYTES = S.canonical_schema(S.RAW_FRAME_SCHEMA)
 _EVENT_SCHEMA_BYTES = S.canonical_schema(S.EVENT_SCHEMA)
+
+
+class _PackedMessageIndex(MessageIndex):
+    """A MessageIndex record written with one struct call for all its entries (the same bytes)."""
+
+    def write(self, stream) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        flat = [v for entry in self.records for v in entry]
+        stream.write(struct.pack(f"<{len(flat)}Q", *flat))
+        stream.finish_record()
+
+
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel id, sequence, log and publish time
+
+
+def _add_messages(writer: Writer, channel_id: int, seq: int, times_ns: list, payloads: list) -> int:
+    """``writer.add_message`` for many messages of one channel at once; returns their payload bytes.
+
+    The mcap writer spends ~90 % of a small message in per-field record building; this packs each
+    Message record with one struct call straight into the open chunk and updates the chunk's
+    message index and the file's statistics exactly as ``add_message`` does (the round-trip tests
+    read the files with mcap's own readers). Where the installed mcap lays its writer out
+    differently, it falls back to ``add_message``.
+    """
+    n = len(payloads)
+    if n == 0:
+        return 0
+    stats = getattr(writer, "_Writer__statistics", None)
+    chunk = getattr(writer, "_Writer__chunk_builder", None)
+    finalize = getattr(writer, "_Writer__maybe_finalize_chunk", None)
+    buf = getattr(getattr(chunk, "record_writer", None), "_buffer", None)
+    if stats is None or chunk is None or finalize is None or buf is None:
+        size = 0
+        for t, payload in zip(times_ns, payloads):
+            seq += 1
+            writer.add_message(channel_id, t, payload, t, seq)
+            size += len(payload)
+        return size
+    index = chunk.message_indices.get(channel_id)
+    if not index:
+        index = chunk.message_indices[channel_id] = _PackedMessageIndex(channel_id=channel_id, records=[])
+    records = index.records
+    offset = buf.tell()
+    pack = _MESSAGE_HEAD.pack
+    write = buf.write
+    size = 0
+    for t, payload in zip(times_ns, payloads):
+        seq += 1
+        m = len(payload)
+        records.append((t, offset))
+        write(pack(0x05, 22 + m, channel_id, seq, t, t))
+        write(payload)
+        offset += 31 + m
+        size += m
+    lo, hi = min(times_ns), max(times_ns)
+    if chunk.num_messages == 0:
+        chunk.message_start_time = lo
+    else:
+        chunk.message_start_time = min(chunk.message_start_time, lo)
+    chunk.message_end_time = max(chunk.message_end_time, hi)
+    chunk.num_messages += n
+    if stats.message_count == 0:
+        stats.message_start_time = lo
+    else:
+        stats.message_start_time = min(lo, stats.message_start_time)
+    stats.message_end_time = max(hi, stats.message_end_time)
+    stats.channel_message_counts[channel_id] += n
+    stats.message_count += n
+    finalize()
+    return size

@@ -52,32 +52,132 @@ def set_receive_filters(bus, ids) -> bool:
     return True
 
 
-@dataclass
 class TimingStats:
-    """Real-time loop figures of one node."""
+    """Real-time loop figures of one node (or of a whole executive), kept in preallocated arrays.
 
-    period_s: float
-    lateness_s: list = field(default_factory=list)
-    compute_s: list = field(default_factory=list)
-    misses: int = 0
-    skipped: int = 0  # ticks never run: the loop fell behind and skipped ahead
+    ``add`` stores one loop's lateness (loop or slot start after its scheduled time) and compute
+    time in integer nanoseconds; the arrays grow only when a run outlasts its expected length.
+    """
+
+    def __init__(self, period_s: float, expected_loops: int = 0) -> None:
+        self.period_s = period_s
+        self._late = np.zeros(max(16, expected_loops), dtype=np.int64)
+        self._comp = np.zeros_like(self._late)
+        self.loops = 0
+        self.misses = 0
+        self.skipped = 0  # ticks never run: the loop fell behind and skipped ahead
+
+    def add(self, late_ns: int, compute_ns: int) -> None:
+        n = self.loops
+        if n == self._late.size:
+            self._late = np.concatenate([self._late, np.zeros_like(self._late)])
+            self._comp = np.concatenate([self._comp, np.zeros_like(self._comp)])
+        self._late[n] = late_ns
+        self._comp[n] = compute_ns
+        self.loops = n + 1
+
+    @property
+    def lateness_s(self) -> np.ndarray:
+        return self._late[: self.loops] / 1e9
+
+    @property
+    def compute_s(self) -> np.ndarray:
+        return self._comp[: self.loops] / 1e9
 
     def summary(self) -> dict:
-        if not self.lateness_s:
+        if not self.loops:
             return {"loops": 0}
-        late = np.asarray(self.lateness_s)
-        comp = np.asarray(self.compute_s)
+        late = self._late[: self.loops] / 1e3
+        comp = self._comp[: self.loops] / 1e3
         return {
-            "loops": int(late.size),
+            "loops": int(self.loops),
             "deadline_misses": int(self.misses),
             "ticks_skipped": int(self.skipped),
-            "deadline_miss_rate": float((self.misses + self.skipped) / (late.size + self.skipped)),
-            "jitter_mean_us": float(late.mean() * 1e6),
-            "jitter_p99_us": float(np.percentile(late, 99) * 1e6),
-            "jitter_max_us": float(late.max() * 1e6),
-            "compute_mean_us": float(comp.mean() * 1e6),
-            "compute_p99_us": float(np.percentile(comp, 99) * 1e6),
+            "deadline_miss_rate": float((self.misses + self.skipped) / (self.loops + self.skipped)),
+            "jitter_mean_us": float(late.mean()),
+            "jitter_p50_us": float(np.percentile(late, 50)),
+            "jitter_p99_us": float(np.percentile(late, 99)),
+            "jitter_max_us": float(late.max()),
+            "compute_mean_us": float(comp.mean()),
+            "compute_p50_us": float(np.percentile(comp, 50)),
+            "compute_p99_us": float(np.percentile(comp, 99)),
+            "compute_max_us": float(comp.max()),
         }
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """How a real-time loop asks the system for determinism (``deployment.rt_*``)."""
+
+    priority: int = 50  #: SCHED_FIFO priority; 0 keeps the normal scheduler
+    cpus: tuple[int, ...] = ()  #: CPU affinity of the loop thread; empty: any
+    spin_s: float = 200e-6  #: sleep until this long before a tick, then spin
+
+    @classmethod
+    def from_config(cls, dep) -> "RealtimeSettings":
+        return cls(priority=dep.rt_priority, cpus=tuple(dep.rt_cpus), spin_s=dep.rt_spin_us * 1e-6)
+
+
+class RealtimeThread:
+    """Context manager: the calling thread under SCHED_FIFO (when permitted), pinned to CPUs, with the
+    garbage collector frozen and off; everything restored on exit.
+
+    ``scheduler`` says what was obtained, in one line (also when SCHED_FIFO was refused).
+    """
+
+    def __init__(self, settings: RealtimeSettings) -> None:
+        import gc
+        import os
+
+        self.settings = settings
+        self._gc = gc
+        self._os = os
+        self._old_policy = None
+        self._old_affinity = None
+        self._gc_was = None
+        self.scheduler = "normal scheduler"
+
+    def __enter__(self) -> "RealtimeThread":
+        os, st = self._os, self.settings
+        if st.priority > 0 and hasattr(os, "sched_setscheduler"):
+            try:
+                self._old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(st.priority))
+                self.scheduler = f"SCHED_FIFO priority {st.priority}"
+            except (OSError, PermissionError) as err:
+                self._old_policy = None
+                self.scheduler = (f"normal scheduler (SCHED_FIFO priority {st.priority} refused: "
+                                  f"{err.strerror or err}; run as root or grant CAP_SYS_NICE / an rtprio limit)")
+        if st.cpus and hasattr(os, "sched_setaffinity"):
+            try:
+                self._old_affinity = os.sched_getaffinity(0)
+                os.sched_setaffinity(0, st.cpus)
+                self.scheduler += f", CPUs {','.join(map(str, st.cpus))}"
+            except OSError as err:
+                self._old_affinity = None
+                self.scheduler += f", CPU affinity {st.cpus} refused: {err.strerror or err}"
+        gc = self._gc
+        self._gc_was = gc.isenabled()
+        gc.collect()
+        gc.freeze()  # what exists now is never scanned again
+        gc.disable()  # no collection pause inside the loop; reference counting still frees
+        return self
+
+    def __exit__(self, *exc) -> None:
+        os, gc = self._os, self._gc
+        if self._gc_was:
+            gc.enable()
+        gc.unfreeze()
+        if self._old_affinity is not None:
+            try:
+                os.sched_setaffinity(0, self._old_affinity)
+            except OSError:
+                pass
+        if self._old_policy is not None:
+            try:
+                os.sched_setscheduler(0, self._old_policy[0], self._old_policy[1])
+            except OSError:
+                pass
 
 
 class BusRunner:
@@ -92,13 +192,15 @@ class BusRunner:
     log : diagnostics sink ``(topic, data, log_time_ns)``; the node's logic logs through it.
     t0_ns : log time of tick 0 (lock-step) on the Unix epoch.
     stop : set it to end a real-time run (lock-step runs end on the clock's stop frame).
+    recorder : a :class:`~vsis_hil.mcaplog.recorder.FrameRecorder`: every frame this node sends
+        is recorded with the tick it is sent in and that tick's log time.
     """
 
     def __init__(self, logic: NodeLogic, protocol: Protocol, buses: Mapping[str, object], *,
                  mode: str = "lockstep", log: LogFn | None = None, t0_ns: int | None = None,
                  stop: threading.Event | None = None, startup_timeout_s: float = 20.0,
                  tick_timeout_s: float = 10.0, duration_s: float | None = None, spin_s: float = 0.0,
-                 dt_s: float = TICK_S) -> None:
+                 dt_s: float = TICK_S, recorder=None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode: expected 'lockstep' or 'realtime', got {mode!r}")
         self.logic = logic
@@ -114,13 +216,18 @@ class BusRunner:
         self.t0_ns = time.time_ns() if t0_ns is None else t0_ns
         self.loop_t0_ns = self.t0_ns
         self._log = log
+        self._rec = recorder
+        self._rec_bus = {b: recorder.bus_index[b] for b in self.buses} if recorder is not None else {}
+        #: frames sent, per bus and message name (the log is checked against these)
+        self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in self.buses}
+        self.dt_ns = round(dt_s * 1e9)
         self.tick = 0
         self._tx = TxBank(protocol)
         self._wall0 = time.monotonic()
         clock = self._sim_time if mode == "lockstep" else time.monotonic
         self.inbox = Inbox(protocol, logic.consumes, clock=clock)
         self.inbox.on_fault = fault_logger(self._event)
-        self.timing = TimingStats(period_s=dt_s)
+        self.timing = TimingStats(period_s=dt_s, expected_loops=round((duration_s or 0) / dt_s) + 1)
         self.error_frames = 0
         self.send_errors = 0
         self.send_retries = 0
@@ -150,12 +257,16 @@ class BusRunner:
         from the loop's start, so records line up with the tick-based timeline every node runs
         (the scenario, the task) rather than with when the record happened to be written."""
         if self.mode == "lockstep":
-            return self.t0_ns + round(self.tick * self.dt_s * 1e9)
-        return self.loop_t0_ns + round(self.tick * self.dt_s * 1e9)
+            return self.t0_ns + self.tick * self.dt_ns
+        return self.loop_t0_ns + self.tick * self.dt_ns
 
     def _diag(self, topic: str, data: dict) -> None:
         if self._log is not None:
             self._log(topic, data, self.log_time_ns())
+
+    def _diag_to(self, topic: str, data: dict) -> None:
+        """A record of the runner's own (not its logic's) at the current tick's log time."""
+        self._diag(topic, data)
 
     def _event(self, name: str, data: dict) -> None:
         if self._log is not None:
@@ -166,25 +277,35 @@ class BusRunner:
         import can
 
         ch = self._tx.channel(name)
-        data = ch.encode(values)
+        data = bytes(ch.encode(values))
+        bus = ch.codec.bus
         msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
         try:
-            self.send_retries += send_frame(self.buses[ch.codec.bus], msg)
+            self.send_retries += send_frame(self.buses[bus], msg)
         except can.CanError as err:
             self.send_retries += getattr(err, "retries", 0)
             self.send_errors += 1
             self._event("send_error", {"message": name, "error": str(err)})
+            return
+        self._sent(bus, name, ch.codec.frame_id, data)
+
+    def _sent(self, bus: str, name: str, frame_id: int, data: bytes) -> None:
+        counts = self.tx_frames[bus]
+        counts[name] = counts.get(name, 0) + 1
+        if self._rec is not None:
+            self._rec.frame(self._rec_bus[bus], frame_id, data, self.tick, self.log_time_ns())
 
     def _send_outputs(self, outputs: Mapping[str, Mapping[str, float]]) -> None:
         for name, values in outputs.items():
             if self.protocol.message(name).bus in self.buses:
                 self._send(name, values)
 
-    def _send_raw(self, bus: str, frame_id: int, data: bytes) -> None:
+    def _send_raw(self, bus: str, frame_id: int, data: bytes, name: str) -> None:
         import can
 
         self.send_retries += send_frame(self.buses[bus], can.Message(arbitration_id=frame_id, data=data,
                                                                       is_extended_id=False))
+        self._sent(bus, name, frame_id, data)
 
     def _bus_error(self, bus: str, msg) -> None:
         """Count an error frame; an event when the bus's state or its error classes change."""
@@ -308,7 +429,9 @@ class BusRunner:
         ack = self.protocol.message("ClockAck", next(iter(self.buses)))
         payload = bytes(ack.encode({"node_id": self._node_id, "tick": k}))
         for b in self.buses:
-            self._send_raw(b, ACK_ID, payload)
+            self._send_raw(b, ACK_ID, payload, "ClockAck")
+        if self._rec is not None:
+            self._rec.poll()
         return True
 
     # -- real time -------------------------------------------------------------------------------------
@@ -345,33 +468,33 @@ class BusRunner:
 
     def _run_realtime(self) -> None:
         self.wait_for_peers()
-        period = self.dt_s
-        start = time.monotonic()
+        period = self.dt_ns
+        spin = round(self.spin_s * 1e9)
+        now_ns = time.monotonic_ns
+        start = now_ns()
         self.loop_t0_ns = time.time_ns()
-        self._wall0 = start
-        end = None if self.duration_s is None else start + self.duration_s
+        self._wall0 = start / 1e9
+        end = None if self.duration_s is None else start + round(self.duration_s * 1e9)
         k = 0
         timing = self.timing
         while not self.stop.is_set():
             scheduled = start + k * period
             if end is not None and scheduled >= end:
                 break
-            now = time.monotonic()
-            wait = scheduled - now
-            if wait > self.spin_s:
-                time.sleep(wait - self.spin_s)
-            while time.monotonic() < scheduled:
+            wait = scheduled - now_ns() - spin
+            if wait > 0:
+                time.sleep(wait / 1e9)
+            while now_ns() < scheduled:
                 pass
-            t_start = time.monotonic()
+            t_start = now_ns()
             self.realtime_tick(k)
-            t_end = time.monotonic()
-            timing.lateness_s.append(t_start - scheduled)
-            timing.compute_s.append(t_end - t_start)
+            t_end = now_ns()
+            timing.add(t_start - scheduled, t_end - t_start)
             if t_end > scheduled + period:
                 timing.misses += 1
             k += 1
             # a loop that fell more than 10 periods behind skips ahead instead of bursting
-            behind = int((time.monotonic() - start) / period) - k
+            behind = (now_ns() - start) // period - k
             if behind > 10:
                 timing.skipped += behind
                 k += behind
@@ -383,6 +506,8 @@ class BusRunner:
         self._drain()
         self.inbox.poll_timeouts()
         self._send_outputs(self._step_logic(k))
+        if self._rec is not None:
+            self._rec.poll()
 
     def _step_logic(self, k: int) -> dict:
         try:
@@ -397,6 +522,7 @@ class BusRunner:
     def finish_summary(self) -> dict:
         self.summary = dict(self.logic.finish() or {})
         self.summary["rx"] = vars(self.inbox.stats).copy()
+        self.summary["tx"] = {b: dict(c) for b, c in self.tx_frames.items() if c}
         for key in ("error_frames", "send_errors", "send_retries", "bus_errors"):
             if hasattr(self, key):
                 self.summary[key] = getattr(self, key)
@@ -457,58 +583,103 @@ class Executive:
     """Several nodes on one real-time loop: a cyclic executive, as HIL rigs run models on one core.
 
     Every tick steps each node in turn (frames still go over the buses), so in one Python process
-    the nodes do not fight over the interpreter lock the way one thread per node does. Each node's
-    timing records the lateness of its own slot (the scheduled tick plus the nodes stepped before it).
+    the nodes do not fight over the interpreter lock the way one thread per node does. The loop
+    thread runs under :class:`RealtimeThread` (SCHED_FIFO when permitted, optional CPU affinity,
+    garbage collector frozen and off), sleeps until ``spin_s`` before each tick and spins the rest.
+    Each node's timing records the lateness of its own slot (the scheduled tick plus the nodes
+    stepped before it) and its compute time; :attr:`timing` holds the whole tick's.
     """
 
     def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
-                 stop: threading.Event | None = None, spin_s: float = 0.0) -> None:
+                 stop: threading.Event | None = None, spin_s: float | None = None,
+                 settings: RealtimeSettings | None = None, recorder=None, diag_every_ticks: int = 1000) -> None:
         self.runners = list(runners)
         self.duration_s = duration_s
         self.dt_s = dt_s
         self.stop = stop or threading.Event()
-        self.spin_s = spin_s
+        settings = settings or RealtimeSettings()
+        if spin_s is not None:
+            settings = RealtimeSettings(priority=settings.priority, cpus=settings.cpus, spin_s=spin_s)
+        self.settings = settings
+        self.recorder = recorder
+        self.diag_every = diag_every_ticks
+        n = round(duration_s / dt_s) + 1
+        self.timing = TimingStats(period_s=dt_s, expected_loops=n)
+        self.scheduler = ""
         self.misses = 0
         self.loops = 0
 
     def run(self) -> dict[str, dict]:
-        period = self.dt_s
+        period = round(self.dt_s * 1e9)
+        spin = round(self.settings.spin_s * 1e9)
+        now_ns = time.monotonic_ns
+        sleep = time.sleep
+        runners = self.runners
+        timing = self.timing
+        rec = self.recorder
+        every = self.diag_every
+        first = runners[0] if runners else None
         try:
-            for r in self.runners:
+            for r in runners:
                 r._heartbeat("WAITING")
-            start = time.monotonic()
-            t0_ns = time.time_ns()
-            for r in self.runners:
-                r.loop_t0_ns = t0_ns
-            end = start + self.duration_s
-            k = 0
-            while not self.stop.is_set():
-                scheduled = start + k * period
-                if scheduled >= end:
-                    break
-                wait = scheduled - time.monotonic()
-                if wait > self.spin_s:
-                    time.sleep(wait - self.spin_s)
-                while time.monotonic() < scheduled:
-                    pass
-                for r in self.runners:
-                    t0 = time.monotonic()
-                    r.realtime_tick(k)
-                    t1 = time.monotonic()
-                    r.timing.lateness_s.append(t0 - scheduled)
-                    r.timing.compute_s.append(t1 - t0)
-                    if t1 > scheduled + period:
-                        r.timing.misses += 1
-                k += 1
-                self.loops += 1
-                behind = int((time.monotonic() - start) / period) - k
-                if behind > 10:
-                    for r in self.runners:
-                        r.timing.skipped += behind
-                    k += behind
+            with RealtimeThread(self.settings) as rt:
+                self.scheduler = rt.scheduler
+                start = now_ns()
+                t0_ns = time.time_ns()
+                for r in runners:
+                    r.loop_t0_ns = t0_ns
+                end = start + round(self.duration_s * 1e9)
+                k = 0
+                while not self.stop.is_set():
+                    scheduled = start + k * period
+                    if scheduled >= end:
+                        break
+                    wait = scheduled - now_ns() - spin
+                    if wait > 0:
+                        sleep(wait / 1e9)
+                    while now_ns() < scheduled:
+                        pass
+                    t_tick = t0 = now_ns()
+                    deadline = scheduled + period
+                    for r in runners:
+                        r.realtime_tick(k)
+                        t1 = now_ns()
+                        rt_ = r.timing
+                        rt_.add(t0 - scheduled, t1 - t0)
+                        if t1 > deadline:
+                            rt_.misses += 1
+                        t0 = t1
+                    timing.add(t_tick - scheduled, t0 - t_tick)
+                    if t0 > deadline:
+                        timing.misses += 1
+                    k += 1
+                    self.loops += 1
+                    if rec is not None:
+                        rec.poll()
+                    if every and k % every == 0 and first is not None:
+                        self._diag_window(first, k, every)
+                    behind = (now_ns() - start) // period - k
+                    if behind > 10:
+                        for r in runners:
+                            r.timing.skipped += behind
+                        timing.skipped += behind
+                        k += behind
+            self.misses = timing.misses
         finally:
-            out = {r.logic.name: r.finish_summary() for r in self.runners}
+            out = {r.logic.name: r.finish_summary() for r in runners}
+        out["executive"] = {"timing": timing.summary(), "scheduler": self.scheduler}
         return out
+
+    def _diag_window(self, runner: BusRunner, k: int, n: int) -> None:
+        """The loop's figures over the last ``n`` ticks on ``/diag/executive``."""
+        t = self.timing
+        lo = max(0, t.loops - n)
+        late = t._late[lo: t.loops]
+        comp = t._comp[lo: t.loops]
+        runner._diag_to("/diag/executive", {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
+                                            "lateness_max_us": float(late.max()) / 1e3,
+                                            "compute_max_us": float(comp.max()) / 1e3,
+                                            "compute_mean_us": float(comp.mean()) / 1e3})
 
 
 class ClockNode:
@@ -522,8 +693,14 @@ class ClockNode:
 
     def __init__(self, protocol: Protocol, buses: Mapping[str, object], expected: Mapping[str, set[str]], *,
                  startup_timeout_s: float = 20.0, tick_timeout_s: float = 10.0,
-                 stop: threading.Event | None = None, progress: Callable[[int], None] | None = None) -> None:
+                 stop: threading.Event | None = None, progress: Callable[[int], None] | None = None,
+                 recorder=None, t0_ns: int = 0, dt_s: float = TICK_S) -> None:
         self.protocol = protocol
+        self._rec = recorder
+        self.t0_ns = t0_ns
+        self.dt_ns = round(dt_s * 1e9)
+        #: frames sent, per bus and message name
+        self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in buses}
         self.buses = dict(buses)
         self.expected = {b: {NODE_IDS[n] for n in nodes} for b, nodes in expected.items()}
         self.startup_timeout_s = startup_timeout_s
@@ -539,9 +716,15 @@ class ClockNode:
     def _send_clock(self, tick: int) -> None:
         import can
 
+        # the stop frame belongs to the tick after the last one run
+        at = self.ticks_done if tick == STOP_TICK else tick
         for b, bus in self.buses.items():
             data = bytes(self.protocol.message("Clock", b).encode({"tick": tick}))
             send_frame(bus, can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
+            counts = self.tx_frames[b]
+            counts["Clock"] = counts.get("Clock", 0) + 1
+            if self._rec is not None:
+                self._rec.frame(self._rec.bus_index[b], CLOCK_ID, data, at, self.t0_ns + at * self.dt_ns)
 
     def _wait_heartbeats(self) -> None:
         # a node's heartbeat is on its home bus: wait for each node on any bus
