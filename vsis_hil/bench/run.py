@@ -506,6 +506,7 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
     external = set(cfg.deployment.external)
     names = [n for n in NODE_NAMES if n not in external]
     procs: dict[str, subprocess.Popen] = {}
+    clock = None
     err_files: list = []
     opened = []
     notifiers = []
@@ -542,7 +543,8 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
             if mode == "lockstep":
                 cb = {b: open_bus(b, cfg.buses[b]) for b in cfg.buses}
                 opened.extend(cb.values())
-                make_clock(world, cb, names, stop, sim, bar).run(n_ticks)
+                clock = make_clock(world, cb, names, stop, sim, bar)
+                clock.run(n_ticks)
             deadline = time.monotonic() + cfg.scenario.duration_s + cfg.deployment.startup_timeout_s + 30
             t_start = time.monotonic()
             for n, p in procs.items():
@@ -572,6 +574,7 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
         for n in names:
             f = nodes_dir / f"{n}.json"
             summaries[n] = json.loads(f.read_text()) if f.exists() else {}
+        summaries = _with_tx(summaries, clock)
         return summaries, [nodes_dir / f"{n}.mcap" for n in names if (nodes_dir / f"{n}.mcap").exists()]
     finally:
         for p in procs.values():

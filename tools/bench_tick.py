@@ -1,0 +1,114 @@
+#!/usr/bin/env python3
+"""CPU per tick of all bench nodes in one process, against a baseline revision in the same run.
+
+One tick of the default scenario with every node in this process: the offline router (frames
+encoded, protected, E2E-checked, decoded and logged raw + decoded) and the lock-step executive on
+``vsis_local`` (the same plus the buses, the clock and its acknowledgements). The figure is the
+CPU time of the bench process spent in the tick loop (``OfflineRouter.run`` /
+``LockstepExecutive.run``, all its threads) divided by the ticks; the MCAP writer's CPU, where it
+runs in a child process, is printed beside it. Also the whole run's wall time and speed.
+
+    python tools/bench_tick.py [--duration 10] [--repeat 3] [--baseline REV] [--only offline,lockstep]
+
+``--baseline REV`` checks REV (a git revision, e.g. ``HEAD~5``) out into a temporary worktree and
+runs the same measurement on it in the same session, alternating with the current tree, so the
+ratio holds on a shared, noisy machine; the table gives min and median of the repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SNIPPET = r"""
+import json, os, resource, sys, tempfile, time
+mode, duration = sys.argv[1], float(sys.argv[2])
+from vsis_hil.config import load_config
+from vsis_hil.bench import run as runmod
+import vsis_hil.nodes.offline as off
+import vsis_hil.nodes.runner as rn
+loop = {}
+def timed(cls, name):
+    orig = getattr(cls, name)
+    def wrapper(self, *a, **k):
+        c0, w0 = time.process_time(), time.perf_counter()
+        try:
+            return orig(self, *a, **k)
+        finally:
+            loop["cpu_s"] = time.process_time() - c0
+            loop["wall_s"] = time.perf_counter() - w0
+    setattr(cls, name, wrapper)
+timed(off.OfflineRouter, "run")
+timed(rn.LockstepExecutive, "run")
+cfg = load_config(overrides={"scenario": {"duration_s": duration}, "deployment": {"mode": mode}})
+with tempfile.TemporaryDirectory() as tmp:
+    w0 = time.perf_counter()
+    res = runmod.run_bench(cfg, tmp, figures=False)
+    wall = time.perf_counter() - w0
+children = resource.getrusage(resource.RUSAGE_CHILDREN)
+ticks = round(duration / cfg.control.dt_s)
+print(json.dumps({"tick_cpu_us": loop["cpu_s"] / ticks * 1e6, "loop_wall_s": loop["wall_s"],
+                  "child_cpu_us": (children.ru_utime + children.ru_stime) / ticks * 1e6,
+                  "run_wall_s": wall, "speed_x": duration / wall,
+                  "log_status": res.summary.get("log", {}).get("status", "n/a")}))
+"""
+
+
+def measure(tree: Path, mode: str, duration: float) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, "-c", SNIPPET, mode, str(duration)], cwd=tree, env=env,
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"{tree} {mode}: failed\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", help="git revision to compare against (checked out into a temporary worktree)")
+    ap.add_argument("--only", default="offline,lockstep")
+    args = ap.parse_args()
+    modes = args.only.split(",")
+    trees = {"current": ROOT}
+    tmp = None
+    if args.baseline:
+        tmp = tempfile.mkdtemp(prefix="vsis-baseline-")
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", tmp, args.baseline], check=True)
+        trees = {f"baseline {args.baseline}": Path(tmp), "current": ROOT}
+    try:
+        results: dict[tuple[str, str], list[dict]] = {}
+        for _ in range(args.repeat):
+            for mode in modes:
+                for label, tree in trees.items():
+                    results.setdefault((label, mode), []).append(measure(tree, mode, args.duration))
+        print(f"{args.duration:g} s of the default scenario, {args.repeat} repeats (min / median)")
+        print(f"{'tree':24s} {'mode':9s} {'tick CPU us':>16s} {'writer CPU us':>16s} {'run x real time':>18s}  log")
+        for (label, mode), rs in results.items():
+            def mm(key):
+                v = [r[key] for r in rs]
+                return f"{min(v):7.1f} / {statistics.median(v):6.1f}"
+            best = max(r["speed_x"] for r in rs)
+            print(f"{label:24s} {mode:9s} {mm('tick_cpu_us'):>16s} {mm('child_cpu_us'):>16s} "
+                  f"{best:8.2f} / {statistics.median(r['speed_x'] for r in rs):5.2f}  {rs[-1]['log_status']}")
+        if args.baseline:
+            for mode in modes:
+                base = statistics.median(r["tick_cpu_us"] for r in results[(f"baseline {args.baseline}", mode)])
+                cur = statistics.median(r["tick_cpu_us"] for r in results[("current", mode)])
+                print(f"{mode}: tick CPU current / baseline = {cur / base:.3f} ({base / cur:.1f}x less)")
+    finally:
+        if tmp:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
+
+
+if __name__ == "__main__":
+    main()
