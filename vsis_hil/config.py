@@ -199,9 +199,28 @@ def default_config_path() -> Path:
     return Path(str(resources.files("vsis_hil").joinpath("data/default.yaml")))
 
 
+def preset_names() -> list[str]:
+    """Names of the shipped configurations (``--config NAME``): ``default``, ``hil``, ..."""
+    folder = resources.files("vsis_hil").joinpath("data")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def resolve_config_path(path: str | Path | None) -> Path:
+    """The file ``path`` names: an existing file, or a shipped preset by its bare name."""
+    if path is None:
+        return default_config_path()
+    p = Path(path)
+    if not p.exists() and isinstance(path, str) and path in preset_names():
+        return Path(str(resources.files("vsis_hil").joinpath(f"data/{path}.yaml")))
+    if not p.exists():
+        raise ConfigError("", f"configuration file not found: {p} (shipped presets: {', '.join(preset_names())})")
+    return p
+
+
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> BenchConfig:
-    """Defaults, then the shipped default scenario or the YAML file at ``path``, then ``overrides``."""
-    data = read_yaml(default_config_path() if path is None else path)
+    """Defaults, then the shipped default scenario, a shipped preset by name (``hil``) or the YAML
+    file at ``path``, then ``overrides``."""
+    data = read_yaml(resolve_config_path(path))
     if overrides:
         data = merge(data, overrides)
     return from_dict(BenchConfig, data)

@@ -144,7 +144,8 @@ def test_the_writer_finishes_the_file_when_the_bench_process_dies(tmp_path):
 def test_processes_lockstep_log_is_complete(tmp_path):
     buses = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.5", "kwargs": {"port": 43505}},
              "sim": {"interface": "udp_multicast", "channel": "239.74.163.6", "kwargs": {"port": 43506}}}
-    cfg = load_config(overrides=merge(SHORT, {"deployment": {"mode": "lockstep", "placement": "processes"},
+    cfg = load_config(overrides=merge(SHORT, {"deployment": {"mode": "lockstep", "placement": "processes",
+                                                             "startup_timeout_s": 60.0},
                                               "buses": buses}))
     res = run_bench(cfg, tmp_path, figures=False)
     _check_complete(res)

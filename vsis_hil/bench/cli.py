@@ -146,7 +146,16 @@ def cmd_bench(args) -> CommandResult:
             ["pitch tracking NRMS", m["tracking"]["pitch"]["nrms"]],
             ["engaged [s]", m.get("engaged_s")],
             ["interlock events", len(m.get("interlock_events", []))],
-            ["speed [x real time]", s.get("speed_x_realtime")]]
+            ["speed [x real time]", s.get("speed_x_realtime")],
+            ["log", _log_row(s.get("log", {}))]]
+    ex = s.get("executive", {})
+    if ex.get("timing", {}).get("loops"):
+        t = ex["timing"]
+        rows.append(["tick misses / skipped", f"{t['deadline_miss_rate']:.4%} / {t['ticks_skipped']}"])
+        rows.append(["tick lateness p50 / p99 / max [us]",
+                     f"{t['jitter_p50_us']:.0f} / {t['jitter_p99_us']:.0f} / {t['jitter_max_us']:.0f}"])
+        rows.append(["tick compute p50 / p99 [us]", f"{t['compute_p50_us']:.0f} / {t['compute_p99_us']:.0f}"])
+        rows.append(["scheduler", ex.get("scheduler", "")])
     if "realtime" in s:
         for node, t in s["realtime"].items():
             if t.get("loops"):
@@ -158,6 +167,13 @@ def cmd_bench(args) -> CommandResult:
     files = [f"  {res.mcap_path}", f"  {res.out_dir / 'summary.json'}"] + [f"  {f}" for f in res.figures]
     text = head + "\n" + table(["measure", "value"], rows) + "\noutputs:\n" + "\n".join(files)
     return CommandResult(data=s, text=text)
+
+
+def _log_row(log: dict) -> str:
+    """The log's completeness in one cell: frames logged, and what is missing or dropped."""
+    n = sum((log.get("frames") or {}).values())
+    status = log.get("status", "-")
+    return f"{n} frames, complete" if status == "ok" else f"{n} frames, {status}"
 
 
 def cmd_config_show(args) -> CommandResult:

@@ -33,6 +33,7 @@ def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[di
     """Time series of the diagnostic topics and every event, from one or more log files."""
     from vsis_hil.mcaplog.reader import McapLog
 
+    paths = list(paths)
     rows: dict[str, list[tuple[int, dict]]] = defaultdict(list)
     events: list[dict] = []
     for p in paths:
@@ -44,6 +45,10 @@ def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[di
                 rec = dict(m.data)
                 rec.setdefault("event", rec.get("name"))
                 events.append({"topic": m.topic, "log_time_ns": m.log_time_ns, **rec})
+    if not rows.get("/diag/servo"):
+        # the servos ran outside the bench (a servo box, deployment.external): what they report on
+        # the bus stands in for their diagnostics
+        rows["/diag/servo"] = _servo_rows_from_bus(paths)
     if t0_ns is None:
         firsts = [r[0][0] for r in rows.values() if r]
         t0_ns = min(firsts) if firsts else 0
@@ -59,6 +64,48 @@ def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[di
     for e in events:
         e["t_s"] = (e["log_time_ns"] - t0_ns) / 1e9
     return series, events, t0_ns
+
+
+#: servo diagnostics and the bus signals that carry them: (topic, signal) per diagnostics field
+_SERVO_FROM_BUS = {
+    "de_saturated": ("/can/fbw/ElevatorServoStatus", "saturated"),
+    "da_saturated": ("/can/fbw/AileronServoStatus", "saturated"),
+    "de_current_a": ("/can/fbw/ElevatorServoStatus", "current_a"),
+    "da_current_a": ("/can/fbw/AileronServoStatus", "current_a"),
+    "de_i_max_a": ("/can/fbw/ElevatorServoAux", "i_max_a"),
+    "da_i_max_a": ("/can/fbw/AileronServoAux", "i_max_a"),
+    "de_headroom_up_rad": ("/can/fbw/ElevatorServoAux", "headroom_up_rad"),
+    "de_headroom_down_rad": ("/can/fbw/ElevatorServoAux", "headroom_down_rad"),
+    "da_headroom_up_rad": ("/can/fbw/AileronServoAux", "headroom_up_rad"),
+    "da_headroom_down_rad": ("/can/fbw/AileronServoAux", "headroom_down_rad"),
+    "interlock_state": ("/can/fbw/InterlockStatus", "state"),
+}
+
+
+def _servo_rows_from_bus(paths: Iterable[str]) -> list[tuple[int, dict]]:
+    """``/diag/servo``-like records at the elevator status rate, from the decoded bus topics."""
+    from vsis_hil.mcaplog.reader import McapLog
+
+    topics = sorted({t for t, _ in _SERVO_FROM_BUS.values()})
+    by_topic: dict[str, list[tuple[int, dict]]] = defaultdict(list)
+    for p in paths:
+        for m in McapLog(p).messages(topics=topics):
+            by_topic[m.topic].append((m.log_time_ns, m.data))
+    base = sorted(by_topic.get("/can/fbw/ElevatorServoStatus", []), key=lambda r: r[0])
+    if not base:
+        return []
+    times = np.array([t for t, _ in base], dtype=np.int64)
+    cols: dict[str, np.ndarray] = {}
+    for field_name, (topic, sig) in _SERVO_FROM_BUS.items():
+        recs = sorted(by_topic.get(topic, []), key=lambda r: r[0])
+        if not recs:
+            continue
+        rt = np.array([t for t, _ in recs], dtype=np.int64)
+        rv = np.array([float(d.get(sig, math.nan)) for _, d in recs])
+        # each sample holds until the next one (the bus's sample and hold)
+        idx = np.searchsorted(rt, times, side="right") - 1
+        cols[field_name] = np.where(idx >= 0, rv[np.clip(idx, 0, None)], math.nan)
+    return [(int(t), {k: float(v[i]) for k, v in cols.items()}) for i, t in enumerate(times.tolist())]
 
 
 def _on_grid(s: Mapping[str, np.ndarray], key: str, t: np.ndarray) -> np.ndarray:

@@ -429,8 +429,11 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             from vsis_hil.nodes.runner import Executive, RealtimeSettings
 
             try:
+                # an external node's acknowledging DBC node (a peer's heartbeat every bench node reads)
+                ext = tuple(NODE_DBC[n] for n in cfg.deployment.external)
                 return Executive(list(runners.values()), duration_s=cfg.scenario.duration_s, dt_s=dt, stop=stop,
-                                 settings=RealtimeSettings.from_config(cfg.deployment), recorder=shared).run()
+                                 settings=RealtimeSettings.from_config(cfg.deployment), recorder=shared,
+                                 external=ext, startup_timeout_s=cfg.deployment.startup_timeout_s).run()
             except KeyboardInterrupt:
                 stop.set()
                 raise
@@ -473,9 +476,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             raise clock_error
         return _with_tx({n: r.summary for n, r in runners.items()}, clock)
     finally:
-        for tap in taps:
-            if mode == "lockstep":
-                tap.stopped.wait(min(30.0, cfg.deployment.tick_timeout_s))
+        _drain_taps(taps, lockstep=mode == "lockstep", limit_s=cfg.deployment.tick_timeout_s)
         for n in notifiers:
             n.stop(timeout=1.0)
         for b in opened:

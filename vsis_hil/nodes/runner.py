@@ -592,8 +592,11 @@ class Executive:
 
     def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
                  stop: threading.Event | None = None, spin_s: float | None = None,
-                 settings: RealtimeSettings | None = None, recorder=None, diag_every_ticks: int = 1000) -> None:
+                 settings: RealtimeSettings | None = None, recorder=None, diag_every_ticks: int = 1000,
+                 external: tuple[str, ...] = (), startup_timeout_s: float = 20.0) -> None:
         self.runners = list(runners)
+        self.external = tuple(external)
+        self.startup_timeout_s = startup_timeout_s
         self.duration_s = duration_s
         self.dt_s = dt_s
         self.stop = stop or threading.Event()
@@ -622,6 +625,8 @@ class Executive:
         try:
             for r in runners:
                 r._heartbeat("WAITING")
+            if self.external:
+                self.wait_for_external()
             with RealtimeThread(self.settings) as rt:
                 self.scheduler = rt.scheduler
                 start = now_ns()
@@ -669,6 +674,34 @@ class Executive:
             out = {r.logic.name: r.finish_summary() for r in runners}
         out["executive"] = {"timing": timing.summary(), "scheduler": self.scheduler}
         return out
+
+    def wait_for_external(self) -> None:
+        """Announce the nodes until every external DBC node (a servo box in its own process) has
+        sent a heartbeat, so the scenario's time line starts with everyone on the bus. What
+        arrives meanwhile is start-up traffic and is dropped."""
+        want = {0x700 + NODE_IDS[n] for n in self.external}
+        names = {0x700 + NODE_IDS[n]: n for n in self.external}
+        deadline = time.monotonic() + self.startup_timeout_s
+        next_hb = 0.0
+        while want:
+            now = time.monotonic()
+            if now > deadline:
+                raise NodeError(f"executive: no heartbeat from {', '.join(sorted(names[i] for i in want))} "
+                                f"within {self.startup_timeout_s:g} s (is the external node running on these buses?)")
+            if self.stop.is_set():
+                raise NodeError("executive: stopped before start-up completed")
+            if now >= next_hb:
+                for r in self.runners:
+                    r._heartbeat("WAITING")
+                next_hb = now + 0.05
+            for r in self.runners:
+                for bus in r.buses.values():
+                    msg = bus.recv(timeout=0.005)
+                    while msg is not None:
+                        want.discard(msg.arbitration_id)
+                        msg = bus.recv(timeout=0.0)
+        for r in self.runners:
+            r.discard_pending()
 
     def _diag_window(self, runner: BusRunner, k: int, n: int) -> None:
         """The loop's figures over the last ``n`` ticks on ``/diag/executive``."""

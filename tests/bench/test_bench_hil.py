@@ -1,0 +1,47 @@
+"""The HIL preset: the servo emulators in their own process where a servo box sits, every other node
+on the bench's real-time executive (multicast tier: two processes over udp_multicast)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from tiers import MULTICAST_OK, MULTICAST_WHY
+from vsis_hil.bench.run import run_bench
+from vsis_hil.config import load_config, resolve_config_path
+
+pytestmark = [pytest.mark.multicast, pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)]
+
+
+def test_hil_preset_servo_box_in_its_own_process(tmp_path):
+    data = yaml.safe_load(resolve_config_path("hil").read_text())
+    data["buses"] = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.11", "kwargs": {"port": 43511}},
+                     "sim": {"interface": "udp_multicast", "channel": "239.74.163.12", "kwargs": {"port": 43512}}}
+    data["deployment"]["startup_timeout_s"] = 60.0  # six processes' start-up on a loaded 2-core machine
+    data["scenario"].update({"duration_s": 4.0, "task": {"start_s": 2.0},
+                             "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5,
+                                        "hands_on_s": 0.7}})
+    cfg_path = tmp_path / "hil.yaml"
+    cfg_path.write_text(yaml.safe_dump(data))
+    servo = subprocess.Popen([sys.executable, "-m", "vsis_hil", "node", "servo", "--config", str(cfg_path),
+                              "--duration", "6", "--log", str(tmp_path / "servo.mcap")],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        res = run_bench(load_config(cfg_path), tmp_path / "run", figures=False)
+    finally:
+        _, err = servo.communicate(timeout=30)
+    assert servo.returncode == 0, err.decode()[-2000:]
+    s = res.summary
+    assert set(s["nodes"]) == {"panel", "experimenter", "stick", "controller", "plant"}
+    log = s["log"]
+    assert log["status"] == "ok" and log["missing_frames"] == {}
+    # the servo box's frames reach the log through the bench's tap: about one status frame per tick
+    n_ticks = 4000
+    assert log["frames_by_message"]["fbw"]["ElevatorServoStatus"] >= 0.9 * n_ticks
+    # engaged from the crew's sequence on, and the servo's state reached the measures from the bus
+    m = s["metrics"]
+    assert m["engaged_s"] > 2.0, m
+    assert "timing" in s["executive"] and s["executive"]["timing"]["loops"] >= 0.9 * n_ticks
