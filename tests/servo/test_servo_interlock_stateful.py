@@ -39,7 +39,11 @@ class InterlockMachine(RuleBasedStateMachine):
     def power_up(self):
         self.params = PARAMS
         self.state = initial_state()
-        self.inputs = dict(hands_on=True, cmd_ok=True, heartbeat_ok=True)
+        # every input the rules and invariants read starts at its power-up value (released
+        # triggers and disconnect, as InterlockInputs' defaults), so no rule order can read an
+        # input that an earlier rule has not yet set
+        self.inputs = dict(dict.fromkeys(TRIGGERS, False), sp_disconnect=False,
+                           hands_on=True, cmd_ok=True, heartbeat_ok=True)
         self.out = None
         # reference bookkeeping
         self.since_cmd = None
