@@ -41,7 +41,91 @@ EPILOG = """examples:
   vsis-hil verify-interlocks --report interlocks.md
   vsis-hil hq verify
   sudo vsis-hil vcan up                  create vcan0/vcan1 for a bench on SocketCAN
+
+--debug and --json may be given before or after the command: vsis-hil bench --debug
 """
+
+#: examples of the command groups whose modules do not write their own epilog
+#: (every top-level command's help shows examples; tests/test_cli_contract.py checks it)
+GROUP_EXAMPLES: dict[str, str] = {
+    "plant": """examples:
+  vsis-hil plant trim --alt-m 4000 --tas 110                trim of the default bench condition
+  vsis-hil plant trim --alt-m 4000 --tas 110 --json
+  vsis-hil plant modes --alt-m 2000 --tas 90 --mass-kg 6000 short period, phugoid, Dutch roll, ...
+""",
+    "servo": """examples:
+  vsis-hil servo authority --alt-m 3962 --ias 115           hold current and reachable deflection
+  vsis-hil servo authority --alt-m 3962 --ias 115 --mistrim-ias 10
+""",
+    "control": """examples:
+  vsis-hil control design                                   design at the default bench condition
+  vsis-hil control design --json
+""",
+}
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; every option with a meaningful default shows it.
+
+    Unlike ``argparse.ArgumentDefaultsHelpFormatter`` it leaves out the defaults that say nothing
+    (``None``, ``False`` of a flag, an empty list of a repeatable option) and help texts that
+    already name their default.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or default in (None, False, [], argparse.SUPPRESS)
+                or not action.option_strings or isinstance(action, argparse._VersionAction)):
+            return text
+        return f"{text} (default: %(default)s)" if text else "default: %(default)s"
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("vsis-hil")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _subcommand_parsers(parser: argparse.ArgumentParser):
+    """(path, parser) of every subcommand below ``parser``, depth first, each parser once."""
+    seen: set[int] = set()
+
+    def walk(p, path):
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, child in action.choices.items():
+                    if id(child) in seen:
+                        continue  # an alias of a parser already visited
+                    seen.add(id(child))
+                    yield path + (name,), child
+                    yield from walk(child, path + (name,))
+
+    yield from walk(parser, ())
+
+
+def _finish_subcommands(parser: argparse.ArgumentParser) -> None:
+    """The conventions every subcommand shares, applied once over the whole tree.
+
+    ``--debug`` and ``--json`` are accepted after the subcommand as well as before it: each
+    subcommand gets a ``--debug`` whose default is SUPPRESS (argparse copies a subparser's
+    defaults over the values parsed before the subcommand, so a default of False would undo
+    ``vsis-hil --debug bench``), and the subcommands' own ``--json`` gets the same default.
+    """
+    for path, p in _subcommand_parsers(parser):
+        p.formatter_class = HelpFormatter
+        if len(path) == 1 and path[0] in GROUP_EXAMPLES and not p.epilog:
+            p.epilog = GROUP_EXAMPLES[path[0]]
+        options = {o for a in p._actions for o in a.option_strings}
+        if "--debug" not in options:
+            p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                           help="show the traceback of an error")
+        for action in p._actions:
+            if "--json" in action.option_strings:
+                action.default = argparse.SUPPRESS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,9 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vsis-hil",
         description="Hardware-in-the-loop bench for an INDI variable-stability in-flight simulator.",
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    parser.add_argument("--json", action="store_true",
+                        help="print the result as one JSON document (commands that have a result)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMAND_MODULES:
         try:
@@ -61,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # part not installed in this build
             raise
         module.register_cli(sub)
+    _finish_subcommands(parser)
     return parser
 
 

@@ -30,10 +30,11 @@ def register_cli(sub) -> None:
                                    "summary.json and run.png into the output folder.",
                        epilog=BENCH_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="bench configuration YAML (default: the shipped default scenario)")
-    p.add_argument("--mode", choices=("offline", "lockstep", "realtime"), help="time mode")
-    p.add_argument("--placement", choices=("threads", "executive", "processes"), help="node placement")
-    p.add_argument("--duration", type=float, metavar="S", help="scenario duration, s")
-    p.add_argument("--model", choices=("FULL", "CAPR"), help="FULL (servos + aircraft) or CAPR (reference model alone)")
+    p.add_argument("--mode", choices=("offline", "lockstep", "realtime"), help="time mode (default: the configuration's deployment.mode, lockstep in the shipped scenario)")
+    p.add_argument("--placement", choices=("threads", "executive", "processes"), help="node placement (default: the configuration's deployment.placement, executive in the shipped scenario)")
+    p.add_argument("--duration", type=float, metavar="S", help="scenario duration, s (default: the configuration's scenario.duration_s, 60 in the shipped scenario)")
+    p.add_argument("--model", choices=("FULL", "CAPR"), help="FULL (servos + aircraft) or CAPR (reference model alone) "
+                   "(default: the configuration's scenario.model, FULL in the shipped scenario)")
     p.add_argument("--out", default="vsis-run", metavar="DIR", help="output folder (default ./vsis-run)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one configuration value, e.g. control.settings.cap=0.45 (YAML value)")
@@ -52,8 +53,9 @@ def register_cli(sub) -> None:
     n.add_argument("name", choices=("controller", "servo", "plant", "stick", "panel", "experimenter", "logger"))
     n.add_argument("--config", help="bench configuration YAML")
     n.add_argument("--mode", choices=("lockstep", "realtime"), help="time mode (default from the configuration)")
-    n.add_argument("--duration", type=float, metavar="S", help="real-time duration, s")
-    n.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    n.add_argument("--duration", type=float, metavar="S", help="real-time duration, s (default: the configuration's scenario.duration_s)")
+    n.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one configuration value, e.g. interlock.cmd_timeout_ticks=25 (YAML value; repeatable)")
     n.add_argument("--t0-ns", type=int, help="log time of tick 0 (lock-step), ns since the Unix epoch")
     n.add_argument("--log", metavar="FILE", help="write this node's diagnostics (logger: every frame) to FILE")
     n.add_argument("--summary", metavar="FILE", help="write the node's summary JSON to FILE at exit")
@@ -66,8 +68,9 @@ def register_cli(sub) -> None:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     csub = c.add_subparsers(dest="config_command", metavar="ACTION", required=True)
     s = csub.add_parser("show", help="print the effective configuration")
-    s.add_argument("--config")
-    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    s.add_argument("--config", help="bench configuration YAML (default: the shipped default scenario)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one configuration value, e.g. scenario.duration_s=20 (YAML value; repeatable)")
     add_json_flag(s)
     s.set_defaults(func=cmd_config_show)
 

@@ -77,7 +77,8 @@ def register_cli(sub) -> None:
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     common(co, "vsis-hq")
     grid_runs(co)
-    co.add_argument("--crossover", type=float, nargs="+", default=[2.0], metavar="RAD_S")
+    co.add_argument("--crossover", type=float, nargs="+", default=[2.0], metavar="RAD_S",
+                    help="pilot crossover frequencies, rad/s (default 2)")
     co.add_argument("--grid", default="7x6", metavar="NALTxNTAS", help="grid size (default 7x6)")
     co.add_argument("--alt-range", type=float, nargs=2, default=[2500.0, 5500.0], metavar=("LO", "HI"),
                     help="pressure altitude range, m (default 2500 5500: FL135 lies inside)")
