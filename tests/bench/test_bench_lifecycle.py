@@ -30,6 +30,7 @@ def test_missing_node_is_a_clear_error(tmp_path):
     assert McapLog(tmp_path / "run.mcap").complete
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("placement", ["executive", "threads"])
 def test_realtime_run_measures_its_loops(tmp_path, placement):
     cfg = load_config(overrides=merge(SHORT, {"deployment": {"mode": "realtime", "placement": placement}}))
@@ -50,13 +51,18 @@ def test_interrupt_finishes_the_log(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--duration", "60", "--out", str(out),
                              "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while not (out / "run.mcap").exists() or (out / "run.mcap").stat().st_size < 50_000:
-        assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    try:
+        # no wall-clock deadline: on a loaded machine the run only gets slower; it interrupts a
+        # run that has logged frames, and a run that ended first (60 s simulated) fails the test
+        while not (out / "run.mcap").exists() or (out / "run.mcap").stat().st_size < 50_000:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=600)  # a hang guard, not a timing check
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130, err.decode()
     log = McapLog(out / "run.mcap")
     assert log.complete and not log.truncated

@@ -67,6 +67,7 @@ def test_split_and_local_map():
     assert map_batches(sum, split(list(range(5)), 2), workers=2) == [1, 5, 4]
 
 
+@pytest.mark.dask
 def test_dask_runs_the_same_batches():
     pytest.importorskip("distributed", reason="the optional 'dask' extra is not installed (pip install 'vsis-hil[dask]')")
     base = load_config(overrides=QUICK)

@@ -21,6 +21,7 @@ from verify_helpers import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REA
 PROTOCOL = load_protocol()
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_stand_in_controller_killed(bus_interface, bus_channels):
     res = run(bus_channels, mode="realtime", ids=["FI-08"], params=REALTIME_INTERLOCK, verify=REALTIME_VERIFY)
@@ -32,6 +33,7 @@ def test_stand_in_controller_killed(bus_interface, bus_channels):
     assert p.cmd_timeout_ticks - 2 <= m <= p.cmd_timeout_ticks + 22
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_vsis_hil_node_controller_killed(bus_interface, bus_channels):
     """The bench's own controller process (vsis-hil node controller), on a cross-process bus."""

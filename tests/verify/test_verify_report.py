@@ -94,6 +94,7 @@ def test_cli_external_target_nothing_answers(capsys):
     assert "nothing answers on the bus" in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 def test_cli_external_target_black_box(capsys):
     """--target external tests whatever answers: here an emulator the test started itself; the
     checks that need the emulator's own ports (power cycle, servo fault) are skipped with the reason."""

@@ -52,6 +52,7 @@ def test_power_up_with_triggers_held_does_not_arm(bus_channels):
     assert power_up and all(c.status == "pass" for c in power_up), [c.observed for c in power_up]
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_reaction_times_in_real_time(bus_interface, bus_channels):
     """Wall-clock reaction times: trigger release, stale command (stopped, dropped, delayed, dead
@@ -72,6 +73,7 @@ def test_reaction_times_in_real_time(bus_interface, bus_channels):
     assert len(overpower) == 1 and p.overpower_ticks - 4 <= overpower[0] <= p.overpower_ticks + 21
 
 
+@pytest.mark.realtime
 def test_a_target_that_stops_answering_fails_the_run_and_ends_it():
     import can
 
@@ -99,6 +101,7 @@ def test_a_target_that_stops_answering_fails_the_run_and_ends_it():
     assert res.checks[-1].observed == "none from the target"
 
 
+@pytest.mark.realtime
 @pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
 def test_the_shipped_servo_node_process_as_an_external_target(bus_interface, bus_channels, tmp_path, request):
     """`vsis-hil node servo`, started as the bench starts it, verified black-box (--target external).
