@@ -34,39 +34,39 @@ def roll_step(t: float) -> tuple[float, float]:
 
 
 @pytest.mark.parametrize("cap, zeta_q", CONDITIONS)
-def test_pitch_doublet_follows_the_cap_model(cond, cap, zeta_q, capsys):
+def test_pitch_doublet_follows_the_cap_model(cond, cap, zeta_q):
     log = run(cond, law_for(cond, cap=cap, zeta_q=zeta_q), pitch_doublet, 10.0)
     q, q_ref = log["q"], log["theta_dot_ref"]
     err = nrmse(q, q_ref)
-    with capsys.disabled():
-        print(f"\n  CAP {cap:4.2f} zeta_q {zeta_q:4.2f}: pitch-rate NRMSE {100 * err:.2f} % "
-              f"(rms/rms {100 * rms_ratio(q, q_ref):.1f} %), elevator travel {np.ptp(log['de']) / DEG:.2f} deg")
+    # the figures print into the captured output: shown with the report of a failure
+    print(f"\n  CAP {cap:4.2f} zeta_q {zeta_q:4.2f}: pitch-rate NRMSE {100 * err:.2f} % "
+          f"(rms/rms {100 * rms_ratio(q, q_ref):.1f} %), elevator travel {np.ptp(log['de']) / DEG:.2f} deg")
     assert np.ptp(q_ref) > 0.015             # the doublet excites the model (> 0.86 deg/s peak to peak)
     assert err < 0.05
     assert nrmse(log["theta"], log["theta_ref"]) < 0.05
 
 
-def test_roll_step_follows_the_roll_model(cond, capsys):
+def test_roll_step_follows_the_roll_model(cond):
     log = run(cond, law_for(cond), roll_step, 10.0)
     err = nrmse(log["phi_dot"], log["phi_dot_ref"])
-    with capsys.disabled():
-        print(f"\n  roll step: roll-rate NRMSE {100 * err:.2f} % "
-              f"(rms/rms {100 * rms_ratio(log['phi_dot'], log['phi_dot_ref']):.1f} %), "
-              f"bank {log['phi'][-1] / DEG:.1f} deg")
+    # the figures print into the captured output: shown with the report of a failure
+    print(f"\n  roll step: roll-rate NRMSE {100 * err:.2f} % "
+          f"(rms/rms {100 * rms_ratio(log['phi_dot'], log['phi_dot_ref']):.1f} %), "
+          f"bank {log['phi'][-1] / DEG:.1f} deg")
     assert err < 0.05
     assert nrmse(log["phi"], log["phi_ref"]) < 0.05
     assert log["phi"][-1] == pytest.approx(0.65 * 0.2 * 2.0, rel=0.05)   # p_ref * duration
 
 
-def test_turn_entry_keeps_sideslip_below_half_a_degree(cond, capsys):
+def test_turn_entry_keeps_sideslip_below_half_a_degree(cond):
     """Coordinated-turn test of eq. 12's signs: roll into a 30 deg bank, hands off."""
     log = run(cond, law_for(cond), lambda t: (0.0, pulse(t, 1.0, TURN_PULSE_S, 6.0)), 15.0)
     beta_max = np.max(np.abs(log["beta"]))
     phi_end, theta_end = log["phi"][-1], log["theta"][-1]
     r_coordinated = 9.80665 * math.sin(phi_end) * math.cos(theta_end) / 110.0
-    with capsys.disabled():
-        print(f"\n  30 deg turn entry: max |beta| {beta_max / DEG:.3f} deg, bank {phi_end / DEG:.1f} deg, "
-              f"yaw rate {log['r'][-1]:.4f} rad/s (coordinated {r_coordinated:.4f})")
+    # the figures print into the captured output: shown with the report of a failure
+    print(f"\n  30 deg turn entry: max |beta| {beta_max / DEG:.3f} deg, bank {phi_end / DEG:.1f} deg, "
+          f"yaw rate {log['r'][-1]:.4f} rad/s (coordinated {r_coordinated:.4f})")
     assert abs(phi_end / DEG - 30.0) < 1.5
     assert beta_max < 0.5 * DEG
     assert log["r"][-1] == pytest.approx(r_coordinated, rel=0.1)
@@ -93,15 +93,15 @@ MISMATCHES = {
 
 
 @pytest.mark.parametrize("name", list(MISMATCHES))
-def test_tracking_survives_model_mismatch(cond, name, capsys):
+def test_tracking_survives_model_mismatch(cond, name):
     """INDI's robustness claim: tracking with a controller model that is off by 20 %."""
     params = ControlParams(model=AircraftModelParams(mismatch=MISMATCHES[name]))
     pitch = run(cond, law_for(cond, params), pitch_doublet, 10.0)
     roll = run(cond, law_for(cond, params), roll_step, 10.0)
     e_pitch = nrmse(pitch["q"], pitch["theta_dot_ref"])
     e_roll = nrmse(roll["phi_dot"], roll["phi_dot_ref"])
-    with capsys.disabled():
-        print(f"\n  mismatch {name}: pitch NRMSE {100 * e_pitch:.2f} %, roll NRMSE {100 * e_roll:.2f} %")
+    # the figures print into the captured output: shown with the report of a failure
+    print(f"\n  mismatch {name}: pitch NRMSE {100 * e_pitch:.2f} %, roll NRMSE {100 * e_roll:.2f} %")
     assert e_pitch < 0.15
     assert e_roll < 0.15
 
@@ -147,7 +147,7 @@ def test_settings_switch_mid_manoeuvre_is_bumpless(cond):
     assert np.any(np.diff(log["theta_dot_ref"][1000:switch_k]) < 0.0)
 
 
-def test_pch_slows_the_reference_under_saturation(cond, capsys):
+def test_pch_slows_the_reference_under_saturation(cond):
     """Elevator authority of +-1 deg around trim (the flight test's figure), full-stick doublet at
     CAP 0.25, zeta_q 0.15: with PCH the reference model is hedged by what the elevator could not
     deliver, so it asks for less, the aircraft stays closer to it and saturates for less time."""
@@ -160,10 +160,10 @@ def test_pch_slows_the_reference_under_saturation(cond, capsys):
         results[pch] = dict(ref_peak=np.max(np.abs(log["theta_dot_ref"])), error=nrmse(log["q"], log["theta_dot_ref"]),
                             sat_s=saturated.sum() * DT, asked=np.ptp(log["de"]), log=log, saturated=saturated)
     on, off = results[True], results[False]
-    with capsys.disabled():
-        for name, r in (("on", on), ("off", off)):
-            print(f"\n  PCH {name}: reference peak {r['ref_peak'] / DEG:.2f} deg/s, NRMSE {100 * r['error']:.1f} %, "
-                  f"elevator saturated {r['sat_s']:.2f} s, elevator asked {r['asked'] / DEG:.2f} deg peak to peak")
+    # the figures print into the captured output: shown with the report of a failure
+    for name, r in (("on", on), ("off", off)):
+        print(f"\n  PCH {name}: reference peak {r['ref_peak'] / DEG:.2f} deg/s, NRMSE {100 * r['error']:.1f} %, "
+              f"elevator saturated {r['sat_s']:.2f} s, elevator asked {r['asked'] / DEG:.2f} deg peak to peak")
     assert on["ref_peak"] < 0.8 * off["ref_peak"]
     assert on["error"] < 0.7 * off["error"]
     assert on["sat_s"] < off["sat_s"]

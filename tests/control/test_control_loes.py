@@ -107,7 +107,7 @@ def test_bad_data_is_refused(bad, match):
         fit_pitch_loes(**bad)
 
 
-def test_bare_citation_pitch_loes_at_4000_m_110_m_s(capsys):
+def test_bare_citation_pitch_loes_at_4000_m_110_m_s():
     """Report K_theta, T_theta2, omega_sp, zeta_sp, tau of the bare aircraft and check them against
     the plant's own short-period mode and q/delta_e zero (an independent route to the same numbers)."""
     from sim_plant.linearise import bare_airframe_cap, linearise
@@ -121,14 +121,14 @@ def test_bare_citation_pitch_loes_at_4000_m_110_m_s(capsys):
     lin = linearise(pp, tr)
     fit = bare_pitch_loes(pp, tr, lin=lin)
     ref = bare_airframe_cap(lin)
-    with capsys.disabled():
-        print(f"\nbare Citation LOES at 4000 m / 110 m/s (1-10 rad/s): K_theta {fit.k:.3f} rad/s/rad, "
-              f"T_theta2 {fit.t_theta2_s:.4f} s, omega_sp {fit.omega_sp_rad_s:.4f} rad/s, "
-              f"zeta_sp {fit.zeta_sp:.4f}, tau {fit.tau_s * 1e3:.2f} ms, M {fit.cost:.4f}, "
-              f"CAP {fit.cap(tr.tas_m_s):.4f}")
-        roll = bare_roll_loes(pp, tr, lin=lin)
-        print(f"bare Citation roll LOES (0.5-10 rad/s): T_R {roll.t_r_s:.4f} s, tau {roll.tau_s * 1e3:.2f} ms, "
-              f"M {roll.cost:.2f} (Dutch-roll coupling)")
+    # the figures print into the captured output: shown with the report of a failure
+    print(f"\nbare Citation LOES at 4000 m / 110 m/s (1-10 rad/s): K_theta {fit.k:.3f} rad/s/rad, "
+          f"T_theta2 {fit.t_theta2_s:.4f} s, omega_sp {fit.omega_sp_rad_s:.4f} rad/s, "
+          f"zeta_sp {fit.zeta_sp:.4f}, tau {fit.tau_s * 1e3:.2f} ms, M {fit.cost:.4f}, "
+          f"CAP {fit.cap(tr.tas_m_s):.4f}")
+    roll = bare_roll_loes(pp, tr, lin=lin)
+    print(f"bare Citation roll LOES (0.5-10 rad/s): T_R {roll.t_r_s:.4f} s, tau {roll.tau_s * 1e3:.2f} ms, "
+          f"M {roll.cost:.2f} (Dutch-roll coupling)")
     assert fit.k < 0                                     # trailing edge down pitches nose down
     assert fit.omega_sp_rad_s == pytest.approx(ref["omega_sp_rad_s"], rel=0.01)
     assert fit.zeta_sp == pytest.approx(ref["zeta_sp"], rel=0.01)
