@@ -47,6 +47,7 @@ def test_realtime_run_measures_its_loops(tmp_path, placement):
     assert frames >= 0.9 * sent > 0
 
 
+@pytest.mark.slow  # a 60 s bench in a fresh interpreter, interrupted once it has logged frames
 def test_interrupt_finishes_the_log(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--duration", "60", "--out", str(out),

@@ -11,6 +11,9 @@ from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
 from vsis_hil.schema import merge
 
+#: five offline runs of 25 s: minutes on the 2-core machine, so the slow tier (CI runs it)
+pytestmark = pytest.mark.slow
+
 BASE = {
     "scenario": {"duration_s": 25.0, "task": {"start_s": 3.0},
                  "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}},

@@ -178,6 +178,7 @@ InterlockMachine.TestCase.settings = settings(
 test_interlock_state_machine = InterlockMachine.TestCase
 
 
+@pytest.mark.slow  # 400 generated sequences per mutant
 @pytest.mark.parametrize("name", ["ignore_sp_trigger_pitch", "ignore_exp_trigger_roll",
                                   "no_command_timeout", "ignore_e2e", "ignore_hands_on",
                                   "ignore_heartbeat"])
