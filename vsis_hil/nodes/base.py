@@ -31,14 +31,22 @@ class RxStats:
 
 
 class Inbox:
-    """What a node has received: latest valid values per message, and this tick's E2E outcomes."""
+    """What a node has received: latest valid values per message, and this tick's E2E outcomes.
 
-    __slots__ = ("latest", "fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
-                 "_timeouts", "on_fault", "events", "_event_names")
+    The latest valid values of a message are a fixed-layout record, a tuple in the order of the
+    message codec's ``fields`` (:meth:`record`; :meth:`index` gives the positions), decoded
+    straight from the frame without a dict. :meth:`get` gives the same values as a dict, built
+    on first use after each new frame and kept until the next, so node code that reads by name
+    works unchanged and a message nobody reads by name never costs a dict. A record or dict once
+    handed out never changes: the next frame brings a new one. Event messages (settings,
+    acknowledgements) also keep every valid frame of the tick, as dicts, in :attr:`events`.
+    """
+
+    __slots__ = ("fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
+                 "_timeouts", "on_fault", "events", "_event_names", "_latest", "_views", "_rx", "_polls")
 
     def __init__(self, protocol: Protocol, consumes: Mapping[str, str], clock: Callable[[], float],
                  timeout_cycles: float = 3.0) -> None:
-        self.latest: dict[str, dict] = {}
         self.fresh: dict[str, int] = {}
         self.errors: dict[str, list[E2EOutcome]] = {}
         self.last_tick: dict[str, int] = {}
@@ -50,20 +58,34 @@ class Inbox:
         #: every valid frame of an event message (settings, acknowledgements) received this tick, in order
         self.events: dict[str, list[dict]] = {}
         self._event_names: set[str] = set()
+        #: message -> latest valid record (tuple, from a frame) or dict (values delivered unquantised)
+        self._latest: dict[str, tuple | dict] = {}
+        #: message -> (the record a view was built from, the view): get()'s cache
+        self._views: dict[str, tuple] = {}
+        #: message -> (dlc, checker or None, decode_record, event?, codec): deliver_frame's lookup
+        self._rx: dict[str, tuple] = {}
         for name, bus in consumes.items():
             codec = protocol.message(name, bus)
             self._codecs[name] = codec
             if codec.send_type == "Event":
                 self._event_names.add(name)
+            checker = None
             if codec.protected:
                 period = (codec.cycle_time_ms or codec.min_interval_ms or 100) / 1000.0
                 # event messages have no freshness requirement: only their sequence is checked
                 timeout = timeout_cycles * period if codec.send_type == "Cyclic" else float("inf")
-                self._checkers[name] = E2EChecker(codec.data_id, timeout_s=timeout, clock=clock)
+                checker = self._checkers[name] = E2EChecker(codec.data_id, timeout_s=timeout, clock=clock)
+            self._rx[name] = (codec.dlc, checker, codec.decode_record, name in self._event_names, codec)
+        self._polls = tuple((name, chk.poll) for name, chk in self._checkers.items())
 
     @property
     def codecs(self) -> Mapping[str, MessageCodec]:
         return self._codecs
+
+    @property
+    def latest(self) -> dict[str, dict]:
+        """Every message's latest valid values as dicts (see :meth:`get`)."""
+        return {name: self.get(name) for name in self._latest}
 
     def checker(self, name: str) -> E2EChecker | None:
         return self._checkers.get(name)
@@ -75,45 +97,75 @@ class Inbox:
 
     def deliver_frame(self, name: str, data: bytes | bytearray, tick: int) -> None:
         """A received frame of message ``name``: check, decode, store. Never raises."""
-        codec = self._codecs[name]
+        dlc, checker, decode_record, event, codec = self._rx[name]
         self.stats.frames += 1
-        if len(data) != codec.dlc:
+        if len(data) != dlc:
             self.stats.malformed += 1
-            self._error(name, E2EOutcome.WRONG_CRC if codec.protected else None)
+            self._error(name, E2EOutcome.WRONG_CRC if checker is not None else None)
             return
-        checker = self._checkers.get(name)
         if checker is not None:
             outcome = checker.check(data)
-            if outcome not in (E2EOutcome.OK, E2EOutcome.LOST):
+            if outcome is not _OK and outcome is not _LOST:
                 self.stats.e2e_errors += 1
                 self._error(name, outcome)
                 return
-        values = codec.decode(data)
-        self._store(name, values, tick)
+        record = decode_record(data)
+        self._latest[name] = record
+        fresh = self.fresh
+        fresh[name] = fresh.get(name, 0) + 1
+        self.last_tick[name] = tick
+        if event:
+            self.events.setdefault(name, []).append(codec.as_dict(record))
 
-    def deliver_values(self, name: str, values: Mapping[str, Any], tick: int) -> None:
-        """Values straight from another node (offline mode without quantisation)."""
+    def deliver_values(self, name: str, values: Mapping[str, Any] | tuple, tick: int) -> None:
+        """Values straight from another node (offline mode without quantisation): a mapping, or a
+        record tuple in the codec's ``fields`` order."""
         self.stats.frames += 1
-        self._store(name, dict(values), tick)
+        stored = values if type(values) is tuple else dict(values)
+        self._latest[name] = stored
+        self.fresh[name] = self.fresh.get(name, 0) + 1
+        self.last_tick[name] = tick
+        if name in self._event_names:
+            self.events.setdefault(name, []).append(
+                self._codecs[name].as_dict(stored) if type(stored) is tuple else stored)
 
     def poll_timeouts(self) -> None:
-        for name, checker in self._checkers.items():
-            if checker.poll() is E2EOutcome.TIMEOUT:
-                self._error(name, E2EOutcome.TIMEOUT)
+        # one clock reading for every checker: they share the inbox's clock
+        now = self._clock()
+        for name, poll in self._polls:
+            if poll(now) is _TIMEOUT:
+                self._error(name, _TIMEOUT)
 
     def get(self, name: str) -> dict | None:
-        return self.latest.get(name)
+        """The latest valid values of ``name`` by Python signal name, or None before the first."""
+        rec = self._latest.get(name)
+        if rec is None or type(rec) is dict:
+            return rec
+        view = self._views.get(name)
+        if view is not None and view[0] is rec:
+            return view[1]
+        d = self._codecs[name].as_dict(rec)
+        self._views[name] = (rec, d)
+        return d
+
+    def record(self, name: str) -> tuple | None:
+        """The latest valid values of ``name`` as a record (``index(name)`` gives the positions),
+        or None before the first."""
+        rec = self._latest.get(name)
+        if type(rec) is dict:
+            # values delivered unquantised: the record from the dict, which stays get()'s answer
+            d = rec
+            rec = self._latest[name] = tuple(d.get(f) for f in self._codecs[name].fields)
+            self._views[name] = (rec, d)
+        return rec
+
+    def index(self, name: str) -> Mapping[str, int]:
+        """Python signal name -> position in ``name``'s record."""
+        return self._codecs[name].index
 
     def age_ticks(self, name: str, tick: int) -> int | None:
         last = self.last_tick.get(name)
         return None if last is None else tick - last
-
-    def _store(self, name: str, values: dict, tick: int) -> None:
-        self.latest[name] = values
-        self.fresh[name] = self.fresh.get(name, 0) + 1
-        self.last_tick[name] = tick
-        if name in self._event_names:
-            self.events.setdefault(name, []).append(values)
 
     def _error(self, name: str, outcome: E2EOutcome | None) -> None:
         if outcome is None:
@@ -121,6 +173,11 @@ class Inbox:
         self.errors.setdefault(name, []).append(outcome)
         if self.on_fault is not None:
             self.on_fault(name, outcome)
+
+
+_OK = E2EOutcome.OK
+_LOST = E2EOutcome.LOST
+_TIMEOUT = E2EOutcome.TIMEOUT
 
 
 def fault_logger(event: Callable[[str, dict], None], cap: int = 50) -> Callable[[str, E2EOutcome], None]:

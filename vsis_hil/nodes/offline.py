@@ -41,6 +41,8 @@ class OfflineRouter:
         self._inboxes: list[Inbox] = []
         self._routes: dict[str, list[int]] = {}
         self._pending: list[tuple[str, object]] = []
+        #: message -> (encode_frame of its TxChannel, bus, frame id): the send side's one lookup
+        self._out: dict[str, tuple] = {}
         for i, logic in enumerate(self.logics):
             inbox = Inbox(protocol, logic.consumes, clock=self._sim_time)
             self._inboxes.append(inbox)
@@ -49,6 +51,10 @@ class OfflineRouter:
             inbox.on_fault = fault_logger(self._event_for(logic))
             logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode="offline",
                                    log=self._logger_for(logic), event=self._event_for(logic)))
+        # message -> its receivers' deliver methods, for frames and for unquantised values
+        self._to_frames = {n: [self._inboxes[i].deliver_frame for i in r] for n, r in self._routes.items()}
+        self._to_values = {n: [self._inboxes[i].deliver_values for i in r] for n, r in self._routes.items()}
+        self._nodes = list(zip(self.logics, self._inboxes))
 
     def _sim_time(self) -> float:
         return self.tick * self.dt_s
@@ -73,31 +79,43 @@ class OfflineRouter:
         pending, self._pending = self._pending, []
         for inbox in self._inboxes:
             inbox.begin_tick()
+        routes = self._to_frames if self.quantise else self._to_values
         for name, payload in pending:
-            for i in self._routes.get(name, ()):
-                if self.quantise:
-                    self._inboxes[i].deliver_frame(name, payload, tick)
-                else:
-                    self._inboxes[i].deliver_values(name, payload, tick)
+            for deliver in routes.get(name, ()):
+                deliver(name, payload, tick)
         for inbox in self._inboxes:
             inbox.poll_timeouts()
-        for logic, inbox in zip(self.logics, self._inboxes):
+        emit = self._emit
+        beat = tick % HEARTBEAT_TICKS == 0
+        for logic, inbox in self._nodes:
             try:
-                out = dict(logic.step(tick, inbox))
+                out = logic.step(tick, inbox)
+                items = out.items()
             except Exception as err:
                 raise NodeError(f"node {logic.name} failed at tick {tick}: {err}") from err
-            out.update(heartbeat_outputs(logic, tick))
-            for name, values in out.items():
-                self._emit(name, values, tick)
+            if beat:
+                # a heartbeat the logic also returned is sent once, with the heartbeat's values
+                out = dict(out)
+                out.update(heartbeat_outputs(logic, tick))
+                items = out.items()
+            for name, values in items:
+                emit(name, values, tick)
         self.tick += 1
 
-    def _emit(self, name: str, values: Mapping[str, float], tick: int) -> None:
-        ch = self._tx.channel(name)
-        if self.quantise or self.frame_sink is not None:
-            data = bytes(ch.encode(values))
+    def _emit(self, name: str, values: Mapping[str, float] | tuple, tick: int) -> None:
+        tx = self._out.get(name)
+        if tx is None:
+            ch = self._tx.channel(name)
+            tx = self._out[name] = (ch.encode_frame, ch.codec.bus, ch.codec.frame_id)
+        if self.quantise:
+            # the bytes the receivers decode are the bytes the log records: encoded once
+            data = tx[0](values)
             if self.frame_sink is not None:
-                self.frame_sink(ch.codec.bus, ch.codec.frame_id, data, tick)
-            self._pending.append((name, data if self.quantise else dict(values)))
+                self.frame_sink(tx[1], tx[2], data, tick)
+            self._pending.append((name, data))
+        elif self.frame_sink is not None:
+            self.frame_sink(tx[1], tx[2], tx[0](values), tick)
+            self._pending.append((name, values if type(values) is tuple else dict(values)))
         else:
             self._pending.append((name, values))
 

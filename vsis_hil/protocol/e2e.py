@@ -39,6 +39,27 @@ def _make_table() -> tuple[int, ...]:
 _TABLE = _make_table()
 
 
+def crc_prefix(data_id: int) -> int:
+    """CRC-8 state after the data id (low byte, then high byte): constant per message, so a
+    message computes it once and :func:`crc_tail` continues from it."""
+    return _TABLE[_TABLE[0xFF ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
+
+
+def crc_tail(state: int, frame: bytes | bytearray) -> int:
+    """E2E CRC from the data-id ``state`` of :func:`crc_prefix` over bytes 1..n-1 of ``frame``.
+
+    An 8-byte frame is one expression of seven table lookups (no loop, no iterator), the common
+    case on classic CAN; other lengths take the loop.
+    """
+    t = _TABLE
+    if len(frame) == 8:
+        return t[t[t[t[t[t[t[state ^ frame[1]] ^ frame[2]] ^ frame[3]] ^ frame[4]] ^ frame[5]]
+                   ^ frame[6]] ^ frame[7]] ^ 0xFF
+    for b in memoryview(frame)[1:]:
+        state = t[state ^ b]
+    return state ^ 0xFF
+
+
 def crc8_j1850(data: bytes | bytearray, crc: int = 0xFF, final_xor: bool = True) -> int:
     """CRC-8 SAE J1850 of ``data`` (poly 0x1D, init 0xFF, xorout 0xFF)."""
     table = _TABLE
@@ -49,12 +70,7 @@ def crc8_j1850(data: bytes | bytearray, crc: int = 0xFF, final_xor: bool = True)
 
 def frame_crc(data_id: int, frame: bytes | bytearray) -> int:
     """E2E CRC of a protected frame: over the data id (low, high) then bytes 1..n-1."""
-    table = _TABLE
-    crc = table[0xFF ^ (data_id & 0xFF)]
-    crc = table[crc ^ ((data_id >> 8) & 0xFF)]
-    for b in memoryview(frame)[1:]:
-        crc = table[crc ^ b]
-    return crc ^ 0xFF
+    return crc_tail(crc_prefix(data_id), frame)
 
 
 def protect(data_id: int, frame: bytearray, counter: int) -> bytearray:
@@ -78,6 +94,10 @@ class E2EState(enum.Enum):
     INIT = "INIT"
     VALID = "VALID"
     INVALID = "INVALID"
+
+
+_OK = E2EOutcome.OK
+_VALID = E2EState.VALID
 
 
 @dataclass
@@ -110,16 +130,39 @@ class E2EChecker:
     _ok_run: int = 0
     _recent: list = field(default_factory=list)
     _timed_out: bool = False
+    _crc0: int = field(default=0, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._crc0 = crc_prefix(self.data_id)
 
     def check(self, frame: bytes | bytearray, now: float | None = None) -> E2EOutcome:
         """Check one received frame; returns its outcome and updates the state machine."""
         now = self.clock() if now is None else now
-        if len(frame) < 2 or frame[0] != frame_crc(self.data_id, frame):
+        n = len(frame)
+        if n == 8:
+            t = _TABLE
+            if frame[0] != t[t[t[t[t[t[t[self._crc0 ^ frame[1]] ^ frame[2]] ^ frame[3]] ^ frame[4]] ^ frame[5]]
+                               ^ frame[6]] ^ frame[7]] ^ 0xFF:
+                return self._record(E2EOutcome.WRONG_CRC, now)
+        elif n < 2 or frame[0] != crc_tail(self._crc0, frame):
             return self._record(E2EOutcome.WRONG_CRC, now)
         counter = frame[1] & 0x0F
+        last = self._last_counter
+        if self.state is _VALID and last is not None and counter == (last + 1) % COUNTER_MODULO:
+            # the steady state, one frame after the other on a valid channel: what the general
+            # path below and _record do for an OK frame in VALID, without the branches
+            self._last_counter = counter
+            self._last_ok_time = now
+            self._timed_out = False
+            self.counts["OK"] += 1
+            recent = self._recent
+            recent.append(False)
+            if len(recent) > self.window:
+                del recent[0]
+            self._ok_run += 1
+            return _OK
         if counter >= COUNTER_MODULO:
             return self._record(E2EOutcome.WRONG_SEQUENCE, now)
-        last = self._last_counter
         if last is None:
             outcome = E2EOutcome.OK
         else:
