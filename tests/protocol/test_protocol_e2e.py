@@ -127,3 +127,77 @@ def test_counter_fifteen_is_never_sent_and_rejected(tx):
     f[1] |= 0x0F
     f[0] = frame_crc(tx.codec.data_id, f)
     assert chk.check(f) is O.WRONG_SEQUENCE
+
+
+def _reference_check(self, frame, now=None):
+    """E2EChecker.check without its steady-state fast path (the state machine as specified)."""
+    now = self.clock() if now is None else now
+    if len(frame) < 2 or frame[0] != frame_crc(self.data_id, frame):
+        return self._record(O.WRONG_CRC, now)
+    counter = frame[1] & 0x0F
+    if counter >= 15:
+        return self._record(O.WRONG_SEQUENCE, now)
+    last = self._last_counter
+    if last is None:
+        outcome = O.OK
+    else:
+        delta = (counter - last) % 15
+        if delta == 0:
+            return self._record(O.REPEATED, now)
+        if delta == 1:
+            outcome = O.OK
+        elif delta <= self.max_delta_counter:
+            outcome = O.LOST
+            self.lost_frames += delta - 1
+        else:
+            outcome = O.WRONG_SEQUENCE
+    self._last_counter = counter
+    if outcome is O.WRONG_SEQUENCE:
+        return self._record(outcome, now)
+    self._last_ok_time = now
+    self._timed_out = False
+    return self._record(outcome, now)
+
+
+class _ReferenceChecker(E2EChecker):
+    check = _reference_check
+
+
+@pytest.mark.parametrize("length", [8, 4, 1])
+def test_fast_path_keeps_the_state_machine(length):
+    """A long random stream of good, corrupted, repeated, skipped and late frames: the checker
+    with its fast path and the plain state machine agree on every outcome, state and count."""
+    import random
+
+    rng = random.Random(length)
+    did = 0x1A2B
+    ours, ref = E2EChecker(did, timeout_s=0.003), _ReferenceChecker(did, timeout_s=0.003)
+    t, counter = 0.0, 0
+    for _ in range(5000):
+        t += rng.choice((0.001, 0.001, 0.001, 0.002, 0.005))
+        r = rng.random()
+        if r < 0.80:
+            counter = (counter + 1) % 15
+        elif r < 0.86:
+            counter = (counter + rng.randint(2, 6)) % 15
+        data = bytearray(rng.randrange(256) for _ in range(length))
+        if length >= 2:
+            data[1] = (data[1] & 0xF0) | (15 if rng.random() < 0.01 else counter)
+            data[0] = frame_crc(did, data)
+            if rng.random() < 0.04:
+                data[rng.randrange(length)] ^= 1 << rng.randrange(8)
+        if rng.random() < 0.05:
+            assert ours.poll(t) == ref.poll(t)
+        data = bytes(data)
+        assert ours.check(data, t) is ref.check(data, t)
+        assert (ours.state, ours.counts, ours.lost_frames, ours.fresh, ours._recent) == \
+               (ref.state, ref.counts, ref.lost_frames, ref.fresh, ref._recent)
+    assert ours.counts["OK"] > 1000 or length < 2
+
+
+def test_crc_tail_continues_the_data_id_state():
+    from vsis_hil.protocol.e2e import crc_prefix, crc_tail
+
+    for n in (1, 2, 5, 8, 12):
+        f = bytes(range(30, 30 + n))
+        assert crc_tail(crc_prefix(0x0BCD), f) == frame_crc(0x0BCD, f) == crc8_j1850(bytes([0xCD, 0x0B]) + f[1:])

@@ -34,13 +34,16 @@ class StickNode(NodeLogic):
         super().init(ctx)
         self.cycle = cycle_ticks(ctx.protocol, "Stick", ctx.dt_s)
         self.value = (0.0, 0.0, True)
+        # positions in the inbox's records: the pilot's two readings without a dict per tick
+        self._i_roc = ctx.protocol.message("SensorAirData2", "sim").index["roc_m_s"]
+        self._i_phi = ctx.protocol.message("SensorAttitude", "sim").index["phi_rad"]
 
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
         t = tick * self.ctx.dt_s
-        air = inbox.get("SensorAirData2")
-        att = inbox.get("SensorAttitude")
-        roc = air["roc_m_s"] if air else 0.0
-        phi = att["phi_rad"] if att else 0.0
+        air = inbox.record("SensorAirData2")
+        att = inbox.record("SensorAttitude")
+        roc = air[self._i_roc] if air else 0.0
+        phi = att[self._i_phi] if att else 0.0
         obs = StickObservation(roc_error_m_s=self.task.command_m_s(t) + self.roc_offset - roc,
                                phi_error_rad=-phi, task_active=self.task.active(t))
         self.value = self.source.step(t, obs)
