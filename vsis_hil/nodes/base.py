@@ -76,7 +76,9 @@ class Inbox:
                 timeout = timeout_cycles * period if codec.send_type == "Cyclic" else float("inf")
                 checker = self._checkers[name] = E2EChecker(codec.data_id, timeout_s=timeout, clock=clock)
             self._rx[name] = (codec.dlc, checker, codec.decode_record, name in self._event_names, codec)
-        self._polls = tuple((name, chk.poll) for name, chk in self._checkers.items())
+        # an event message's checker has no timeout (inf): polling it can never give TIMEOUT
+        self._polls = tuple((name, chk.poll) for name, chk in self._checkers.items()
+                            if chk.timeout_s != float("inf"))
 
     @property
     def codecs(self) -> Mapping[str, MessageCodec]:
