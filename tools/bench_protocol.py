@@ -109,14 +109,15 @@ def _baseline_checker(data_id: int):
 # -- timing ------------------------------------------------------------------------------------------
 
 def per_call_us(fn, n: int, repeat: int = 7) -> float:
-    """Best of ``repeat`` loops of ``n`` calls (the least disturbed by the other load)."""
+    """Best of ``repeat`` loops of ``n`` calls, in CPU time of this process (on a shared machine
+    the wall clock also counts the time the other processes had the core)."""
     fn()
     best = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(n):
             fn()
-        best = min(best, (time.perf_counter() - t0) / n)
+        best = min(best, (time.process_time() - t0) / n)
     return best * 1e6
 
 
@@ -174,7 +175,7 @@ def frame_costs(n: int) -> None:
         ]),
     ]
     print(f"message {m.name} ({m.dlc} bytes, {len(m.fields)} payload signals, E2E protected); "
-          f"best of 7 x {n} calls")
+          f"best of 7 x {n} calls, CPU time")
     print(f"{'operation':48s} {'us/frame':>9s} {'vs baseline':>12s}")
     for title, entries in rows:
         print(f"-- {title}")

@@ -97,8 +97,11 @@ class Inbox:
         self.errors.clear()
         self.events.clear()
 
-    def deliver_frame(self, name: str, data: bytes | bytearray, tick: int) -> None:
-        """A received frame of message ``name``: check, decode, store. Never raises."""
+    def deliver_frame(self, name: str, data: bytes | bytearray, tick: int, now: float | None = None) -> None:
+        """A received frame of message ``name``: check, decode, store. Never raises.
+
+        ``now``: the E2E clock's reading, when the caller has it (the offline router's simulated
+        time); by default the checker reads its clock."""
         dlc, checker, decode_record, event, codec = self._rx[name]
         self.stats.frames += 1
         if len(data) != dlc:
@@ -106,7 +109,7 @@ class Inbox:
             self._error(name, E2EOutcome.WRONG_CRC if checker is not None else None)
             return
         if checker is not None:
-            outcome = checker.check(data)
+            outcome = checker.check(data, now)
             if outcome is not _OK and outcome is not _LOST:
                 self.stats.e2e_errors += 1
                 self._error(name, outcome)
@@ -119,7 +122,8 @@ class Inbox:
         if event:
             self.events.setdefault(name, []).append(codec.as_dict(record))
 
-    def deliver_values(self, name: str, values: Mapping[str, Any] | tuple, tick: int) -> None:
+    def deliver_values(self, name: str, values: Mapping[str, Any] | tuple, tick: int,
+                       now: float | None = None) -> None:
         """Values straight from another node (offline mode without quantisation): a mapping, or a
         record tuple in the codec's ``fields`` order."""
         self.stats.frames += 1
@@ -131,9 +135,10 @@ class Inbox:
             self.events.setdefault(name, []).append(
                 self._codecs[name].as_dict(stored) if type(stored) is tuple else stored)
 
-    def poll_timeouts(self) -> None:
+    def poll_timeouts(self, now: float | None = None) -> None:
         # one clock reading for every checker: they share the inbox's clock
-        now = self._clock()
+        if now is None:
+            now = self._clock()
         for name, poll in self._polls:
             if poll(now) is _TIMEOUT:
                 self._error(name, _TIMEOUT)

@@ -80,11 +80,12 @@ class OfflineRouter:
         for inbox in self._inboxes:
             inbox.begin_tick()
         routes = self._to_frames if self.quantise else self._to_values
+        now = self._sim_time()  # the inboxes' E2E clock, read once for the tick
         for name, payload in pending:
             for deliver in routes.get(name, ()):
-                deliver(name, payload, tick)
+                deliver(name, payload, tick, now)
         for inbox in self._inboxes:
-            inbox.poll_timeouts()
+            inbox.poll_timeouts(now)
         emit = self._emit
         beat = tick % HEARTBEAT_TICKS == 0
         for logic, inbox in self._nodes:
