@@ -93,3 +93,45 @@ def test_timeouts_polled_on_one_clock_reading():
     inbox.poll_timeouts()
     assert inbox.errors == {"SurfaceCmd": [E2EOutcome.TIMEOUT]}
     assert not inbox.checker("SurfaceCmd").fresh
+
+
+@pytest.mark.parametrize("quantise", [True, False])
+def test_a_node_may_send_a_record(quantise):
+    """A logic returning a record tuple sends the frame a dict would: same bytes, same values."""
+    from vsis_hil.nodes.base import NodeLogic
+    from vsis_hil.nodes.offline import OfflineRouter
+
+    class Sender(NodeLogic):
+        name = "controller"
+        dbc_nodes = ("CONTROLLER",)
+
+        def __init__(self, as_record):
+            self.as_record = as_record
+
+        def step(self, tick, inbox):
+            v = (0.001 * tick, -0.002, 0.0)
+            return {"SurfaceCmd": v if self.as_record else dict(zip(PROTOCOL.message("SurfaceCmd").fields, v))}
+
+    class Receiver(NodeLogic):
+        name = "servo"
+        dbc_nodes = ("SERVO_ELEV",)
+        consumes = {"SurfaceCmd": "fbw"}
+
+        def init(self, ctx):
+            super().init(ctx)
+            self.seen = []
+
+        def step(self, tick, inbox):
+            self.seen.append(inbox.get("SurfaceCmd"))
+            return {}
+
+    runs = []
+    for as_record in (False, True):
+        frames = []
+        rx = Receiver()
+        router = OfflineRouter(PROTOCOL, [Sender(as_record), rx], quantise=quantise,
+                               frame_sink=lambda bus, fid, data, tick: frames.append((bus, fid, data, tick)))
+        router.run(20)
+        runs.append((frames, rx.seen))
+    assert runs[0] == runs[1]
+    assert runs[0][1][5]["de_cmd_rad"] == pytest.approx(0.004, abs=5e-6 if quantise else 0.0)
