@@ -221,6 +221,7 @@ class BusRunner:
         #: frames sent, per bus and message name (the log is checked against these)
         self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in self.buses}
         self.dt_ns = round(dt_s * 1e9)
+        self._on_my_buses: dict[str, bool] = {}
         self.tick = 0
         self._tx = TxBank(protocol)
         self._wall0 = time.monotonic()
@@ -277,7 +278,7 @@ class BusRunner:
         import can
 
         ch = self._tx.channel(name)
-        data = bytes(ch.encode(values))
+        data = ch.encode_frame(values)  # encoded once: these bytes go on the bus and into the log
         bus = ch.codec.bus
         msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
         try:
@@ -296,8 +297,12 @@ class BusRunner:
             self._rec.frame(self._rec_bus[bus], frame_id, data, self.tick, self.log_time_ns())
 
     def _send_outputs(self, outputs: Mapping[str, Mapping[str, float]]) -> None:
+        mine = self._on_my_buses
         for name, values in outputs.items():
-            if self.protocol.message(name).bus in self.buses:
+            on = mine.get(name)
+            if on is None:
+                on = mine[name] = self.protocol.message(name).bus in self.buses
+            if on:
                 self._send(name, values)
 
     def _send_raw(self, bus: str, frame_id: int, data: bytes, name: str) -> None:
