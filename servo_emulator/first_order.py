@@ -26,15 +26,24 @@ import functools
 import math
 from typing import Mapping, NamedTuple
 
+import numpy as np
+from numba import njit
+
 from servo_emulator import model as nl
 from servo_emulator.model import AxisInputs, AxisOutputs, AxisState
 from servo_emulator.params import ServoAxisParams, ServoParams
 
 __all__ = ["FirstOrderCoeffs", "FirstOrderState", "prepare", "step", "MODELS", "ServoAxis",
-           "ServoBank"]
+           "ServoBank", "pack_axis", "first_order_step", "servo_step", "servo_step_rows"]
 
 #: actuator models, in the order of the DBC value table ``ActuatorModel`` (0, 1)
 MODELS = ("nonlinear", "first_order")
+
+
+# coefficient row of one axis: the non-linear model's (model.C_*) followed by these
+F_ALPHA = nl.N_COEFF
+F_RATE_DT = nl.N_COEFF + 1
+N_AXIS_COEFF = nl.N_COEFF + 2
 
 
 class FirstOrderCoeffs(NamedTuple):
@@ -44,6 +53,8 @@ class FirstOrderCoeffs(NamedTuple):
     rate_dt: float
     lo: float
     hi: float
+    packed: np.ndarray | None = None
+    """the axis's coefficient row for :func:`servo_step` (:func:`pack_axis`)"""
 
 
 class FirstOrderState(NamedTuple):
@@ -58,12 +69,95 @@ def prepare(params: ServoAxisParams, dt: float) -> FirstOrderCoeffs:
     return FirstOrderCoeffs(params=params, dt=float(dt),
                             alpha=1.0 - math.exp(-params.first_order_rad_s * dt),
                             rate_dt=params.rate_limit_rad_s * dt,
-                            lo=params.stop_min_rad, hi=params.stop_max_rad)
+                            lo=params.stop_min_rad, hi=params.stop_max_rad,
+                            packed=pack_axis(params, dt))
+
+
+def pack_axis(params: ServoAxisParams, dt: float) -> np.ndarray:
+    """One axis's coefficient row (``N_AXIS_COEFF``): non-linear and first-order coefficients."""
+    row = np.empty(N_AXIS_COEFF)
+    row[:nl.N_COEFF] = nl.prepare(params, dt).packed
+    row[F_ALPHA] = 1.0 - math.exp(-params.first_order_rad_s * dt)
+    row[F_RATE_DT] = params.rate_limit_rad_s * dt
+    return row
+
+
+@njit(cache=True)
+def first_order_step(c, s, out):
+    """Advance the first-order model one sample in place: the kernel of :func:`step`.
+
+    ``c`` is the axis row of :func:`pack_axis`, ``s`` its state row (the model's surface in
+    ``model.S_FO_D``), ``out`` the non-linear model's output row of this sample, overwritten with
+    the first-order surface and servo positions, ``rate_limited`` and the stop-capped headroom.
+    """
+    if out[nl.O_ENGAGED] == 0.0:
+        s[nl.S_FO_D] = out[nl.O_SURFACE]
+        return
+    lo = c[nl.C_LO]
+    hi = c[nl.C_HI]
+    rate_dt = c[F_RATE_DT]
+    d = s[nl.S_FO_D]
+    dd = c[F_ALPHA] * (out[nl.O_CMD_DELAYED] - d)
+    rate_limited = False
+    if dd > rate_dt:
+        dd = rate_dt
+        rate_limited = True
+    elif dd < -rate_dt:
+        dd = -rate_dt
+        rate_limited = True
+    d += dd
+    d = hi if d > hi else (lo if d < lo else d)
+    # the angle headroom is the non-linear model's, capped by this model's distance to the stops
+    up = out[nl.O_UP_RAD]
+    dn = out[nl.O_DOWN_RAD]
+    out[nl.O_UP_RAD] = up if up < hi - d else hi - d
+    out[nl.O_DOWN_RAD] = dn if dn < d - lo else d - lo
+    out[nl.O_SURFACE] = d
+    out[nl.O_SERVO] = d
+    out[nl.O_RATE_LIMITED] = 1.0 if rate_limited else 0.0
+    s[nl.S_FO_D] = d
+
+
+@njit(cache=True)
+def servo_step(c, s, u, out, nl_out):
+    """One sample of one axis in place: the non-linear model and, when selected, the first order.
+
+    The kernel of :meth:`ServoAxis.step` (see there for the hinge-moment transfer). ``c`` is the
+    row of :func:`pack_axis`, ``s`` the state row (``model.S_FO_ON`` non-zero selects the first
+    order), ``u`` the input row (``model.I_*``); ``out`` receives the selected model's outputs and
+    ``nl_out`` the non-linear model's.
+    """
+    h = u[nl.I_H]
+    fo = s[nl.S_FO_ON] != 0.0
+    if fo:
+        grad = u[nl.I_GRAD]
+        if not math.isfinite(grad):
+            grad = c[nl.C_GRAD]
+        offset = s[nl.S_D] - s[nl.S_FO_D]
+        if offset != 0.0:
+            h = h + grad * offset
+    nl.axis_step(c, s, u[nl.I_CMD], h, u[nl.I_ALT], u[nl.I_ENGAGED], u[nl.I_MECH], u[nl.I_FORCE],
+                 u[nl.I_GRAD], u[nl.I_FAULT], nl_out)
+    for k in range(nl.N_OUT):
+        out[k] = nl_out[k]
+    if fo:
+        first_order_step(c, s, out)
+    else:
+        s[nl.S_FO_D] = out[nl.O_SURFACE]
+
+
+@njit(cache=True)
+def servo_step_rows(C, S, U, OUT, NL_OUT):
+    """:func:`servo_step` for every row of the 2-D arrays (one axis, or one run, per row)."""
+    for k in range(C.shape[0]):
+        servo_step(C[k], S[k], U[k], OUT[k], NL_OUT[k])
 
 
 def step(coeffs: FirstOrderCoeffs, state: FirstOrderState, nl_out: AxisOutputs
          ) -> tuple[AxisOutputs, FirstOrderState]:
     """Advance the first-order model one sample beside the non-linear one.
+
+    The pure face of :func:`first_order_step`.
 
     Parameters
     ----------
@@ -79,26 +173,11 @@ def step(coeffs: FirstOrderCoeffs, state: FirstOrderState, nl_out: AxisOutputs
         ``nl_out`` with the surface and servo positions, ``rate_limited`` and the stop-capped
         headroom in rad of the first-order model.
     """
-    c = coeffs
-    if not nl_out.engaged:
-        return nl_out, FirstOrderState(nl_out.surface_rad)
-    d = state.surface_rad
-    dd = c.alpha * (nl_out.cmd_delayed_rad - d)
-    rate_limited = False
-    if dd > c.rate_dt:
-        dd = c.rate_dt
-        rate_limited = True
-    elif dd < -c.rate_dt:
-        dd = -c.rate_dt
-        rate_limited = True
-    d += dd
-    d = c.hi if d > c.hi else (c.lo if d < c.lo else d)
-    # the angle headroom is the non-linear model's, capped by this model's distance to the stops
-    up = nl_out.headroom_up_rad if nl_out.headroom_up_rad < c.hi - d else c.hi - d
-    dn = nl_out.headroom_down_rad if nl_out.headroom_down_rad < d - c.lo else d - c.lo
-    out = nl_out._replace(surface_rad=d, servo_rad=d, rate_limited=rate_limited,
-                          headroom_up_rad=up, headroom_down_rad=dn)
-    return out, FirstOrderState(d)
+    s = np.zeros(nl.S_LINE + 1)
+    s[nl.S_FO_D] = state.surface_rad
+    out = np.array(nl_out, dtype=float)
+    first_order_step(coeffs.packed, s, out)
+    return nl.outputs_from_array(out), FirstOrderState(float(s[nl.S_FO_D]))
 
 
 def _check_model(name: str) -> str:
@@ -109,11 +188,14 @@ def _check_model(name: str) -> str:
     return name
 
 
+
+
 class ServoAxis:
     """One servo axis: the non-linear model always, the first order beside it when selected.
 
-    A thin stateful shell around the pure steps (:func:`servo_emulator.model.step`,
-    :func:`step`) for a node's 1 kHz loop.
+    A thin stateful shell around the kernel :func:`servo_step` for a node's 1 kHz loop; the state
+    lives in float64 rows (``coeffs``, ``state_row``, ``inputs``, ``outputs``, ``nl_outputs``),
+    which a :class:`ServoBank` shares with its other axes.
 
     Parameters
     ----------
@@ -124,29 +206,71 @@ class ServoAxis:
         Which model's surface position :meth:`step` reports; switch with :meth:`set_model`.
     surface_rad, hinge_moment_nm : float
         Initial (declutched, at rest) surface position and hinge moment.
+    rows : (coeffs, state, inputs, outputs, nl_outputs) float64 rows to work in, or None to
+        allocate them (a bank passes rows of its 2-D arrays).
     """
 
     def __init__(self, params: ServoAxisParams, dt: float = 1e-3, model: str = "nonlinear",
-                 surface_rad: float = 0.0, hinge_moment_nm: float = 0.0) -> None:
+                 surface_rad: float = 0.0, hinge_moment_nm: float = 0.0, *, rows=None) -> None:
         self.params = params
         self.dt = float(dt)
         self._nl = nl.prepare(params, self.dt)
         self._fo = prepare(params, self.dt)
+        self.n_delay = self._nl.n_delay
+        if rows is None:
+            rows = (self._fo.packed.copy(), np.zeros(nl.state_size(self.n_delay)), np.zeros(nl.N_IN),
+                    np.zeros(nl.N_OUT), np.zeros(nl.N_OUT))
+        self.coeffs, self.state_row, self.inputs, self.outputs, self.nl_outputs = rows
+        self.coeffs[:] = self._fo.packed
         self.model = _check_model(model)
         self.reset(surface_rad, hinge_moment_nm)
 
+    @property
+    def model(self) -> str:
+        """The reported model, ``"nonlinear"`` or ``"first_order"``."""
+        return MODELS[int(self.state_row[nl.S_FO_ON])]
+
+    @model.setter
+    def model(self, name: str) -> None:
+        self.state_row[nl.S_FO_ON] = MODELS.index(name)
+
+    @property
+    def state(self) -> AxisState:
+        """The non-linear model's state."""
+        return nl.state_from_array(self.state_row, self.n_delay)
+
+    @state.setter
+    def state(self, value: AxisState) -> None:
+        nl.state_array(value, self.n_delay, out=self.state_row)
+
+    @property
+    def fo_state(self) -> FirstOrderState:
+        """The first-order model's state."""
+        return FirstOrderState(float(self.state_row[nl.S_FO_D]))
+
+    @fo_state.setter
+    def fo_state(self, value: FirstOrderState) -> None:
+        self.state_row[nl.S_FO_D] = value.surface_rad
+
+    @property
+    def nonlinear(self) -> AxisOutputs | None:
+        """The non-linear model's outputs of the last step (the flags' source), None before one."""
+        return nl.outputs_from_array(self.nl_outputs) if self._stepped else None
+
     def reset(self, surface_rad: float = 0.0, hinge_moment_nm: float = 0.0) -> None:
         """Declutched at rest at ``surface_rad`` (the controls hold it against the hinge moment)."""
-        self.state: AxisState = nl.initial_state(self.params, surface_rad,
-                                                 hinge_moment_nm=hinge_moment_nm)
-        self.fo_state = FirstOrderState(self.state.surface_rad)
-        self.nonlinear: AxisOutputs | None = None
+        fo_on = self.state_row[nl.S_FO_ON]
+        self.state_row[:] = 0.0
+        self.state_row[nl.S_FO_ON] = fo_on
+        self.state = nl.initial_state(self.params, surface_rad, hinge_moment_nm=hinge_moment_nm)
+        self.state_row[nl.S_FO_D] = self.state_row[nl.S_D]
+        self._stepped = False
 
     def set_model(self, name: str) -> None:
         """Select the reported model; bumpless (the first order starts from the present surface)."""
         name = _check_model(name)
-        if name != self.model and name == "first_order" and self.nonlinear is not None:
-            self.fo_state = FirstOrderState(self.nonlinear.surface_rad)
+        if name != self.model and name == "first_order" and self._stepped:
+            self.state_row[nl.S_FO_D] = self.nl_outputs[nl.O_SURFACE]
         self.model = name
 
     def step(self, inputs: AxisInputs) -> AxisOutputs:
@@ -158,24 +282,19 @@ class ServoAxis:
         plant's gradient when sent, else ``hinge_gradient_nm_rad``), so its load, and hence its
         flags, belong to the deflection it actually reached.
         """
-        if self.model == "first_order":
-            grad = inputs.hinge_gradient_nm_rad
-            if not math.isfinite(grad):
-                grad = self.params.hinge_gradient_nm_rad
-            offset = self.state.surface_rad - self.fo_state.surface_rad
-            if offset:
-                inputs = inputs._replace(hinge_moment_nm=inputs.hinge_moment_nm + grad * offset)
-        out, self.state = nl.step(self._nl, self.state, inputs, self.dt)
-        self.nonlinear = out
-        if self.model == "first_order":
-            out, self.fo_state = step(self._fo, self.fo_state, out)
-        else:
-            self.fo_state = FirstOrderState(out.surface_rad)
-        return out
+        nl.write_inputs(self.inputs, inputs)
+        servo_step(self.coeffs, self.state_row, self.inputs, self.outputs, self.nl_outputs)
+        self._stepped = True
+        return nl.outputs_from_array(self.outputs)
 
 
 class ServoBank:
     """The fitted servos (elevator, aileron, optional rudder) with one model switch.
+
+    The axes work in rows of shared 2-D float64 arrays, one row per axis in the order of
+    ``names``: a node writes ``inputs`` (``model.I_*`` columns), calls :meth:`step_arrays` and
+    reads ``outputs`` (``model.O_*``; ``nl_outputs`` for the non-linear model's), one kernel call
+    per tick with nothing allocated.
 
     Parameters
     ----------
@@ -193,14 +312,26 @@ class ServoBank:
         self.params = params
         init = dict(surface_rad or {})
         loads = dict(hinge_moment_nm or {})
+        fitted = params.axes()
         for label, given in (("surface_rad", init), ("hinge_moment_nm", loads)):
-            unknown = set(given) - set(params.axes())
+            unknown = set(given) - set(fitted)
             if unknown:
                 raise KeyError(f"{label}: no fitted axis {sorted(unknown)}")
+        self.names = tuple(fitted)
+        n = len(self.names)
+        width = max(nl.state_size(nl.prepare(p, float(dt)).n_delay) for p in fitted.values())
+        self.coeffs = np.zeros((n, N_AXIS_COEFF))
+        self.state_rows = np.zeros((n, width))
+        self.inputs = np.zeros((n, nl.N_IN))
+        self.outputs = np.zeros((n, nl.N_OUT))
+        self.nl_outputs = np.zeros((n, nl.N_OUT))
         self.axes: dict[str, ServoAxis] = {
-            name: ServoAxis(p, dt, params.model, init.get(name, 0.0), loads.get(name, 0.0))
-            for name, p in params.axes().items()}
+            name: ServoAxis(p, dt, params.model, init.get(name, 0.0), loads.get(name, 0.0),
+                            rows=(self.coeffs[k], self.state_rows[k], self.inputs[k], self.outputs[k],
+                                  self.nl_outputs[k]))
+            for k, (name, p) in enumerate(fitted.items())}
         self.model = params.model
+        self._stepped = False
 
     def set_model(self, name: str) -> None:
         """Switch every axis between ``"nonlinear"`` and ``"first_order"`` (run time, bumpless)."""
@@ -214,6 +345,14 @@ class ServoBank:
         if missing:
             raise KeyError(f"no inputs for fitted axis {missing}")
         return {name: axis.step(inputs[name]) for name, axis in self.axes.items()}
+
+    def step_arrays(self) -> None:
+        """Step every axis on the present ``inputs`` rows; results in ``outputs``, ``nl_outputs``."""
+        servo_step_rows(self.coeffs, self.state_rows, self.inputs, self.outputs, self.nl_outputs)
+        if not self._stepped:
+            for axis in self.axes.values():
+                axis._stepped = True
+            self._stepped = True
 
     def nonlinear_outputs(self) -> dict[str, AxisOutputs | None]:
         """The non-linear model's last outputs per axis (the flags' source)."""
