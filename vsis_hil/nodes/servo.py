@@ -15,7 +15,9 @@ from typing import Mapping
 
 from servo_emulator.first_order import ServoBank
 from servo_emulator.interlock import INTERLOCK, Interlock, InterlockInputs, Reason, State, initial_state
-from servo_emulator.model import AxisInputs
+from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H, I_MECH, O_CMD_DELAYED, O_CURRENT,
+                                   O_DOWN_A, O_DOWN_RAD, O_ENGAGED, O_FAULT, O_I_MAX, O_LOAD, O_OVERPOWERED, O_RED,
+                                   O_SAT, O_SERVO, O_SURFACE, O_TL, O_UP_A, O_UP_RAD, AxisOutputs, outputs_from_array)
 from servo_emulator.params import InterlockParams, ServoParams
 from vsis_hil.nodes.base import Inbox, NodeLogic
 from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
@@ -58,8 +60,12 @@ class ServoNode(NodeLogic):
             self._status_cycle.setdefault(a, max(1, round(cyc / (ctx.dt_s * 1000))))
         self._aux_cycle = max(1, round((proto.message("ElevatorServoAux").cycle_time_ms or 20) / (ctx.dt_s * 1000)))
         self._il_cycle = max(1, round((proto.message("InterlockStatus").cycle_time_ms or 20) / (ctx.dt_s * 1000)))
-        self.last_out: dict = {}
         self.events: list[dict] = []
+        # per-axis names and rows of the bank's arrays, resolved once (the tick allocates no inputs)
+        self._rows = tuple(self.bank.names.index(a) for a in self.axes)
+        self._keys = tuple((f"{_AXES[a][1]}_mech_rad", f"{_AXES[a][1]}_cmd_rad", f"h{_AXES[a][1][1]}_nm",
+                            self.trim_rad.get(a, 0.0)) for a in self.axes)
+        self._force_key = tuple({"elevator": "column_force_n", "aileron": "wheel_force_n"}.get(a) for a in self.axes)
         self.sat_ticks = {a: 0 for a in self.axes}
         self.active_ticks = 0
 
@@ -123,20 +129,25 @@ class ServoNode(NodeLogic):
         air = inbox.get("SensorAirData2") or {}
         sp = inbox.get("SafetyPilotPanel") or {}
         alt = float(air.get("alt_m", 0.0))
-        engaged = self.il_out is not None and self.il_out.active
-        forces = {"elevator": float(sp.get("column_force_n", 0.0)), "aileron": float(sp.get("wheel_force_n", 0.0)),
-                  "rudder": 0.0}
-        inputs = {}
-        for a in self.axes:
-            _, short = _AXES[a]
-            mech_rad = float(mech.get(f"{short}_mech_rad", self.trim_rad.get(a, 0.0)))
-            cmd_rad = float(cmd[f"{short}_cmd_rad"]) if cmd is not None else mech_rad
-            inputs[a] = AxisInputs(cmd_rad=cmd_rad, hinge_moment_nm=float(loads.get(f"h{short[1]}_nm", 0.0)),
-                                   pressure_alt_m=alt, engaged=engaged, mech_rad=mech_rad,
-                                   sp_force_n=forces[a])
-        outs = self.bank.step(inputs)
-        faults = any(o.fault for o in outs.values())
-        overpowered = any(o.overpowered for o in outs.values())
+        engaged = 1.0 if self.il_out is not None and self.il_out.active else 0.0
+        u = self.bank.inputs
+        for k, (mech_key, cmd_key, hinge_key, trim) in zip(self._rows, self._keys):
+            mech_rad = float(mech.get(mech_key, trim))
+            u[k, I_CMD] = float(cmd[cmd_key]) if cmd is not None else mech_rad
+            u[k, I_H] = float(loads.get(hinge_key, 0.0))
+            u[k, I_ALT] = alt
+            u[k, I_ENGAGED] = engaged
+            u[k, I_MECH] = mech_rad
+            u[k, I_FAULT] = 0.0
+        for k, force_key in zip(self._rows, self._force_key):
+            u[k, I_FORCE] = float(sp.get(force_key, 0.0)) if force_key is not None else 0.0
+        self.bank.step_arrays()
+        o = self.bank.outputs
+        faults = False
+        overpowered = False
+        for k in self._rows:
+            faults = faults or o.item(k, O_FAULT) != 0.0
+            overpowered = overpowered or o.item(k, O_OVERPOWERED) != 0.0
         il_in = self._interlock_inputs(inbox, faults, overpowered)
         prev_state = self.il_out.state if self.il_out is not None else State.DECLUTCHED
         self.il_out, self.il_state = self.interlock_logic.step(self.interlock_params, self.il_state, il_in)
@@ -149,41 +160,50 @@ class ServoNode(NodeLogic):
         active = il.active
         self.active_ticks += active
         out: dict[str, dict] = {}
-        for a in self.axes:
-            o = outs[a]
-            self.sat_ticks[a] += bool(o.saturated)
+        proto = self.ctx.protocol
+        model_code = int(self.bank.model == "first_order")
+        for a, k in zip(self.axes, self._rows):
+            sat = o.item(k, O_SAT) != 0.0
+            self.sat_ticks[a] += sat
             if tick % self._status_cycle[a] == 0:
-                out[f"{_AXES[a][0]}ServoStatus"] = self.ctx.protocol.message(f"{_AXES[a][0]}ServoStatus").clip({
-                    "surface_rad": o.surface_rad, "servo_rad": o.servo_rad, "current_a": o.current_a,
-                    "engaged": int(o.engaged), "active": int(active), "saturated": int(o.saturated),
-                    "torque_limited": int(o.torque_limited), "fault": int(o.fault),
-                    "reduction_active": int(o.reduction_active)})
+                name = f"{_AXES[a][0]}ServoStatus"
+                out[name] = proto.message(name).clip({
+                    "surface_rad": o.item(k, O_SURFACE), "servo_rad": o.item(k, O_SERVO),
+                    "current_a": o.item(k, O_CURRENT), "engaged": int(o.item(k, O_ENGAGED) != 0.0),
+                    "active": int(active), "saturated": int(sat), "torque_limited": int(o.item(k, O_TL) != 0.0),
+                    "fault": int(o.item(k, O_FAULT) != 0.0), "reduction_active": int(o.item(k, O_RED) != 0.0)})
             if tick % self._aux_cycle == 0:
-                out[f"{_AXES[a][0]}ServoAux"] = self.ctx.protocol.message(f"{_AXES[a][0]}ServoAux").clip({
-                    "headroom_up_a": o.headroom_up_a, "headroom_down_a": o.headroom_down_a,
-                    "headroom_up_rad": o.headroom_up_rad, "headroom_down_rad": o.headroom_down_rad,
-                    "i_max_a": o.i_max_a, "actuator_model": int(self.bank.model == "first_order")})
+                name = f"{_AXES[a][0]}ServoAux"
+                out[name] = proto.message(name).clip({
+                    "headroom_up_a": o.item(k, O_UP_A), "headroom_down_a": o.item(k, O_DOWN_A),
+                    "headroom_up_rad": o.item(k, O_UP_RAD), "headroom_down_rad": o.item(k, O_DOWN_RAD),
+                    "i_max_a": o.item(k, O_I_MAX), "actuator_model": model_code})
         if tick % self._il_cycle == 0 or il.event != Reason.NONE:
             out["InterlockStatus"] = {
                 "state": int(il.state), "reason": int(il.last_reason), "armed_pitch": int(il.armed_pitch),
                 "armed_roll": int(il.armed_roll), "fault_latched": int(il.fault_latched),
                 "event_count": il.event_count % 256}
-        self.last_out = outs
         if tick % 10 == 0:
             diag = {"interlock_state": int(il.state), "cmd_age_ticks": il.cmd_age_ticks,
                     "e2e_errors": il.e2e_errors, "hands_off": int(il.hands_off)}
-            for a in self.axes:
-                o = outs[a]
+            for a, k in zip(self.axes, self._rows):
                 _, short = _AXES[a]
-                diag.update({f"{short}_surface_rad": o.surface_rad, f"{short}_servo_rad": o.servo_rad,
-                             f"{short}_cmd_rad": inputs[a].cmd_rad, f"{short}_cmd_delayed_rad": o.cmd_delayed_rad,
-                             f"{short}_current_a": o.current_a, f"{short}_i_max_a": o.i_max_a,
-                             f"{short}_load_current_a": o.load_current_a, f"{short}_saturated": int(o.saturated),
-                             f"{short}_headroom_up_rad": o.headroom_up_rad,
-                             f"{short}_headroom_down_rad": o.headroom_down_rad,
-                             f"{short}_hinge_nm": inputs[a].hinge_moment_nm})
+                diag.update({f"{short}_surface_rad": o.item(k, O_SURFACE), f"{short}_servo_rad": o.item(k, O_SERVO),
+                             f"{short}_cmd_rad": u.item(k, I_CMD), f"{short}_cmd_delayed_rad": o.item(k, O_CMD_DELAYED),
+                             f"{short}_current_a": o.item(k, O_CURRENT), f"{short}_i_max_a": o.item(k, O_I_MAX),
+                             f"{short}_load_current_a": o.item(k, O_LOAD), f"{short}_saturated": int(o.item(k, O_SAT) != 0.0),
+                             f"{short}_headroom_up_rad": o.item(k, O_UP_RAD),
+                             f"{short}_headroom_down_rad": o.item(k, O_DOWN_RAD),
+                             f"{short}_hinge_nm": u.item(k, I_H)})
             self.ctx.log("/diag/servo", diag)
         return out
+
+    @property
+    def last_out(self) -> dict[str, AxisOutputs]:
+        """The servo outputs of the last tick per axis (built on demand; the tick keeps arrays)."""
+        if not self.bank._stepped:
+            return {}
+        return {a: outputs_from_array(self.bank.outputs[k]) for a, k in zip(self.axes, self._rows)}
 
     def finish(self) -> dict:
         dt = self.ctx.dt_s

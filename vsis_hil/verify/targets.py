@@ -28,6 +28,7 @@ import threading
 from typing import Mapping
 
 from servo_emulator.interlock import INTERLOCK, Interlock
+from servo_emulator.model import I_FAULT
 from servo_emulator.params import InterlockParams, ServoParams
 from vsis_hil.errors import NodeError
 
@@ -79,6 +80,13 @@ class _FaultBank:
         if any(self._faults.values()):
             inputs = {a: (i._replace(fault_inject=True) if self._faults.get(a) else i) for a, i in inputs.items()}
         return self._bank.step(inputs)
+
+    def step_arrays(self) -> None:
+        # the node's fast path: the fault port sets the input row's fault flag the node cleared
+        for k, name in enumerate(self._bank.names):
+            if self._faults.get(name):
+                self._bank.inputs[k, I_FAULT] = 1.0
+        self._bank.step_arrays()
 
     def __getattr__(self, name):
         return getattr(self._bank, name)
