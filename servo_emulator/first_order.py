@@ -218,7 +218,7 @@ class ServoAxis:
         self._fo = prepare(params, self.dt)
         self.n_delay = self._nl.n_delay
         if rows is None:
-            rows = (self._fo.packed.copy(), np.zeros(nl.state_size(self.n_delay)), np.zeros(nl.N_IN),
+            rows = (self._fo.packed.copy(), np.zeros(nl.state_size(self.n_delay)), np.array(AxisInputs(), dtype=float),
                     np.zeros(nl.N_OUT), np.zeros(nl.N_OUT))
         self.coeffs, self.state_row, self.inputs, self.outputs, self.nl_outputs = rows
         self.coeffs[:] = self._fo.packed
@@ -322,7 +322,9 @@ class ServoBank:
         width = max(nl.state_size(nl.prepare(p, float(dt)).n_delay) for p in fitted.values())
         self.coeffs = np.zeros((n, N_AXIS_COEFF))
         self.state_rows = np.zeros((n, width))
-        self.inputs = np.zeros((n, nl.N_IN))
+        # input rows start at the AxisInputs defaults, so a field a caller never writes means
+        # what its default does (a NaN hinge gradient: use the parameter)
+        self.inputs = np.tile(np.array(AxisInputs(), dtype=float), (n, 1))
         self.outputs = np.zeros((n, nl.N_OUT))
         self.nl_outputs = np.zeros((n, nl.N_OUT))
         self.axes: dict[str, ServoAxis] = {
