@@ -36,6 +36,7 @@ BATCH_SIZES = (1, 64, 512)
 _COMPILE_PROBE = r"""
 import json, time
 t0 = time.perf_counter()
+c0 = time.process_time()
 import numba
 from servo_emulator import model
 from servo_emulator.first_order import ServoBank, ServoAxis
@@ -50,7 +51,9 @@ model.step(model.prepare(p, 1e-3), model.initial_state(p), model.AxisInputs(enga
 ServoAxis(p, 1e-3, model="first_order").step(model.AxisInputs(engaged=True))
 BatchServoAxis(p, 4, 1e-3).step(0.0, 0.0, 0.0, True, 0.0)
 t3 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "bank_first_call_s": t2 - t1, "other_paths_s": t3 - t2}))
+c3 = time.process_time()
+print(json.dumps({"import_s": t1 - t0, "bank_first_call_s": t2 - t1, "other_paths_s": t3 - t2,
+                  "cpu_s": c3 - c0}))
 """
 
 
@@ -171,7 +174,7 @@ def main(argv=None) -> None:
         print(f"{name:58} {us / axes:11.3f} {b_us / b_axes:14.2f} {b_us / us:7.1f} {us / 10.0:9.3f}")
     for label, t in (("cold (empty cache)", cold), ("warm (from the cache)", warm)):
         print(f"kernels {label}: import {t['import_s']:.2f} s, first bank call {t['bank_first_call_s']:.2f} s, "
-              f"tuple/first-order/batch paths {t['other_paths_s']:.2f} s")
+              f"tuple/first-order/batch paths {t['other_paths_s']:.2f} s (wall); {t['cpu_s']:.2f} s CPU in all")
 
 
 if __name__ == "__main__":
