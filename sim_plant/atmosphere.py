@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 T0_K = 288.15
 P0_PA = 101325.0
@@ -36,8 +37,9 @@ K_STRAT_1_M = G0_M_S2 / (R_J_KG_K * T11_K)
 __all__ = ["isa", "isa_array", "cas_from_tas", "tas_from_cas", "T0_K", "P0_PA", "RHO0_KG_M3", "A0_M_S"]
 
 
+@njit(cache=True)
 def isa(alt_m: float) -> tuple[float, float, float, float]:
-    """ISA state at a geometric altitude.
+    """ISA state at a geometric altitude (a compiled kernel, callable from njit code).
 
     Returns
     -------

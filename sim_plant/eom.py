@@ -37,10 +37,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Sequence
 
+import numpy as np
 
 from sim_plant import atmosphere as isa_mod
+from sim_plant import kernels
 from sim_plant.coefficients import CoefficientSet, load_coefficient_set
 from sim_plant.params import AircraftParams
 
@@ -53,7 +55,7 @@ AUX_NAMES: tuple[str, ...] = ("tas_m_s", "alpha_body_rad", "beta_rad", "qbar_pa"
 N_STATE = len(STATE_NAMES)
 IX = {name: i for i, name in enumerate(STATE_NAMES)}
 
-__all__ = ["STATE_NAMES", "INPUT_NAMES", "AUX_NAMES", "N_STATE", "IX", "AeroReference", "PlantModel", "ControlInputs", "rk4",
+__all__ = ["STATE_NAMES", "INPUT_NAMES", "AUX_NAMES", "N_STATE", "IX", "AeroReference", "PlantModel", "ControlInputs",
            "quat_from_euler", "euler_from_quat"]
 
 
@@ -97,7 +99,8 @@ class PlantModel:
     """The equations of motion with every coefficient precomputed for one aircraft and reference.
 
     ``rhs(x, u, gust, full=False)`` is the state derivative (a pure function of its arguments);
-    ``step(x, u, gust, dt)`` one RK4 step. ``x`` is a sequence of 14 floats (:data:`STATE_NAMES`),
+    ``step(x, u, gust, dt)`` one RK4 step. Both evaluate the compiled kernels of
+    :mod:`sim_plant.kernels` on the packed parameters ``k``. ``x`` is a sequence of 14 floats (:data:`STATE_NAMES`),
     ``u`` of 5 (:data:`INPUT_NAMES`), ``gust`` the body-axis gust velocity ``(ug, vg, wg)`` [m/s]
     added to the wind (held over the step). Both return tuples of floats.
 
@@ -119,7 +122,8 @@ class PlantModel:
         self.coefficients = coefficients or load_coefficient_set(aircraft.coefficient_set)
         self.wind_ned_m_s = tuple(float(w) for w in wind_ned_m_s)
         self.constants = self._constants()
-        self.rhs: Callable = _make_rhs(self.constants)
+        #: the packed parameter vector of :mod:`sim_plant.kernels` (no hinge moments, accelerometer at the cg)
+        self.k = kernels.pack_plant(self.constants, reference.alpha_rad)
 
     def _constants(self) -> dict:
         ac, ref, cs = self.aircraft, self.reference, self.coefficients
@@ -146,170 +150,26 @@ class PlantModel:
             wn=wn, we=we, wd=wd,
         )
 
-    def step(self, x: Sequence[float], u: Sequence[float], gust: Sequence[float], dt: float) -> tuple:
-        """One classical RK4 step of length ``dt`` [s]; the quaternion is renormalised."""
-        return rk4(self.rhs, x, u, gust, dt)
+    def rhs(self, x: Sequence[float], u: Sequence[float], gust: Sequence[float], full: bool = False):
+        """State derivative (14 floats); with ``full`` also the :data:`AUX_NAMES` values (9 floats).
 
-
-def _axpy(x: Sequence[float], k: Sequence[float], h: float) -> tuple:
-    """``x + h k`` for the 14 states, unrolled: twice as fast as a comprehension in the hot loop."""
-    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13 = x
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13 = k
-    return (x0 + h * k0, x1 + h * k1, x2 + h * k2, x3 + h * k3, x4 + h * k4, x5 + h * k5, x6 + h * k6,
-            x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11, x12 + h * k12, x13 + h * k13)
-
-
-def rk4(rhs: Callable, x: Sequence[float], u: Sequence[float], gust: Sequence[float], dt: float,
-        k1: Sequence[float] | None = None) -> tuple:
-    """Classical fourth-order Runge-Kutta step of the 14-state model, quaternion renormalised.
-
-    ``k1``, the derivative at ``x``, may be passed when the caller has it already.
-    """
-    h2 = 0.5 * dt
-    if k1 is None:
-        k1 = rhs(x, u, gust)
-    k2 = rhs(_axpy(x, k1, h2), u, gust)
-    k3 = rhs(_axpy(x, k2, h2), u, gust)
-    k4 = rhs(_axpy(x, k3, dt), u, gust)
-    h6 = dt / 6.0
-    s = [b1 + 2.0 * (b2 + b3) + b4 for b1, b2, b3, b4 in zip(k1, k2, k3, k4)]
-    y0, y1, y2, y3, y4, y5, q0, q1, q2, q3, y10, y11, y12, y13 = _axpy(x, s, h6)
-    n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    return (y0, y1, y2, y3, y4, y5, q0 * n, q1 * n, q2 * n, q3 * n, y10, y11, y12, y13)
-
-
-def _make_rhs(k: dict) -> Callable:
-    """The state derivative as a closure over plain floats: the hot path of the single aircraft."""
-    m, g, S, c, b = k["m"], k["g"], k["S"], k["c"], k["b"]
-    inv_m = 1.0 / m
-    half_b = 0.5 * b
-    inv_vr, de_r, tab_r = k["inv_vr"], k["de_r"], k["tab_r"]
-    cos_ar, sin_ar = k["cos_ar"], k["sin_ar"]
-    CX_r, CZ_r, Cm_r = k["CX_r"], k["CZ_r"], k["Cm_r"]
-    CXu, CXa, CXad, CXq, CXde = k["CXu"], k["CXa"], k["CXad"], k["CXq"], k["CXde"]
-    CZu, CZa, CZad, CZq, CZde, CZtab = k["CZu"], k["CZa"], k["CZad"], k["CZq"], k["CZde"], k["CZtab"]
-    Cmu, Cma, Cmad, Cmq, Cmde, Cmtab = k["Cmu"], k["Cma"], k["Cmad"], k["Cmq"], k["Cmde"], k["Cmtab"]
-    CYb, CYbd, CYp, CYr, CYda, CYdr = k["CYb"], k["CYbd"], k["CYp"], k["CYr"], k["CYda"], k["CYdr"]
-    Clb, Clp, Clr, Clda, Cldr = k["Clb"], k["Clp"], k["Clr"], k["Clda"], k["Cldr"]
-    Cnb, Cnbd, Cnp, Cnr, Cnda, Cndr = k["Cnb"], k["Cnbd"], k["Cnp"], k["Cnr"], k["Cnda"], k["Cndr"]
-    c1, c2, c3, c4, c5, c6, c7, c8, c9 = (k[f"c{i}"] for i in range(1, 10))
-    t_max, lapse, lapse_strat, inv_tau = k["thrust_max"], k["lapse"], k["lapse_strat"], k["inv_tau"]
-    wn, we, wd = k["wn"], k["we"], k["wd"]
-    has_wind = (wn, we, wd) != (0.0, 0.0, 0.0)
-    has_bdot = (CYbd, Cnbd) != (0.0, 0.0)
-    qS_CXad_c = S * CXad * c * inv_m      # times qbar/V: X per unit alpha_dot, per unit mass
-    qS_CZad_c = S * CZad * c * inv_m
-    qS_CYbd_b = S * CYbd * b * inv_m
-    T0, L0, EXP_RHO, RHO0 = isa_mod.T0_K, isa_mod.LAPSE_K_M, isa_mod.EXP_RHO, isa_mod.RHO0_KG_M3
-    H11, RHO11, K11 = isa_mod.H_TROPOPAUSE_M, isa_mod.RHO11_KG_M3, isa_mod.K_STRAT_1_M
-    sqrt, atan2, asin, exp = math.sqrt, math.atan2, math.asin, math.exp
-
-    def rhs(x, u, gust, full=False):
-        uu, vv, ww, p, q, r, q0, q1, q2, q3, _n, _e, h, thr = x
-        de, da, dr, tab, throttle = u
-        # direction cosines, body <- NED
-        q00, q11, q22, q33 = q0 * q0, q1 * q1, q2 * q2, q3 * q3
-        q01, q02, q03, q12, q13, q23 = q0 * q1, q0 * q2, q0 * q3, q1 * q2, q1 * q3, q2 * q3
-        c11 = q00 + q11 - q22 - q33
-        c12 = 2.0 * (q12 + q03)
-        c13 = 2.0 * (q13 - q02)
-        c21 = 2.0 * (q12 - q03)
-        c22 = q00 - q11 + q22 - q33
-        c23 = 2.0 * (q23 + q01)
-        c31 = 2.0 * (q13 + q02)
-        c32 = 2.0 * (q23 - q01)
-        c33 = q00 - q11 - q22 + q33
-        # air-relative velocity
-        if has_wind:
-            wbx = c11 * wn + c12 * we + c13 * wd
-            wby = c21 * wn + c22 * we + c23 * wd
-            wbz = c31 * wn + c32 * we + c33 * wd
-        else:
-            wbx = wby = wbz = 0.0
-        ua = uu - wbx - gust[0]
-        va = vv - wby - gust[1]
-        wa = ww - wbz - gust[2]
-        duw = ua * ua + wa * wa
-        v2 = duw + va * va
-        V = sqrt(v2)
-        inv_v = 1.0 / V
-        alpha = atan2(wa, ua)
-        beta = asin(va * inv_v)
-        # ISA density
-        if h <= H11:
-            th = 1.0 - L0 * h / T0
-            rho = RHO0 * th ** EXP_RHO
-            sig_k = th ** lapse
-        else:
-            rho = RHO11 * exp(-K11 * (h - H11))
-            sig_k = (rho / RHO0) ** lapse_strat
-        qbar = 0.5 * rho * v2
-        qS = qbar * S
-        # non-dimensional motion variables
-        uhat = V * inv_vr - 1.0
-        qhat = q * c * inv_v
-        phat = p * half_b * inv_v
-        rhat = r * half_b * inv_v
-        dde = de - de_r
-        dtab = tab - tab_r
-        CX0 = CX_r + CXu * uhat + CXa * alpha + CXq * qhat + CXde * dde
-        CZ0 = CZ_r + CZu * uhat + CZa * alpha + CZq * qhat + CZde * dde + CZtab * dtab
-        Cm0 = Cm_r + Cmu * uhat + Cma * alpha + Cmq * qhat + Cmde * dde + Cmtab * dtab
-        CY0 = CYb * beta + CYp * phat + CYr * rhat + CYda * da + CYdr * dr
-        Cl = Clb * beta + Clp * phat + Clr * rhat + Clda * da + Cldr * dr
-        Cn0 = Cnb * beta + Cnp * phat + Cnr * rhat + Cnda * da + Cndr * dr
-        # translational accelerations without the alpha-dot / beta-dot forces
-        fx0 = (qS * CX0 + thr * cos_ar) * inv_m
-        fy0 = qS * CY0 * inv_m
-        fz0 = (qS * CZ0 - thr * sin_ar) * inv_m
-        ax0 = r * vv - q * ww + fx0 + g * c13
-        ay0 = p * ww - r * uu + fy0 + g * c23
-        az0 = q * uu - p * vv + fz0 + g * c33
-        # air-relative accelerations: the steady wind turns with the body (d/dt C_bn w = -omega x w_b)
-        axa = ax0 + q * wbz - r * wby
-        aya = ay0 + r * wbx - p * wbz
-        aza = az0 + p * wby - q * wbx
-        # alpha_dot = (ua wa_dot - wa ua_dot)/(ua^2 + wa^2) with ua_dot, wa_dot linear in alpha_dot
-        kx = qbar * qS_CXad_c * inv_v
-        kz = qbar * qS_CZad_c * inv_v
-        adot = (ua * aza - wa * axa) / (duw - ua * kz + wa * kx)
-        udot = ax0 + kx * adot
-        wdot = az0 + kz * adot
-        adot_hat = adot * c * inv_v
-        Cm = Cm0 + Cmad * adot_hat
-        if has_bdot:
-            ky = qbar * qS_CYbd_b * inv_v
-            sq = sqrt(duw)
-            bdot = (aya * duw - va * (ua * (axa + kx * adot) + wa * (aza + kz * adot))) / (v2 * sq - ky * duw)
-            vdot = ay0 + ky * bdot
-            Cn = Cn0 + Cnbd * bdot * b * inv_v
-            fy = fy0 + ky * bdot
-        else:
-            vdot = ay0
-            Cn = Cn0
-            fy = fy0
-        qSb = qS * b
-        L = qSb * Cl
-        M = qS * c * Cm
-        N = qSb * Cn
-        pdot = (c1 * r + c2 * p) * q + c3 * L + c4 * N
-        qdot = c5 * p * r - c6 * (p * p - r * r) + c7 * M
-        rdot = (c8 * p - c2 * r) * q + c4 * L + c9 * N
-        tcmd = t_max * (0.0 if throttle < 0.0 else (1.0 if throttle > 1.0 else throttle)) * sig_k
-        xdot = (udot, vdot, wdot, pdot, qdot, rdot,
-                -0.5 * (q1 * p + q2 * q + q3 * r),
-                0.5 * (q0 * p - q3 * q + q2 * r),
-                0.5 * (q3 * p + q0 * q - q1 * r),
-                0.5 * (-q2 * p + q1 * q + q0 * r),
-                c11 * uu + c21 * vv + c31 * ww,
-                c12 * uu + c22 * vv + c32 * ww,
-                -(c13 * uu + c23 * vv + c33 * ww),
-                (tcmd - thr) * inv_tau)
+        Evaluates :func:`sim_plant.kernels.plant_rhs`; the array API beside it is that kernel on
+        ``self.k``."""
+        xdot = np.empty(N_STATE)
+        aux = np.empty(len(AUX_NAMES))
+        kernels.plant_rhs(np.asarray(x, dtype=float), np.asarray(u, dtype=float), np.asarray(gust, dtype=float),
+                          self.k, xdot, aux)
         if not full:
-            return xdot
-        return xdot, (V, alpha, beta, qbar, rho, adot, fx0 + kx * adot, fy, fz0 + kz * adot)
+            return tuple(xdot.tolist())
+        return tuple(xdot.tolist()), tuple(aux.tolist())
 
-    return rhs
+    def step(self, x: Sequence[float], u: Sequence[float], gust: Sequence[float], dt: float) -> tuple:
+        """One classical RK4 step of length ``dt`` [s] (:func:`sim_plant.kernels.plant_rk4`); the
+        quaternion is renormalised."""
+        y = np.array(x, dtype=float)
+        kernels.plant_rk4(y, np.asarray(u, dtype=float), np.asarray(gust, dtype=float), self.k, float(dt),
+                          np.empty(kernels.N_WORK), False)
+        return tuple(y.tolist())
 
 
 @dataclass(frozen=True)

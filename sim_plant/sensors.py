@@ -12,20 +12,23 @@ aircraft with its own noise sequence drawn from the same generator.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from sim_plant import kernels
 from sim_plant.params import SENSOR_NAMES, SensorParams
 
 __all__ = ["SensorModel", "SENSOR_NAMES"]
 
-_PSI = SENSOR_NAMES.index("psi_rad")
 _BLOCK = 1024
 
 
 class SensorModel:
     """Stateful sensor error model (noise generator and delay lines), :meth:`reset` to restart.
+
+    The arithmetic is :func:`sim_plant.kernels.sensor_sample`; this class owns the seeded generator
+    (noise drawn in blocks of 1024 samples, times the standard deviation plus the bias) and the delay
+    lines, so the plant's compiled full step can take them as arrays (:attr:`sp`, :attr:`buf`,
+    :attr:`state`, :meth:`noise_row`).
 
     Parameters
     ----------
@@ -42,32 +45,31 @@ class SensorModel:
         self.bias = np.array([c.bias for c in ch])
         self.delay = np.array([c.delay_samples for c in ch], dtype=int)
         self.quantum = np.array([c.quantum for c in ch])
-        self._has_q = self.quantum > 0.0
-        self._all_q = bool(np.all(self._has_q))
-        self._q_safe = np.where(self._has_q, self.quantum, 1.0)
-        self._inv_q = 1.0 / self._q_safe
-        self._any_noise = bool(np.any(self.noise_sd > 0.0))
-        self._any_delay = bool(np.any(self.delay > 0))
-        self._len = int(self.delay.max()) + 1
+        self.any_noise = bool(np.any(self.noise_sd > 0.0))
+        self.sp, self._len = kernels.pack_sensors(params, SENSOR_NAMES)
         self.reset()
 
     def reset(self, truth: np.ndarray | None = None) -> None:
         """Restart the noise sequence from the seed; fill the delay lines with ``truth`` (the
-        readings before the start are taken as constant)."""
+        readings before the start are taken as constant), else with the first sample."""
         self._rng = np.random.default_rng(self.params.seed)
-        self._k = 0
-        shape = (len(SENSOR_NAMES),) if self.n_aircraft is None else (self.n_aircraft, len(SENSOR_NAMES))
-        self._buf = np.zeros((self._len,) + shape)
+        n = 1 if self.n_aircraft is None else self.n_aircraft
+        self.buf = np.zeros((n, self._len, len(SENSOR_NAMES)))
+        self.state = np.zeros((n, 2))
         if truth is not None:
-            self._buf[:] = np.asarray(truth, dtype=float)
-        self._filled = truth is not None
+            self.buf[:] = np.asarray(truth, dtype=float).reshape(n, 1, len(SENSOR_NAMES))
+            self.state[:, 1] = 1.0
         self._noise = None
         self._row = _BLOCK
+        self._out = np.empty((n, len(SENSOR_NAMES)))
 
-    def _noise_row(self) -> np.ndarray:
+    def noise_row(self) -> np.ndarray:
+        """Noise plus bias of the next sample, shape ``(18,)`` (or ``(N, 18)``): the generator draws
+        a block of 1024 samples at a time (the bias rides on the block: one addition per sample)."""
+        if not self.any_noise:
+            return self.bias if self.n_aircraft is None else np.broadcast_to(self.bias, (self.n_aircraft, len(self.bias)))
         if self._row >= _BLOCK:
             shape = (_BLOCK, len(SENSOR_NAMES)) if self.n_aircraft is None else (_BLOCK, self.n_aircraft, len(SENSOR_NAMES))
-            # the bias rides on the noise block: one addition per sample instead of two
             self._noise = self._rng.standard_normal(shape) * self.noise_sd + self.bias
             self._row = 0
         row = self._noise[self._row]
@@ -77,22 +79,12 @@ class SensorModel:
     def sample(self, truth: np.ndarray) -> np.ndarray:
         """Readings for this sample from the true values (shape ``(18,)`` or ``(N, 18)``)."""
         truth = np.asarray(truth, dtype=float)
-        if self._any_delay:
-            if not self._filled:
-                self._buf[:] = truth
-                self._filled = True
-            k = self._k % self._len
-            self._buf[k] = truth
-            idx = (self._k - self.delay) % self._len
-            cols = np.arange(len(SENSOR_NAMES))
-            val = self._buf[idx, ..., cols].T if self.n_aircraft is not None else self._buf[idx, cols]
-            self._k += 1
-        else:
-            val = truth
-        val = val + (self._noise_row() if self._any_noise else self.bias)
-        if self._all_q:
-            val = np.round(val * self._inv_q) * self.quantum
-        else:
-            val = np.where(self._has_q, np.round(val * self._inv_q) * self._q_safe, val)
-        val[..., _PSI] %= 2.0 * math.pi
-        return val
+        nb = self.noise_row()
+        if self.n_aircraft is None:
+            kernels.sensor_sample(np.ascontiguousarray(truth), nb, self.sp, self.buf[0], self.state[0], self._out[0])
+            return self._out[0].copy()
+        t2 = np.ascontiguousarray(truth.reshape(self.n_aircraft, len(SENSOR_NAMES)))
+        nb2 = np.ascontiguousarray(nb)
+        for i in range(self.n_aircraft):
+            kernels.sensor_sample(t2[i], nb2[i], self.sp, self.buf[i], self.state[i], self._out[i])
+        return self._out.copy()

@@ -12,15 +12,13 @@ Timing convention (as python-control's discrete systems): ``step(u_k)`` returns 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
-from sim_plant import atmosphere
-from sim_plant.eom import STATE_NAMES, ControlInputs, PlantModel, euler_from_quat, rk4
-from sim_plant.hinge import hinge_moments
+from sim_plant import kernels
+from sim_plant.eom import STATE_NAMES, ControlInputs, PlantModel
 from sim_plant.params import SENSOR_NAMES, PlantParams
 from sim_plant.sensors import SensorModel
 from sim_plant.trim import TrimResult
@@ -30,6 +28,8 @@ __all__ = ["PlantOutputs", "PlantSimulator", "true_readings", "DT_S"]
 
 #: the bench's plant step, 1 kHz
 DT_S = 1e-3
+#: samples of random numbers drawn at a time (the sensor model's block)
+_BLOCK = 1024
 
 
 @dataclass
@@ -68,45 +68,28 @@ def true_readings(model: PlantModel, x: Sequence[float], xdot: Sequence[float], 
     Rates, angular accelerations, attitude and load factors are in the fuselage reference axes
     (pitched ``reference.alpha_rad`` above the model's body axes); load factors at
     ``accel_location_m`` (fuselage axes from the centre of gravity): ``nx = f_x/g``, ``ny = f_y/g``,
-    ``nz = -f_z/g`` (1 in level flight), ``f`` the specific force.
+    ``nz = -f_z/g`` (1 in level flight), ``f`` the specific force. The arithmetic is
+    :func:`sim_plant.kernels.true_readings`.
 
     Returns
     -------
     (readings, mach, alpha_fus_rad) : (tuple of 18 floats, float, float)
     """
-    ar = model.reference.alpha_rad
-    ca, sa = math.cos(ar), math.sin(ar)
-    g = model.aircraft.g_m_s2
-    V, alpha_b, beta, qbar, rho, _adot, fx, fy, fz = aux
-    p, q, r = x[3], x[4], x[5]
-    pd, qd, rd = xdot[3], xdot[4], xdot[5]
-    # body (reference stability) axes -> fuselage axes: a rotation by alpha_ref about y
-    pf, rf = p * ca - r * sa, p * sa + r * ca
-    pdf, rdf = pd * ca - rd * sa, pd * sa + rd * ca
-    fxf, fzf = fx * ca - fz * sa, fx * sa + fz * ca
-    rx, ry, rz = accel_location_m
-    if rx or ry or rz:
-        # f_loc = f + omega_dot x r + omega x (omega x r)
-        wxr = (q * rz - rf * ry, rf * rx - pf * rz, pf * ry - q * rx)
-        fxf += qd * rz - rdf * ry + q * wxr[2] - rf * wxr[1]
-        fy += rdf * rx - pdf * rz + rf * wxr[0] - pf * wxr[2]
-        fzf += pdf * ry - qd * rx + pf * wxr[1] - q * wxr[0]
-    h2, s2 = math.cos(0.5 * ar), math.sin(0.5 * ar)
-    q0, q1, q2, q3 = x[6], x[7], x[8], x[9]
-    # fuselage attitude: q (x) (cos a/2, 0, sin a/2, 0)
-    phi, theta, psi = euler_from_quat(q0 * h2 - q2 * s2, q1 * h2 + q3 * s2, q2 * h2 + q0 * s2, q3 * h2 - q1 * s2)
-    h = x[12]
-    t_k, p_pa, _rho, a_m_s = atmosphere.isa(h)
-    mach = V / a_m_s
-    qc = p_pa * ((1.0 + 0.2 * mach * mach) ** 3.5 - 1.0)
-    ias = atmosphere.A0_M_S * math.sqrt(5.0 * ((qc / atmosphere.P0_PA + 1.0) ** (2.0 / 7.0) - 1.0))
-    alpha_f = alpha_b + ar
-    return ((pf, q, rf, pdf, qd, rdf, phi, theta, psi, V, alpha_f, beta, ias, h, xdot[12],
-             fxf / g, fy / g, -fzf / g), mach, alpha_f)
+    k = kernels.pack_plant(model.constants, model.reference.alpha_rad, accel_location_m)
+    r = np.empty(len(SENSOR_NAMES))
+    mach, alpha_f = kernels.true_readings(np.asarray(x, dtype=float), np.asarray(xdot, dtype=float),
+                                          np.asarray(aux, dtype=float), k, r)
+    return tuple(r.tolist()), float(mach), float(alpha_f)
 
 
 class PlantSimulator:
     """One simulated aircraft stepping at a fixed rate.
+
+    Two ways to drive it: :meth:`step` returns a :class:`PlantOutputs` (dicts of readings), and
+    :meth:`step_into` is the allocation-free path of the plant node, which fills the preallocated
+    :attr:`out` array (layout of :mod:`sim_plant.kernels`: ``sensors``, ``truth``, ``loads`` and
+    ``air`` are views into it) and advances :attr:`x`. Both run the compiled
+    :func:`sim_plant.kernels.plant_full_step`.
 
     Parameters
     ----------
@@ -132,6 +115,15 @@ class PlantSimulator:
         self.dt_s = float(dt_s)
         self.reset(trim_result)
 
+    @property
+    def state(self) -> tuple:
+        """The true state as a tuple of 14 floats."""
+        return tuple(self.x.tolist())
+
+    @state.setter
+    def state(self, value: Sequence[float]) -> None:
+        self.x[:] = value
+
     def reset(self, trim_result: TrimResult | None = None, state: Sequence[float] | None = None,
               time_s: float = 0.0) -> None:
         """Back to a trim (a new one re-expands the aerodynamics about it), optionally to a given
@@ -143,43 +135,88 @@ class PlantSimulator:
             self.turbulence = DrydenTurbulence(self.params.turbulence, trim_result.tas_m_s,
                                                trim_result.alt_m, self.dt_s)
             self.sensors = SensorModel(self.params.sensors)
-        self.state = tuple(float(v) for v in (state if state is not None else self.trim.state))
-        if len(self.state) != len(STATE_NAMES):
-            raise ValueError(f"state: expected {len(STATE_NAMES)} values, got {len(self.state)}")
+            #: packed parameters: aerodynamics, readings at the accelerometer location, hinge moments
+            self.k = kernels.pack_plant(self.model.constants, trim_result.reference.alpha_rad,
+                                        self.params.sensors.accel_location_m, self.params.hinge)
+            P = np.zeros(kernels.N_P)
+            P[kernels.P_K:kernels.P_K + kernels.N_K] = self.k
+            P[kernels.P_SP:kernels.P_SP + self.sensors.sp.size] = self.sensors.sp.ravel()
+            P[kernels.P_T:kernels.P_T + kernels.N_T] = self.turbulence.t
+            self._P = P
+            n_len = self.sensors.buf.shape[1]
+            self._mem = np.zeros(kernels.mem_size(n_len))
+            self._block = np.zeros((_BLOCK, kernels.B_COLS))
+            m = self._mem
+            #: views into the kernel's memory: the state (advanced in place), the inputs the caller
+            #: may write for :meth:`step_into`, and the outputs of the last step
+            self.x = m[kernels.M_X:kernels.M_X + len(STATE_NAMES)]
+            self.u = m[kernels.M_U:kernels.M_U + 5]
+            self.out = m[kernels.M_OUT:kernels.M_OUT + kernels.N_OUT]
+            self.sensors_out = self.out[kernels.O_SENS:kernels.O_SENS + len(SENSOR_NAMES)]
+            self.truth_out = self.out[kernels.O_TRUTH:kernels.O_TRUTH + len(SENSOR_NAMES)]
+            self.loads_out = self.out[kernels.O_LOAD:kernels.O_LOAD + 3]
+            self.air_out = self.out[kernels.O_AIR:kernels.O_AIR + 6]
+            m[kernels.M_LEN] = n_len
+            m[kernels.M_TURB] = 1.0 if self.turbulence.enabled else 0.0
+        x = tuple(float(v) for v in (state if state is not None else self.trim.state))
+        if len(x) != len(STATE_NAMES):
+            raise ValueError(f"state: expected {len(STATE_NAMES)} values, got {len(x)}")
+        m = self._mem
+        m[kernels.M_X:kernels.M_X + len(STATE_NAMES)] = x
+        m[kernels.M_GUST:kernels.M_GUST + 3] = 0.0
+        m[kernels.M_SST:kernels.M_SST + 2] = 0.0
+        m[kernels.M_TX:kernels.M_TX + 5] = 0.0
         self.time_s = float(time_s)
         self.turbulence.reset()
         self.sensors.reset()
-        self._rhs = self.model.rhs
-        self._loc = tuple(self.params.sensors.accel_location_m)
+        self._refill()
+
+    def _refill(self) -> None:
+        """The next 1024 samples of sensor noise (times the deviation, plus the bias) and turbulence
+        white noise, from the two seeded generators (the sequences of :class:`SensorModel` and
+        :class:`DrydenTurbulence`)."""
+        s, t, b = self.sensors, self.turbulence, self._block
+        if s.any_noise:
+            b[:, kernels.B_SENS:kernels.B_SENS + len(SENSOR_NAMES)] = (
+                s._rng.standard_normal((_BLOCK, len(SENSOR_NAMES))) * s.noise_sd + s.bias)
+        else:
+            b[:, kernels.B_SENS:kernels.B_SENS + len(SENSOR_NAMES)] = s.bias
+        if t.enabled:
+            b[:, kernels.B_TURB:kernels.B_TURB + 3] = t._rng.standard_normal((_BLOCK, 3))
+        self._mem[kernels.M_ROW] = 0.0
+
+    def step_into(self, u: np.ndarray | None = None, dt_s: float | None = None) -> None:
+        """Outputs at the current time with inputs ``u`` (5 floats, :data:`~sim_plant.eom.INPUT_NAMES`;
+        ``None``: the values written into :attr:`u`) into :attr:`out`, then advance :attr:`x` one
+        step; nothing is allocated."""
+        if u is not None:
+            self.u[:] = u
+        dt = self.dt_s if dt_s is None else dt_s
+        if kernels.plant_sim_tick(self._mem, self._P, self._block, dt) == _BLOCK:
+            self._refill()
+        self.time_s += dt
 
     def step(self, inputs: ControlInputs | Sequence[float], dt_s: float | None = None) -> PlantOutputs:
         """Outputs at the current time with ``inputs`` applied, then advance one step."""
-        dt = self.dt_s if dt_s is None else dt_s
-        u = inputs.as_tuple() if isinstance(inputs, ControlInputs) else tuple(inputs)
-        gust = self.turbulence.step()
+        self.u[:] = inputs.as_tuple() if isinstance(inputs, ControlInputs) else tuple(inputs)
         x = self.state
-        xdot, aux = self._rhs(x, u, gust, True)
-        readings, mach, alpha_f = true_readings(self.model, x, xdot, aux, self._loc)
-        he, ha, hr = hinge_moments(self.params.hinge, aux[3], alpha_f, aux[2], u[0], u[1], u[2], u[3])
-        measured = self.sensors.sample(np.array(readings)).tolist()
-        out = PlantOutputs(time_s=self.time_s, state=x, truth=dict(zip(SENSOR_NAMES, readings)),
-                           sensors=dict(zip(SENSOR_NAMES, measured)), he_nm=he, ha_nm=ha, hr_nm=hr,
-                           qbar_pa=aux[3], mach=mach, rho_kg_m3=aux[4], tas_m_s=aux[0],
-                           alpha_rad=alpha_f, beta_rad=aux[2])
-        self.state = rk4(self._rhs, x, u, gust, dt, xdot)
-        self.time_s += dt
-        return out
+        t = self.time_s
+        self.step_into(None, dt_s)
+        o = self.out.tolist()
+        sens = o[kernels.O_SENS:kernels.O_SENS + len(SENSOR_NAMES)]
+        truth = o[kernels.O_TRUTH:kernels.O_TRUTH + len(SENSOR_NAMES)]
+        he, ha, hr = o[kernels.O_LOAD:kernels.O_LOAD + 3]
+        qbar, mach, rho, tas, alpha_f, beta = o[kernels.O_AIR:kernels.O_AIR + 6]
+        return PlantOutputs(time_s=t, state=x, truth=dict(zip(SENSOR_NAMES, truth)),
+                            sensors=dict(zip(SENSOR_NAMES, sens)), he_nm=he, ha_nm=ha, hr_nm=hr,
+                            qbar_pa=qbar, mach=mach, rho_kg_m3=rho, tas_m_s=tas, alpha_rad=alpha_f, beta_rad=beta)
 
     def advance(self, inputs: ControlInputs | Sequence[float], n_steps: int, dt_s: float | None = None) -> tuple:
         """``n_steps`` steps of the dynamics only (no outputs, sensors or turbulence): the fast path
         for offline runs with held inputs. Returns the final state."""
         dt = self.dt_s if dt_s is None else dt_s
-        u = inputs.as_tuple() if isinstance(inputs, ControlInputs) else tuple(inputs)
-        x = self.state
-        rhs = self._rhs
-        zero = (0.0, 0.0, 0.0)
-        for _ in range(n_steps):
-            x = rk4(rhs, x, u, zero, dt)
-        self.state = x
+        u = np.array(inputs.as_tuple() if isinstance(inputs, ControlInputs) else tuple(inputs), dtype=float)
+        kernels.plant_advance(self.x, u, np.zeros(3), self.k, float(dt), int(n_steps),
+                              self._mem[kernels.M_WORK:kernels.M_WORK + kernels.N_WORK])
         self.time_s += n_steps * dt
-        return x
+        return self.state

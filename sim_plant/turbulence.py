@@ -22,6 +22,7 @@ import math
 import numpy as np
 import scipy.linalg
 
+from sim_plant import kernels
 from sim_plant.params import TurbulenceParams
 
 __all__ = ["DrydenTurbulence", "dryden_parameters"]
@@ -30,6 +31,7 @@ _FT = 0.3048
 _KT = 0.514444
 _W20 = {"light": 15.0 * _KT, "moderate": 30.0 * _KT}
 _SIGMA_HIGH = {"light": 1.5, "moderate": 3.0}
+_BLOCK = 1024
 
 
 def dryden_parameters(intensity: str, alt_m: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -113,24 +115,48 @@ class DrydenTurbulence:
         self.scale_length_m = length
         self._filters = [_discrete_filter(L / tas_m_s, i > 0, dt_s, s)
                          for i, (s, L) in enumerate(zip(sigma, length))]
+        #: the packed filters of :func:`sim_plant.kernels.dryden_step`
+        self.t = kernels.pack_dryden(self._filters)
         self.reset()
 
     def reset(self) -> None:
         """Restart from the seed with the filters at rest."""
         self._rng = np.random.default_rng(self.params.seed)
         n = 1 if self.n_aircraft is None else self.n_aircraft
-        self._x = [np.zeros((f[0].shape[0], n)) for f in self._filters]
+        self.tx = np.zeros((n, 5))
+        self._gust = np.zeros((n, 3))
+        self._w = None
+        self._row = _BLOCK
+
+    def white_noise(self) -> np.ndarray:
+        """The filters' white-noise input for the next step, shape ``(3,)`` (one aircraft, drawn 1024
+        steps at a time: the same sequence as one draw per step) or ``(3, N)``."""
+        if self.n_aircraft is not None:
+            return self._rng.standard_normal((3, self.n_aircraft))
+        if self._row >= _BLOCK:
+            self._w = self._rng.standard_normal((_BLOCK, 3))
+            self._row = 0
+        w = self._w[self._row]
+        self._row += 1
+        return w
+
+    def step_into(self, gust: np.ndarray) -> None:
+        """One aircraft: this step's gust velocities into ``gust`` (3) [m/s], then advance
+        (:func:`sim_plant.kernels.dryden_step`); zeros when the turbulence is off."""
+        if self.enabled:
+            kernels.dryden_step(self.tx[0], self.t, self.white_noise(), gust)
+        else:
+            gust[:] = 0.0
 
     def step(self):
         """Gust velocities for this step: ``(ug, vg, wg)`` (or ``(N, 3)``)."""
         if not self.enabled:
             return (0.0, 0.0, 0.0) if self.n_aircraft is None else np.zeros((self.n_aircraft, 3))
-        n = 1 if self.n_aircraft is None else self.n_aircraft
-        w = self._rng.standard_normal((3, n))
-        out = np.empty((3, n))
-        for i, (Ad, Bd, C) in enumerate(self._filters):
-            out[i] = (C @ self._x[i])[0]
-            self._x[i] = Ad @ self._x[i] + Bd * w[i]
         if self.n_aircraft is None:
-            return (float(out[0, 0]), float(out[1, 0]), float(out[2, 0]))
-        return out.T.copy()
+            g = self._gust[0]
+            self.step_into(g)
+            return (float(g[0]), float(g[1]), float(g[2]))
+        w = np.ascontiguousarray(self.white_noise().T)
+        for i in range(self.n_aircraft):
+            kernels.dryden_step(self.tx[i], self.t, w[i], self._gust[i])
+        return self._gust.copy()

@@ -3,7 +3,7 @@
 One run is what :func:`vsis_hil.bench.run.run_bench` flies offline without quantisation: the
 6-DOF plant with its sensors, the elevator and aileron servos, the control law, the pilot model
 (or a stick program) and the engage sequence, stepped at 1 kHz. Here N runs share every numpy
-operation (a leading batch axis; the plant's :class:`sim_plant.batch.BatchPlantModel`, the servo of
+operation (a leading batch axis; the plant's kernels :func:`sim_plant.kernels.batch_full_step`, the servo of
 :mod:`vsis_hil.hq.vservo`, the law of :mod:`vsis_hil.hq.vlaw`), so a grid of settings or flight
 conditions costs little more per tick than one run.
 
@@ -34,7 +34,7 @@ import numpy as np
 
 from servo_emulator.interlock import INTERLOCK, InterlockInputs
 from servo_emulator.interlock import initial_state as interlock_initial_state
-from sim_plant import atmosphere as isa_mod
+from sim_plant import kernels as pk
 from sim_plant.batch import batch_from_trims
 from sim_plant.params import SENSOR_NAMES
 from vsis_hil.bench.world import World
@@ -219,37 +219,32 @@ class BatchBench:
         n, dt, cfgs, worlds = self.n, self.dt, self.cfgs, self.worlds
         proto = self.protocol
         trims = [w.trim for w in worlds]
-        self.model, X, U = batch_from_trims([c.plant for c in cfgs], trims)
-        self.X = np.ascontiguousarray(X.T)          # (14, N)
-        self.U = np.ascontiguousarray(U.T)          # (5, N)
-        self.G = np.zeros((3, n))
+        model, X, U = batch_from_trims([c.plant for c in cfgs], trims)
+        # the plant kernels' arrays, one row per run (sim_plant.kernels): state, inputs, gust, packed
+        # parameters with each run's hinge moments and accelerometer location, outputs, scratch
+        self.X = np.ascontiguousarray(X)
+        self.U = np.ascontiguousarray(U)
+        self.G = np.zeros((n, 3))
+        self.K = np.ascontiguousarray(np.array([
+            pk.pack_plant(m.constants, t.reference.alpha_rad, c.plant.sensors.accel_location_m, c.plant.hinge)
+            for m, t, c in zip(model.models, trims, cfgs)]))
+        self.plant_out = np.zeros((n, pk.N_OUT))
+        self.plant_work = np.zeros((n, pk.N_WORK))
         self.trim_de = np.array([t.de_rad for t in trims])
         self.trim_da = np.array([t.inputs.da_rad for t in trims])
         self.trim_dr = np.array([t.inputs.dr_rad for t in trims])
         self.tas_trim = np.array([t.tas_m_s for t in trims])
-        ar = np.array([t.reference.alpha_rad for t in trims])
-        self.ca, self.sa = np.cos(ar), np.sin(ar)
-        self.h2, self.s2 = np.cos(0.5 * ar), np.sin(0.5 * ar)
-        self.alpha_ref = ar
-        self.g = np.array([c.plant.aircraft.g_m_s2 for c in cfgs])
-        he = [c.plant.hinge.elevator for c in cfgs]
-        ha = [c.plant.hinge.aileron for c in cfgs]
-        self.he_s = np.array([h.area_m2 for h in he])
-        self.he_l = np.array([h.chord_m for h in he])
-        self.he_c = np.array([[h.ch0, h.ch_alpha, h.ch_delta, h.ch_tab] for h in he]).T
-        self.ha_s = np.array([h.area_m2 for h in ha])
-        self.ha_l = np.array([h.chord_m for h in ha])
-        self.ha_c = np.array([[h.ch0, h.ch_alpha, h.ch_delta] for h in ha]).T
         # sensors: one parameter set for the batch, so one noise sequence serves every run
         sp = cfgs[0].plant.sensors
         ch = [sp.channel(nm) for nm in SENSOR_NAMES]
         self.noise_sd = (np.array([c.noise_sd for c in ch]) if sp.noise else np.zeros(len(ch)))
         self.bias = np.array([c.bias for c in ch])
-        self.quantum = np.array([c.quantum for c in ch])
-        self.has_q = self.quantum > 0
-        self.q_safe = np.where(self.has_q, self.quantum, 1.0)
-        self.inv_q = 1.0 / self.q_safe
         self.any_noise = bool(np.any(self.noise_sd > 0))
+        self.sp, n_len = pk.pack_sensors(sp, SENSOR_NAMES)
+        self.sbuf = np.zeros((n, n_len, len(SENSOR_NAMES)))
+        self.sstate = np.zeros((n, 2))
+        self.noise_bias = np.zeros((n, len(SENSOR_NAMES)))
+        self.noise_bias[:] = self.bias
         self.rng = np.random.default_rng(sp.seed)
         self.noise = None
         self.noise_row = _NOISE_BLOCK
@@ -365,69 +360,18 @@ class BatchBench:
         self.program = prog
 
     # -- the loop --------------------------------------------------------------------------------
-    def _noise(self) -> np.ndarray:
-        if self.noise_row >= _NOISE_BLOCK:
-            self.noise = (self.rng.standard_normal((_NOISE_BLOCK, len(SENSOR_NAMES))) * self.noise_sd
-                          + self.bias)[:, :, None]
-            self.noise_row = 0
-        row = self.noise[self.noise_row]
-        self.noise_row += 1
-        return row
-
-    def _plant_outputs(self, X: np.ndarray, U: np.ndarray):
-        """Derivative, true readings (18, N) and hinge moments at the start of the step."""
-        k1 = self.model._rhs(X, U, self.G)
-        uu, vv, ww, p, q, r, q0, q1, q2, q3, _n, _e, h, _thr = X
-        v2 = (uu * uu + ww * ww) + vv * vv
-        V = np.sqrt(v2)
-        alpha_b = np.arctan2(ww, uu)
-        beta = np.arcsin(vv * (1.0 / V))
-        if h.max() <= isa_mod.H_TROPOPAUSE_M:
-            rho = isa_mod.RHO0_KG_M3 * (1.0 - isa_mod.LAPSE_K_M * h / isa_mod.T0_K) ** isa_mod.EXP_RHO
-        else:
-            rho = isa_mod.isa_array(h)[2]
-        qbar = 0.5 * rho * v2
-        c23 = 2.0 * (q2 * q3 + q0 * q1)
-        fy = k1[1] - (p * ww - r * uu + self.g * c23)
-        ca, sa = self.ca, self.sa
-        tr = np.empty((len(SENSOR_NAMES), self.n))
-        tr[0] = p * ca - r * sa
-        tr[1] = q
-        tr[2] = p * sa + r * ca
-        tr[3] = k1[3] * ca - k1[5] * sa
-        tr[4] = k1[4]
-        tr[5] = k1[3] * sa + k1[5] * ca
-        h2, s2 = self.h2, self.s2
-        a0, a1, a2, a3 = q0 * h2 - q2 * s2, q1 * h2 + q3 * s2, q2 * h2 + q0 * s2, q3 * h2 - q1 * s2
-        tr[6] = np.arctan2(2.0 * (a2 * a3 + a0 * a1), a0 * a0 - a1 * a1 - a2 * a2 + a3 * a3)
-        tr[7] = -np.arcsin(np.clip(2.0 * (a1 * a3 - a0 * a2), -1.0, 1.0))
-        tr[8] = 0.0            # heading: not read by the law or the pilot
-        tr[9] = V
-        alpha_f = alpha_b + self.alpha_ref
-        tr[10] = alpha_f
-        tr[11] = beta
-        tr[12] = V             # indicated airspeed: not read by the law or the pilot
-        tr[13] = h
-        tr[14] = k1[12]
-        tr[15] = 0.0           # longitudinal and normal load factor: not read either
-        tr[16] = fy / self.g
-        tr[17] = 1.0
-        de, da, tab = U[0], U[1], U[3]
-        hc = self.he_c
-        he = qbar * self.he_s * self.he_l * (hc[0] + hc[1] * alpha_f + hc[2] * de + hc[3] * tab)
-        ac = self.ha_c
-        ha = qbar * self.ha_s * self.ha_l * (ac[0] + ac[1] * alpha_f + ac[2] * da)
-        return k1, tr, he, ha
-
-    def _rk4(self, X, U, k1):
-        f = self.model._rhs
-        h2 = 0.5 * self.dt
-        k2 = f(X + h2 * k1, U, self.G)
-        k3 = f(X + h2 * k2, U, self.G)
-        k4 = f(X + self.dt * k3, U, self.G)
-        Y = X + (self.dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        Y[6:10] *= 1.0 / np.sqrt(Y[6] * Y[6] + Y[7] * Y[7] + Y[8] * Y[8] + Y[9] * Y[9])
-        return Y
+    def _plant_step(self) -> None:
+        """The plant of every run: outputs at the start of the step into :attr:`plant_out`, then one
+        RK4 step of :attr:`X` (:func:`sim_plant.kernels.batch_full_step`); the sensor noise row of the
+        seeded generator is the same for every run, as one plant node would draw it."""
+        if self.any_noise:
+            if self.noise_row >= _NOISE_BLOCK:
+                self.noise = self.rng.standard_normal((_NOISE_BLOCK, len(SENSOR_NAMES))) * self.noise_sd + self.bias
+                self.noise_row = 0
+            self.noise_bias[:] = self.noise[self.noise_row]
+            self.noise_row += 1
+        pk.batch_full_step(self.X, self.U, self.G, self.noise_bias, self.K, self.sp, self.sbuf, self.sstate, self.dt,
+                           self.plant_out, self.plant_work)
 
     def run(self, progress: bool = False, desc: str = "batch") -> BatchResult:
         """Fly every run to the end of the scenario; returns the measures and the records."""
@@ -508,15 +452,14 @@ class BatchBench:
             latched |= eo.fault | ao.fault
             active = self.active_nominal[k] & ~latched
             # -- plant node: last tick's surfaces
-            U = self.U
-            U[0] = surf_de
-            U[1] = surf_da
-            k1, truth, he, ha = self._plant_outputs(self.X, U)
-            meas = truth + self._noise() if self.any_noise else truth + self.bias[:, None]
-            if self.has_q.all():
-                meas = np.round(meas * self.inv_q[:, None]) * self.quantum[:, None]
-            else:
-                meas = np.where(self.has_q[:, None], np.round(meas * self.inv_q[:, None]) * self.q_safe[:, None], meas)
+            # (its state advances here: nothing below reads it before the next tick)
+            self.U[:, 0] = surf_de
+            self.U[:, 1] = surf_da
+            self._plant_step()
+            po = self.plant_out
+            truth = po[:, pk.O_TRUTH:pk.O_TRUTH + len(SENSOR_NAMES)].T
+            meas = po[:, pk.O_SENS:pk.O_SENS + len(SENSOR_NAMES)].T
+            he, ha = po[:, pk.O_LOAD], po[:, pk.O_LOAD + 1]
             # -- measures of this tick
             sat_e, sat_a = eo.saturated, ao.saturated
             q_true, p_true = truth[1], truth[0]
@@ -543,7 +486,6 @@ class BatchBench:
             if self.record and k % self.record_every == 0:
                 self._record(rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a)
             # -- advance: the plant integrates, every message sent this tick becomes visible
-            self.X = self._rk4(self.X, U, k1)
             for cyc, idx, lo, hi in self.frames:
                 if k % cyc == 0:
                     sens[idx] = np.minimum(np.maximum(meas[idx], lo), hi)

@@ -4,7 +4,9 @@ Consumes the servos' achieved surface positions (FBW bus) and publishes the sens
 DBC rates, the surface loads (hinge moments) every tick and the mechanical controls' position (the
 safety pilot holds the controls at trim). Sensor values outside a signal's DBC range are held at
 the range end, as a real sensor saturates; the count is in the summary. The true state goes to the
-log on ``/plant/truth``.
+log on ``/plant/truth``. Each tick writes the surfaces into the simulator's input array and reads
+its output array (:meth:`~sim_plant.simulator.PlantSimulator.step_into`): the only objects built
+are the outgoing message values.
 """
 
 from __future__ import annotations
@@ -12,8 +14,8 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from sim_plant.eom import ControlInputs
-from sim_plant.params import PlantParams
+from sim_plant.kernels import O_AIR, O_LOAD, O_SENS, O_TRUTH
+from sim_plant.params import SENSOR_NAMES, PlantParams
 from sim_plant.simulator import PlantSimulator
 from sim_plant.trim import TrimResult
 from vsis_hil.nodes.base import Inbox, NodeLogic
@@ -59,39 +61,44 @@ class PlantNode(NodeLogic):
         self.codecs = {m: ctx.protocol.message(m) for m in self.cycles}
         u = self.trim.inputs
         self.trim_u = u
-        self.last = None
         self.clipped = 0
+        # the simulator's input and output arrays, read and written in place every tick
+        self.u = self.sim.u
+        self.u[:] = u.as_tuple()
+        self.out = self.sim.out
+        self.frames = tuple((m, self.cycles[m], tuple((n, O_SENS + SENSOR_NAMES.index(n)) for n in names))
+                            for m, names in SENSOR_FRAMES.items())
+        self.mech = {"de_mech_rad": u.de_rad, "da_mech_rad": u.da_rad, "dr_mech_rad": u.dr_rad}
 
-    def surfaces(self, inbox: Inbox) -> ControlInputs:
-        u = self.trim_u
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+        t = self.trim_u
         el = inbox.get("ElevatorServoStatus")
         ai = inbox.get("AileronServoStatus")
         ru = inbox.get("RudderServoStatus")
-        return ControlInputs(de_rad=el["surface_rad"] if el else u.de_rad,
-                             da_rad=ai["surface_rad"] if ai else u.da_rad,
-                             dr_rad=ru["surface_rad"] if ru else u.dr_rad,
-                             tab_rad=u.tab_rad, throttle=u.throttle)
-
-    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
-        u = self.surfaces(inbox)
-        o = self.sim.step(u)
-        self.last = o
-        sens = o.sensors
+        de = el["surface_rad"] if el else t.de_rad
+        da = ai["surface_rad"] if ai else t.da_rad
+        dr = ru["surface_rad"] if ru else t.dr_rad
+        u = self.u
+        u[0] = de
+        u[1] = da
+        u[2] = dr
+        self.sim.step_into()
+        o = self.out.tolist()
         out: dict[str, dict] = {}
-        for m, names in SENSOR_FRAMES.items():
-            if tick % self.cycles[m] == 0:
-                vals = {n: sens[n] for n in names}
+        for m, cycle, names in self.frames:
+            if tick % cycle == 0:
+                vals = {n: o[i] for n, i in names}
                 if m == "SensorAttitude":
                     vals["psi_rad"] = vals["psi_rad"] % _TWO_PI
                 out[m] = self._clip(m, vals)
-        out["SurfaceLoads"] = self._clip("SurfaceLoads", {"he_nm": o.he_nm, "ha_nm": o.ha_nm, "hr_nm": o.hr_nm})
+        he, ha, hr = o[O_LOAD], o[O_LOAD + 1], o[O_LOAD + 2]
+        out["SurfaceLoads"] = self._clip("SurfaceLoads", {"he_nm": he, "ha_nm": ha, "hr_nm": hr})
         if tick % self.cycles["MechControls"] == 0:
-            t = self.trim_u
-            out["MechControls"] = {"de_mech_rad": t.de_rad, "da_mech_rad": t.da_rad, "dr_mech_rad": t.dr_rad}
+            out["MechControls"] = dict(self.mech)
         if tick % self.truth_every == 0:
-            truth = {k: float(v) for k, v in o.truth.items()}
-            truth.update({"qbar_pa": o.qbar_pa, "mach": o.mach, "he_nm": o.he_nm, "ha_nm": o.ha_nm,
-                          "hr_nm": o.hr_nm, "de_rad": u.de_rad, "da_rad": u.da_rad, "dr_rad": u.dr_rad})
+            truth = dict(zip(SENSOR_NAMES, o[O_TRUTH:O_TRUTH + len(SENSOR_NAMES)]))
+            truth.update({"qbar_pa": o[O_AIR], "mach": o[O_AIR + 1], "he_nm": he, "ha_nm": ha,
+                          "hr_nm": hr, "de_rad": de, "da_rad": da, "dr_rad": dr})
             self.ctx.log("/plant/truth", truth)
         return out
 
