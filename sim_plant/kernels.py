@@ -46,7 +46,7 @@ from sim_plant.atmosphere import isa
 
 __all__ = ["pack_plant", "pack_sensors", "pack_dryden", "plant_rhs", "plant_rk4", "plant_advance", "isa",
            "true_readings", "hinge_moments", "sensor_sample", "dryden_step", "plant_full_step",
-           "batch_rhs", "batch_advance", "batch_full_step", "N_K", "N_OUT", "N_WORK", "N_T",
+           "batch_rhs", "batch_advance", "batch_full_step", "batch_full_step_serial", "PARALLEL_MIN_RUNS", "N_K", "N_OUT", "N_WORK", "N_T",
            "O_SENS", "O_TRUTH", "O_LOAD", "O_AIR", "N_AUX", "plant_sim_tick", "mem_size"]
 
 # ---- packed plant parameters ---------------------------------------------------------------------
@@ -513,6 +513,18 @@ def batch_advance(X, U, G, K, dt, n_steps, WORK):
     """:func:`plant_advance` of every run, ``X`` (N, 14) in place; runs in parallel."""
     for i in prange(X.shape[0]):
         plant_advance(X[i], U[i], G[i], K[i], dt, n_steps, WORK[i])
+
+
+#: below this many runs a per-tick parallel launch costs more than it saves (and, on a host with more
+#: runnable threads than cores, waits for both threads to be scheduled every tick)
+PARALLEL_MIN_RUNS = 32
+
+
+@njit(cache=True)
+def batch_full_step_serial(X, U, G, NB, K, SP, SBUF, SSTATE, dt, OUT, WORK):
+    """:func:`batch_full_step` in one thread, for small batches stepped tick by tick."""
+    for i in range(X.shape[0]):
+        plant_full_step(X[i], U[i], G[i], NB[i], K[i], SP, SBUF[i], SSTATE[i], dt, OUT[i], WORK[i])
 
 
 @njit(parallel=True, cache=True)

@@ -107,13 +107,14 @@ def measure_batch(n: int, sizes=(100, 1000)) -> dict:
         W = np.zeros((N, kernels.N_WORK))
         Xc = X.copy()
 
-        def full(k):
-            for _ in range(k):
-                kernels.batch_full_step(Xc, U, G, nb, K, s.sp, sbuf, sst, 1e-3, OUT, W)
-
         steps = max(20, min(n, int(n * 50 / N)))
-        full(2)
-        out[f"full_{N}"] = N * _rate(full, steps)
+        for key, driver in (("full", kernels.batch_full_step), ("serial", kernels.batch_full_step_serial)):
+            def full(k, driver=driver):
+                for _ in range(k):
+                    driver(Xc, U, G, nb, K, s.sp, sbuf, sst, 1e-3, OUT, W)
+
+            full(2)
+            out[f"{key}_{N}"] = N * _rate(full, steps)
         model.advance(X, U, 2)
         out[f"advance_{N}"] = N * _rate(lambda k: model.advance(X, U, k), steps)
     return out
@@ -147,17 +148,22 @@ def measure_jsbsim(n: int) -> float | None:
     return _rate(steps, n)
 
 
-def compile_time() -> float:
-    """Seconds to import and first call every plant kernel with the numba cache of sim_plant deleted."""
-    for f in (ROOT / "sim_plant" / "__pycache__").glob("*.nb[ic]"):
-        f.unlink()
-    code = ("import time; t0 = time.perf_counter();"
-            "import sys; sys.argv = ['x'];"
+def compile_time() -> tuple[float, float, float]:
+    """Wall and CPU seconds to import and first call every plant kernel with the numba cache of
+    sim_plant deleted, and wall seconds of the same with the cache warm (CPU time is the honest
+    figure on a shared host)."""
+    code = ("import time; t0 = time.perf_counter(); c0 = time.process_time();"
             "from tools.bench_plant import warm_all; warm_all();"
-            "print(time.perf_counter() - t0)")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
-    return float(r.stdout.strip().splitlines()[-1])
+            "print(time.perf_counter() - t0, time.process_time() - c0)")
+    figures = []
+    for cold in (True, False):
+        if cold:
+            for f in (ROOT / "sim_plant" / "__pycache__").glob("*.nb[ic]"):
+                f.unlink()
+        r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                           env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
+        figures.append([float(v) for v in r.stdout.strip().splitlines()[-1].split()])
+    return figures[0][0], figures[0][1], figures[1][0]
 
 
 def warm_all() -> None:
@@ -207,7 +213,8 @@ def main(argv=None) -> None:
     before = _child(args.before, max(1000, n // 2)) if args.before else None
     jsb = measure_jsbsim(n)
     if cold is not None:
-        print(f"cold compile of the plant kernels (numba cache deleted): {cold:6.1f} s")
+        print(f"plant kernels, import + first calls: cold (numba cache deleted) {cold[0]:.1f} s wall, "
+              f"{cold[1]:.1f} s CPU; cached {cold[2]:.1f} s wall")
     print(f"{'single aircraft':52s} {'steps/s':>10}  {'x real time':>11}  {'vs interpreted':>14}")
     rows = [("full step with sensors, step_into (node path)", "step_into"),
             ("full step with sensors, step (PlantOutputs)", "step"),
@@ -226,10 +233,11 @@ def main(argv=None) -> None:
     else:
         print("  (jsbsim not installed: no JSBSim baseline)")
     print()
-    print(f"{'batch N':>8}  {'full step aircraft-steps/s':>27}  {'advance aircraft-steps/s':>25}  {'full vs single':>14}")
+    print("batch, aircraft-steps/s: full step per tick (prange, and one thread), dynamics only (advance, prange)")
+    print(f"{'N':>8}  {'full, prange':>14}  {'full, serial':>14}  {'advance':>12}  {'full prange vs single':>22}")
     for N in (100, 1000):
-        f, a = batch[f"full_{N}"], batch[f"advance_{N}"]
-        print(f"{N:>8}  {f:>27.0f}  {a:>25.0f}  {f / single['step_into']:>13.1f}x")
+        f, fs, a = batch[f"full_{N}"], batch[f"serial_{N}"], batch[f"advance_{N}"]
+        print(f"{N:>8}  {f:>14.0f}  {fs:>14.0f}  {a:>12.0f}  {f / single['step_into']:>21.1f}x")
     print(f"goal: single full step >= 300000 steps/s: {'met' if single['step_into'] >= 3e5 else 'NOT met'} "
           f"(host load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
 

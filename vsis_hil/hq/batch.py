@@ -370,8 +370,9 @@ class BatchBench:
                 self.noise_row = 0
             self.noise_bias[:] = self.noise[self.noise_row]
             self.noise_row += 1
-        pk.batch_full_step(self.X, self.U, self.G, self.noise_bias, self.K, self.sp, self.sbuf, self.sstate, self.dt,
-                           self.plant_out, self.plant_work)
+        step = pk.batch_full_step if self.n >= pk.PARALLEL_MIN_RUNS else pk.batch_full_step_serial
+        step(self.X, self.U, self.G, self.noise_bias, self.K, self.sp, self.sbuf, self.sstate, self.dt,
+             self.plant_out, self.plant_work)
 
     def run(self, progress: bool = False, desc: str = "batch") -> BatchResult:
         """Fly every run to the end of the scenario; returns the measures and the records."""
