@@ -13,6 +13,10 @@ pure delay is added (a zero-order-hold equivalent would add half a sample of lag
 signals). At 1 kHz and 20 rad/s the prewarp changes the frequency by 3e-5 relative, which is
 immaterial, but it keeps the design exact at any sample rate. The filters are realised in
 transposed direct form II (``order`` states per channel).
+
+:func:`tdf2_step_1` and :func:`tdf2_step_2` are the same recursions as numba kernels, one channel
+of flat coefficient and state rows at a time, in place (the compiled law tick calls them);
+:meth:`DiscreteFilter.step` is the value-object form for Python callers.
 """
 
 from __future__ import annotations
@@ -21,8 +25,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-__all__ = ["DiscreteFilter", "low_pass_1", "low_pass_2", "group_delay_s"]
+__all__ = ["DiscreteFilter", "low_pass_1", "low_pass_2", "group_delay_s", "tdf2_step_1", "tdf2_step_2"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +108,27 @@ class DiscreteFilter:
         num = np.einsum("nck,kc->nc", np.broadcast_to(powers, (w.size, self.n_channels, self.order + 1)), self.b)
         den = np.einsum("nck,kc->nc", np.broadcast_to(powers, (w.size, self.n_channels, self.order + 1)), self.a)
         return num / den
+
+
+@njit(cache=True)
+def tdf2_step_1(b0, b1, a1, s0, i: int, u: float) -> float:
+    """Channel ``i`` of a first-order filter, transposed direct form II, one sample.
+
+    ``b0, b1, a1`` are the coefficient rows ``b[0], b[1], a[1]`` of :class:`DiscreteFilter`, ``s0``
+    the state row (float64, shape (n_channels,); channel ``i`` is advanced in place). Returns ``y``.
+    """
+    y = b0[i] * u + s0[i]
+    s0[i] = b1[i] * u - a1[i] * y
+    return y
+
+
+@njit(cache=True)
+def tdf2_step_2(b0, b1, b2, a1, a2, s0, s1, i: int, u: float) -> float:
+    """Channel ``i`` of a second-order filter, transposed direct form II, one sample, in place."""
+    y = b0[i] * u + s0[i]
+    s0[i] = b1[i] * u - a1[i] * y + s1[i]
+    s1[i] = b2[i] * u - a2[i] * y
+    return y
 
 
 def _channels(value, n_channels: int | None) -> np.ndarray:

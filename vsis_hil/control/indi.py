@@ -23,6 +23,11 @@ commanded but not delivered. The command of the previous sample is compared with
 measured now (raw, not filtered): with an ideal actuator the two are equal and the hedge is zero,
 and the hedge sees exactly what the servos fail to achieve: position or rate saturation, torque
 limiting, and actuator lag (which is why a transport lag makes the hedge over-correct).
+
+**Compiled form.** ``B = J^-1 Mc`` is linear in the dynamic pressure, ``B = qbar B_1``, so its
+inverse is ``B_1^-1 / qbar``: :func:`allocation_per_qbar` computes ``B_1`` and its (3- or 2-axis)
+inverse once at init, and the kernels :func:`increment_at` and :func:`hedge_at` apply them at the
+cached dynamic pressure (equal to :func:`allocation`'s matrices to round-off, a few 1e-16 relative).
 """
 
 from __future__ import annotations
@@ -30,10 +35,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vsis_hil.control.model import AircraftModel
 
-__all__ = ["Allocation", "allocation", "increment", "hedge"]
+__all__ = ["Allocation", "allocation", "increment", "hedge", "allocation_per_qbar", "increment_at", "hedge_at"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,3 +97,34 @@ def hedge(alloc: Allocation, d_a: float, d_e: float, d_r: float) -> tuple[float,
     return (b00 * d_a + b01 * d_e + b02 * d_r,
             b10 * d_a + b11 * d_e + b12 * d_r,
             b20 * d_a + b21 * d_e + b22 * d_r)
+
+
+def allocation_per_qbar(model: AircraftModel, three_axis: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(B_1, G_1)`` per Pa, each flattened row-major to shape (9,): ``B = qbar B_1`` and the
+    increment gain ``g = G_1 / qbar`` (3-axis inverse, or the 2-axis one padded with zeros)."""
+    b1 = np.linalg.solve(model.j, model.mc_per_qbar)
+    g1 = np.zeros((3, 3))
+    if three_axis:
+        g1[:, :] = np.linalg.inv(b1)
+    else:
+        g1[:2, :2] = np.linalg.inv(b1[:2, :2])
+    return b1.ravel().copy(), g1.ravel().copy()
+
+
+@njit(cache=True)
+def increment_at(g1, qbar_pa: float, e_p: float, e_q: float, e_r: float) -> tuple[float, float, float]:
+    """Eq. 11 increment ``du = (G_1 / qbar) (nu - omega_dot_0)``, rad; ``g1`` shape (9,)."""
+    return ((g1[0] * e_p + g1[1] * e_q + g1[2] * e_r) / qbar_pa,
+            (g1[3] * e_p + g1[4] * e_q + g1[5] * e_r) / qbar_pa,
+            (g1[6] * e_p + g1[7] * e_q + g1[8] * e_r) / qbar_pa)
+
+
+@njit(cache=True)
+def hedge_at(b1, qbar_pa: float, three_axis: bool, d_a: float, d_e: float, d_r: float
+             ) -> tuple[float, float, float]:
+    """Eq. 13 hedge ``nu_h = qbar B_1 (u_cmd - delta)``, rad/s^2; ``b1`` shape (9,)."""
+    if not three_axis:
+        d_r = 0.0
+    return (qbar_pa * (b1[0] * d_a + b1[1] * d_e + b1[2] * d_r),
+            qbar_pa * (b1[3] * d_a + b1[4] * d_e + b1[5] * d_r),
+            qbar_pa * (b1[6] * d_a + b1[7] * d_e + b1[8] * d_r))

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from numba import njit
 
 from vsis_hil.control.params import AircraftModelParams, ModelMismatch
 from vsis_hil.errors import ConfigError
@@ -37,8 +38,12 @@ _T_TROP = _T0 - _LAPSE * _H_TROP
 _RHO_TROP = _RHO0 * (_T_TROP / _T0) ** _EXP_TROP
 
 
+@njit(cache=True)
 def isa_density(alt_m: float) -> float:
-    """ISA density at pressure altitude ``alt_m`` (troposphere and lower stratosphere), kg/m^3."""
+    """ISA density at pressure altitude ``alt_m`` (troposphere and lower stratosphere), kg/m^3.
+
+    A scalar numba kernel (the compiled law tick calls it).
+    """
     if alt_m <= _H_TROP:
         return _RHO0 * (1.0 - _LAPSE * alt_m / _T0) ** _EXP_TROP
     return _RHO_TROP * math.exp(-_G0 * (alt_m - _H_TROP) / (_R * _T_TROP))

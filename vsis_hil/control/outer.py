@@ -28,36 +28,60 @@ The first term is the kinematic yaw rate of a coordinated manoeuvre (``g sin(phi
 in a steady turn, ``p tan(alpha)`` in a stability-axis roll). The paper prints eq. 12 with the
 opposite sign on the feedback terms, which corresponds to the opposite sign convention of beta; the
 form above is the one the coordinated-turn test proves stable with our plant.
+
+Every function here is a scalar numba kernel (``njit(cache=True)``): the compiled law tick
+(:func:`vsis_hil.control.law.law_tick`) calls them, and Python callers get the same code.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 __all__ = ["euler_rates", "euler_accels", "body_accel_from_euler", "hedge_to_euler", "wrap_pi",
            "yaw_rate_demand"]
 
 _TWO_PI = 2.0 * math.pi
+_PI = math.pi
 
 
+@njit(cache=True)
 def wrap_pi(angle: float) -> float:
-    """Angle on [-pi, pi], rad (a NaN stays NaN)."""
-    if -math.pi < angle <= math.pi:
+    """Angle on [-pi, pi], rad (a NaN stays NaN, an infinity becomes NaN).
+
+    Equal to ``math.remainder(angle, 2 pi)`` (which numba does not compile): ``fmod`` is exact and
+    the one correction by 2 pi is exact too (Sterbenz), ties going to the even quotient.
+    """
+    if -_PI < angle <= _PI:
         return angle
-    return math.remainder(angle, _TWO_PI)
+    r = np.fmod(angle, _TWO_PI)
+    if r > _PI:
+        r -= _TWO_PI
+    elif r < -_PI:
+        r += _TWO_PI
+    elif r == _PI or r == -_PI:
+        n = np.fmod((angle - r) / _TWO_PI, 2.0)
+        if n != 0.0:
+            r = -r
+    return r
 
 
+@njit(cache=True)
 def _floor_cos(c: float, cos_min: float) -> float:
     if abs(c) >= cos_min:
         return c
     return cos_min if c >= 0 else -cos_min
 
 
+@njit(cache=True)
 def euler_rates(p: float, q: float, r: float, sphi: float, cphi: float, ttheta: float) -> tuple[float, float]:
     """``(phi_dot, theta_dot)`` from body rates; ``sphi, cphi = sin, cos(phi)``, ``ttheta = tan(theta)``."""
     return p + (q * sphi + r * cphi) * ttheta, q * cphi - r * sphi
 
 
+@njit(cache=True)
 def euler_accels(p_dot: float, q_dot: float, r_dot: float, q: float, r: float, sphi: float,
                  cphi: float, ttheta: float, ctheta: float, phi_dot: float, theta_dot: float
                  ) -> tuple[float, float]:
@@ -69,6 +93,7 @@ def euler_accels(p_dot: float, q_dot: float, r_dot: float, q: float, r: float, s
     return phi_ddot, theta_ddot
 
 
+@njit(cache=True)
 def body_accel_from_euler(phi_ddot: float, theta_ddot: float, r_dot: float, q: float, r: float,
                           sphi: float, cphi: float, ttheta: float, ctheta: float, phi_dot: float,
                           theta_dot: float, cos_min: float) -> tuple[float, float, float]:
@@ -85,6 +110,7 @@ def body_accel_from_euler(phi_ddot: float, theta_ddot: float, r_dot: float, q: f
     return p_dot, q_dot, r_dot
 
 
+@njit(cache=True)
 def hedge_to_euler(p_h: float, q_h: float, r_h: float, sphi: float, cphi: float, ttheta: float
                    ) -> tuple[float, float]:
     """Body-axis hedge ``nu_h`` as Euler accelerations ``(phi_ddot_h, theta_ddot_h)``.
@@ -94,6 +120,7 @@ def hedge_to_euler(p_h: float, q_h: float, r_h: float, sphi: float, cphi: float,
     return p_h + (q_h * sphi + r_h * cphi) * ttheta, q_h * cphi - r_h * sphi
 
 
+@njit(cache=True)
 def yaw_rate_demand(k_beta: float, k_beta_i: float, beta_err: float, beta_int: float, p: float,
                     tas: float, alpha: float, beta: float, ny_g: float, sphi: float, ctheta: float,
                     g_m_s2: float) -> float:
@@ -102,7 +129,9 @@ def yaw_rate_demand(k_beta: float, k_beta_i: float, beta_err: float, beta_int: f
     ``beta_err = beta_cmd - beta``, ``beta_int`` its time integral.
     """
     cb = math.cos(beta)
-    u = max(tas * math.cos(alpha) * cb, 1.0)
+    u = tas * math.cos(alpha) * cb
+    if 1.0 > u:  # max(u, 1.0) with Python's NaN behaviour (a NaN stays NaN)
+        u = 1.0
     w = tas * math.sin(alpha) * cb
     f_y = g_m_s2 * (ny_g + ctheta * sphi)
     return (w * p + f_y) / u - (tas / u) * (k_beta * beta_err + k_beta_i * beta_int)

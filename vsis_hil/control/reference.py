@@ -27,6 +27,9 @@ continuous model's derivative at the sample instant (it has direct feed-through 
 
 Settings change bumplessly: :func:`rebase` moves the hidden state ``x2`` so that attitude, rate and
 acceleration are continuous across a change of coefficients or of the requested input's scaling.
+
+:func:`rate_model_step` and :func:`rate_model_track` are the step and :func:`track` as numba kernels
+on a packed model (:meth:`RateModel.packed`) and a state array, in place.
 """
 
 from __future__ import annotations
@@ -35,11 +38,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.linalg import expm
 
 from vsis_hil.errors import ConfigError
 
-__all__ = ["RateModel", "cap_model", "roll_model", "cap_coefficients", "rebase", "track"]
+__all__ = ["RateModel", "cap_model", "roll_model", "cap_coefficients", "rebase", "track", "rate_model_step",
+           "rate_model_track", "MODEL_SIZE"]
+
+#: packed rate model: n1, d1, ad (3x3 row-major), bd (3x2 row-major)
+MODEL_SIZE = 17
 
 #: state of a rate model: (attitude rad, rate rad/s, hidden state x2 rad/s^2)
 RateState = tuple
@@ -98,6 +106,10 @@ class RateModel:
                a20 * att + a21 * rate + a22 * x2 + b20 * u + b21 * h)
         return (att, rate, acc), new
 
+    def packed(self) -> np.ndarray:
+        """``[n1, d1, ad (9, row-major), bd (6, row-major)]``, shape (:data:`MODEL_SIZE`,)."""
+        return np.array((self.n1, self.d1) + sum(self.ad, ()) + sum(self.bd, ()), dtype=float)
+
     def steady_rate_gain(self) -> float:
         """Steady-state rate per unit input, ``n0 / d0``."""
         return self.n0 / self.d0
@@ -154,3 +166,25 @@ def rebase(old: RateModel, new: RateModel, state: RateState, u_old: float, u_new
     """
     _, _, acc = old.outputs(state, u_old, h_old)
     return track(new, state[0], state[1], acc, u_new, h_new)
+
+
+@njit(cache=True)
+def rate_model_step(m, state, u: float, h: float) -> tuple[float, float, float]:
+    """:meth:`RateModel.step` on a packed model ``m`` and ``state`` (shape (3,), advanced in place);
+    returns the outputs ``(attitude, rate, acceleration)`` at this sample."""
+    att = state[0]
+    rate = state[1]
+    x2 = state[2]
+    acc = -m[1] * rate + x2 + m[0] * u - h
+    state[0] = m[2] * att + m[3] * rate + m[4] * x2 + m[11] * u + m[12] * h
+    state[1] = m[5] * att + m[6] * rate + m[7] * x2 + m[13] * u + m[14] * h
+    state[2] = m[8] * att + m[9] * rate + m[10] * x2 + m[15] * u + m[16] * h
+    return att, rate, acc
+
+
+@njit(cache=True)
+def rate_model_track(m, state, att: float, rate: float, acc: float, u: float, h: float) -> None:
+    """:func:`track` into ``state`` (shape (3,)) on a packed model ``m``."""
+    state[0] = att
+    state[1] = rate
+    state[2] = acc + m[1] * rate - m[0] * u + h

@@ -6,6 +6,11 @@ interlock status, and the experimenter's settings; sends ``SurfaceCmd`` every ti
 aircraft (reference states from the measured state, increments zero), so engagement is bumpless.
 Commands are limited to the DBC range (the mechanical stops); the number of limited commands is in
 the node's summary.
+
+The tick runs on the law's array path: the inbox's values are written into one preallocated input
+array (:data:`vsis_hil.control.law.INPUT_NAMES` order) and the compiled law steps in place; the only
+objects made per tick are the outgoing message values, and the diagnostics dictionary when it is
+logged.
 """
 
 from __future__ import annotations
@@ -13,11 +18,14 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
-from vsis_hil.control.law import ControlLaw, LawInputs
+import numpy as np
+
+from vsis_hil.control import law as law_mod
+from vsis_hil.control.law import DIAG_NAMES, INPUT_NAMES, ControlLaw, LawInputs
 from vsis_hil.control.params import ControlParams, TrimInfo
 from vsis_hil.control.settings import SettingStatus
 from vsis_hil.nodes.base import Inbox, NodeLogic
-from vsis_hil.protocol.names import SETTING_IDS
+from vsis_hil.protocol.names import SETTING_IDS, SIGNAL_NAMES
 
 _SENSOR_MESSAGES = ("SensorRates", "SensorAngAccel", "SensorAttitude", "SensorAirData", "SensorAirData2",
                     "SensorLoadFactor")
@@ -25,6 +33,13 @@ _DIAG_KEYS = ("nu_p", "nu_q", "nu_r", "nu_h_p", "nu_h_q", "nu_h_r", "theta_ref_r
               "phi_ref_rad", "phi_dot_ref_rad_s", "q_ref_rad_s", "p_ref_rad_s", "r_mod_rad_s", "u_req_q_rad",
               "u_req_p_rad_s", "qbar_pa", "mc_m_de", "mc_l_da", "de_req_rad", "da_req_rad", "de_ach_rad",
               "da_ach_rad", "du_e_rad", "du_a_rad", "engaged")
+#: per sensor message, (signal, input-array index) of the readings the law consumes
+_SENSOR_SLOTS = tuple((m, tuple((n, INPUT_NAMES.index(n)) for n in SIGNAL_NAMES[m].values() if n in law_mod.SENSOR_NAMES))
+                      for m in _SENSOR_MESSAGES)
+#: readings replaced by the trim until the air data has arrived
+_TRIM_SLOTS = ((law_mod.X_TAS, "tas_m_s"), (law_mod.X_IAS, "tas_m_s"), (law_mod.X_ALT, "alt_m"),
+               (law_mod.X_THETA, "theta_rad"), (law_mod.X_ALPHA, "alpha_rad"))
+_DIAG_SLOTS = tuple((k, DIAG_NAMES.index(k)) for k in _DIAG_KEYS if k in DIAG_NAMES)
 
 
 class ControllerNode(NodeLogic):
@@ -58,33 +73,51 @@ class ControllerNode(NodeLogic):
         self.limited = 0
         self.silent = False
         self.silent_ticks = 0
-        self.diag: dict = {}
+        # the law's inputs: a preallocated array, reset to the defaults of LawInputs every tick
+        self._x_default = law_mod.inputs_array(LawInputs())
+        self._x = self._x_default.copy()
+        self._trim_x = tuple((i, float(getattr(self.trim_info, n))) for i, n in _TRIM_SLOTS)
+        self._diag_sent = np.zeros(law_mod.N_DIAG)
+        self._diag_valid = False
 
-    def _inputs(self, inbox: Inbox) -> LawInputs:
-        values: dict = {}
-        for m in _SENSOR_MESSAGES:
+    @property
+    def diag(self) -> dict:
+        """The law's diagnostics of the last tick that sent a command (empty before the first)."""
+        if not self._diag_valid:
+            return {}
+        d = law_mod.diagnostics_dict(self._diag_sent)
+        d["settings_applied"] = self._applied_sent
+        return d
+
+    def _inputs_array(self, inbox: Inbox) -> np.ndarray:
+        """The law's inputs from the inbox, written into the preallocated input array."""
+        x = self._x
+        x[:] = self._x_default
+        for m, slots in _SENSOR_SLOTS:
             v = inbox.get(m)
             if v is not None:
-                values.update(v)
-        if "tas_m_s" not in values:
-            values["tas_m_s"] = self.trim_info.tas_m_s
-            values["ias_m_s"] = self.trim_info.tas_m_s
-            values["alt_m"] = self.trim_info.alt_m
-            values["theta_rad"] = self.trim_info.theta_rad
-            values["alpha_rad"] = self.trim_info.alpha_rad
-        st = inbox.get("Stick") or {}
+                for n, i in slots:
+                    if n in v:
+                        x[i] = v[n]
+        if inbox.get("SensorAirData") is None:
+            for i, value in self._trim_x:
+                x[i] = value
+        st = inbox.get("Stick")
+        if st:
+            x[law_mod.X_STICK_PITCH] = st.get("pitch_deg", 0.0)
+            x[law_mod.X_STICK_ROLL] = st.get("roll_deg", 0.0)
+            x[law_mod.X_HANDS_ON] = 1.0 if st.get("hands_on", 0) else 0.0
         el = inbox.get("ElevatorServoStatus")
         ai = inbox.get("AileronServoStatus")
         ru = inbox.get("RudderServoStatus")
-        de = el["surface_rad"] if el else self.trim_defl["de_rad"]
-        da = ai["surface_rad"] if ai else self.trim_defl["da_rad"]
-        dr = ru["surface_rad"] if ru else self.trim_defl["dr_rad"]
-        active = bool(el and ai and el["active"] and ai["active"])
-        return LawInputs.from_readings(
-            values, stick_pitch=float(st.get("pitch_deg", 0.0)), stick_roll=float(st.get("roll_deg", 0.0)),
-            hands_on=bool(st.get("hands_on", 0)), de_rad=de, da_rad=da, dr_rad=dr, servo_active=active,
-            sat_de=bool(el and el["saturated"]), sat_da=bool(ai and ai["saturated"]),
-            sat_dr=bool(ru and ru["saturated"]))
+        x[law_mod.X_DE] = el["surface_rad"] if el else self.trim_defl["de_rad"]
+        x[law_mod.X_DA] = ai["surface_rad"] if ai else self.trim_defl["da_rad"]
+        x[law_mod.X_DR] = ru["surface_rad"] if ru else self.trim_defl["dr_rad"]
+        x[law_mod.X_SERVO_ACTIVE] = 1.0 if (el and ai and el["active"] and ai["active"]) else 0.0
+        x[law_mod.X_SAT_DE] = 1.0 if (el and el["saturated"]) else 0.0
+        x[law_mod.X_SAT_DA] = 1.0 if (ai and ai["saturated"]) else 0.0
+        x[law_mod.X_SAT_DR] = 1.0 if (ru and ru["saturated"]) else 0.0
+        return x
 
     def _settings(self, inbox: Inbox, out: dict) -> None:
         if inbox.errors.get("VssSetting"):
@@ -124,9 +157,9 @@ class ControllerNode(NodeLogic):
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
         out: dict[str, dict] = {}
         self._settings(inbox, out)
-        x = self._inputs(inbox)
-        cmd, diag = self.law.step(x, self.ctx.dt_s)
-        values = {"de_cmd_rad": cmd.de_cmd_rad, "da_cmd_rad": cmd.da_cmd_rad, "dr_cmd_rad": cmd.dr_cmd_rad}
+        x = self._inputs_array(inbox)
+        cmd = self.law.step_array(x, self.ctx.dt_s)
+        values = {"de_cmd_rad": float(cmd[0]), "da_cmd_rad": float(cmd[1]), "dr_cmd_rad": float(cmd[2])}
         # fail silent: without fresh sensors, or with a non-finite command, send no command at all;
         # the servos' stale-command watchdog then declutches them (IL-09)
         lost = self._sensors_lost(inbox)
@@ -143,13 +176,17 @@ class ControllerNode(NodeLogic):
         if clipped != values:
             self.limited += 1
         out["SurfaceCmd"] = clipped
-        self.diag = diag
+        diag = self.law.diagnostics
+        self._diag_sent[:] = diag
+        self._applied_sent = self.law.settings_applied
+        self._diag_valid = True
         if tick % self.diag_every == 0:
-            d = {k: float(diag[k]) for k in _DIAG_KEYS if k in diag}
+            d = {k: float(diag[i]) for k, i in _DIAG_SLOTS}
             d.update({"de_cmd_rad": clipped["de_cmd_rad"], "da_cmd_rad": clipped["da_cmd_rad"],
-                      "dr_cmd_rad": clipped["dr_cmd_rad"], "stick_pitch_deg": x.stick_pitch,
-                      "stick_roll_deg": x.stick_roll, "servo_active": float(x.servo_active),
-                      "sat_de": float(x.sat_de), "sat_da": float(x.sat_da)})
+                      "dr_cmd_rad": clipped["dr_cmd_rad"], "stick_pitch_deg": float(x[law_mod.X_STICK_PITCH]),
+                      "stick_roll_deg": float(x[law_mod.X_STICK_ROLL]),
+                      "servo_active": float(x[law_mod.X_SERVO_ACTIVE]), "sat_de": float(x[law_mod.X_SAT_DE]),
+                      "sat_da": float(x[law_mod.X_SAT_DA])})
             self.ctx.log("/diag/controller", d)
         return out
 
