@@ -8,7 +8,7 @@ so every stage runs as in flight, including the occasional recomputation of the 
 - ``ControlLaw.step_array`` (the allocation-free path: input array in, preallocated arrays out);
 - ``law_tick`` called directly (the kernel alone, no Python wrapper);
 - ``ControllerNode.step`` on an inbox holding the decoded frames (what the 1 kHz node costs);
-- ``BatchLaw.step`` over N runs (``law_tick_batch``, prange over runs), per run and step.
+- ``BatchLaw.step`` over N runs (``law_tick_batch``, one compiled loop over runs), per run and step.
 
 Baselines in the same run: the same code in a subprocess with ``NUMBA_DISABLE_JIT=1`` (the kernels
 as plain Python) and, with ``--before PATH``, the public API of another checkout (for example the
@@ -184,6 +184,7 @@ def measure(steps: int, batch: int, api_only: bool) -> dict:
 
 def compile_child() -> dict:
     """First-call times of this process (the cache may be empty or filled)."""
+    c0 = time.process_time()
     t0 = time.perf_counter()
     import vsis_hil.control.law as L  # noqa: F401  (imports the kernel modules)
     from vsis_hil.control.law import ControlLaw, LawInputs
@@ -206,7 +207,7 @@ def compile_child() -> dict:
             np.zeros(2, bool))
     t_batch = time.perf_counter() - t2
     return {"import_s": t_import, "first_step_s": t_scalar, "first_batch_s": t_batch,
-            "total_s": time.perf_counter() - t0}
+            "total_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
 
 def _child(args: list[str], env_extra: dict, pythonpath: str | None = None) -> dict:
@@ -260,9 +261,10 @@ def main(argv=None) -> int:
     print(f"batch of {args.batch}: {rt:,.0f} law steps per ms of wall time = {rt:,.0f}x real time in aggregate")
     print(f"cold compile (empty cache): import {cold['import_s']:.2f} s, first ControlLaw.step "
           f"{cold['first_step_s']:.2f} s, first BatchLaw.step {cold['first_batch_s']:.2f} s, "
-          f"total {cold['total_s']:.2f} s")
+          f"total {cold['total_s']:.2f} s wall, {cold['cpu_s']:.2f} s CPU")
     print(f"cached: import {warm['import_s']:.2f} s, first step {warm['first_step_s']:.3f} s, "
-          f"first batch step {warm['first_batch_s']:.3f} s, total {warm['total_s']:.2f} s")
+          f"first batch step {warm['first_batch_s']:.3f} s, total {warm['total_s']:.2f} s wall, "
+          f"{warm['cpu_s']:.2f} s CPU")
     return 0
 
 

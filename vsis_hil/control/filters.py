@@ -14,8 +14,8 @@ signals). At 1 kHz and 20 rad/s the prewarp changes the frequency by 3e-5 relati
 immaterial, but it keeps the design exact at any sample rate. The filters are realised in
 transposed direct form II (``order`` states per channel).
 
-:func:`tdf2_step_1` and :func:`tdf2_step_2` are the same recursions as numba kernels, one channel
-of flat coefficient and state rows at a time, in place (the compiled law tick calls them);
+:func:`tdf2_step_1` and :func:`tdf2_step_2` are the same recursions as numba kernels on flat coefficient
+and state rows, stepping every channel in place (the compiled law tick calls them);
 :meth:`DiscreteFilter.step` is the value-object form for Python callers.
 """
 
@@ -111,24 +111,26 @@ class DiscreteFilter:
 
 
 @njit(cache=True)
-def tdf2_step_1(b0, b1, a1, s0, i: int, u: float) -> float:
-    """Channel ``i`` of a first-order filter, transposed direct form II, one sample.
+def tdf2_step_1(b0, b1, a1, s0, u, y) -> None:
+    """First-order filter, transposed direct form II, one sample over the channels, in place.
 
     ``b0, b1, a1`` are the coefficient rows ``b[0], b[1], a[1]`` of :class:`DiscreteFilter`, ``s0``
-    the state row (float64, shape (n_channels,); channel ``i`` is advanced in place). Returns ``y``.
+    the state row (advanced), ``u`` the input, ``y`` receives the output; float64, shape (n_channels,).
     """
-    y = b0[i] * u + s0[i]
-    s0[i] = b1[i] * u - a1[i] * y
-    return y
+    for i in range(u.shape[0]):
+        yi = b0[i] * u[i] + s0[i]
+        s0[i] = b1[i] * u[i] - a1[i] * yi
+        y[i] = yi
 
 
 @njit(cache=True)
-def tdf2_step_2(b0, b1, b2, a1, a2, s0, s1, i: int, u: float) -> float:
-    """Channel ``i`` of a second-order filter, transposed direct form II, one sample, in place."""
-    y = b0[i] * u + s0[i]
-    s0[i] = b1[i] * u - a1[i] * y + s1[i]
-    s1[i] = b2[i] * u - a2[i] * y
-    return y
+def tdf2_step_2(b0, b1, b2, a1, a2, s0, s1, u, y) -> None:
+    """Second-order filter, transposed direct form II, one sample over the channels, in place."""
+    for i in range(u.shape[0]):
+        yi = b0[i] * u[i] + s0[i]
+        s0[i] = b1[i] * u[i] - a1[i] * yi + s1[i]
+        s1[i] = b2[i] * u[i] - a2[i] * yi
+        y[i] = yi
 
 
 def _channels(value, n_channels: int | None) -> np.ndarray:

@@ -21,7 +21,7 @@ The step is compiled: :func:`law_tick` is a numba kernel (``njit(cache=True)``) 
 the coefficients packed once per settings (:func:`pack_coefficients`, ``C_*`` offsets), the state
 stepped in place (``S_*``), the inputs in a fixed order (:data:`INPUT_NAMES`, ``X_*``), commands and
 diagnostics written into preallocated arrays (``O_*``, :data:`DIAG_NAMES`, ``D_*``). The scalar law
-and the batch over runs (:func:`law_tick_batch`, ``prange`` over runs; :mod:`vsis_hil.hq.vlaw`) call
+and the batch over runs (:func:`law_tick_batch`, a compiled loop over runs; :mod:`vsis_hil.hq.vlaw`) call
 the same kernel. :func:`law_step` is the pure form on :class:`LawState` (it packs, ticks and
 unpacks). :class:`ControlLaw` wraps the kernel with its coefficients and state, the run-time settings
 (stage / commit, applied bumplessly at the next step; a commit repacks the coefficients) and reset.
@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from vsis_hil.control import indi, reference
 from vsis_hil.control.filters import DiscreteFilter, low_pass_1, low_pass_2, tdf2_step_1, tdf2_step_2
@@ -362,7 +362,12 @@ S_U_REQ = S_ENGAGED + 1           # pitch, roll
 S_H_EULER = S_U_REQ + 2           # theta_ddot_h, phi_ddot_h
 S_FADE = S_H_EULER + 2
 S_HIST_PTR = S_FADE + 1           # oldest entry of hist
-N_STATE = S_HIST_PTR + 1
+# work area, not state: this tick's filter inputs and outputs (kept here so the tick allocates nothing)
+S_U1 = S_HIST_PTR + 1
+S_Y1 = S_U1 + N_LP1
+S_U2 = S_Y1 + N_LP1
+S_Y2 = S_U2 + N_LP2
+N_STATE = S_Y2 + N_LP2
 
 
 def pack_coefficients(c: "LawCoefficients") -> np.ndarray:
@@ -540,33 +545,34 @@ def law_tick(c, s, buf, hist, x, dt: float, out, diag) -> None:
     x_de = x[X_DE]
     x_dr = x[X_DR]
     # 1. conditioning: one second-order filter for angular accelerations and deflections (sync)
-    b0 = c[C_LP1_B0:C_LP1_B0 + N_LP1]
-    b1 = c[C_LP1_B1:C_LP1_B1 + N_LP1]
-    a1 = c[C_LP1_A1:C_LP1_A1 + N_LP1]
-    f1 = s[S_F1:S_F1 + N_LP1]
-    p = tdf2_step_1(b0, b1, a1, f1, 0, x[X_P])
-    q = tdf2_step_1(b0, b1, a1, f1, 1, x[X_Q])
-    r = tdf2_step_1(b0, b1, a1, f1, 2, x[X_R])
-    phi = tdf2_step_1(b0, b1, a1, f1, 3, x[X_PHI])
-    theta = tdf2_step_1(b0, b1, a1, f1, 4, x[X_THETA])
-    tas = tdf2_step_1(b0, b1, a1, f1, 5, x[X_TAS])
-    alpha = tdf2_step_1(b0, b1, a1, f1, 6, x[X_ALPHA])
-    beta = tdf2_step_1(b0, b1, a1, f1, 7, x[X_BETA])
-    alt = tdf2_step_1(b0, b1, a1, f1, 8, x[X_ALT])
-    ny = tdf2_step_1(b0, b1, a1, f1, 9, x[X_NY])
-    b0 = c[C_LP2_B0:C_LP2_B0 + N_LP2]
-    b1 = c[C_LP2_B1:C_LP2_B1 + N_LP2]
-    b2 = c[C_LP2_B2:C_LP2_B2 + N_LP2]
-    a1 = c[C_LP2_A1:C_LP2_A1 + N_LP2]
-    a2 = c[C_LP2_A2:C_LP2_A2 + N_LP2]
-    f2a = s[S_F2A:S_F2A + N_LP2]
-    f2b = s[S_F2B:S_F2B + N_LP2]
-    pd0 = tdf2_step_2(b0, b1, b2, a1, a2, f2a, f2b, 0, x[X_P_DOT])
-    qd0 = tdf2_step_2(b0, b1, b2, a1, a2, f2a, f2b, 1, x[X_Q_DOT])
-    rd0 = tdf2_step_2(b0, b1, b2, a1, a2, f2a, f2b, 2, x[X_R_DOT])
-    da0 = tdf2_step_2(b0, b1, b2, a1, a2, f2a, f2b, 3, x_da)
-    de0 = tdf2_step_2(b0, b1, b2, a1, a2, f2a, f2b, 4, x_de)
-    dr0 = tdf2_step_2(b0, b1, b2, a1, a2, f2a, f2b, 5, x_dr)
+    u1 = s[S_U1:S_U1 + N_LP1]
+    y1 = s[S_Y1:S_Y1 + N_LP1]
+    u1[0] = x[X_P]
+    u1[1] = x[X_Q]
+    u1[2] = x[X_R]
+    u1[3] = x[X_PHI]
+    u1[4] = x[X_THETA]
+    u1[5] = x[X_TAS]
+    u1[6] = x[X_ALPHA]
+    u1[7] = x[X_BETA]
+    u1[8] = x[X_ALT]
+    u1[9] = x[X_NY]
+    tdf2_step_1(c[C_LP1_B0:C_LP1_B0 + N_LP1], c[C_LP1_B1:C_LP1_B1 + N_LP1], c[C_LP1_A1:C_LP1_A1 + N_LP1],
+                s[S_F1:S_F1 + N_LP1], u1, y1)
+    p, q, r, phi, theta, tas, alpha, beta, alt, ny = y1[0], y1[1], y1[2], y1[3], y1[4], y1[5], y1[6], y1[7], \
+        y1[8], y1[9]
+    u2 = s[S_U2:S_U2 + N_LP2]
+    y2 = s[S_Y2:S_Y2 + N_LP2]
+    u2[0] = x[X_P_DOT]
+    u2[1] = x[X_Q_DOT]
+    u2[2] = x[X_R_DOT]
+    u2[3] = x_da
+    u2[4] = x_de
+    u2[5] = x_dr
+    tdf2_step_2(c[C_LP2_B0:C_LP2_B0 + N_LP2], c[C_LP2_B1:C_LP2_B1 + N_LP2], c[C_LP2_B2:C_LP2_B2 + N_LP2],
+                c[C_LP2_A1:C_LP2_A1 + N_LP2], c[C_LP2_A2:C_LP2_A2 + N_LP2], s[S_F2A:S_F2A + N_LP2],
+                s[S_F2B:S_F2B + N_LP2], u2, y2)
+    pd0, qd0, rd0, da0, de0, dr0 = y2[0], y2[1], y2[2], y2[3], y2[4], y2[5]
     sphi = math.sin(phi)
     cphi = math.cos(phi)
     ctheta = math.cos(theta)
@@ -783,12 +789,16 @@ def law_tick(c, s, buf, hist, x, dt: float, out, diag) -> None:
     diag[D_INT_BETA] = s[S_INT_BETA]
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def law_tick_batch(c, s, buf, hist, x, dt: float, out, diag) -> None:
-    """:func:`law_tick` for N independent runs, in parallel over the leading (run) axis of every
+    """:func:`law_tick` for N independent runs, a compiled loop over the leading (run) axis of every
     array: ``c`` (N, N_COEFFS), ``s`` (N, N_STATE), ``buf`` (N, L, 2), ``hist`` (N, D, 3),
-    ``x`` (N, N_INPUTS), ``out`` (N, 3), ``diag`` (N, N_DIAG); L and D at least each run's own."""
-    for i in prange(x.shape[0]):
+    ``x`` (N, N_INPUTS), ``out`` (N, 3), ``diag`` (N, N_DIAG); L and D at least each run's own.
+
+    A serial loop: ``parallel=True`` with ``prange`` costs about 3 s more of cold compile (CPU) for
+    at most a factor 2 on this 2-core host; a compiled closed loop can call it inside its own prange.
+    """
+    for i in range(x.shape[0]):
         law_tick(c[i], s[i], buf[i], hist[i], x[i], dt, out[i], diag[i])
 
 

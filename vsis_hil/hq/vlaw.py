@@ -4,7 +4,7 @@ There is one implementation of the law: :func:`vsis_hil.control.law.law_tick`, t
 the controller node runs. :class:`BatchLaw` packs each run's coefficients
 (:func:`~vsis_hil.control.law.design_coefficients`, packed by
 :func:`~vsis_hil.control.law.pack_coefficients`) and state into arrays with a leading run axis and
-steps them all with :func:`~vsis_hil.control.law.law_tick_batch` (``prange`` over runs), so a run of
+steps them all with :func:`~vsis_hil.control.law.law_tick_batch` (one compiled loop over runs), so a run of
 the batch is the scalar law bit for bit, whatever its allocation (2- or 3-axis), mode (FULL or
 CAPR), stick delay or PCH delay line. Settings can change during a run: :meth:`BatchLaw.change_settings`
 repacks one run's coefficients and rebases its reference models exactly as
