@@ -65,6 +65,11 @@ class ControllerNode(NodeLogic):
     def init(self, ctx) -> None:
         super().init(ctx)
         self.law = ControlLaw(self.params, self.trim_info)
+        # load (or compile) the law's kernel now, not at the first tick of a real-time loop: a
+        # throwaway law at the trim takes the one step
+        ti = self.trim_info
+        ControlLaw(self.params, ti).step(LawInputs(tas_m_s=ti.tas_m_s, ias_m_s=ti.tas_m_s, alt_m=ti.alt_m,
+                                                   theta_rad=ti.theta_rad, alpha_rad=ti.alpha_rad), ctx.dt_s)
         self.cmd_codec = ctx.protocol.message("SurfaceCmd")
         self.trim_defl = {"de_rad": self.trim_info.de_rad, "da_rad": self.trim_info.da_rad,
                           "dr_rad": self.trim_info.dr_rad}
