@@ -164,8 +164,7 @@ def test_every_runtime_dependency_is_used():
     for name, _, _ in _third_party_imports():
         used |= DISTRIBUTIONS.get(name, {_norm(name)})
     declared = {_requirement(s)[0] for s in PROJECT["dependencies"]}
-    # numba compiles the tick kernels; it is declared ahead of the kernels that import it
-    unused = declared - used - {"numba"}
+    unused = declared - used
     assert not unused, f"declared but never imported by the shipped packages: {sorted(unused)}"
 
 

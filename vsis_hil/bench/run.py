@@ -171,6 +171,11 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    from vsis_hil.jitcache import kernels_cached
+
+    if kernels_cached() is False:
+        print("compiling the bench's numeric kernels (numba, first run on this machine; cached for "
+              "later runs) ...", file=sys.stderr, flush=True)
     world = world or build_world(cfg)
     cfg = world.cfg  # the effective configuration, seeds applied
     protocol = world.protocol
