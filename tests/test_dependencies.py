@@ -64,6 +64,10 @@ def _with_extras(specs: list[str]) -> set[str]:
         try:
             requires = metadata.requires(name) or []
         except metadata.PackageNotFoundError:
+            # not installed here (an optional extra: CI's default tier runs before the dask extra is
+            # installed): its extras stand for the distributions of the same name they pull in, as
+            # dask[distributed] pulls in distributed
+            out |= extras
             continue
         for req in requires:
             marker = re.search(r"extra\s*==\s*[\"']([^\"']+)[\"']", req)

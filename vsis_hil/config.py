@@ -117,7 +117,9 @@ class DeploymentConfig:
     quantise_offline: bool = field(default=True, metadata={"doc": "offline mode passes values through the frame codec, as on the bus"})
     external: tuple[str, ...] = field(default=(), metadata={
         "doc": "nodes not started by the bench (a real device answers on the bus): controller, servo, plant, stick, panel, experimenter"})
-    startup_timeout_s: float = field(default=20.0, metadata={"gt": 0, "unit": "s"})
+    startup_timeout_s: float = field(default=60.0, metadata={
+        "gt": 0, "unit": "s", "doc": "how long the bench waits for every node's first heartbeat (node processes "
+                                     "import, trim and load their compiled kernels first)"})
     tick_timeout_s: float = field(default=10.0, metadata={"gt": 0, "unit": "s"})
     rt_priority: int = field(default=50, metadata={
         "ge": 0, "le": 99, "doc": "real time: SCHED_FIFO priority of the loop thread when the system permits "

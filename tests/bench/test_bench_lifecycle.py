@@ -97,7 +97,7 @@ def test_killed_node_process_is_named(tmp_path):
     import threading
 
     def killer():
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 90  # six node processes start within the 60 s start-up timeout
         while time.monotonic() < deadline:
             out = subprocess.run(["pgrep", "-f", "vsis_hil node servo"], capture_output=True, text=True).stdout.split()
             if out and (tmp_path / "nodes" / "servo.mcap").exists():
@@ -108,9 +108,11 @@ def test_killed_node_process_is_named(tmp_path):
 
     t = threading.Thread(target=killer)
     t.start()
-    with pytest.raises(NodeError, match=r"servo \(exit -9"):
-        run_bench(cfg, tmp_path, figures=False)
-    t.join()
+    try:
+        with pytest.raises(NodeError, match=r"servo \(exit -9"):
+            run_bench(cfg, tmp_path, figures=False)
+    finally:
+        t.join()
 
 
 def test_controller_fails_silent_when_its_sensors_stop(tmp_path):

@@ -48,7 +48,9 @@ def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[di
     if not rows.get("/diag/servo"):
         # the servos ran outside the bench (a servo box, deployment.external): what they report on
         # the bus stands in for their diagnostics
-        rows["/diag/servo"] = _servo_rows_from_bus(paths)
+        bus_rows = _servo_rows_from_bus(paths)
+        if bus_rows:
+            rows["/diag/servo"] = bus_rows
     if t0_ns is None:
         firsts = [r[0][0] for r in rows.values() if r]
         t0_ns = min(firsts) if firsts else 0

@@ -211,6 +211,10 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     finally:
         try:
             log_stats = log.close(status)
+        except Exception:
+            if status == "ok":
+                raise
+            log_stats = {}  # the run's own exception is the one to report
         finally:
             bar.close()
     wall = time.perf_counter() - wall0
@@ -318,7 +322,7 @@ def _external_ids(cfg: BenchConfig, protocol) -> dict[str, set[int]]:
     for b in cfg.buses:
         ids = set()
         for codec in protocol.bus(b).messages.values():
-            if set(codec.senders) & dbc_nodes:
+            if codec.senders and set(codec.senders) <= dbc_nodes:  # ClockAck: every node sends it
                 ids.add(codec.frame_id)
         out[b] = ids
     return out

@@ -250,8 +250,14 @@ class LogWriterProcess:
                 if block is not None:
                     self._free.append(block)
                 pickle.dump(("block", data, n, _plain_records(records)), out, protocol=pickle.HIGHEST_PROTOCOL)
-        except BaseException as err:  # reported by close()
+        except BaseException as err:  # reported by close(); later blocks are recycled unsent
             self._error = err
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    return
+                if item[0] is not None:
+                    self._free.append(item[0])
 
     def add_metadata(self, name: str, record: Mapping[str, Any]) -> None:
         self._queue.put((None, 0, [("__metadata__", {"name": name, "record": dict(record)}, 0)]))
@@ -306,7 +312,9 @@ class LogWriterProcess:
         if self._error is not None or self._proc.returncode != 0:
             from vsis_hil.errors import VsisError
 
-            raise VsisError(f"writing {self.path} failed (writer exit {self._proc.returncode})") from self._error
+            why = result.get("status", "") if isinstance(result, dict) else ""
+            raise VsisError(f"writing {self.path} failed (writer exit {self._proc.returncode})"
+                            + (f": {why}" if why else "")) from self._error
         return result
 
     def abort(self) -> None:
@@ -358,7 +366,8 @@ class BusTap:
             tick = int.from_bytes(bytes(msg.data[:4]), "little")
             if tick == self.stop_tick:
                 self.tick += 1
-                self._record(msg)
+                if self.ids is None or fid in self.ids:
+                    self._record(msg)
                 self.stopped.set()
                 return
             self.tick = tick
@@ -517,14 +526,20 @@ def _child_main() -> int:
     writer = _BlockWriter(log, buses, tables)
     status = "interrupted: the bench process ended without closing the log"
     extra: dict = {}
+    failed = False
     try:
         while True:
             try:
                 item = pickle.load(inp)
-            except EOFError:
+            except (EOFError, pickle.UnpicklingError):  # the bench process died, perhaps mid-write
                 break
             if item[0] == "block":
-                writer.write(item[1], item[2], item[3])
+                try:
+                    writer.write(item[1], item[2], item[3])
+                except Exception as err:  # the file is finished with the cause; the parent sees it at close
+                    status = f"writer error: {type(err).__name__}: {err}"
+                    failed = True
+                    break
             elif item[0] == "close":
                 status, extra = item[1], item[2]
                 break
@@ -534,7 +549,7 @@ def _child_main() -> int:
         log.close(status, extra=extra)
     pickle.dump({**stats, **extra, "status": status}, out)
     out.flush()
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -763,6 +763,8 @@ class ClockNode:
             counts["Clock"] = counts.get("Clock", 0) + 1
             if self._rec is not None:
                 self._rec.frame(self._rec.bus_index[b], CLOCK_ID, data, at, self.t0_ns + at * self.dt_ns)
+        if self._rec is not None:
+            self._rec.poll()
 
     def _wait_heartbeats(self) -> None:
         # a node's heartbeat is on its home bus: wait for each node on any bus
