@@ -60,6 +60,7 @@ def _non_trivial(path):
     assert len(colours) > 100 and img[..., :3].std() > 0.05
 
 
+@pytest.mark.slow  # 15 s of the default tier's 4 min budget; CI's slow tier runs it
 def test_charts_are_written_and_not_blank(tmp_path):
     p = cap_zeta_chart(tmp_path / "cz.png", [(0.9, 0.15), (0.45, 0.5)], [(0.7, 0.16), (0.33, 0.44)],
                        capr=[(0.9, 0.15), (0.45, 0.5)], bare=(0.48, 0.53))

@@ -166,9 +166,23 @@ def test_candump_sees_the_bench_frames_and_cantools_decodes_them(tmp_path):
     assert {f[0] for f in frames} == {"vcan0"}
     logged = [(m.arbitration_id, bytes(m.data)) for m in raw_frames(res.mcap_path, "fbw")]
     seen = [(fid, data) for _, fid, data in frames]
-    # candump and the bench's logger read the same kernel queue: same frames, same order (the
-    # bench log may miss its last tick)
-    assert seen[:len(logged)] == logged and len(seen) - len(logged) < 30
+    # the bench logs what its nodes send; candump reads the kernel's queue: the same frames, each
+    # message's in the same order (node threads interleave their sends as the scheduler has it, so
+    # the order across messages is the bus's, not necessarily the log's)
+    def streams(fr):
+        # one stream per sender: ClockAck (0x011) is every node's, told apart by its NodeId byte
+        out: dict[tuple, list[bytes]] = {}
+        for fid, data in fr:
+            out.setdefault((fid, data[0] if fid == 0x011 else None), []).append(data)
+        return out
+
+    log_s, bus_s = streams(logged), streams(seen)
+    assert set(log_s) == set(bus_s)
+    for fid, datas in log_s.items():
+        # candump's dump may end a frame or two early when it is stopped
+        on_bus = bus_s[fid]
+        n = min(len(on_bus), len(datas))
+        assert on_bus[:n] == datas[:n] and 0 <= len(datas) - len(on_bus) <= 2, f"0x{fid[0]:03X} {fid[1]}"
     ids = {fid for fid, _ in seen}
     assert {0x010, 0x011, 0x020, 0x030, 0x040, 0x048, 0x050, 0x051, 0x060} <= ids
 

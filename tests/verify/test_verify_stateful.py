@@ -113,6 +113,7 @@ def _run(lock, params, n, seen: set | None = None, shrink: bool = True) -> dict:
     return counted
 
 
+@pytest.mark.slow  # 15 s of the default tier's 4 min budget; CI's slow tier runs it
 def test_interlock_matches_the_requirement_table_on_10000_sequences():
     seen: set = set()
     counted = _run(INTERLOCK, SHORT, N_SEQUENCES, seen)

@@ -55,6 +55,9 @@ class PlantNode(NodeLogic):
 
     def init(self, ctx) -> None:
         super().init(ctx)
+        # a throwaway simulator takes the kernels' load (or first compile) now, not the first tick
+        # of a real-time loop, which would otherwise stall for seconds
+        PlantSimulator(self.params, self.trim, ctx.dt_s).step_into()
         self.sim = PlantSimulator(self.params, self.trim, ctx.dt_s)
         self.cycles = {m: cycle_ticks(ctx.protocol, m, ctx.dt_s) for m in
                        (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}

@@ -135,6 +135,7 @@ class RealtimeThread:
         self._old_policy = None
         self._old_affinity = None
         self._gc_was = None
+        self._switch = 0.005
         self.scheduler = "normal scheduler"
 
     def __enter__(self) -> "RealtimeThread":
@@ -156,6 +157,12 @@ class RealtimeThread:
             except OSError as err:
                 self._old_affinity = None
                 self.scheduler += f", CPU affinity {st.cpus} refused: {err.strerror or err}"
+        import sys
+
+        # other threads of this process (the log's sender, bus taps) must hand the interpreter lock
+        # back within 100 us, not the default 5 ms, when the loop wakes
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
         gc = self._gc
         self._gc_was = gc.isenabled()
         gc.collect()
@@ -164,6 +171,9 @@ class RealtimeThread:
         return self
 
     def __exit__(self, *exc) -> None:
+        import sys
+
+        sys.setswitchinterval(self._switch)
         os, gc = self._os, self._gc
         if self._gc_was:
             gc.enable()

@@ -50,6 +50,9 @@ class ServoNode(NodeLogic):
     def init(self, ctx) -> None:
         super().init(ctx)
         proto = ctx.protocol
+        # a throwaway bank takes the kernels' load (or first compile) now: a servo box that stalled
+        # for seconds at its first tick would find the crew's triggers already held (IL-03)
+        ServoBank(self.servo_params, ctx.dt_s, surface_rad={a: self.trim_rad.get(a, 0.0) for a in self.axes}).step_arrays()
         self.bank = ServoBank(self.servo_params, ctx.dt_s,
                               surface_rad={a: self.trim_rad.get(a, 0.0) for a in self.axes})
         self.il_state = initial_state()
