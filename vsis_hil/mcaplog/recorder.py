@@ -61,6 +61,7 @@ FLAG_REMOTE = 16
 FLAG_RX = 32  #: received by a tap (a node outside this process sent it), not sent here
 
 _BLOCK_FRAMES = 8192
+_RECORD_BYTES = RECORD.size
 
 
 class FrameRecorder:
@@ -122,7 +123,7 @@ class FrameRecorder:
                 self.dropped[bus] += 1
                 return
         n = self._n
-        self._pack(block, n * 96, tick, log_ns, time.time_ns(), frame_id, bus, flags, len(data), data)
+        self._pack(block, n * _RECORD_BYTES, tick, log_ns, time.time_ns(), frame_id, bus, flags, len(data), data)
         self.recorded[bus] += 1
         n += 1
         self._n = n
@@ -249,7 +250,7 @@ class LogWriterProcess:
                 data = bytes(memoryview(block)[: n * RECORD.size]) if block is not None else b""
                 if block is not None:
                     self._free.append(block)
-                pickle.dump(("block", data, n, _plain_records(records)), out, protocol=pickle.HIGHEST_PROTOCOL)
+                pickle.dump(("block", data, n, records), out, protocol=pickle.HIGHEST_PROTOCOL)
         except BaseException as err:  # reported by close(); later blocks are recycled unsent
             self._error = err
             while True:
@@ -390,10 +391,6 @@ class _TapListener(can.Listener):
     def on_message_received(self, msg) -> None:
         self.tap.on_frame(msg)
 
-
-def _plain_records(records):
-    # diagnostics carry numpy scalars now and then; the child has numpy too, so pickle handles them
-    return records
 
 
 # -- the child process ---------------------------------------------------------------------------------
