@@ -33,7 +33,7 @@ from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics
 from vsis_hil.config import BenchConfig, effective_config
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.offline import OfflineRouter
-from vsis_hil.nodes.runner import CLOCK_ID, BusRunner, ClockNode
+from vsis_hil.nodes.runner import BusRunner, ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
 from vsis_hil.protocol.busload import check_budget
 
@@ -184,7 +184,6 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     t0_ns = time.time_ns()
     mcap_path = out / "run.mcap"
     n_ticks = world.n_ticks
-    dt = cfg.control.dt_s
     sim = {"tick": 0}
     bar = _Progress(cfg.scenario.duration_s, progress, f"{mode} {cfg.scenario.model}")
     wall0 = time.perf_counter()

@@ -441,7 +441,6 @@ class _BlockWriter:
     def _frames(self, a: np.ndarray) -> None:
         n = a.size
         ids = a["id"].tolist()
-        bus = a["bus"].tolist()
         flags = a["flags"].tolist()
         dlc = a["dlc"].tolist()
         log_ns = a["log_ns"].tolist()
