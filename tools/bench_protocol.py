@@ -75,33 +75,12 @@ def _baseline_checker(data_id: int):
     from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 
     class BaselineChecker(E2EChecker):
+        # the old check: the table-walking CRC, then the state machine (shared with the checker)
         def check(self, frame, now=None):
             now = self.clock() if now is None else now
             if len(frame) < 2 or frame[0] != _baseline_crc(self.data_id, frame):
                 return self._record(E2EOutcome.WRONG_CRC, now)
-            counter = frame[1] & 0x0F
-            if counter >= 15:
-                return self._record(E2EOutcome.WRONG_SEQUENCE, now)
-            last = self._last_counter
-            if last is None:
-                outcome = E2EOutcome.OK
-            else:
-                delta = (counter - last) % 15
-                if delta == 0:
-                    return self._record(E2EOutcome.REPEATED, now)
-                if delta == 1:
-                    outcome = E2EOutcome.OK
-                elif delta <= self.max_delta_counter:
-                    outcome = E2EOutcome.LOST
-                    self.lost_frames += delta - 1
-                else:
-                    outcome = E2EOutcome.WRONG_SEQUENCE
-            self._last_counter = counter
-            if outcome is E2EOutcome.WRONG_SEQUENCE:
-                return self._record(outcome, now)
-            self._last_ok_time = now
-            self._timed_out = False
-            return self._record(outcome, now)
+            return self._check_sequence(frame[1] & 0x0F, now)
 
     return BaselineChecker(data_id, timeout_s=1e9, clock=lambda: 0.0)
 

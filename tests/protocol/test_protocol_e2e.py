@@ -130,33 +130,12 @@ def test_counter_fifteen_is_never_sent_and_rejected(tx):
 
 
 def _reference_check(self, frame, now=None):
-    """E2EChecker.check without its steady-state fast path (the state machine as specified)."""
+    """E2EChecker.check without its CRC and steady-state fast paths: the CRC from frame_crc, then the
+    state machine as specified."""
     now = self.clock() if now is None else now
     if len(frame) < 2 or frame[0] != frame_crc(self.data_id, frame):
         return self._record(O.WRONG_CRC, now)
-    counter = frame[1] & 0x0F
-    if counter >= 15:
-        return self._record(O.WRONG_SEQUENCE, now)
-    last = self._last_counter
-    if last is None:
-        outcome = O.OK
-    else:
-        delta = (counter - last) % 15
-        if delta == 0:
-            return self._record(O.REPEATED, now)
-        if delta == 1:
-            outcome = O.OK
-        elif delta <= self.max_delta_counter:
-            outcome = O.LOST
-            self.lost_frames += delta - 1
-        else:
-            outcome = O.WRONG_SEQUENCE
-    self._last_counter = counter
-    if outcome is O.WRONG_SEQUENCE:
-        return self._record(outcome, now)
-    self._last_ok_time = now
-    self._timed_out = False
-    return self._record(outcome, now)
+    return self._check_sequence(frame[1] & 0x0F, now)
 
 
 class _ReferenceChecker(E2EChecker):

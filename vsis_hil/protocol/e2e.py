@@ -161,6 +161,11 @@ class E2EChecker:
                 del recent[0]
             self._ok_run += 1
             return _OK
+        return self._check_sequence(counter, now)
+
+    def _check_sequence(self, counter: int, now: float) -> E2EOutcome:
+        """The state machine as specified, for a frame whose CRC is right (the general path)."""
+        last = self._last_counter
         if counter >= COUNTER_MODULO:
             return self._record(E2EOutcome.WRONG_SEQUENCE, now)
         if last is None:
