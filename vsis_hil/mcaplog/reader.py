@@ -184,55 +184,46 @@ class McapLog:
 
     def _summary_records(self) -> Iterator[Any]:
         """Schema and Channel records of a complete file's summary section (none if it has none)."""
+        footer_at = self.file_bytes - len(MAGIC) - (_HEADER.size + 20)
+        if footer_at < len(MAGIC):
+            return
         with open(self.path, "rb") as f:
-            footer_at = self.file_bytes - len(MAGIC) - (_HEADER.size + 20)
-            if footer_at < len(MAGIC):
-                return
             f.seek(footer_at)
             opcode, length = _HEADER.unpack(f.read(_HEADER.size))
             if opcode != Opcode.FOOTER or length != 20:
                 return
             summary_start, _, _ = struct.unpack("<QQI", f.read(20))
-            if summary_start == 0:
-                return
-            pos = summary_start
-            while pos + _HEADER.size <= footer_at:
-                f.seek(pos)
-                opcode, length = _HEADER.unpack(f.read(_HEADER.size))
-                body = pos + _HEADER.size
-                pos = body + length
-                if pos > footer_at:
-                    raise InputFileError(f"{self.path}: corrupt record: summary runs past the footer")
-                if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-                    stream = ReadDataStream(io.BytesIO(f.read(length)))
-                    try:
-                        yield (Schema if opcode == Opcode.SCHEMA else Channel).read(stream)
-                    except (McapError, struct.error, ValueError) as err:
-                        raise InputFileError(f"{self.path}: corrupt record: {err}") from err
+        if summary_start:
+            yield from self._top_level((Opcode.SCHEMA, Opcode.CHANNEL), start=summary_start, end=footer_at)
 
-    def _top_level(self, opcodes) -> Iterator[Any]:
-        """The top-level records of the readable part with one of ``opcodes``, parsed; every
-        other record (message indexes, statistics, summary) is skipped by its header alone."""
-        limit = self.file_bytes if self.complete else self.recovered_bytes
+    def _top_level(self, opcodes, start: int | None = None, end: int | None = None) -> Iterator[Any]:
+        """The top-level records between ``start`` and ``end`` (default: the readable part after
+        the magic) with one of ``opcodes``, parsed; every other record (message indexes,
+        statistics, summary) is skipped by its header alone. A record running past ``end`` is the
+        cut of a truncated file when ``end`` is the readable part's end, else corruption."""
+        limit = (self.file_bytes if self.complete else self.recovered_bytes) if end is None else end
         parsers = {Opcode.CHUNK: Chunk, Opcode.MESSAGE: Message, Opcode.CHANNEL: Channel,
                    Opcode.SCHEMA: Schema}
         wanted = {int(o) for o in opcodes}
         with open(self.path, "rb") as f:
-            pos = len(MAGIC)
+            pos = len(MAGIC) if start is None else start
             while pos + _HEADER.size <= limit:
                 f.seek(pos)
                 opcode, length = _HEADER.unpack(f.read(_HEADER.size))
                 body = pos + _HEADER.size
                 pos = body + length
                 if pos > limit:
+                    if end is not None:
+                        raise InputFileError(f"{self.path}: corrupt record: runs past position {end}")
                     return
                 if opcode not in wanted:
                     continue
                 raw = f.read(length)
                 if opcode == Opcode.MESSAGE_INDEX:
-                    if length < 6:
-                        raise InputFileError(f"{self.path}: corrupt record: short message index")
-                    cid, n = struct.unpack_from("<HI", raw, 0)
+                    n = struct.unpack_from("<I", raw, 2)[0] if length >= 6 else -1
+                    if not 0 <= n <= length - 6:
+                        raise InputFileError(f"{self.path}: corrupt record: bad message index")
+                    cid = struct.unpack_from("<H", raw, 0)[0]
                     yield cid, struct.unpack_from(f"<{n // 8}Q", raw, 6)
                     continue
                 cls = parsers[opcode]
@@ -260,20 +251,20 @@ class McapLog:
             channels[record.id] = (record.topic, schema_names.get(record.schema_id, ""))
             keep[record.id] = record.topic.startswith(topic_prefix) and (wanted is None or record.topic in wanted)
 
-        if self.complete:
-            # the summary holds every schema and channel: with all of them known up front, a
-            # chunk whose indexes name no wanted channel is skipped without being opened
-            for record in self._summary_records():
-                if isinstance(record, Schema):
-                    schema_names[record.id] = record.name
-                else:
-                    channel(record)
+        # a summary that repeats every schema and channel (mcap's default) makes them known up
+        # front: a chunk whose indexes name no wanted channel is then skipped without being opened
+        for record in self._summary_records() if self.complete else ():
+            if isinstance(record, Schema):
+                schema_names[record.id] = record.name
+            else:
+                channel(record)
+        summary_channels = bool(channels)
         pending: list = []  # a chunk and the message indexes that follow it
 
         def flush() -> Iterator[LogMessage]:
             chunk, indexes = pending[0], pending[1:]
             pending.clear()
-            known = self.complete and indexes and all(cid in channels for cid, _ in indexes)
+            known = summary_channels and indexes and all(cid in channels for cid, _ in indexes)
             if known:
                 # the chunk's message indexes say which channels it holds: skip a chunk without
                 # wanted messages, and jump straight to the wanted ones in any other
