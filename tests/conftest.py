@@ -9,10 +9,27 @@ so ``pytest -m multicast`` / ``-m socketcan`` select exactly that tier.
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 import threading
 import uuid
 
 import pytest
+
+#: import names of the runtime and test dependencies the suite cannot run without
+_NEEDED = {"can": "python-can", "cantools": "cantools", "numpy": "numpy", "scipy": "scipy", "numba": "numba",
+           "mcap": "mcap", "yaml": "pyyaml", "matplotlib": "matplotlib", "tqdm": "tqdm",
+           "hypothesis": "hypothesis", "jsonschema": "jsonschema"}
+
+
+def pytest_configure(config):
+    """One clear line, not dozens of collection errors, when the suite runs in a Python without the
+    project installed."""
+    missing = [dist for mod, dist in _NEEDED.items() if importlib.util.find_spec(mod) is None]
+    if missing:
+        raise pytest.UsageError(
+            f"this Python ({sys.executable}) lacks the bench's dependencies: {', '.join(missing)}; install "
+            f"them first, as README's test command does: pip install -c constraints.txt -e '.[test]'")
 
 
 from tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY  # noqa: E402
