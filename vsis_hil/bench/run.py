@@ -440,7 +440,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
                 # an external node's acknowledging DBC node (a peer's heartbeat every bench node reads)
                 ext = tuple(NODE_DBC[n] for n in cfg.deployment.external)
                 return Executive(list(runners.values()), duration_s=cfg.scenario.duration_s, dt_s=dt, stop=stop,
-                                 settings=RealtimeSettings.from_config(cfg.deployment), recorder=shared,
+                                 settings=RealtimeSettings.from_config(cfg.deployment),
                                  external=ext, startup_timeout_s=cfg.deployment.startup_timeout_s).run()
             except KeyboardInterrupt:
                 stop.set()

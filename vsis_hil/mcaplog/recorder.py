@@ -209,9 +209,8 @@ class LogWriterProcess:
         self._closed = False
         self.result: dict | None = None
         self._error: BaseException | None = None
-        env = dict(os.environ)
         self._proc = subprocess.Popen([sys.executable, "-m", "vsis_hil.mcaplog.recorder"], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE, env=env)
+                                      stdout=subprocess.PIPE)
         try:
             pickle.dump(("open", self.path, self.buses, dict(tables), dict(logger_kwargs or {})), self._proc.stdin,
                         protocol=pickle.HIGHEST_PROTOCOL)

@@ -76,14 +76,6 @@ class TimingStats:
         self._comp[n] = compute_ns
         self.loops = n + 1
 
-    @property
-    def lateness_s(self) -> np.ndarray:
-        return self._late[: self.loops] / 1e9
-
-    @property
-    def compute_s(self) -> np.ndarray:
-        return self._comp[: self.loops] / 1e9
-
     def summary(self) -> dict:
         if not self.loops:
             return {"loops": 0}
@@ -275,9 +267,6 @@ class BusRunner:
         if self._log is not None:
             self._log(topic, data, self.log_time_ns())
 
-    def _diag_to(self, topic: str, data: dict) -> None:
-        """A record of the runner's own (not its logic's) at the current tick's log time."""
-        self._diag(topic, data)
 
     def _event(self, name: str, data: dict) -> None:
         if self._log is not None:
@@ -607,7 +596,7 @@ class Executive:
 
     def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
                  stop: threading.Event | None = None, spin_s: float | None = None,
-                 settings: RealtimeSettings | None = None, recorder=None, diag_every_ticks: int = 1000,
+                 settings: RealtimeSettings | None = None, diag_every_ticks: int = 1000,
                  external: tuple[str, ...] = (), startup_timeout_s: float = 20.0) -> None:
         self.runners = list(runners)
         self.external = tuple(external)
@@ -619,7 +608,6 @@ class Executive:
         if spin_s is not None:
             settings = RealtimeSettings(priority=settings.priority, cpus=settings.cpus, spin_s=spin_s)
         self.settings = settings
-        self.recorder = recorder
         self.diag_every = diag_every_ticks
         n = round(duration_s / dt_s) + 1
         self.timing = TimingStats(period_s=dt_s, expected_loops=n)
@@ -634,7 +622,6 @@ class Executive:
         sleep = time.sleep
         runners = self.runners
         timing = self.timing
-        rec = self.recorder
         every = self.diag_every
         first = runners[0] if runners else None
         try:
@@ -674,8 +661,6 @@ class Executive:
                         timing.misses += 1
                     k += 1
                     self.loops += 1
-                    if rec is not None:
-                        rec.poll()
                     if every and k % every == 0 and first is not None:
                         self._diag_window(first, k, every)
                     behind = (now_ns() - start) // period - k
@@ -724,7 +709,7 @@ class Executive:
         lo = max(0, t.loops - n)
         late = t._late[lo: t.loops]
         comp = t._comp[lo: t.loops]
-        runner._diag_to("/diag/executive", {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
+        runner._diag("/diag/executive", {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
                                             "lateness_max_us": float(late.max()) / 1e3,
                                             "compute_max_us": float(comp.max()) / 1e3,
                                             "compute_mean_us": float(comp.mean()) / 1e3})
