@@ -54,6 +54,7 @@ def test_bench_writes_log_summary_and_figure(tmp_path):
         assert t in topics, t
 
 
+@pytest.mark.slow  # four 3 s benches; the socketcan contract's short runs check lock-step = offline by default
 def test_offline_and_lockstep_agree(tmp_path):
     """Same seeded scenario: identical surface commands frame for frame, metrics within 1 %."""
     off = run_bench(cfg_with(mode="offline"), tmp_path / "off", figures=False)

@@ -27,6 +27,7 @@ def coarse(tmp_path_factory):
     return base, cache, m, time.perf_counter() - t0
 
 
+@pytest.mark.slow  # a coarse limits map (about 11 s)
 def test_lower_cap_saturates_sooner(coarse):
     """Crossover 2 rad/s, zeta 0.5: CAP 0.1 saturates past the 0.2 s criterion, CAP 1.0 does not."""
     _, _, m, _ = coarse
@@ -37,6 +38,7 @@ def test_lower_cap_saturates_sooner(coarse):
     assert m.bands[0, 0, 0] >= 2 and m.bands[0, 2, 0] <= 1
 
 
+@pytest.mark.slow  # a coarse limits map (about 11 s)
 def test_the_cache_makes_a_replot_instant(coarse):
     base, cache, m, first_s = coarse
     files = list(cache.glob("limits-*.json"))
@@ -50,6 +52,7 @@ def test_the_cache_makes_a_replot_instant(coarse):
     assert doc["x"] == [0.5] and doc["y"] == CAPS and doc["crossovers"] == [2.0]
 
 
+@pytest.mark.slow  # a coarse limits map (about 11 s)
 def test_a_changed_input_misses_the_cache(coarse, monkeypatch):
     base, cache, m, _ = coarse
     import vsis_hil.hq.limits as lim

@@ -30,6 +30,7 @@ def verified(tmp_path_factory):
     return code, json.loads(buf.getvalue()), out
 
 
+@pytest.mark.slow  # hq verify of two settings end to end (about 15 s)
 def test_verify_json_document_and_files(verified):
     code, doc, out = verified
     assert code == 0
@@ -42,6 +43,7 @@ def test_verify_json_document_and_files(verified):
     assert "CAPR" in (out / "verify.txt").read_text()
 
 
+@pytest.mark.slow  # hq verify of two settings end to end (about 15 s)
 def test_capr_gives_back_the_requested_setting(verified):
     """The reference model alone, identified from the same time records: within 1 %."""
     _, doc, _ = verified
@@ -50,6 +52,7 @@ def test_capr_gives_back_the_requested_setting(verified):
     assert abs(doc["roll"]["capr"]["t_r_error_pct"]) < 1.0
 
 
+@pytest.mark.slow  # hq verify of two settings end to end (about 15 s)
 def test_full_system_without_saturation(verified):
     """FULL, no saturation in the sweep: short-period frequency and damping within 10 % of the
     request (measured here: omega -3/-6 %, zeta -9/-8 %); CAP with T_theta2 from the fit comes out

@@ -117,3 +117,102 @@ def test_offline_router_counts_and_rejects_bad_frames():
     inbox.deliver_frame("SurfaceCmd", b"\x01\x02", 10)
     assert inbox.get("SurfaceCmd")["de_cmd_rad"] == good
     assert inbox.stats.e2e_errors == 1 and inbox.stats.malformed == 1
+
+
+class LateDelivery:
+    """A node's bus on which its data frames reach the others ``delay_s`` after its ``ClockAck``:
+    what the kernel may do on loopback multicast or vcan when a sender moves between CPUs.
+    ``drop_tick`` loses that tick's data frames instead."""
+
+    def __init__(self, bus, *, delay_s: float = 0.02, drop_tick: int | None = None) -> None:
+        self.bus = bus
+        self.delay_s = delay_s
+        self.drop_tick = drop_tick
+        self.tick = None
+        self.held: list = []
+        self.timers: list[threading.Timer] = []
+
+    def recv(self, timeout=None):
+        msg = self.bus.recv(timeout=timeout)
+        if msg is not None and msg.arbitration_id == 0x010:
+            self.tick = int.from_bytes(bytes(msg.data[:4]), "little")
+        return msg
+
+    def send(self, msg, timeout=None):
+        if msg.arbitration_id == 0x011:
+            self.bus.send(msg)
+            held, self.held = self.held, []
+            if self.tick != self.drop_tick:
+                t = threading.Timer(self.delay_s, lambda: [self.bus.send(m) for m in held])
+                t.start()
+                self.timers.append(t)
+        elif self.tick is None or msg.arbitration_id >= 0x700:
+            self.bus.send(msg)  # start-up and heartbeats: in order
+        else:
+            self.held.append(msg)
+
+    def shutdown(self):
+        for t in self.timers:
+            t.join()
+        self.bus.shutdown()
+
+
+def _late_lockstep(n_ticks, *, count_frames, drop_tick=None, tick_timeout_s=10.0):
+    """Commander and Follower in lock-step on python-can virtual buses, the Follower's frames late."""
+    ch = {b: f"late-{b}-{count_frames}-{drop_tick}" for b in ("fbw", "sim")}
+    logics = [Commander(), Follower()]
+    buses, runners = [], []
+    for logic in logics:
+        bs = {b: can.Bus(interface="virtual", channel=ch[b]) for b in ch}
+        if logic.name == "servo":
+            bs = {b: LateDelivery(bus, drop_tick=drop_tick) for b, bus in bs.items()}
+        buses += bs.values()
+        # the nodes outwait the clock: the clock names the loss, then stops them
+        runners.append(BusRunner(logic, PROTOCOL, bs, mode="lockstep", tick_timeout_s=tick_timeout_s + 10.0))
+    cbuses = {b: can.Bus(interface="virtual", channel=ch[b]) for b in ch}
+    buses += cbuses.values()
+    clock = ClockNode(PROTOCOL, cbuses, {b: {"CONTROLLER", "SERVO_ELEV"} for b in ch}, count_frames=count_frames,
+                      tick_timeout_s=tick_timeout_s)
+    threads = [threading.Thread(target=r.run, daemon=True) for r in runners]
+    try:
+        for t in threads:
+            t.start()
+        clock.run(n_ticks)
+    finally:
+        for t in threads:
+            t.join(timeout=10)
+        for b in buses:
+            b.shutdown()
+    return logics, clock
+
+
+def test_lockstep_waits_for_frames_that_arrive_after_their_ack():
+    """A frame delivered after its sender's ClockAck (by 20 ms, far longer than the clock takes to
+    start the next tick) still reaches its receiver in the tick offline gives it: the clock counts
+    what the acknowledgements announce. Without the count the same delivery shifts the commands the
+    controller sees by a tick, so the comparison can fail."""
+    n = 30
+    ref = [Commander(), Follower()]
+    OfflineRouter(PROTOCOL, ref).run(n)
+    (cmdr, _), clock = _late_lockstep(n, count_frames=True)
+    assert cmdr.seen == ref[0].seen
+    assert clock.unannounced_frames == {"fbw": 0, "sim": 0}
+    (cmdr, _), _ = _late_lockstep(n, count_frames=False)
+    assert cmdr.seen != ref[0].seen
+
+
+def test_lockstep_names_the_tick_that_lost_frames():
+    from vsis_hil.errors import NodeError
+
+    with pytest.raises(NodeError, match=r"clock: bus fbw lost frames in tick 4: the nodes' acknowledgements "
+                                        r"announce 2, 1 arrived"):
+        _late_lockstep(10, count_frames=True, drop_tick=4, tick_timeout_s=1.0)
+
+
+def test_lockstep_counts_only_where_delivery_is_not_in_send():
+    buses = {"fbw": can.Bus(interface="virtual", channel="count-fbw")}
+    try:
+        assert ClockNode(PROTOCOL, buses, {"fbw": {"CONTROLLER"}}).count_frames == {"fbw": False}
+        assert ClockNode(PROTOCOL, buses, {"fbw": {"CONTROLLER"}}, count_frames=True).count_frames == {"fbw": True}
+    finally:
+        buses["fbw"].shutdown()

@@ -48,8 +48,8 @@ def test_lockstep_mode_counts_clock_and_one_ack_per_node():
     present = ["CONTROLLER", "SERVO_ELEV", "SERVO_AIL", "PLANT", "CLOCK"]
     rt = bus_load(p.bus("sim"), bitrate=1_000_000, present_nodes=present)
     ls = bus_load(p.bus("sim"), bitrate=1_000_000, present_nodes=present, mode="lockstep")
-    # Clock (4 bytes, 95 bits) and three acks (5 bytes, 105 bits) every millisecond
-    assert ls.total_pct - rt.total_pct == pytest.approx((95 + 3 * 105) * 1000 / 1e4)
+    # Clock (4 bytes, 95 bits) and three acks (6 bytes, 115 bits) every millisecond
+    assert ls.total_pct - rt.total_pct == pytest.approx((95 + 3 * 115) * 1000 / 1e4)
 
 
 def test_default_deployment_fits_with_and_without_rudder():

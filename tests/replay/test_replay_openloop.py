@@ -53,6 +53,7 @@ def _assert_reproduced(result, n_expected):
         assert v["max_error_counts"] <= 1.0, key
 
 
+@pytest.mark.slow  # replays of a lock-step bench run (about 6 s each)
 def test_sensors_replay_of_a_lockstep_run_reproduces_the_commands(lockstep_run, tmp_path):
     rec = load_recording(lockstep_run)
     result = replay_sensors(rec, plot=tmp_path / "cmp.png")
@@ -64,6 +65,7 @@ def test_sensors_replay_of_a_lockstep_run_reproduces_the_commands(lockstep_run, 
     assert (tmp_path / "cmp.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # replays of a lock-step bench run (about 6 s each)
 def test_sensors_replay_from_an_exported_candump_log(lockstep_run, tmp_path):
     """The same run as a candump log (no configuration inside: the shipped default, which the
     run used) still carries the clock frames, so the ticks are exact."""

@@ -245,6 +245,10 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     }
     if "executive" in extras:
         summary["executive"] = extras["executive"]
+    if extras.get("bus", {}).get("lockstep"):
+        # lock-step's barrier: buses whose frames the clock counted each tick; frames it received
+        # beyond what the acknowledgements announced (senders it does not tick)
+        summary["lockstep"] = extras["bus"]["lockstep"]
     if mode == "realtime":
         summary["realtime"] = {n: s.get("timing", {}) for n, s in node_summaries.items()}
         summary["realtime_latency"] = {n: s.get("latency", {}) for n, s in node_summaries.items() if s.get("latency")}
@@ -495,7 +499,9 @@ def _with_tx(summaries: dict, clock) -> dict:
     """Node summaries plus the lock-step clock's transmit counts (``bus``)."""
     if clock is not None:
         summaries = dict(summaries)
-        summaries["bus"] = {"tx": {b: dict(c) for b, c in clock.tx_frames.items() if c}}
+        summaries["bus"] = {"tx": {b: dict(c) for b, c in clock.tx_frames.items() if c},
+                            "lockstep": {"counted_buses": sorted(b for b, on in clock.count_frames.items() if on),
+                                         "unannounced_frames": dict(clock.unannounced_frames)}}
     return summaries
 
 

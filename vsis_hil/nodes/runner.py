@@ -1,11 +1,17 @@
 """Running node logic over python-can buses: lock-step on the clock frame, or in real time.
 
 Lock-step: the clock node sends ``Clock(k)`` on every bus once every node has acknowledged tick
-``k-1`` (``ClockAck`` on every bus it is attached to). A node processes tick ``k`` after it has read
-``Clock(k)`` on each of its buses, consuming only the frames that came before it on that bus; frames
-after it belong to tick ``k``'s senders and wait for the next tick. Because each bus delivers in
-causal order (a real CAN bus, the virtual bus, vcan and loopback multicast all do), every node sees
-exactly what it would see offline: the run is deterministic whatever the scheduling.
+``k-1`` (``ClockAck`` on every bus it is attached to) and the clock has received every frame the
+acknowledgements announce (``ClockAck.Frames``: what the node sent on that bus in the tick). A node
+processes tick ``k`` after it has read ``Clock(k)`` on each of its buses, consuming only the frames
+that came before it on that bus; frames after it belong to tick ``k``'s senders and wait for the
+next tick. Every receiver on a host gets a frame in the same delivery pass, so once the clock holds
+all of tick ``k-1``'s frames, every node holds them before ``Clock(k)``: every node sees exactly what
+it would see offline, the run is deterministic whatever the scheduling. The count is what makes this
+hold on loopback multicast and vcan, where the kernel may deliver a frame after a later frame of
+another sender (or of the same sender after it moved to another CPU); on the in-process buses
+(``virtual``, ``vsis_local``) a send delivers to every receiver before it returns, and the clock
+skips the count. A frame lost on the way stops the run with an error naming the bus and the tick.
 
 Real time: each node runs its own 1 ms loop on the monotonic clock, drains whatever arrived, steps
 and sends; lateness of each loop start (jitter), compute time and deadline misses are measured.
@@ -31,8 +37,29 @@ from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
 STOP_TICK = 0xFFFFFFFF
 CLOCK_ID = 0x010
 ACK_ID = 0x011
+_WAITING = NODE_STATES["WAITING"]
 
 LogFn = Callable[[str, dict, int], None]  # (topic, data, log_time_ns)
+
+
+def delivers_in_send(bus) -> bool:
+    """Whether a send on ``bus`` has reached every receiver when it returns (python-can's
+    ``virtual`` bus and ``vsis_local``, in one process): there the lock-step clock need not count
+    the frames its acknowledgements announce."""
+    import can
+    from can.interfaces.virtual import VirtualBus
+
+    from vsis_hil.protocol.localbus import LocalBus
+
+    return isinstance(bus, (VirtualBus, LocalBus)) if isinstance(bus, can.BusABC) else False
+
+
+def start_up_heartbeat(protocol: Protocol, bus: str, msg) -> bool:
+    """A ``WAITING`` heartbeat: a node announcing itself before its first clock frame, which may
+    cross ``Clock(0)`` on the bus; no acknowledgement announces it."""
+    codec = protocol.bus(bus).by_id.get(msg.arbitration_id)
+    return codec is not None and codec.name.startswith("Heartbeat_") and len(msg.data) == codec.dlc \
+        and codec.decode(msg.data).get("node_state") == _WAITING
 
 
 def set_receive_filters(bus, ids) -> bool:
@@ -222,6 +249,8 @@ class BusRunner:
         self._rec_bus = {b: recorder.bus_index[b] for b in self.buses} if recorder is not None else {}
         #: frames sent, per bus and message name (the log is checked against these)
         self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in self.buses}
+        #: frames sent per bus, all messages (a lock-step acknowledgement announces a tick's share)
+        self._bus_sent: dict[str, int] = {b: 0 for b in self.buses}
         self.dt_ns = round(dt_s * 1e9)
         self._on_my_buses: dict[str, bool] = {}
         self.tick = 0
@@ -292,6 +321,7 @@ class BusRunner:
     def _sent(self, bus: str, name: str, frame_id: int, data: bytes) -> None:
         counts = self.tx_frames[bus]
         counts[name] = counts.get(name, 0) + 1
+        self._bus_sent[bus] += 1
         if self._rec is not None:
             self._rec.frame(self._rec_bus[bus], frame_id, data, self.tick, self.log_time_ns())
 
@@ -426,13 +456,18 @@ class BusRunner:
         if k == STOP_TICK:
             return False
         self.tick = k
+        sent0 = dict(self._bus_sent)
         self.inbox.poll_timeouts()
         outputs = self._step_logic(k)
         self._send_outputs(outputs)
         self.inbox.begin_tick()
         ack = self.protocol.message("ClockAck", next(iter(self.buses)))
-        payload = bytes(ack.encode({"node_id": self._node_id, "tick": k}))
         for b in self.buses:
+            n = self._bus_sent[b] - sent0[b]
+            if n > 255:  # a 1 Mbit/s bus carries about eight frames a millisecond
+                raise NodeError(f"node {self.logic.name}: {n} frames on bus {b} in tick {k}; "
+                                f"an acknowledgement announces at most 255")
+            payload = bytes(ack.encode({"node_id": self._node_id, "tick": k, "frames": n}))
             self._send_raw(b, ACK_ID, payload, "ClockAck")
         if self._rec is not None:
             self._rec.poll()
@@ -719,15 +754,21 @@ class ClockNode:
     """The lock-step clock: ticks every node through ``n_ticks`` steps, then stops them.
 
     It waits for the heartbeat of every expected DBC node, sends ``Clock(k)`` on every bus, and
-    waits for a ``ClockAck`` of tick ``k`` from every expected node on every bus before the next.
-    A node that does not acknowledge within ``tick_timeout_s`` stops the run with a
-    :class:`NodeError` naming it.
+    waits for a ``ClockAck`` of tick ``k`` from every expected node on every bus, and for every frame
+    those acknowledgements announce, before the next (see the module's description). A node that
+    does not acknowledge within ``tick_timeout_s``, or frames that do not arrive, stop the run with
+    a :class:`NodeError` naming them.
+
+    count_frames : count the announced frames on every bus (True), on none (False), or on the buses
+        whose sends do not deliver before they return (None, the default: all but ``virtual`` and
+        ``vsis_local``).
     """
 
     def __init__(self, protocol: Protocol, buses: Mapping[str, object], expected: Mapping[str, set[str]], *,
                  startup_timeout_s: float = 20.0, tick_timeout_s: float = 10.0,
                  stop: threading.Event | None = None, progress: Callable[[int], None] | None = None,
-                 recorder=None, t0_ns: int = 0, dt_s: float = TICK_S) -> None:
+                 recorder=None, t0_ns: int = 0, dt_s: float = TICK_S,
+                 count_frames: bool | None = None) -> None:
         self.protocol = protocol
         self._rec = recorder
         self.t0_ns = t0_ns
@@ -742,9 +783,16 @@ class ClockNode:
         self.progress = progress
         self.ticks_done = 0
         self._names = {v: k for k, v in NODE_IDS.items()}
+        #: per bus: whether each tick waits for the frames the acknowledgements announce
+        self.count_frames = {b: (not delivers_in_send(bus)) if count_frames is None else bool(count_frames)
+                             for b, bus in self.buses.items()}
+        #: per bus: frames received beyond what the acknowledgements announced (a sender the clock
+        #: does not tick, or a node sending outside its ticks)
+        self.unannounced_frames = {b: 0 for b in self.buses}
         wanted = sorted({ACK_ID, *(0x700 + i for i in set().union(*self.expected.values()))})
-        for bus in self.buses.values():
-            set_receive_filters(bus, wanted)
+        for b, bus in self.buses.items():
+            if not self.count_frames[b]:  # counting needs every frame
+                set_receive_filters(bus, wanted)
 
     def _send_clock(self, tick: int) -> None:
         import can
@@ -782,20 +830,33 @@ class ClockNode:
         for b, bus in self.buses.items():
             pending = set(self.expected[b])
             ack = self.protocol.message("ClockAck", b)
-            while pending:
+            count = self.count_frames[b]
+            announced = received = 0
+            while pending or received < announced:
                 if self.stop.is_set():
                     raise NodeError(f"clock: stopped at tick {tick}")
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    names = ", ".join(sorted(self._names[i] for i in pending))
-                    raise NodeError(f"clock: {names} did not finish tick {tick} within "
-                                    f"{self.tick_timeout_s:g} s on bus {b} (node died or hung)")
+                    if pending:
+                        names = ", ".join(sorted(self._names[i] for i in pending))
+                        raise NodeError(f"clock: {names} did not finish tick {tick} within "
+                                        f"{self.tick_timeout_s:g} s on bus {b} (node died or hung)")
+                    raise NodeError(f"clock: bus {b} lost frames in tick {tick}: the nodes' acknowledgements "
+                                    f"announce {announced}, {received} arrived within {self.tick_timeout_s:g} s")
                 msg = bus.recv(timeout=min(remaining, 0.1))
-                if msg is None or msg.arbitration_id != ACK_ID:
+                if msg is None:
                     continue
-                values = ack.decode(msg.data)
-                if values["tick"] == tick:
-                    pending.discard(values["node_id"])
+                if msg.arbitration_id == ACK_ID and not msg.is_error_frame:
+                    values = ack.decode(msg.data)
+                    if values["tick"] == tick and values["node_id"] in pending:
+                        pending.discard(values["node_id"])
+                        if count:
+                            announced += values.get("frames", 0)
+                elif count and not msg.is_error_frame and msg.arbitration_id != CLOCK_ID \
+                        and not start_up_heartbeat(self.protocol, b, msg):
+                    received += 1
+            if received > announced:
+                self.unannounced_frames[b] += received - announced
 
     def run(self, n_ticks: int) -> int:
         try:

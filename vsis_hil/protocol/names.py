@@ -9,7 +9,7 @@ from __future__ import annotations
 #: message name -> {DBC signal name: Python name}
 SIGNAL_NAMES: dict[str, dict[str, str]] = {
     "Clock": {"Tick": "tick"},
-    "ClockAck": {"NodeId": "node_id", "Tick": "tick"},
+    "ClockAck": {"NodeId": "node_id", "Tick": "tick", "Frames": "frames"},
     "SafetyPilotPanel": {
         "TriggerPitch": "trigger_pitch", "TriggerRoll": "trigger_roll", "Disconnect": "disconnect",
         "ColumnForce": "column_force_n", "WheelForce": "wheel_force_n",

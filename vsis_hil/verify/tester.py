@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Mapping
 
 from vsis_hil.errors import NodeError
+from vsis_hil.nodes.runner import delivers_in_send, start_up_heartbeat
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
@@ -203,6 +204,8 @@ class BusTester:
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
         self.buses: dict[str, FaultInjectingBus] = {}
+        # lock-step: count the frames the target's acknowledgements announce (as the bench clock does)
+        self._count = {b: not delivers_in_send(bus) for b, bus in buses.items()}
         for b, bus in buses.items():
             ids = {m.frame_id: m.data_id for m in protocol.bus(b).messages.values() if m.protected}
             self.buses[b] = FaultInjectingBus(ReadFilteredBus(bus), ids, self.now_ms)
@@ -225,6 +228,8 @@ class BusTester:
         self.error_frames_seen = 0
         self._ack_ids = {NODE_IDS[n] for n in target_nodes}
         for b, bus in self.buses.items():
+            if mode == "lockstep" and self._count[b]:
+                continue  # counting needs every frame
             wanted = sorted({*self._rx[b], ACK_ID})
             try:
                 bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in wanted])
@@ -493,18 +498,29 @@ class BusTester:
             for b, bus in self.buses.items():
                 pending = set(self._ack_ids)
                 ack = self.protocol.message("ClockAck", b)
-                while pending:
+                count = self._count[b]
+                announced = received = 0
+                while pending or received < announced:
                     remaining = deadline - time.monotonic()
                     if remaining <= 0:
-                        raise NodeError(f"target did not finish tick {k} within {self.tick_timeout_s:g} s on bus {b}")
+                        if pending:
+                            raise NodeError(f"target did not finish tick {k} within {self.tick_timeout_s:g} s "
+                                            f"on bus {b}")
+                        raise NodeError(f"bus {b} lost frames in tick {k}: the target's acknowledgement announces "
+                                        f"{announced}, {received} arrived within {self.tick_timeout_s:g} s")
                     msg = bus.recv(timeout=min(remaining, 0.5))
                     if msg is None:
                         continue
                     if msg.arbitration_id == ACK_ID and not msg.is_error_frame:
                         v = ack.decode(msg.data)
-                        if v["tick"] == k:
+                        if v["tick"] == k and v["node_id"] in pending:
                             pending.discard(v["node_id"])
+                            if count:
+                                announced += v.get("frames", 0)
                         continue
+                    if count and not msg.is_error_frame and msg.arbitration_id != CLOCK_ID \
+                            and not start_up_heartbeat(self.protocol, b, msg):
+                        received += 1
                     with self._lock:
                         self._on_frame(b, msg, float(k))
             self._k = k + 1
