@@ -251,6 +251,10 @@ class BusRunner:
         self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in self.buses}
         #: frames sent per bus, all messages (a lock-step acknowledgement announces a tick's share)
         self._bus_sent: dict[str, int] = {b: 0 for b in self.buses}
+        from vsis_hil.protocol.localbus import LocalBus
+
+        #: per bus: vsis_local's send without a sender-side can.Message, else None
+        self._send_data = {b: bus.send_data if isinstance(bus, LocalBus) else None for b, bus in self.buses.items()}
         self.dt_ns = round(dt_s * 1e9)
         self._on_my_buses: dict[str, bool] = {}
         self.tick = 0
@@ -308,9 +312,13 @@ class BusRunner:
         ch = self._tx.channel(name)
         data = ch.encode_frame(values)  # encoded once: these bytes go on the bus and into the log
         bus = ch.codec.bus
-        msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
+        fast = self._send_data[bus]
         try:
-            self.send_retries += send_frame(self.buses[bus], msg)
+            if fast is not None:
+                fast(ch.codec.frame_id, data)
+            else:
+                msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
+                self.send_retries += send_frame(self.buses[bus], msg)
         except can.CanError as err:
             self.send_retries += getattr(err, "retries", 0)
             self.send_errors += 1
@@ -335,10 +343,14 @@ class BusRunner:
                 self._send(name, values)
 
     def _send_raw(self, bus: str, frame_id: int, data: bytes, name: str) -> None:
-        import can
+        fast = self._send_data[bus]
+        if fast is not None:
+            fast(frame_id, data)
+        else:
+            import can
 
-        self.send_retries += send_frame(self.buses[bus], can.Message(arbitration_id=frame_id, data=data,
-                                                                      is_extended_id=False))
+            self.send_retries += send_frame(self.buses[bus], can.Message(arbitration_id=frame_id, data=data,
+                                                                          is_extended_id=False))
         self._sent(bus, name, frame_id, data)
 
     def _bus_error(self, bus: str, msg) -> None:
@@ -462,12 +474,15 @@ class BusRunner:
         self._send_outputs(outputs)
         self.inbox.begin_tick()
         ack = self.protocol.message("ClockAck", next(iter(self.buses)))
+        payloads: dict[int, bytes] = {}
         for b in self.buses:
             n = self._bus_sent[b] - sent0[b]
-            if n > 255:  # a 1 Mbit/s bus carries about eight frames a millisecond
-                raise NodeError(f"node {self.logic.name}: {n} frames on bus {b} in tick {k}; "
-                                f"an acknowledgement announces at most 255")
-            payload = bytes(ack.encode({"node_id": self._node_id, "tick": k, "frames": n}))
+            payload = payloads.get(n)
+            if payload is None:
+                if n > 255:  # a 1 Mbit/s bus carries about eight frames a millisecond
+                    raise NodeError(f"node {self.logic.name}: {n} frames on bus {b} in tick {k}; "
+                                    f"an acknowledgement announces at most 255")
+                payload = payloads[n] = bytes(ack.encode({"node_id": self._node_id, "tick": k, "frames": n}))
             self._send_raw(b, ACK_ID, payload, "ClockAck")
         if self._rec is not None:
             self._rec.poll()

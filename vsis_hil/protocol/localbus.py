@@ -21,8 +21,52 @@ from typing import Any, Optional
 
 import can
 
-_CHANNELS: dict[str, list["LocalBus"]] = {}
+class _Channel:
+    """The bus objects on one channel; ``version`` changes whenever a member joins, leaves or
+    changes its filters, which tells the senders' route caches to rebuild."""
+
+    __slots__ = ("members", "version")
+
+    def __init__(self) -> None:
+        self.members: list["LocalBus"] = []
+        self.version = 0
+
+
+_CHANNELS: dict[str, _Channel] = {}
 _LOCK = threading.Lock()
+
+# a received frame is built slot by slot (a quarter of what can.Message's checked constructor
+# costs) when can.Message has exactly the slots this module fills; otherwise through the constructor
+_SLOTS = ("arbitration_id", "bitrate_switch", "channel", "data", "dlc", "error_state_indicator", "is_error_frame",
+          "is_extended_id", "is_fd", "is_remote_frame", "is_rx", "timestamp")
+_FAST_MESSAGE = set(getattr(can.Message, "__slots__", ())) - {"__weakref__"} == set(_SLOTS)
+_new = object.__new__
+
+
+def _received(timestamp: float, arbitration_id: int, data, *, is_extended_id: bool = False,
+              is_remote_frame: bool = False, is_error_frame: bool = False, dlc: int | None = None,
+              is_fd: bool = False, bitrate_switch: bool = False, error_state_indicator: bool = False,
+              channel=None) -> can.Message:
+    if not _FAST_MESSAGE:
+        return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, is_extended_id=is_extended_id,
+                           is_remote_frame=is_remote_frame, is_error_frame=is_error_frame,
+                           dlc=len(data) if dlc is None else dlc, data=bytes(data), is_fd=is_fd,
+                           bitrate_switch=bitrate_switch, error_state_indicator=error_state_indicator,
+                           channel=channel, is_rx=True, check=False)
+    m = _new(can.Message)
+    m.timestamp = timestamp
+    m.arbitration_id = arbitration_id
+    m.is_extended_id = is_extended_id
+    m.is_remote_frame = is_remote_frame
+    m.is_error_frame = is_error_frame
+    m.channel = channel
+    m.data = bytearray(data)
+    m.dlc = len(m.data) if dlc is None else dlc
+    m.is_fd = is_fd
+    m.is_rx = True
+    m.bitrate_switch = bitrate_switch
+    m.error_state_indicator = error_state_indicator
+    return m
 
 
 class LocalBus(can.BusABC):
@@ -38,70 +82,101 @@ class LocalBus(can.BusABC):
         self._open = True
         self._masks: list[tuple[int, int, bool | None]] | None = None
         self._ids: frozenset[int] | None = None
+        # (arbitration id, extended) -> the queues of the members that accept it, for this sender
+        self._routes: dict[tuple[int, bool], tuple[queue.SimpleQueue, ...]] = {}
+        self._routes_version = -1
+        self._channel: _Channel | None = None
         super().__init__(channel=channel, can_filters=can_filters, **kwargs)
         with _LOCK:
-            _CHANNELS.setdefault(self.channel_id, []).append(self)
+            ch = _CHANNELS.setdefault(self.channel_id, _Channel())
+            ch.members.append(self)
+            ch.version += 1
+            self._channel = ch
 
     def _apply_filters(self, filters) -> None:
         self._ids = None
         if not filters:
             self._masks = None
-            return
-        self._masks = [(f["can_id"], f["can_mask"], f.get("extended")) for f in filters]
-        # the usual case, exact standard ids: a set lookup at send time
-        if all(m == 0x7FF and ext is False for _, m, ext in self._masks):
-            self._ids = frozenset(i for i, _, _ in self._masks)
+        else:
+            self._masks = [(f["can_id"], f["can_mask"], f.get("extended")) for f in filters]
+            # the usual case, exact standard ids: a set lookup
+            if all(m == 0x7FF and ext is False for _, m, ext in self._masks):
+                self._ids = frozenset(i for i, _, _ in self._masks)
+        with _LOCK:
+            if self._channel is not None:
+                self._channel.version += 1
 
-    def _accepts(self, msg: can.Message) -> bool:
+    def _accepts(self, arbitration_id: int, is_extended_id: bool) -> bool:
         masks = self._masks
         if masks is None:
             return True
-        aid = msg.arbitration_id
         ids = self._ids
         if ids is not None:
-            return aid in ids and not msg.is_extended_id
+            return arbitration_id in ids and not is_extended_id
         for can_id, mask, ext in masks:
-            if ext is not None and ext != msg.is_extended_id:
+            if ext is not None and ext != is_extended_id:
                 continue
-            if (can_id ^ aid) & mask == 0:
+            if (can_id ^ arbitration_id) & mask == 0:
                 return True
         return False
+
+    def _route(self, arbitration_id: int, is_extended_id: bool) -> tuple[queue.SimpleQueue, ...]:
+        ch = self._channel
+        if self._routes_version != ch.version:
+            self._routes = {}
+            self._routes_version = ch.version
+        key = (arbitration_id, is_extended_id)
+        qs = self._routes.get(key)
+        if qs is None:
+            qs = self._routes[key] = tuple(
+                b._queue for b in tuple(ch.members)  # a snapshot: peers may shut down meanwhile
+                if (b is not self or self.receive_own_messages) and b._accepts(arbitration_id, is_extended_id))
+        return qs
 
     def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
         if not self._open:
             raise can.CanOperationError("bus is shut down")
-        shared = can.Message(
-            timestamp=msg.timestamp if self.preserve_timestamps else time.time(),
-            arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
-            is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame,
-            dlc=msg.dlc, data=bytes(msg.data), is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch,
-            error_state_indicator=msg.error_state_indicator, channel=self.channel_id, is_rx=True,
-            check=False)
-        for bus in tuple(_CHANNELS.get(self.channel_id, ())):  # a snapshot: peers may shut down meanwhile
-            if bus is self and not self.receive_own_messages:
-                continue
-            if bus._accepts(shared):
-                bus._queue.put(shared)
+        shared = _received(msg.timestamp if self.preserve_timestamps else time.time(), msg.arbitration_id,
+                           msg.data, is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                           is_error_frame=msg.is_error_frame, dlc=msg.dlc, is_fd=msg.is_fd,
+                           bitrate_switch=msg.bitrate_switch, error_state_indicator=msg.error_state_indicator,
+                           channel=self.channel_id)
+        for q in self._route(msg.arbitration_id, msg.is_extended_id):
+            q.put(shared)
 
-    def _recv_internal(self, timeout: Optional[float]):
+    def send_data(self, arbitration_id: int, data: bytes) -> None:
+        """Send a classic standard-id data frame without building the sender's :class:`can.Message`
+        (the bench's runners send this way; ``send`` is the python-can surface)."""
+        if not self._open:
+            raise can.CanOperationError("bus is shut down")
+        shared = _received(time.time(), arbitration_id, data, channel=self.channel_id)
+        for q in self._route(arbitration_id, False):
+            q.put(shared)
+
+    def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
+        """As :meth:`can.BusABC.recv`; the filters already acted at send time."""
         try:
             if timeout is None:
-                return self._queue.get(), True
+                return self._queue.get()
             if timeout <= 0:
-                return self._queue.get_nowait(), True
-            return self._queue.get(timeout=timeout), True
+                return self._queue.get_nowait()
+            return self._queue.get(timeout=timeout)
         except queue.Empty:
-            return None, True
+            return None
+
+    def _recv_internal(self, timeout: Optional[float]):
+        return self.recv(timeout), True
 
     def shutdown(self) -> None:
         if not self._open:
             return
         self._open = False
         with _LOCK:
-            peers = _CHANNELS.get(self.channel_id, [])
-            if self in peers:
-                peers.remove(self)
-            if not peers:
+            ch = self._channel
+            if self in ch.members:
+                ch.members.remove(self)
+                ch.version += 1
+            if not ch.members and _CHANNELS.get(self.channel_id) is ch:
                 _CHANNELS.pop(self.channel_id, None)
         super().shutdown()
 
