@@ -57,9 +57,20 @@ class Protocol:
         """The codec of message ``name`` (on ``bus``; needed only for names on several buses)."""
         if bus is not None:
             try:
-                return self.bus(bus).messages[name]
+                return self.buses[bus].messages[name]
             except KeyError:
+                self.bus(bus)
                 raise ProtocolError(f"bus {bus!r} has no message {name!r}") from None
+        unique = self.__dict__.get("_unique")
+        if unique is None:  # names on exactly one bus; built once (the nodes look codecs up every tick)
+            unique = {}
+            for b in self.buses.values():
+                for n, c in b.messages.items():
+                    unique[n] = None if n in unique else c
+            self.__dict__["_unique"] = unique
+        codec = unique.get(name)
+        if codec is not None:
+            return codec
         found = [b.messages[name] for b in self.buses.values() if name in b.messages]
         if not found:
             raise ProtocolError(f"no message {name!r} in the protocol")
