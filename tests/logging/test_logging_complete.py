@@ -8,6 +8,8 @@ the status, never as ``ok``.
 
 from __future__ import annotations
 
+import os
+import time
 from collections import Counter
 
 import numpy as np
@@ -114,14 +116,15 @@ def test_an_unknown_frame_is_logged_raw_and_counted(tmp_path):
     protocol = load_protocol()
     w = LogWriterProcess(tmp_path / "x.mcap", ["fbw"], decode_tables(protocol, ["fbw"]))
     rec = w.recorder()
-    rec.frame(0, 0x7FF, b"\x01\x02", 0, 0)       # not in the DBC
-    rec.frame(0, 0x040, b"\x01\x02", 1, 1000)    # SurfaceCmd with the wrong length
+    rec.frame(0, 0x7FF, b"\x01\x02", 0, 5000)    # not in the DBC
+    rec.frame(0, 0x040, b"\x01\x02", 1, 6000)    # SurfaceCmd with the wrong length
     stats = w.close()
     assert stats["undecodable_frames"] == {"fbw": 2}
     raw, decoded = _counts(tmp_path / "x.mcap")
     assert raw["fbw"] == 2 and not decoded
-    events = [m.data for m in McapLog(tmp_path / "x.mcap").messages(topics=["/events/logger"])]
-    assert {e["id"] for e in events} == {0x7FF, 0x040}
+    # each reported at its frame's log time (a lock-step log's timeline, not the writer's clock)
+    events = {m.data["id"]: m.log_time_ns for m in McapLog(tmp_path / "x.mcap").messages(topics=["/events/logger"])}
+    assert events == {0x7FF: 5000, 0x040: 6000}
 
 
 def test_the_writer_finishes_the_file_when_the_bench_process_dies(tmp_path):
@@ -138,6 +141,22 @@ def test_the_writer_finishes_the_file_when_the_bench_process_dies(tmp_path):
     assert log.complete
     assert read_metadata(tmp_path / "x.mcap")["logger_stats"]["status"].startswith("interrupted")
 
+
+def test_a_writer_that_stops_answering_is_named_not_waited_for(tmp_path):
+    """A writer child that hangs (stopped here) does not hang the bench's close: after its timeout
+    it is killed and the error says so."""
+    import signal
+
+    from vsis_hil.errors import VsisError
+
+    protocol = load_protocol()
+    w = LogWriterProcess(tmp_path / "x.mcap", ["fbw"], decode_tables(protocol, ["fbw"]))
+    w.recorder().frame(0, 0x709, bytes(2), 0, 0)
+    os.kill(w._proc.pid, signal.SIGSTOP)
+    t0 = time.monotonic()
+    with pytest.raises(VsisError, match=r"writer exit -9\): no answer within 1 s, killed"):
+        w.close(timeout_s=1.0)
+    assert time.monotonic() - t0 < 30  # a hang guard: the close returns after its 1 s timeout
 
 @pytest.mark.multicast
 @pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)

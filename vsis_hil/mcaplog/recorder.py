@@ -295,6 +295,17 @@ class LogWriterProcess:
         self._queue.put(None)
         self._sender.join(timeout_s)
         result: dict = {}
+        # a writer that neither answers nor exits within timeout_s is killed: close() always returns
+        hung = threading.Event()
+
+        def kill_hung() -> None:
+            if self._proc.poll() is None:
+                hung.set()
+                self._proc.kill()
+
+        watchdog = threading.Timer(timeout_s, kill_hung)
+        watchdog.daemon = True
+        watchdog.start()
         try:
             if self._error is None:
                 pickle.dump(("close", status, {"dropped_frames": dropped, "recorded_frames": self.recorded()}),
@@ -307,12 +318,17 @@ class LogWriterProcess:
             try:
                 self._proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
+                hung.set()
                 self._proc.kill()
+                self._proc.wait()
+            watchdog.cancel()
         self.result = result
         if self._error is not None or self._proc.returncode != 0:
             from vsis_hil.errors import VsisError
 
             why = result.get("status", "") if isinstance(result, dict) else ""
+            if hung.is_set():
+                why = f"no answer within {timeout_s:g} s, killed"
             raise VsisError(f"writing {self.path} failed (writer exit {self._proc.returncode})"
                             + (f": {why}" if why else "")) from self._error
         return result
@@ -475,8 +491,10 @@ class _BlockWriter:
             bad = int(sel_mask.sum()) - rows.size
             if bad:
                 self.undecodable[b] = self.undecodable.get(b, 0) + bad
+                first_bad = int(np.flatnonzero(sel_mask & ~(good & (a["dlc"] == (entry[1] if entry else -1))))[0])
                 self.log.note_undecodable(b, fid, bad, "not in the DBC of this bus" if entry is None
-                                          else f"not a {entry[0]} frame (dlc {entry[1]})")
+                                          else f"not a {entry[0]} frame (dlc {entry[1]})",
+                                          log_time_ns=log_ns[first_bad])
             if rows.size == 0:
                 continue
             name, dlcn, sigs = entry

@@ -366,9 +366,11 @@ class McapLogger(can.Listener):
             topic.seq += len(payloads)
             self._after_add(size, len(payloads))
 
-    def note_undecodable(self, bus: str, frame_id: int, count: int, reason: str) -> None:
+    def note_undecodable(self, bus: str, frame_id: int, count: int, reason: str,
+                         log_time_ns: int | None = None) -> None:
         """Count ``count`` frames of ``bus`` the decoder does not know (logged raw only); the first
-        of each id is reported on ``/events/logger``."""
+        of each id is reported on ``/events/logger`` at ``log_time_ns`` (the frame's own log time;
+        None: now)."""
         with self._lock:
             self._undecodable[bus] = self._undecodable.get(bus, 0) + count
             key = (bus, frame_id)
@@ -378,7 +380,7 @@ class McapLogger(can.Listener):
             topic = "/events/logger"
             entry = self._topics.get(topic) or self._register(topic, S.EVENT_SCHEMA, {"node": "logger"})
             record = {"name": "undecodable_frame", "bus": bus, "id": frame_id, "reason": reason}
-            self._append(entry, S.record_json(record), None)
+            self._append(entry, S.record_json(record), log_time_ns)
 
     def log(self, topic: str, data: Mapping[str, Any], log_time_ns: int | None = None, *,
             schema: Mapping[str, Any] | None = None) -> None:
