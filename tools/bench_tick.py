@@ -13,6 +13,9 @@ runs in a child process, is printed beside it. Also the whole run's wall time an
 ``--baseline REV`` checks REV (a git revision, e.g. ``HEAD~5``) out into a temporary worktree and
 runs the same measurement on it in the same session, alternating with the current tree, so the
 ratio holds on a shared, noisy machine; the table gives min and median of the repeats.
+
+``--only realtime`` runs the default scenario in real time on the executive (every node on one
+1 ms loop) and reports the loop's deadline-miss rate and compute time per tick (p50, p99) instead.
 """
 
 from __future__ import annotations
@@ -55,7 +58,10 @@ with tempfile.TemporaryDirectory() as tmp:
     wall = time.perf_counter() - w0
 children = resource.getrusage(resource.RUSAGE_CHILDREN)
 ticks = round(duration / cfg.control.dt_s)
-print(json.dumps({"tick_cpu_us": loop["cpu_s"] / ticks * 1e6, "loop_wall_s": loop["wall_s"],
+ex = res.summary.get("executive", {}).get("timing", {})
+print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "compute_p50_us": ex.get("compute_p50_us", 0.0),
+                  "compute_p99_us": ex.get("compute_p99_us", 0.0),
+                  "tick_cpu_us": loop.get("cpu_s", 0.0) / ticks * 1e6, "loop_wall_s": loop.get("wall_s", 0.0),
                   "child_cpu_us": (children.ru_utime + children.ru_stime) / ticks * 1e6,
                   "run_wall_s": wall, "speed_x": duration / wall,
                   "log_status": res.summary.get("log", {}).get("status", "n/a")}))
@@ -92,19 +98,35 @@ def main() -> None:
                 for label, tree in trees.items():
                     results.setdefault((label, mode), []).append(measure(tree, mode, args.duration))
         print(f"{args.duration:g} s of the default scenario, {args.repeat} repeats (min / median)")
-        print(f"{'tree':24s} {'mode':9s} {'tick CPU us':>16s} {'writer CPU us':>16s} {'run x real time':>18s}  log")
-        for (label, mode), rs in results.items():
-            def mm(key):
-                v = [r[key] for r in rs]
-                return f"{min(v):7.1f} / {statistics.median(v):6.1f}"
-            best = max(r["speed_x"] for r in rs)
-            print(f"{label:24s} {mode:9s} {mm('tick_cpu_us'):>16s} {mm('child_cpu_us'):>16s} "
-                  f"{best:8.2f} / {statistics.median(r['speed_x'] for r in rs):5.2f}  {rs[-1]['log_status']}")
-        if args.baseline:
-            for mode in modes:
-                base = statistics.median(r["tick_cpu_us"] for r in results[(f"baseline {args.baseline}", mode)])
-                cur = statistics.median(r["tick_cpu_us"] for r in results[("current", mode)])
-                print(f"{mode}: tick CPU current / baseline = {cur / base:.3f} ({base / cur:.1f}x less)")
+        rt = [(k, rs) for k, rs in results.items() if k[1] == "realtime"]
+        results = {k: rs for k, rs in results.items() if k[1] != "realtime"}
+        if rt:
+            print(f"{'tree':24s} {'mode':9s} {'misses %':>16s} {'compute p50 us':>16s} {'compute p99 us':>16s}")
+            for (label, mode), rs in rt:
+                def mr(key):
+                    v = [r[key] for r in rs]
+                    return f"{min(v):7.2f} / {statistics.median(v):6.2f}"
+                print(f"{label:24s} {mode:9s} {mr('miss_pct'):>16s} {mr('compute_p50_us'):>16s} "
+                      f"{mr('compute_p99_us'):>16s}")
+            if args.baseline:
+                b = statistics.median(r["compute_p50_us"] for r in rt[0][1])
+                c = statistics.median(r["compute_p50_us"] for r in rt[1][1])
+                print(f"realtime: compute p50 current / baseline = {c / b:.3f}")
+            modes = [m for m in modes if m != "realtime"]
+        if results:
+            print(f"{'tree':24s} {'mode':9s} {'tick CPU us':>16s} {'writer CPU us':>16s} {'run x real time':>18s}  log")
+            for (label, mode), rs in results.items():
+                def mm(key):
+                    v = [r[key] for r in rs]
+                    return f"{min(v):7.1f} / {statistics.median(v):6.1f}"
+                best = max(r["speed_x"] for r in rs)
+                print(f"{label:24s} {mode:9s} {mm('tick_cpu_us'):>16s} {mm('child_cpu_us'):>16s} "
+                      f"{best:8.2f} / {statistics.median(r['speed_x'] for r in rs):5.2f}  {rs[-1]['log_status']}")
+            if args.baseline:
+                for mode in modes:
+                    base = statistics.median(r["tick_cpu_us"] for r in results[(f"baseline {args.baseline}", mode)])
+                    cur = statistics.median(r["tick_cpu_us"] for r in results[("current", mode)])
+                    print(f"{mode}: tick CPU current / baseline = {cur / base:.3f} ({base / cur:.1f}x less)")
     finally:
         if tmp:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
