@@ -15,7 +15,8 @@ runs the same measurement on it in the same session, alternating with the curren
 ratio holds on a shared, noisy machine; the table gives min and median of the repeats.
 
 ``--only realtime`` runs the default scenario in real time on the executive (every node on one
-1 ms loop) and reports the loop's deadline-miss rate and compute time per tick (p50, p99) instead.
+1 ms loop) and reports the loop's deadline-miss rate and compute time per tick (p50, p99) instead,
+and the median compute by tick % 20 (where the 10 and 20 ms messages and the diagnostics fall).
 """
 
 from __future__ import annotations
@@ -51,6 +52,12 @@ def timed(cls, name):
     setattr(cls, name, wrapper)
 timed(off.OfflineRouter, "run")
 timed(rn.LockstepExecutive, "run")
+executive = {}
+_ex_run = rn.Executive.run
+def ex_run(self, *a, **k):
+    executive["ex"] = self
+    return _ex_run(self, *a, **k)
+rn.Executive.run = ex_run
 cfg = load_config(overrides={"scenario": {"duration_s": duration}, "deployment": {"mode": mode}})
 with tempfile.TemporaryDirectory() as tmp:
     w0 = time.perf_counter()
@@ -59,8 +66,14 @@ with tempfile.TemporaryDirectory() as tmp:
 children = resource.getrusage(resource.RUSAGE_CHILDREN)
 ticks = round(duration / cfg.control.dt_s)
 ex = res.summary.get("executive", {}).get("timing", {})
+by_phase = []
+if "ex" in executive:  # the executive's compute per tick, median by tick % 20 (the message schedule)
+    import numpy as np
+    t = executive["ex"].timing
+    comp = t._comp[: t.loops] / 1e3
+    by_phase = [float(np.median(comp[r::20])) for r in range(20)]
 print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "compute_p50_us": ex.get("compute_p50_us", 0.0),
-                  "compute_p99_us": ex.get("compute_p99_us", 0.0),
+                  "compute_p99_us": ex.get("compute_p99_us", 0.0), "compute_by_phase_us": by_phase,
                   "tick_cpu_us": loop.get("cpu_s", 0.0) / ticks * 1e6, "loop_wall_s": loop.get("wall_s", 0.0),
                   "child_cpu_us": (children.ru_utime + children.ru_stime) / ticks * 1e6,
                   "run_wall_s": wall, "speed_x": duration / wall,
@@ -108,6 +121,9 @@ def main() -> None:
                     return f"{min(v):7.2f} / {statistics.median(v):6.2f}"
                 print(f"{label:24s} {mode:9s} {mr('miss_pct'):>16s} {mr('compute_p50_us'):>16s} "
                       f"{mr('compute_p99_us'):>16s}")
+            for (label, mode), rs in rt:
+                phases = [statistics.median(r["compute_by_phase_us"][i] for r in rs) for i in range(20)]
+                print(f"{label:24s} compute p50 us by tick % 20: " + " ".join(f"{v:.0f}" for v in phases))
             if args.baseline:
                 b = statistics.median(r["compute_p50_us"] for r in rt[0][1])
                 c = statistics.median(r["compute_p50_us"] for r in rt[1][1])
