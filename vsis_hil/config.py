@@ -135,7 +135,7 @@ class DeploymentConfig:
 class LoggingConfig:
     chunk_seconds: float = field(default=1.0, metadata={"gt": 0, "le": 10, "unit": "s",
                                                         "doc": "longest time a chunk stays open (what a killed run can lose)"})
-    diag_every_ticks: int = field(default=10, metadata={"ge": 1, "doc": "log node diagnostics every N ticks"})
+    diag_every_ticks: int = field(default=10, metadata={"ge": 1, "doc": "log node diagnostics every N ticks, at tick % N == N // 2 (off the ticks of the 10 and 20 ms messages)"})
     raw_frames: bool = field(default=True, metadata={"doc": "log every bus frame raw as well as decoded"})
     realtime_buffer_blocks: int = field(default=256, metadata={
         "ge": 1, "doc": "real time: frame blocks (8192 frames each) the nodes may fill while the log writer "

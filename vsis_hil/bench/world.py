@@ -21,7 +21,7 @@ from vsis_hil.control.capr import CaprModel
 from vsis_hil.control.design import trim_info_from_plant
 from vsis_hil.control.law import design_coefficients
 from vsis_hil.control.params import TrimInfo
-from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import SETTING_IDS
@@ -117,8 +117,9 @@ class CaprPlantNode(NodeLogic):
     dbc_nodes = ("PLANT",)
     peers = ("CONTROLLER", "SERVO_ELEV")
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, *, diag_every_ticks: int = 10) -> None:
         self.world = world
+        self.diag_every = diag_every_ticks
         self.consumes = {"Stick": "fbw", "VssSetting": "fbw"}
 
     def init(self, ctx) -> None:
@@ -166,7 +167,7 @@ class CaprPlantNode(NodeLogic):
         if tick % self.cycles["MechControls"] == 0:
             u = w.trim.inputs
             out["MechControls"] = {"de_mech_rad": u.de_rad, "da_mech_rad": u.da_rad, "dr_mech_rad": u.dr_rad}
-        if tick % 10 == 0:
+        if diag_due(tick, self.diag_every):
             self.ctx.log("/plant/truth", {**vals, "qbar_pa": w.trim.qbar_pa, "he_nm": 0.0, "ha_nm": 0.0,
                                           "hr_nm": 0.0, "de_rad": w.trim.de_rad, "da_rad": 0.0, "dr_rad": 0.0})
         return out
@@ -205,9 +206,10 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
         elif name == "servo":
             u = world.trim.inputs
             out[name] = ServoNode(cfg.servo, cfg.interlock,
-                                  trim_rad={"elevator": u.de_rad, "aileron": u.da_rad, "rudder": u.dr_rad})
+                                  trim_rad={"elevator": u.de_rad, "aileron": u.da_rad, "rudder": u.dr_rad},
+                                  diag_every_ticks=cfg.logging.diag_every_ticks)
         elif name == "plant":
-            out[name] = (CaprPlantNode(world) if sc.model == "CAPR"
+            out[name] = (CaprPlantNode(world, diag_every_ticks=cfg.logging.diag_every_ticks) if sc.model == "CAPR"
                          else PlantNode(cfg.plant, world.trim, rudder_servo=rudder,
                                         truth_every_ticks=cfg.logging.diag_every_ticks))
         else:

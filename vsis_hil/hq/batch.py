@@ -44,7 +44,7 @@ from vsis_hil.errors import ConfigError
 from vsis_hil.hq.vlaw import LP1_CHANNELS, BatchLaw
 from vsis_hil.hq.vservo import BatchServoAxis
 from vsis_hil.nodes.plant import SENSOR_FRAMES
-from vsis_hil.nodes.base import HEARTBEAT_TICKS
+from vsis_hil.nodes.base import HEARTBEAT_TICKS, diag_due
 from vsis_hil.protocol import load_protocol
 from vsis_hil.stick import STICK_LIMIT_DEG, StickObservation, StickSource
 
@@ -114,7 +114,8 @@ class BatchResult:
     with ``max_continuous_s``, ``total_s``, ``combined_max_continuous_s``, ``combined_total_s``,
     ``increment`` per axis with ``max_achieved_deg`` and ``max_requested_deg``), measured at every
     tick (the bench's summary uses its 100 Hz log). ``records`` maps each recorded signal to an array
-    of shape (n_records, N), sampled every ``record_every`` ticks from tick 0.
+    of shape (n_records, N), sampled every ``record_every`` ticks on the ticks the bench logs its
+    diagnostics on (:func:`~vsis_hil.nodes.base.diag_due`: from tick ``record_every // 2``).
     """
 
     metrics: list[dict]
@@ -484,7 +485,7 @@ class BatchBench:
                 np.maximum(stat["inc_a"], np.where(eng_now, np.abs(surf_da - self.trim_da), 0.0), out=stat["inc_a"])
                 np.maximum(stat["req_e"], np.where(eng_now, np.abs(out["de_req_rad"] - self.trim_de), 0.0), out=stat["req_e"])
                 np.maximum(stat["req_a"], np.where(eng_now, np.abs(out["da_req_rad"] - self.trim_da), 0.0), out=stat["req_a"])
-            if self.record and k % self.record_every == 0:
+            if self.record and diag_due(k, self.record_every):
                 self._record(rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a)
             # -- advance: the plant integrates, every message sent this tick becomes visible
             for cyc, idx, lo, hi in self.frames:

@@ -21,6 +21,13 @@ TICK_S = 0.001
 HEARTBEAT_TICKS = 100
 
 
+def diag_due(tick: int, every: int) -> bool:
+    """Whether the nodes log their diagnostics at ``tick`` (every ``every`` ticks): in the middle
+    of each period, ``tick % every == every // 2``, away from the ticks on which the DBC's 5, 10 and
+    20 ms messages all go out (``tick % 10 == 0``), so a real-time tick never carries both."""
+    return tick % every == every // 2
+
+
 @dataclass
 class RxStats:
     frames: int = 0

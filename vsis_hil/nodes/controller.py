@@ -24,7 +24,7 @@ from vsis_hil.control import law as law_mod
 from vsis_hil.control.law import DIAG_NAMES, INPUT_NAMES, ControlLaw, LawInputs
 from vsis_hil.control.params import ControlParams, TrimInfo
 from vsis_hil.control.settings import SettingStatus
-from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
 from vsis_hil.protocol.names import SETTING_IDS, SIGNAL_NAMES
 
 _SENSOR_MESSAGES = ("SensorRates", "SensorAngAccel", "SensorAttitude", "SensorAirData", "SensorAirData2",
@@ -185,7 +185,7 @@ class ControllerNode(NodeLogic):
         self._diag_sent[:] = diag
         self._applied_sent = self.law.settings_applied
         self._diag_valid = True
-        if tick % self.diag_every == 0:
+        if diag_due(tick, self.diag_every):
             d = {k: float(diag[i]) for k, i in _DIAG_SLOTS}
             d.update({"de_cmd_rad": clipped["de_cmd_rad"], "da_cmd_rad": clipped["da_cmd_rad"],
                       "dr_cmd_rad": clipped["dr_cmd_rad"], "stick_pitch_deg": float(x[law_mod.X_STICK_PITCH]),

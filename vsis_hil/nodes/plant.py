@@ -18,7 +18,7 @@ from sim_plant.kernels import O_AIR, O_LOAD, O_SENS, O_TRUTH
 from sim_plant.params import SENSOR_NAMES, PlantParams
 from sim_plant.simulator import PlantSimulator
 from sim_plant.trim import TrimResult
-from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
 
 #: sensor frames and their Python signal names (the plant's reading names)
 SENSOR_FRAMES: dict[str, tuple[str, ...]] = {
@@ -98,7 +98,7 @@ class PlantNode(NodeLogic):
         out["SurfaceLoads"] = self._clip("SurfaceLoads", {"he_nm": he, "ha_nm": ha, "hr_nm": hr})
         if tick % self.cycles["MechControls"] == 0:
             out["MechControls"] = dict(self.mech)
-        if tick % self.truth_every == 0:
+        if diag_due(tick, self.truth_every):
             truth = dict(zip(SENSOR_NAMES, o[O_TRUTH:O_TRUTH + len(SENSOR_NAMES)]))
             truth.update({"qbar_pa": o[O_AIR], "mach": o[O_AIR + 1], "he_nm": he, "ha_nm": ha,
                           "hr_nm": hr, "de_rad": de, "da_rad": da, "dr_rad": dr})

@@ -19,7 +19,7 @@ from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H
                                    O_DOWN_A, O_DOWN_RAD, O_ENGAGED, O_FAULT, O_I_MAX, O_LOAD, O_OVERPOWERED, O_RED,
                                    O_SAT, O_SERVO, O_SURFACE, O_TL, O_UP_A, O_UP_RAD, AxisOutputs, outputs_from_array)
 from servo_emulator.params import InterlockParams, ServoParams
-from vsis_hil.nodes.base import Inbox, NodeLogic
+from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
 from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
 
 _AXES = {"elevator": ("Elevator", "de"), "aileron": ("Aileron", "da"), "rudder": ("Rudder", "dr")}
@@ -32,7 +32,8 @@ class ServoNode(NodeLogic):
     name = "servo"
 
     def __init__(self, servo: ServoParams, interlock: InterlockParams, *, trim_rad: Mapping[str, float],
-                 interlock_logic: Interlock = INTERLOCK, status_cycle_ticks: Mapping[str, int] | None = None) -> None:
+                 interlock_logic: Interlock = INTERLOCK, status_cycle_ticks: Mapping[str, int] | None = None,
+                 diag_every_ticks: int = 10) -> None:
         self.servo_params = servo
         self.interlock_params = interlock
         self.interlock_logic = interlock_logic
@@ -46,6 +47,7 @@ class ServoNode(NodeLogic):
         }
         self.peers = ("CONTROLLER", "PLANT")
         self._status_cycle = dict(status_cycle_ticks or {})
+        self.diag_every = diag_every_ticks
 
     def init(self, ctx) -> None:
         super().init(ctx)
@@ -186,7 +188,7 @@ class ServoNode(NodeLogic):
                 "state": int(il.state), "reason": int(il.last_reason), "armed_pitch": int(il.armed_pitch),
                 "armed_roll": int(il.armed_roll), "fault_latched": int(il.fault_latched),
                 "event_count": il.event_count % 256}
-        if tick % 10 == 0:
+        if diag_due(tick, self.diag_every):
             diag = {"interlock_state": int(il.state), "cmd_age_ticks": il.cmd_age_ticks,
                     "e2e_errors": il.e2e_errors, "hands_off": int(il.hands_off)}
             for a, k in zip(self.axes, self._rows):
