@@ -68,10 +68,10 @@ ticks = round(duration / cfg.control.dt_s)
 ex = res.summary.get("executive", {}).get("timing", {})
 by_phase = []
 if "ex" in executive:  # the executive's compute per tick, median by tick % 20 (the message schedule)
-    import numpy as np
-    t = executive["ex"].timing
-    comp = t._comp[: t.loops] / 1e3
-    by_phase = [float(np.median(comp[r::20])) for r in range(20)]
+    timing = executive["ex"].timing
+    by_phase = (timing.compute_by_phase(20) if hasattr(timing, "compute_by_phase")
+                else [float(sum(timing._comp[r: timing.loops: 20]) / max(1, len(timing._comp[r: timing.loops: 20])) / 1e3)
+                      for r in range(20)])  # a baseline without tick records: by loop index, means
 print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "compute_p50_us": ex.get("compute_p50_us", 0.0),
                   "compute_p99_us": ex.get("compute_p99_us", 0.0), "compute_by_phase_us": by_phase,
                   "tick_cpu_us": loop.get("cpu_s", 0.0) / ticks * 1e6, "loop_wall_s": loop.get("wall_s", 0.0),

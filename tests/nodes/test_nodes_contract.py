@@ -216,3 +216,16 @@ def test_lockstep_counts_only_where_delivery_is_not_in_send():
         assert ClockNode(PROTOCOL, buses, {"fbw": {"CONTROLLER"}}, count_frames=True).count_frames == {"fbw": True}
     finally:
         buses["fbw"].shutdown()
+
+
+def test_timing_groups_compute_by_the_tick_it_ran_not_the_loop_index():
+    """A loop that skipped ticks keeps its figures on the right phase of the message schedule."""
+    from vsis_hil.nodes.runner import TimingStats
+
+    t = TimingStats(period_s=0.001, expected_loops=4)
+    ticks = [0, 1, 2, 3, 20, 21, 40, 45]  # ticks 4..19 and 22..39 skipped
+    for k in ticks:
+        t.add(0, (900_000 if k % 20 == 0 else 500_000) + 1000 * (k % 20), k)
+    by = t.compute_by_phase(20)
+    assert by[0] == 900.0 and by[1] == 501.0 and by[5] == 505.0 and by[7] == 0.0
+    assert t.loops == len(ticks)  # the arrays grew past expected_loops

@@ -82,26 +82,37 @@ def set_receive_filters(bus, ids) -> bool:
 class TimingStats:
     """Real-time loop figures of one node (or of a whole executive), kept in preallocated arrays.
 
-    ``add`` stores one loop's lateness (loop or slot start after its scheduled time) and compute
-    time in integer nanoseconds; the arrays grow only when a run outlasts its expected length.
+    ``add`` stores one loop's lateness (loop or slot start after its scheduled time), compute
+    time in integer nanoseconds and the tick it ran; the arrays grow only when a run outlasts its
+    expected length.
     """
 
     def __init__(self, period_s: float, expected_loops: int = 0) -> None:
         self.period_s = period_s
         self._late = np.zeros(max(16, expected_loops), dtype=np.int64)
         self._comp = np.zeros_like(self._late)
+        self._tick = np.zeros_like(self._late)
         self.loops = 0
         self.misses = 0
         self.skipped = 0  # ticks never run: the loop fell behind and skipped ahead
 
-    def add(self, late_ns: int, compute_ns: int) -> None:
+    def add(self, late_ns: int, compute_ns: int, tick: int = -1) -> None:
         n = self.loops
         if n == self._late.size:
             self._late = np.concatenate([self._late, np.zeros_like(self._late)])
             self._comp = np.concatenate([self._comp, np.zeros_like(self._comp)])
+            self._tick = np.concatenate([self._tick, np.zeros_like(self._tick)])
         self._late[n] = late_ns
         self._comp[n] = compute_ns
+        self._tick[n] = tick
         self.loops = n + 1
+
+    def compute_by_phase(self, cycle: int) -> list[float]:
+        """Median compute time (us) of the loops whose tick is ``r`` modulo ``cycle``, for each
+        ``r``: where a message schedule loads some ticks more than others."""
+        comp = self._comp[: self.loops] / 1e3
+        phase = self._tick[: self.loops] % cycle
+        return [float(np.median(comp[phase == r])) if np.any(phase == r) else 0.0 for r in range(cycle)]
 
     def summary(self) -> dict:
         if not self.loops:
@@ -543,7 +554,7 @@ class BusRunner:
             t_start = now_ns()
             self.realtime_tick(k)
             t_end = now_ns()
-            timing.add(t_start - scheduled, t_end - t_start)
+            timing.add(t_start - scheduled, t_end - t_start, k)
             if t_end > scheduled + period:
                 timing.misses += 1
             k += 1
@@ -702,11 +713,11 @@ class Executive:
                         r.realtime_tick(k)
                         t1 = now_ns()
                         rt_ = r.timing
-                        rt_.add(t0 - scheduled, t1 - t0)
+                        rt_.add(t0 - scheduled, t1 - t0, k)
                         if t1 > deadline:
                             rt_.misses += 1
                         t0 = t1
-                    timing.add(t_tick - scheduled, t0 - t_tick)
+                    timing.add(t_tick - scheduled, t0 - t_tick, k)
                     if t0 > deadline:
                         timing.misses += 1
                     k += 1
