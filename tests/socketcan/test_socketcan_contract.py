@@ -153,9 +153,14 @@ def test_interlock_engages_and_disconnects_over_the_bus(bus_interface, bus_chann
     assert servo.events == ref[3].events
     assert [e["reason"] for e in servo.events] == ["ARMED", "ENGAGED", "SP_DISCONNECT"]
     assert crew.status == ref[2].status
-    # the experimenter's trigger (sent at 40 ms) arms at the next tick; the status goes out at once
+    # the experimenter's trigger (held from 40 ms) goes out with its next frame on the DBC schedule
+    # (cycle and start delay), arms at the next tick, and the status goes out at once
+    from vsis_hil.nodes.base import send_schedule
+
+    cycle, phase = send_schedule(PROTOCOL, "ExperimenterTriggers")
+    sent = next(k for k in range(40, 40 + cycle) if k % cycle == phase)
     armed = next(s for s in crew.status if s[2] and s[3])
-    assert armed[1] == State.ARMED and 41 <= armed[0] <= 43
+    assert armed[1] == State.ARMED and sent + 1 <= armed[0] <= sent + 3
     active = next(s for s in crew.status if s[1] == State.ACTIVE)
     assert 101 <= active[0] <= 103
     assert crew.status[-1][1] == State.DECLUTCHED and not crew.status[-1][2]

@@ -124,13 +124,14 @@ class CaprPlantNode(NodeLogic):
 
     def init(self, ctx) -> None:
         super().init(ctx)
-        from vsis_hil.nodes.plant import SENSOR_FRAMES, cycle_ticks
+        from vsis_hil.nodes.base import send_schedule
+        from vsis_hil.nodes.plant import SENSOR_FRAMES
 
         w = self.world
         self.model = CaprModel(w.cfg.control, w.trim_info)
         self.model.reset(theta_rad=w.trim.theta_rad)
         self.frames = SENSOR_FRAMES
-        self.cycles = {m: cycle_ticks(ctx.protocol, m, ctx.dt_s) for m in (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}
+        self.cycles = {m: send_schedule(ctx.protocol, m, ctx.dt_s) for m in (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}
         self.gamma = w.trim.gamma_rad
         self.alpha = w.trim.alpha_rad
         self.alt = w.trim.alt_m
@@ -161,10 +162,12 @@ class CaprPlantNode(NodeLogic):
                 "nx_g": 0.0, "ny_g": 0.0, "nz_g": 1.0 + v * (o.theta_dot_rad_s) / 9.80665}
         out = {}
         for m, names in self.frames.items():
-            if tick % self.cycles[m] == 0:
+            cycle, phase = self.cycles[m]
+            if tick % cycle == phase:
                 out[m] = self.ctx.protocol.message(m).clip({n: vals[n] for n in names})
         out["SurfaceLoads"] = {"he_nm": 0.0, "ha_nm": 0.0, "hr_nm": 0.0}
-        if tick % self.cycles["MechControls"] == 0:
+        cycle, phase = self.cycles["MechControls"]
+        if tick % cycle == phase:
             u = w.trim.inputs
             out["MechControls"] = {"de_mech_rad": u.de_rad, "da_mech_rad": u.da_rad, "dr_mech_rad": u.dr_rad}
         if diag_due(tick, self.diag_every):

@@ -44,7 +44,7 @@ from vsis_hil.errors import ConfigError
 from vsis_hil.hq.vlaw import LP1_CHANNELS, BatchLaw
 from vsis_hil.hq.vservo import BatchServoAxis
 from vsis_hil.nodes.plant import SENSOR_FRAMES
-from vsis_hil.nodes.base import HEARTBEAT_TICKS, diag_due
+from vsis_hil.nodes.base import diag_due, send_schedule
 from vsis_hil.protocol import load_protocol
 from vsis_hil.stick import STICK_LIMIT_DEG, StickObservation, StickSource
 
@@ -249,18 +249,16 @@ class BatchBench:
         self.rng = np.random.default_rng(sp.seed)
         self.noise = None
         self.noise_row = _NOISE_BLOCK
-        # frames: cycles and DBC ranges
-        from vsis_hil.nodes.plant import cycle_ticks
-
+        # frames: schedules (cycle, phase) and DBC ranges
         self.frames = []
         for m, names in SENSOR_FRAMES.items():  # the plant node's frames
             lo, hi = _clip_ranges(proto, m, names)
-            self.frames.append((cycle_ticks(proto, m, dt), np.array([_SI[x] for x in names]), lo, hi))
+            self.frames.append((*send_schedule(proto, m, dt), np.array([_SI[x] for x in names]), lo, hi))
         self.loads_lo, self.loads_hi = _clip_ranges(proto, "SurfaceLoads", ("he_nm", "ha_nm"))
         self.cmd_lo, self.cmd_hi = _clip_ranges(proto, "SurfaceCmd", ("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad"))
         self.el_lo, self.el_hi = _clip_ranges(proto, "ElevatorServoStatus", ("surface_rad",))
         self.ai_lo, self.ai_hi = _clip_ranges(proto, "AileronServoStatus", ("surface_rad",))
-        self.stick_cycle = cycle_ticks(proto, "Stick", dt)
+        self.stick_cycle, self.stick_phase = send_schedule(proto, "Stick", dt)
         # servos, declutched at the trim (the servo node starts its bank there, no hinge moment)
         self.el = BatchServoAxis([c.servo.elevator for c in cfgs], n, dt, surface_rad=self.trim_de)
         self.ai = BatchServoAxis([c.servo.aileron for c in cfgs], n, dt, surface_rad=self.trim_da)
@@ -287,10 +285,9 @@ class BatchBench:
         eng = c.scenario.engage
         dt = self.dt
         proto = self.protocol
-        from vsis_hil.nodes.plant import cycle_ticks
-
-        sp_cyc = cycle_ticks(proto, "SafetyPilotPanel", dt)
-        ex_cyc = cycle_ticks(proto, "ExperimenterTriggers", dt)
+        sp_cyc, sp_ph = send_schedule(proto, "SafetyPilotPanel", dt)
+        ex_cyc, ex_ph = send_schedule(proto, "ExperimenterTriggers", dt)
+        hb_cyc, hb_ph = send_schedule(proto, "Heartbeat_CONTROLLER", dt)
         hands = self._hands_schedule()
 
         def held(t, on, off):
@@ -305,19 +302,19 @@ class BatchBench:
             j = k - 1
             if j >= 0:
                 tj = j * dt
-                if j % sp_cyc == 0:
+                if j % sp_cyc == sp_ph:
                     disc = eng.disconnect_s is not None and eng.disconnect_s <= tj < eng.disconnect_s + 0.5
                     sp = (held(tj, eng.sp_triggers_s, eng.release_s), disc)
-                if j % ex_cyc == 0:
+                if j % ex_cyc == ex_ph:
                     ex = held(tj, eng.exp_triggers_s, None)
-                if j % self.stick_cycle == 0:
+                if j % self.stick_cycle == self.stick_phase:
                     st_hands = bool(hands[j])
             trig_sp = bool(sp and sp[0])
             trig_ex = bool(ex)
             inp = InterlockInputs(sp_trig_pitch=trig_sp, sp_trig_roll=trig_sp, exp_trig_pitch=trig_ex,
                                   exp_trig_roll=trig_ex, sp_disconnect=bool(sp and sp[1]),
                                   hands_on=True if st_hands is None else st_hands,
-                                  cmd_ok=k >= 1, heartbeat_ok=k >= 1 and (k - 1) % HEARTBEAT_TICKS == 0)
+                                  cmd_ok=k >= 1, heartbeat_ok=k >= 1 and (k - 1) % hb_cyc == hb_ph)
             o, state = INTERLOCK.step(params, state, inp)
             out[k] = o.active
         return out
@@ -488,15 +485,15 @@ class BatchBench:
             if self.record and diag_due(k, self.record_every):
                 self._record(rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a)
             # -- advance: the plant integrates, every message sent this tick becomes visible
-            for cyc, idx, lo, hi in self.frames:
-                if k % cyc == 0:
+            for cyc, ph, idx, lo, hi in self.frames:
+                if k % cyc == ph:
                     sens[idx] = np.minimum(np.maximum(meas[idx], lo), hi)
             have_sens = True
             roc_seen = sens[_SI["roc_m_s"]]
             phi_seen = sens[_SI["phi_rad"]]
             alt_seen = sens[_SI["alt_m"]].copy()
             loads_prev = np.minimum(np.maximum(np.stack((he, ha)), self.loads_lo), self.loads_hi)
-            if k % self.stick_cycle == 0:
+            if k % self.stick_cycle == self.stick_phase:
                 stick_seen = stick_now.copy()
                 hands_seen = bool(self.hands[k])
             cmd_prev = cmd

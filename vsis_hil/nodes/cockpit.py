@@ -10,8 +10,7 @@ from __future__ import annotations
 
 from typing import Mapping, Sequence
 
-from vsis_hil.nodes.base import Inbox, NodeLogic
-from vsis_hil.nodes.plant import cycle_ticks
+from vsis_hil.nodes.base import Inbox, NodeLogic, send_schedule
 from vsis_hil.protocol.names import SETTING_IDS
 from vsis_hil.stick import StickObservation, StickSource
 from vsis_hil.task import RocTaskParams
@@ -32,7 +31,7 @@ class StickNode(NodeLogic):
 
     def init(self, ctx) -> None:
         super().init(ctx)
-        self.cycle = cycle_ticks(ctx.protocol, "Stick", ctx.dt_s)
+        self.cycle, self.phase = send_schedule(ctx.protocol, "Stick", ctx.dt_s)
         self.value = (0.0, 0.0, True)
         # positions in the inbox's records: the pilot's two readings without a dict per tick
         self._i_roc = ctx.protocol.message("SensorAirData2", "sim").index["roc_m_s"]
@@ -47,7 +46,7 @@ class StickNode(NodeLogic):
         obs = StickObservation(roc_error_m_s=self.task.command_m_s(t) + self.roc_offset - roc,
                                phi_error_rad=-phi, task_active=self.task.active(t))
         self.value = self.source.step(t, obs)
-        if tick % self.cycle:
+        if tick % self.cycle != self.phase:
             return {}
         pq, pr, hands = self.value
         return {"Stick": {"pitch_deg": pq, "roll_deg": pr, "hands_on": int(hands)}}
@@ -73,10 +72,10 @@ class PanelNode(NodeLogic):
 
     def init(self, ctx) -> None:
         super().init(ctx)
-        self.cycle = cycle_ticks(ctx.protocol, "SafetyPilotPanel", ctx.dt_s)
+        self.cycle, self.phase = send_schedule(ctx.protocol, "SafetyPilotPanel", ctx.dt_s)
 
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
-        if tick % self.cycle:
+        if tick % self.cycle != self.phase:
             return {}
         t = tick * self.ctx.dt_s
         held = int(_held(t, self.triggers_s, self.release_s))
@@ -104,7 +103,7 @@ class ExperimenterNode(NodeLogic):
 
     def init(self, ctx) -> None:
         super().init(ctx)
-        self.cycle = cycle_ticks(ctx.protocol, "ExperimenterTriggers", ctx.dt_s)
+        self.cycle, self.phase = send_schedule(ctx.protocol, "ExperimenterTriggers", ctx.dt_s)
         gap = max(1, round((ctx.protocol.message("VssSetting").min_interval_ms or 10) / (ctx.dt_s * 1000)))
         self.queue: list[tuple[int, dict]] = []
         seq = 0
@@ -124,7 +123,7 @@ class ExperimenterNode(NodeLogic):
             self.acks.append({**a, "tick": tick})
         if self.queue and self.queue[0][0] <= tick:
             out["VssSetting"] = self.queue.pop(0)[1]
-        if tick % self.cycle == 0:
+        if tick % self.cycle == self.phase:
             held = int(_held(tick * self.ctx.dt_s, self.triggers_s, self.release_s))
             out["ExperimenterTriggers"] = {"trigger_pitch": held, "trigger_roll": held, "fault_reset": 0}
         return out

@@ -11,7 +11,8 @@ from __future__ import annotations
 from typing import Callable, Iterable, Mapping, Sequence
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.base import HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger
+from vsis_hil.nodes.base import (HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger,
+                                  send_schedule)
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import NODE_STATES
 
@@ -19,9 +20,16 @@ FrameSink = Callable[[str, int, bytes, int], None]  # (bus, frame id, data, tick
 
 
 def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> dict[str, dict]:
-    if tick % HEARTBEAT_TICKS:
-        return {}
-    return {hb: {"node_state": NODE_STATES[state]} for hb in logic.heartbeat_messages()}
+    """The heartbeats ``logic`` sends at ``tick``, each on its DBC cycle and phase (a logic not yet
+    initialised: every ``HEARTBEAT_TICKS``, phase 0)."""
+    sched = logic.__dict__.get("_heartbeat_schedule")
+    if sched is None:
+        ctx = getattr(logic, "ctx", None)
+        sched = tuple((hb, *(send_schedule(ctx.protocol, hb, ctx.dt_s) if ctx is not None else (HEARTBEAT_TICKS, 0)))
+                      for hb in logic.heartbeat_messages())
+        if ctx is not None:
+            logic.__dict__["_heartbeat_schedule"] = sched
+    return {hb: {"node_state": NODE_STATES[state]} for hb, cycle, phase in sched if tick % cycle == phase}
 
 
 class OfflineRouter:
@@ -87,17 +95,17 @@ class OfflineRouter:
         for inbox in self._inboxes:
             inbox.poll_timeouts(now)
         emit = self._emit
-        beat = tick % HEARTBEAT_TICKS == 0
         for logic, inbox in self._nodes:
             try:
                 out = logic.step(tick, inbox)
                 items = out.items()
             except Exception as err:
                 raise NodeError(f"node {logic.name} failed at tick {tick}: {err}") from err
+            beat = heartbeat_outputs(logic, tick)
             if beat:
                 # a heartbeat the logic also returned is sent once, with the heartbeat's values
                 out = dict(out)
-                out.update(heartbeat_outputs(logic, tick))
+                out.update(beat)
                 items = out.items()
             for name, values in items:
                 emit(name, values, tick)

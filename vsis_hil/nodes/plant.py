@@ -18,7 +18,7 @@ from sim_plant.kernels import O_AIR, O_LOAD, O_SENS, O_TRUTH
 from sim_plant.params import SENSOR_NAMES, PlantParams
 from sim_plant.simulator import PlantSimulator
 from sim_plant.trim import TrimResult
-from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
+from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
 
 #: sensor frames and their Python signal names (the plant's reading names)
 SENSOR_FRAMES: dict[str, tuple[str, ...]] = {
@@ -32,8 +32,6 @@ SENSOR_FRAMES: dict[str, tuple[str, ...]] = {
 _TWO_PI = 2.0 * math.pi
 
 
-def cycle_ticks(protocol, name: str, dt_s: float) -> int:
-    return max(1, round((protocol.message(name).cycle_time_ms or 1) / (dt_s * 1000)))
 
 
 class PlantNode(NodeLogic):
@@ -59,7 +57,7 @@ class PlantNode(NodeLogic):
         # of a real-time loop, which would otherwise stall for seconds
         PlantSimulator(self.params, self.trim, ctx.dt_s).step_into()
         self.sim = PlantSimulator(self.params, self.trim, ctx.dt_s)
-        self.cycles = {m: cycle_ticks(ctx.protocol, m, ctx.dt_s) for m in
+        self.cycles = {m: send_schedule(ctx.protocol, m, ctx.dt_s) for m in
                        (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}
         self.codecs = {m: ctx.protocol.message(m) for m in self.cycles}
         u = self.trim.inputs
@@ -88,15 +86,16 @@ class PlantNode(NodeLogic):
         self.sim.step_into()
         o = self.out.tolist()
         out: dict[str, dict] = {}
-        for m, cycle, names in self.frames:
-            if tick % cycle == 0:
+        for m, (cycle, phase), names in self.frames:
+            if tick % cycle == phase:
                 vals = {n: o[i] for n, i in names}
                 if m == "SensorAttitude":
                     vals["psi_rad"] = vals["psi_rad"] % _TWO_PI
                 out[m] = self._clip(m, vals)
         he, ha, hr = o[O_LOAD], o[O_LOAD + 1], o[O_LOAD + 2]
         out["SurfaceLoads"] = self._clip("SurfaceLoads", {"he_nm": he, "ha_nm": ha, "hr_nm": hr})
-        if tick % self.cycles["MechControls"] == 0:
+        cycle, phase = self.cycles["MechControls"]
+        if tick % cycle == phase:
             out["MechControls"] = dict(self.mech)
         if diag_due(tick, self.truth_every):
             truth = dict(zip(SENSOR_NAMES, o[O_TRUTH:O_TRUTH + len(SENSOR_NAMES)]))

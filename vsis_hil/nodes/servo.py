@@ -19,7 +19,7 @@ from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H
                                    O_DOWN_A, O_DOWN_RAD, O_ENGAGED, O_FAULT, O_I_MAX, O_LOAD, O_OVERPOWERED, O_RED,
                                    O_SAT, O_SERVO, O_SURFACE, O_TL, O_UP_A, O_UP_RAD, AxisOutputs, outputs_from_array)
 from servo_emulator.params import InterlockParams, ServoParams
-from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
+from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
 from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
 
 _AXES = {"elevator": ("Elevator", "de"), "aileron": ("Aileron", "da"), "rudder": ("Rudder", "dr")}
@@ -60,11 +60,15 @@ class ServoNode(NodeLogic):
         self.il_state = initial_state()
         self.il_out = None
         self.staged_model: str | None = None
+        # (cycle, phase) of each axis's status and auxiliary frames, and of the interlock status
+        self._status_sched: dict[str, tuple[int, int]] = {}
+        self._aux_sched: dict[str, tuple[int, int]] = {}
         for a in self.axes:
-            cyc = proto.message(f"{_AXES[a][0]}ServoStatus").cycle_time_ms or 1
-            self._status_cycle.setdefault(a, max(1, round(cyc / (ctx.dt_s * 1000))))
-        self._aux_cycle = max(1, round((proto.message("ElevatorServoAux").cycle_time_ms or 20) / (ctx.dt_s * 1000)))
-        self._il_cycle = max(1, round((proto.message("InterlockStatus").cycle_time_ms or 20) / (ctx.dt_s * 1000)))
+            cycle, phase = send_schedule(proto, f"{_AXES[a][0]}ServoStatus", ctx.dt_s)
+            cycle = self._status_cycle.setdefault(a, cycle)
+            self._status_sched[a] = (cycle, phase % cycle)
+            self._aux_sched[a] = send_schedule(proto, f"{_AXES[a][0]}ServoAux", ctx.dt_s)
+        self._il_cycle, self._il_phase = send_schedule(proto, "InterlockStatus", ctx.dt_s)
         self.events: list[dict] = []
         # per-axis names and rows of the bank's arrays, resolved once (the tick allocates no inputs)
         self._rows = tuple(self.bank.names.index(a) for a in self.axes)
@@ -170,20 +174,22 @@ class ServoNode(NodeLogic):
         for a, k in zip(self.axes, self._rows):
             sat = o.item(k, O_SAT) != 0.0
             self.sat_ticks[a] += sat
-            if tick % self._status_cycle[a] == 0:
+            cycle, phase = self._status_sched[a]
+            if tick % cycle == phase:
                 name = f"{_AXES[a][0]}ServoStatus"
                 out[name] = proto.message(name).clip({
                     "surface_rad": o.item(k, O_SURFACE), "servo_rad": o.item(k, O_SERVO),
                     "current_a": o.item(k, O_CURRENT), "engaged": int(o.item(k, O_ENGAGED) != 0.0),
                     "active": int(active), "saturated": int(sat), "torque_limited": int(o.item(k, O_TL) != 0.0),
                     "fault": int(o.item(k, O_FAULT) != 0.0), "reduction_active": int(o.item(k, O_RED) != 0.0)})
-            if tick % self._aux_cycle == 0:
+            cycle, phase = self._aux_sched[a]
+            if tick % cycle == phase:
                 name = f"{_AXES[a][0]}ServoAux"
                 out[name] = proto.message(name).clip({
                     "headroom_up_a": o.item(k, O_UP_A), "headroom_down_a": o.item(k, O_DOWN_A),
                     "headroom_up_rad": o.item(k, O_UP_RAD), "headroom_down_rad": o.item(k, O_DOWN_RAD),
                     "i_max_a": o.item(k, O_I_MAX), "actuator_model": model_code})
-        if tick % self._il_cycle == 0 or il.event != Reason.NONE:
+        if tick % self._il_cycle == self._il_phase or il.event != Reason.NONE:
             out["InterlockStatus"] = {
                 "state": int(il.state), "reason": int(il.last_reason), "armed_pitch": int(il.armed_pitch),
                 "armed_roll": int(il.armed_roll), "fault_latched": int(il.fault_latched),

@@ -201,7 +201,7 @@ class MessageCodec:
     :meth:`encode` is ``encode_frame`` as a ``bytearray``, for callers that patch a frame.
     """
 
-    __slots__ = ("name", "bus", "frame_id", "dlc", "is_extended", "cycle_time_ms", "min_interval_ms",
+    __slots__ = ("name", "bus", "frame_id", "dlc", "is_extended", "cycle_time_ms", "start_delay_ms", "min_interval_ms",
                  "send_type", "senders", "receivers", "data_id", "signals", "comment", "lockstep_only",
                  "fields", "index", "encode_frame", "encode_record", "decode", "decode_record", "as_dict", "clip",
                  "_payload", "_enc", "_dec", "_py_names", "_source")
@@ -209,13 +209,16 @@ class MessageCodec:
     def __init__(self, *, name: str, bus: str, frame_id: int, dlc: int, is_extended: bool,
                  cycle_time_ms: int | None, min_interval_ms: int | None, send_type: str,
                  senders: tuple[str, ...], data_id: int | None, signals: tuple[SignalCodec, ...],
-                 comment: str | None = None, lockstep_only: bool = False) -> None:
+                 comment: str | None = None, lockstep_only: bool = False, start_delay_ms: int = 0) -> None:
         self.name = name
         self.bus = bus
         self.frame_id = frame_id
         self.dlc = dlc
         self.is_extended = is_extended
         self.cycle_time_ms = cycle_time_ms
+        #: a cyclic message's offset in its cycle (DBC ``GenMsgStartDelayTime``): it goes out when
+        #: ``t_ms % cycle_time_ms == start_delay_ms``, so that a bus's messages do not all share one tick
+        self.start_delay_ms = start_delay_ms
         self.min_interval_ms = min_interval_ms
         self.send_type = send_type
         self.senders = senders

@@ -172,11 +172,15 @@ def _compile_bus(bus: str, path: Path, findings: list[str]) -> BusProtocol:
             findings.append(f"{where}: cyclic message without GenMsgCycleTime")
         if send_type == "Event" and not min_interval:
             findings.append(f"{where}: event message without GenMsgMinInterval")
+        start_delay = int(_attr(m, "GenMsgStartDelayTime", 0) or 0)
+        if cycle and not 0 <= start_delay < cycle:
+            findings.append(f"{where}: GenMsgStartDelayTime {start_delay} ms outside its cycle (0 to {cycle - 1} ms)")
+            start_delay = 0
         codec = MessageCodec(
             name=m.name, bus=bus, frame_id=m.frame_id, dlc=m.length,
             is_extended=m.is_extended_frame, cycle_time_ms=cycle, min_interval_ms=min_interval,
             send_type=send_type, senders=tuple(m.senders), data_id=data_id, signals=tuple(sigs),
-            comment=m.comment, lockstep_only=bool(_attr(m, "VsisLockstepOnly", 0)))
+            comment=m.comment, lockstep_only=bool(_attr(m, "VsisLockstepOnly", 0)), start_delay_ms=start_delay)
         bp.messages[m.name] = codec
         bp.by_id[m.frame_id] = codec
     return bp
