@@ -79,3 +79,25 @@ def test_catalogue_lists_every_message(capsys):
     out = capsys.readouterr().out
     for m in load_protocol().all_messages():
         assert f"| {m.name} |" in out
+
+
+def test_a_start_delay_outside_its_cycle_is_refused(tmp_path):
+    """GenMsgStartDelayTime places a cyclic frame in its cycle; 25 ms in a 20 ms cycle is no place."""
+    paths = default_dbc_paths()
+    text = paths["fbw"].read_text().replace('BA_ "GenMsgStartDelayTime" BO_ 32 2;', 'BA_ "GenMsgStartDelayTime" BO_ 32 25;')
+    assert 'BO_ 32 25;' in text
+    paths["fbw"] = tmp_path / "vsis_fbw.dbc"
+    paths["fbw"].write_text(text)
+    _, findings = check_protocol(paths)
+    assert any("SafetyPilotPanel" in f and "GenMsgStartDelayTime 25 ms outside its cycle (0 to 19 ms)" in f
+               for f in findings), findings
+
+
+def test_start_delays_give_the_send_schedule():
+    from vsis_hil.nodes.base import send_schedule
+
+    p = load_protocol()
+    assert send_schedule(p, "SafetyPilotPanel") == (20, 2)
+    assert send_schedule(p, "Heartbeat_PLANT") == (100, 83)
+    assert send_schedule(p, "SensorAttitude") == (5, 0)
+    assert send_schedule(p, "SafetyPilotPanel", dt_s=0.002) == (10, 1)  # a 2 ms tick

@@ -109,13 +109,19 @@ def catalogue_rows(protocol):
             yield bus.name, m, period
 
 
+def _period_text(d: dict):
+    """A catalogue row's period, with its start delay: ``20 (+2)`` goes out when t_ms % 20 == 2."""
+    return f"{d['period_ms']} (+{d['start_delay_ms']})" if d.get("start_delay_ms") else d["period_ms"]
+
+
 def cmd_dbc_catalogue(args) -> CommandResult:
     from vsis_hil.protocol import load_protocol
 
     protocol = load_protocol()
     data = []
     for bus, m, period in catalogue_rows(protocol):
-        data.append({"bus": bus, "message": m.name, "id": f"0x{m.frame_id:03X}", "dlc": m.dlc, "period_ms": period,
+        data.append({"bus": bus, "message": m.name, "id": f"0x{m.frame_id:03X}", "dlc": m.dlc,
+                     "period_ms": period, "start_delay_ms": m.start_delay_ms if m.send_type == "Cyclic" else None,
                      "sender": list(m.senders), "e2e_data_id": m.data_id, "comment": m.comment,
                      "signals": [{"name": s.dbc_name, "python": s.py_name, "bits": f"{s.start}|{s.length}",
                                   "scale": s.scale, "offset": s.offset, "min": s.minimum, "max": s.maximum,
@@ -125,11 +131,11 @@ def cmd_dbc_catalogue(args) -> CommandResult:
                  "|---|---|---|---|---|---|---|---|"]
         for d in data:
             sigs = "; ".join(f"{s['name']} ({s['unit'] or '-'}, {s['scale']:g})" for s in d["signals"])
-            lines.append(f"| {d['bus']} | {d['id']} | {d['message']} | {d['dlc']} | {d['period_ms']} | "
+            lines.append(f"| {d['bus']} | {d['id']} | {d['message']} | {d['dlc']} | {_period_text(d)} | "
                          f"{', '.join(d['sender'])} | {'yes' if d['e2e_data_id'] is not None else 'no'} | {sigs} |")
         text = "\n".join(lines)
     else:
         text = table(["bus", "id", "message", "dlc", "period ms", "sender", "signals"],
-                     [[d["bus"], d["id"], d["message"], d["dlc"], d["period_ms"], ",".join(d["sender"]),
+                     [[d["bus"], d["id"], d["message"], d["dlc"], _period_text(d), ",".join(d["sender"]),
                        ", ".join(s["name"] for s in d["signals"])] for d in data])
     return CommandResult(data=data, text=text)

@@ -213,7 +213,7 @@ def scripted_frames(duration_s: float = 20.0, *, protocol: Protocol | None = Non
         st = None
         busy_until = {b: t for b in protocol.buses}  # frames of one bus follow each other
         for c in periodic:
-            if k % c.cycle_time_ms:
+            if k % c.cycle_time_ms != c.start_delay_ms:  # the DBC's schedule: cycle and start delay
                 continue
             if st is None:
                 st = _state(t, tas_m_s, alt_m)
