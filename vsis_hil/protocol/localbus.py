@@ -21,6 +21,7 @@ from typing import Any, Optional
 
 import can
 
+
 class _Channel:
     """The bus objects on one channel; ``version`` changes whenever a member joins, leaves or
     changes its filters, which tells the senders' route caches to rebuild."""
