@@ -32,8 +32,6 @@ SENSOR_FRAMES: dict[str, tuple[str, ...]] = {
 _TWO_PI = 2.0 * math.pi
 
 
-
-
 class PlantNode(NodeLogic):
     """Node logic of the 6-DOF plant."""
 
