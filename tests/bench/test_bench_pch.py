@@ -38,6 +38,7 @@ def pair(tmp_path_factory):
     return run(tmp, True), run(tmp, False)
 
 
+@pytest.mark.slow  # a pair of saturating benches (about 5 s)
 def test_pch_slows_the_reference_under_saturation(pair):
     (m_on, a_on), (m_off, a_off) = pair
     assert m_on["saturation"]["elevator"]["total_s"] > 0.2 and m_off["saturation"]["elevator"]["total_s"] > 0.2
@@ -47,6 +48,7 @@ def test_pch_slows_the_reference_under_saturation(pair):
     assert peak_on < 0.85 * peak_off
 
 
+@pytest.mark.slow  # a pair of saturating benches (about 5 s)
 def test_pch_keeps_the_reference_with_the_aircraft(pair):
     (m_on, a_on), (m_off, a_off) = pair
 

@@ -109,6 +109,7 @@ def bench_vs_batch(tmp_path_factory):
     return batch, bench
 
 
+@pytest.mark.slow  # three offline benches beside the batch (about 6 s)
 def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
     """Same scenario, N = 3: surface commands within 1e-9 rad, rate of climb within 1e-6 of its range,
     the servo model's saturation flag sample for sample; the weak servo does saturate."""
