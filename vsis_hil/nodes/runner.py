@@ -62,6 +62,42 @@ def start_up_heartbeat(protocol: Protocol, bus: str, msg) -> bool:
         and codec.decode(msg.data).get("node_state") == _WAITING
 
 
+class TickTally:
+    """One lock-step tick on one bus, as its clock sees it: the nodes that still owe their
+    ``ClockAck``, and (when ``count``) the frames their acknowledgements announce against the
+    frames that arrived. :attr:`done` once every node acknowledged and every announced frame came."""
+
+    __slots__ = ("protocol", "bus", "tick", "pending", "count", "announced", "received", "_ack")
+
+    def __init__(self, protocol: Protocol, bus: str, tick: int, expected, count: bool) -> None:
+        self.protocol = protocol
+        self.bus = bus
+        self.tick = tick
+        self.pending = set(expected)
+        self.count = count
+        self.announced = 0
+        self.received = 0
+        self._ack = protocol.message("ClockAck", bus)
+
+    @property
+    def done(self) -> bool:
+        return not self.pending and self.received >= self.announced
+
+    def take(self, msg) -> bool:
+        """Account for a received frame; True when it was an acknowledgement."""
+        if msg.arbitration_id == ACK_ID and not msg.is_error_frame:
+            values = self._ack.decode(msg.data)
+            if values["tick"] == self.tick and values["node_id"] in self.pending:
+                self.pending.discard(values["node_id"])
+                if self.count:
+                    self.announced += values.get("frames", 0)
+            return True
+        if self.count and not msg.is_error_frame and msg.arbitration_id != CLOCK_ID \
+                and not start_up_heartbeat(self.protocol, self.bus, msg):
+            self.received += 1
+        return False
+
+
 def set_receive_filters(bus, ids) -> bool:
     """Receive only ``ids`` where the interface filters before the reader (SocketCAN's kernel
     filters, vsis_local's send-side filters). Where python-can would filter in ``recv`` itself the
@@ -854,35 +890,24 @@ class ClockNode:
     def _wait_acks(self, tick: int) -> None:
         deadline = time.monotonic() + self.tick_timeout_s
         for b, bus in self.buses.items():
-            pending = set(self.expected[b])
-            ack = self.protocol.message("ClockAck", b)
-            count = self.count_frames[b]
-            announced = received = 0
-            while pending or received < announced:
+            tally = TickTally(self.protocol, b, tick, self.expected[b], self.count_frames[b])
+            while not tally.done:
                 if self.stop.is_set():
                     raise NodeError(f"clock: stopped at tick {tick}")
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    if pending:
-                        names = ", ".join(sorted(self._names[i] for i in pending))
+                    if tally.pending:
+                        names = ", ".join(sorted(self._names[i] for i in tally.pending))
                         raise NodeError(f"clock: {names} did not finish tick {tick} within "
                                         f"{self.tick_timeout_s:g} s on bus {b} (node died or hung)")
                     raise NodeError(f"clock: bus {b} lost frames in tick {tick}: the nodes' acknowledgements "
-                                    f"announce {announced}, {received} arrived within {self.tick_timeout_s:g} s")
+                                    f"announce {tally.announced}, {tally.received} arrived within "
+                                    f"{self.tick_timeout_s:g} s")
                 msg = bus.recv(timeout=min(remaining, 0.1))
-                if msg is None:
-                    continue
-                if msg.arbitration_id == ACK_ID and not msg.is_error_frame:
-                    values = ack.decode(msg.data)
-                    if values["tick"] == tick and values["node_id"] in pending:
-                        pending.discard(values["node_id"])
-                        if count:
-                            announced += values.get("frames", 0)
-                elif count and not msg.is_error_frame and msg.arbitration_id != CLOCK_ID \
-                        and not start_up_heartbeat(self.protocol, b, msg):
-                    received += 1
-            if received > announced:
-                self.unannounced_frames[b] += received - announced
+                if msg is not None:
+                    tally.take(msg)
+            if tally.received > tally.announced:
+                self.unannounced_frames[b] += tally.received - tally.announced
 
     def run(self, n_ticks: int) -> int:
         try:

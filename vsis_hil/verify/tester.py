@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Mapping
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.runner import delivers_in_send, start_up_heartbeat
+from vsis_hil.nodes.runner import ACK_ID, CLOCK_ID, STOP_TICK, TickTally, delivers_in_send
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
@@ -43,10 +43,6 @@ from vsis_hil.verify.buswrap import ReadFilteredBus
 from vsis_hil.verify.faults import FaultInjectingBus
 
 __all__ = ["Stimulus", "Obs", "Edge", "BusTester", "OBSERVED", "CLOCK_ID", "ACK_ID"]
-
-CLOCK_ID = 0x010
-ACK_ID = 0x011
-STOP_TICK = 0xFFFFFFFF
 
 #: what the tester records from the target
 OBSERVED = ("ElevatorServoStatus", "AileronServoStatus", "InterlockStatus", "Heartbeat_SERVO_ELEV")
@@ -496,31 +492,19 @@ class BusTester:
             self.send_clock(k)
             deadline = time.monotonic() + self.tick_timeout_s
             for b, bus in self.buses.items():
-                pending = set(self._ack_ids)
-                ack = self.protocol.message("ClockAck", b)
-                count = self._count[b]
-                announced = received = 0
-                while pending or received < announced:
+                tally = TickTally(self.protocol, b, k, self._ack_ids, self._count[b])
+                while not tally.done:
                     remaining = deadline - time.monotonic()
                     if remaining <= 0:
-                        if pending:
+                        if tally.pending:
                             raise NodeError(f"target did not finish tick {k} within {self.tick_timeout_s:g} s "
                                             f"on bus {b}")
                         raise NodeError(f"bus {b} lost frames in tick {k}: the target's acknowledgement announces "
-                                        f"{announced}, {received} arrived within {self.tick_timeout_s:g} s")
+                                        f"{tally.announced}, {tally.received} arrived within "
+                                        f"{self.tick_timeout_s:g} s")
                     msg = bus.recv(timeout=min(remaining, 0.5))
-                    if msg is None:
+                    if msg is None or tally.take(msg):
                         continue
-                    if msg.arbitration_id == ACK_ID and not msg.is_error_frame:
-                        v = ack.decode(msg.data)
-                        if v["tick"] == k and v["node_id"] in pending:
-                            pending.discard(v["node_id"])
-                            if count:
-                                announced += v.get("frames", 0)
-                        continue
-                    if count and not msg.is_error_frame and msg.arbitration_id != CLOCK_ID \
-                            and not start_up_heartbeat(self.protocol, b, msg):
-                        received += 1
                     with self._lock:
                         self._on_frame(b, msg, float(k))
             self._k = k + 1
