@@ -36,10 +36,14 @@ from __future__ import annotations
 import enum
 from typing import NamedTuple
 
+import numpy as np
+from numba import njit
+
 from servo_emulator.params import InterlockParams
 
 __all__ = ["State", "Reason", "InterlockInputs", "InterlockState", "InterlockOutputs",
-           "Interlock", "LATCHING", "DISENGAGE_PRIORITY", "initial_state", "step", "INTERLOCK"]
+           "Interlock", "LATCHING", "DISENGAGE_PRIORITY", "initial_state", "step", "INTERLOCK",
+           "CompiledInterlock"]
 
 
 class State(enum.IntEnum):
@@ -326,3 +330,273 @@ def step(params: InterlockParams, state: InterlockState, inputs: InterlockInputs
          ) -> tuple[InterlockOutputs, InterlockState]:
     """One tick of the default interlock (:meth:`Interlock.step`)."""
     return INTERLOCK.step(params, state, inputs)
+
+
+# --- the compiled state machine -------------------------------------------------------------------
+# :meth:`Interlock.step` in one numba kernel on integer rows, for the servo node's 1 kHz tick (the
+# NamedTuples and method calls of the Python step cost ~20 us a tick, the kernel well under 1 us).
+# It serves the default :class:`Interlock` only: a mutant overrides methods the kernel does not
+# call, so the node keeps the Python step for those. The equivalence is tested tick for tick on
+# random input streams (``tests/servo/test_servo_interlock_kernel.py``).
+
+# the state row
+K_STATE, K_CMD_AGE, K_HB_AGE, K_MASK_LO, K_MASK_HI, K_OP_TICKS, K_INH_P, K_INH_R, K_HANDS_SEEN, \
+    K_FAULT_REASON, K_LAST_REASON, K_COUNT = range(12)
+K_STATE_SIZE = 12
+# the input flags (bits of one integer)
+F_SP_PITCH, F_SP_ROLL, F_EXP_PITCH, F_EXP_ROLL, F_DISCONNECT, F_HANDS_ON, F_CMD_OK, F_CMD_E2E_ERROR, \
+    F_HEARTBEAT_OK, F_SERVO_FAULT, F_OVERPOWERED, F_RESET = (1 << i for i in range(12))
+# the integer parameters
+P_CMD_TIMEOUT, P_E2E_LIMIT, P_E2E_WINDOW, P_HB_TIMEOUT, P_OVERPOWER, P_HANDS_ON_FIRST = range(6)
+# the output row
+Q_STATE, Q_ACTIVE, Q_ARMED_P, Q_ARMED_R, Q_EVENT, Q_LATCHED, Q_FAULT_REASON, Q_LAST_REASON, Q_COUNT, \
+    Q_CMD_AGE, Q_HB_AGE, Q_E2E_ERRORS, Q_HANDS_OFF = range(13)
+Q_SIZE = 13
+
+_DECLUTCHED, _ARMED, _ACTIVE, _LATCHED = 0, 1, 2, 3
+_R_NONE, _R_ENGAGED, _R_SP_REL, _R_EXP_REL, _R_DISC, _R_STALE, _R_E2E, _R_HB, _R_FAULT, _R_OVERPOWER, \
+    _R_RESET, _R_ARMED, _R_DISARMED = range(13)
+_AGE_CAP_K = _AGE_CAP
+_LOW32 = 0xFFFFFFFF
+
+
+@njit(cache=True)
+def _popcount32(v):
+    n = 0
+    while v:
+        v &= v - 1
+        n += 1
+    return n
+
+
+@njit(cache=True)
+def interlock_tick(p, deadband_deg, s, flags, stick_pitch_deg, stick_roll_deg, out):
+    """One tick of :meth:`Interlock.step`: ``p`` the integer parameters (``P_*``), ``s`` the state
+    row (``K_*``, updated in place), ``flags`` the boolean inputs (``F_*`` bits), ``out`` the
+    outputs (``Q_*``). The E2E window's mask is kept as two 32-bit halves so that a 64-tick window
+    stays inside int64 whether the kernel is compiled or not."""
+    cmd_age = 0 if flags & F_CMD_OK else min(s[K_CMD_AGE] + 1, _AGE_CAP_K)
+    hb_age = 0 if flags & F_HEARTBEAT_OK else min(s[K_HB_AGE] + 1, _AGE_CAP_K)
+    e = 1 if flags & F_CMD_E2E_ERROR else 0
+    lo = s[K_MASK_LO]
+    hi = ((s[K_MASK_HI] << 1) | (lo >> 31)) & _LOW32
+    lo = ((lo << 1) | e) & _LOW32
+    w = p[P_E2E_WINDOW]
+    if w <= 32:
+        lo &= (1 << w) - 1
+        hi = 0
+    else:
+        hi &= (1 << (w - 32)) - 1
+    e2e_errors = _popcount32(lo) + _popcount32(hi)
+    op_ticks = s[K_OP_TICKS] + 1 if flags & F_OVERPOWERED else 0
+
+    sp_p = (flags & F_SP_PITCH) != 0
+    sp_r = (flags & F_SP_ROLL) != 0
+    ex_p = (flags & F_EXP_PITCH) != 0
+    ex_r = (flags & F_EXP_ROLL) != 0
+    disc = (flags & F_DISCONNECT) != 0
+    hands_on = (flags & F_HANDS_ON) != 0
+    fault = (flags & F_SERVO_FAULT) != 0
+    held_p = sp_p and ex_p
+    held_r = sp_r and ex_r
+    inh_p = s[K_INH_P] != 0 and held_p
+    inh_r = s[K_INH_R] != 0 and held_r
+    hands_off = (not hands_on) and abs(stick_pitch_deg) <= deadband_deg and abs(stick_roll_deg) <= deadband_deg
+    hands_on_seen = s[K_HANDS_SEEN] != 0
+
+    cur = s[K_STATE]
+    new = cur
+    event = _R_NONE
+    fault_reason = s[K_FAULT_REASON]
+    hb_fresh = hb_age <= p[P_HB_TIMEOUT]
+    cmd_fresh = cmd_age <= p[P_CMD_TIMEOUT]
+    e2e_failed = e2e_errors > p[P_E2E_LIMIT]
+
+    if cur == _LATCHED:
+        if (flags & F_RESET) and not fault:
+            new = _DECLUTCHED
+            event = _R_RESET
+            fault_reason = _R_NONE
+            inh_p = True
+            inh_r = True
+    elif fault:
+        new = _LATCHED
+        event = _R_FAULT
+    else:
+        armed_p = held_p and not inh_p and not disc
+        armed_r = held_r and not inh_r and not disc
+        if cur == _DECLUTCHED:
+            if armed_p and armed_r:
+                new = _ARMED
+                event = _R_ARMED
+                hands_on_seen = hands_on
+        elif cur == _ARMED:
+            if disc:
+                new = _DECLUTCHED
+                event = _R_DISC
+            elif not (armed_p and armed_r):
+                new = _DECLUTCHED
+                event = _R_DISARMED
+            else:
+                hands_on_seen = hands_on_seen or hands_on
+                initiated = hands_off and (hands_on_seen or p[P_HANDS_ON_FIRST] == 0)
+                if initiated and hb_fresh and cmd_fresh and not e2e_failed:
+                    new = _ACTIVE
+                    event = _R_ENGAGED
+        else:
+            if disc:
+                event = _R_DISC
+            elif op_ticks >= p[P_OVERPOWER]:
+                event = _R_OVERPOWER
+            elif not (sp_p and sp_r):
+                event = _R_SP_REL
+            elif not (ex_p and ex_r):
+                event = _R_EXP_REL
+            elif not hb_fresh:
+                event = _R_HB
+            elif e2e_failed:
+                event = _R_E2E
+            elif not cmd_fresh:
+                event = _R_STALE
+            if event != _R_NONE:
+                latching = (event == _R_STALE or event == _R_E2E or event == _R_HB
+                            or event == _R_FAULT or event == _R_OVERPOWER)
+                new = _LATCHED if latching else _DECLUTCHED
+        if event == _R_DISC:
+            inh_p = True
+            inh_r = True
+    if new == _LATCHED and cur != _LATCHED:
+        fault_reason = event
+        inh_p = True
+        inh_r = True
+
+    last_reason = event if event != _R_NONE else s[K_LAST_REASON]
+    count = s[K_COUNT] + (1 if event != _R_NONE else 0)
+    latched = new == _LATCHED
+    armed_p = held_p and not inh_p and not disc and not latched
+    armed_r = held_r and not inh_r and not disc and not latched
+    fr = fault_reason if latched else _R_NONE
+    out[Q_STATE] = new
+    out[Q_ACTIVE] = 1 if new == _ACTIVE else 0
+    out[Q_ARMED_P] = 1 if armed_p else 0
+    out[Q_ARMED_R] = 1 if armed_r else 0
+    out[Q_EVENT] = event
+    out[Q_LATCHED] = 1 if latched else 0
+    out[Q_FAULT_REASON] = fr
+    out[Q_LAST_REASON] = last_reason
+    out[Q_COUNT] = count
+    out[Q_CMD_AGE] = cmd_age
+    out[Q_HB_AGE] = hb_age
+    out[Q_E2E_ERRORS] = e2e_errors
+    out[Q_HANDS_OFF] = 1 if hands_off else 0
+    s[K_STATE] = new
+    s[K_CMD_AGE] = cmd_age
+    s[K_HB_AGE] = hb_age
+    s[K_MASK_LO] = lo
+    s[K_MASK_HI] = hi
+    s[K_OP_TICKS] = op_ticks
+    s[K_INH_P] = 1 if inh_p else 0
+    s[K_INH_R] = 1 if inh_r else 0
+    s[K_HANDS_SEEN] = 1 if hands_on_seen else 0
+    s[K_FAULT_REASON] = fr
+    s[K_LAST_REASON] = last_reason
+    s[K_COUNT] = count
+
+
+def input_flags(inputs: InterlockInputs) -> int:
+    """The boolean inputs of ``inputs`` as the kernel's ``F_*`` bits."""
+    return ((F_SP_PITCH if inputs.sp_trig_pitch else 0) | (F_SP_ROLL if inputs.sp_trig_roll else 0)
+            | (F_EXP_PITCH if inputs.exp_trig_pitch else 0) | (F_EXP_ROLL if inputs.exp_trig_roll else 0)
+            | (F_DISCONNECT if inputs.sp_disconnect else 0) | (F_HANDS_ON if inputs.hands_on else 0)
+            | (F_CMD_OK if inputs.cmd_ok else 0) | (F_CMD_E2E_ERROR if inputs.cmd_e2e_error else 0)
+            | (F_HEARTBEAT_OK if inputs.heartbeat_ok else 0) | (F_SERVO_FAULT if inputs.servo_fault else 0)
+            | (F_OVERPOWERED if inputs.overpowered else 0) | (F_RESET if inputs.reset_request else 0))
+
+
+def inputs_from_flags(flags: int, stick_pitch_deg: float = 0.0, stick_roll_deg: float = 0.0) -> InterlockInputs:
+    """The kernel's ``F_*`` bits (and the stick's deflections) as :class:`InterlockInputs`."""
+    return InterlockInputs(
+        sp_trig_pitch=bool(flags & F_SP_PITCH), sp_trig_roll=bool(flags & F_SP_ROLL),
+        exp_trig_pitch=bool(flags & F_EXP_PITCH), exp_trig_roll=bool(flags & F_EXP_ROLL),
+        sp_disconnect=bool(flags & F_DISCONNECT), hands_on=bool(flags & F_HANDS_ON),
+        stick_pitch_deg=stick_pitch_deg, stick_roll_deg=stick_roll_deg, cmd_ok=bool(flags & F_CMD_OK),
+        cmd_e2e_error=bool(flags & F_CMD_E2E_ERROR), heartbeat_ok=bool(flags & F_HEARTBEAT_OK),
+        servo_fault=bool(flags & F_SERVO_FAULT), overpowered=bool(flags & F_OVERPOWERED),
+        reset_request=bool(flags & F_RESET))
+
+
+class CompiledInterlock:
+    """One interlock's state on the compiled kernel: :meth:`tick` per 1 kHz tick.
+
+    :attr:`out` holds the last tick's outputs (``Q_*``); :meth:`outputs` and :meth:`state` give
+    them as the :class:`InterlockOutputs` and :class:`InterlockState` of the Python step.
+    """
+
+    __slots__ = ("p", "deadband", "s", "out")
+
+    def __init__(self, params: InterlockParams, state: InterlockState | None = None) -> None:
+        self.p = np.array([params.cmd_timeout_ticks, params.e2e_error_limit, params.e2e_window_ticks,
+                           params.heartbeat_timeout_ticks, params.overpower_ticks,
+                           int(bool(params.require_hands_on_first))], dtype=np.int64)
+        self.deadband = float(params.stick_deadband_deg)
+        self.s = np.zeros(K_STATE_SIZE, dtype=np.int64)
+        self.out = np.zeros(Q_SIZE, dtype=np.int64)
+        self.set_state(state or initial_state())
+
+    def set_state(self, st: InterlockState) -> None:
+        s = self.s
+        s[K_STATE] = int(st.state)
+        s[K_CMD_AGE] = st.cmd_age_ticks
+        s[K_HB_AGE] = st.heartbeat_age_ticks
+        s[K_MASK_LO] = st.e2e_mask & _LOW32
+        s[K_MASK_HI] = (st.e2e_mask >> 32) & _LOW32
+        s[K_OP_TICKS] = st.overpower_ticks
+        s[K_INH_P] = int(bool(st.inhibit_pitch))
+        s[K_INH_R] = int(bool(st.inhibit_roll))
+        s[K_HANDS_SEEN] = int(bool(st.hands_on_seen))
+        s[K_FAULT_REASON] = int(st.fault_reason)
+        s[K_LAST_REASON] = int(st.last_reason)
+        s[K_COUNT] = st.event_count
+
+    def tick(self, flags: int, stick_pitch_deg: float = 0.0, stick_roll_deg: float = 0.0) -> None:
+        interlock_tick(self.p, self.deadband, self.s, flags, stick_pitch_deg, stick_roll_deg, self.out)
+
+    def state(self) -> InterlockState:
+        s = self.s.tolist()
+        return InterlockState(
+            state=State(s[K_STATE]), cmd_age_ticks=s[K_CMD_AGE], heartbeat_age_ticks=s[K_HB_AGE],
+            e2e_mask=(s[K_MASK_HI] << 32) | s[K_MASK_LO], overpower_ticks=s[K_OP_TICKS],
+            inhibit_pitch=bool(s[K_INH_P]), inhibit_roll=bool(s[K_INH_R]), hands_on_seen=bool(s[K_HANDS_SEEN]),
+            fault_reason=Reason(s[K_FAULT_REASON]), last_reason=Reason(s[K_LAST_REASON]), event_count=s[K_COUNT])
+
+    def outputs(self) -> InterlockOutputs:
+        return outputs_from_row(self.out)
+
+
+def outputs_from_row(row) -> InterlockOutputs:
+    """An output row (``Q_*``) as :class:`InterlockOutputs`."""
+    o = row.tolist() if hasattr(row, "tolist") else list(row)
+    return InterlockOutputs(
+        state=State(o[Q_STATE]), active=bool(o[Q_ACTIVE]), armed_pitch=bool(o[Q_ARMED_P]),
+        armed_roll=bool(o[Q_ARMED_R]), event=Reason(o[Q_EVENT]), fault_latched=bool(o[Q_LATCHED]),
+        fault_reason=Reason(o[Q_FAULT_REASON]), last_reason=Reason(o[Q_LAST_REASON]), event_count=o[Q_COUNT],
+        cmd_age_ticks=o[Q_CMD_AGE], heartbeat_age_ticks=o[Q_HB_AGE], e2e_errors=o[Q_E2E_ERRORS],
+        hands_off=bool(o[Q_HANDS_OFF]))
+
+
+def outputs_to_row(out: InterlockOutputs, row) -> None:
+    """Write :class:`InterlockOutputs` into an output row (``Q_*``): a mutant's Python step feeds
+    the node the same row the kernel does."""
+    row[Q_STATE] = int(out.state)
+    row[Q_ACTIVE] = int(bool(out.active))
+    row[Q_ARMED_P] = int(bool(out.armed_pitch))
+    row[Q_ARMED_R] = int(bool(out.armed_roll))
+    row[Q_EVENT] = int(out.event)
+    row[Q_LATCHED] = int(bool(out.fault_latched))
+    row[Q_FAULT_REASON] = int(out.fault_reason)
+    row[Q_LAST_REASON] = int(out.last_reason)
+    row[Q_COUNT] = out.event_count
+    row[Q_CMD_AGE] = out.cmd_age_ticks
+    row[Q_HB_AGE] = out.heartbeat_age_ticks
+    row[Q_E2E_ERRORS] = out.e2e_errors
+    row[Q_HANDS_OFF] = int(bool(out.hands_off))

@@ -1,6 +1,6 @@
 """Whether the bench's compiled tick kernels are already in numba's on-disk cache.
 
-The plant, servo and law kernels are compiled by numba on their first call and cached next to
+The plant, servo, interlock and law kernels are compiled by numba on their first call and cached next to
 their modules (``cache=True``); the first run on a machine pays the compilation (tens of seconds on
 the 2-core reference machine), every later run loads the cache. The bench says so in one line
 rather than seeming to hang.
@@ -16,10 +16,11 @@ __all__ = ["bench_kernels", "kernels_cached"]
 def bench_kernels() -> list:
     """The kernels a bench run calls from Python (each compiles its callees in)."""
     from servo_emulator.first_order import servo_step
+    from servo_emulator.interlock import interlock_tick
     from sim_plant.kernels import plant_sim_tick
     from vsis_hil.control.law import law_tick
 
-    return [plant_sim_tick, servo_step, law_tick]
+    return [plant_sim_tick, servo_step, law_tick, interlock_tick]
 
 
 def kernels_cached() -> bool | None:

@@ -117,11 +117,12 @@ def test_settings_change_mid_run_is_bumpless():
     cmds = []
     ctl = logics["controller"]
     orig = ctl.step
+    i_de = w.protocol.message("SurfaceCmd").index["de_cmd_rad"]
 
     def step(tick, inbox):
         out = orig(tick, inbox)
         if "SurfaceCmd" in out:
-            cmds.append(out["SurfaceCmd"]["de_cmd_rad"])
+            cmds.append(out["SurfaceCmd"][i_de])  # a record, in the codec's field order
         return out
     ctl.step = step
     router = OfflineRouter(w.protocol, list(logics.values()))

@@ -143,6 +143,8 @@ def test_compiled_functions_match_the_reference_implementation(m):
         assert m.decode_record(noise) == tuple(m._decode_reference(noise).values())
         wide = {py: v * 1.5 for py, v in values.items()}
         assert m.clip(wide) == m._clip_reference(wide)
+        clipped = m.clip_record(tuple(wide[f] for f in m.fields))
+        assert type(clipped) is tuple and clipped == tuple(m._clip_reference(wide)[f] for f in m.fields)
 
 
 @pytest.mark.parametrize("m", MESSAGES, ids=IDS)

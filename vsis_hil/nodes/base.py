@@ -247,8 +247,10 @@ class NodeLogic:
     def init(self, ctx: NodeContext) -> None:
         self.ctx = ctx
 
-    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
-        """One tick: read ``inbox``, return ``{message name: values}`` to send now."""
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float] | tuple]:
+        """One tick: read ``inbox``, return ``{message name: values}`` to send now; the values of
+        a message are a mapping of Python signal names or a record (a tuple in the order of the
+        codec's ``fields``, what the bench's own nodes return)."""
         raise NotImplementedError
 
     def finish(self) -> dict:

@@ -16,6 +16,7 @@ logged.
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 from typing import Mapping
 
 import numpy as np
@@ -25,7 +26,15 @@ from vsis_hil.control.law import DIAG_NAMES, INPUT_NAMES, ControlLaw, LawInputs
 from vsis_hil.control.params import ControlParams, TrimInfo
 from vsis_hil.control.settings import SettingStatus
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
+from vsis_hil.protocol.e2e import E2EState
 from vsis_hil.protocol.names import SETTING_IDS, SIGNAL_NAMES
+
+_NODATA = E2EState.NODATA
+
+
+def _or(v, default):
+    """A record's value, or ``default`` where values delivered as a partial mapping left it out."""
+    return default if v is None else v
 
 _SENSOR_MESSAGES = ("SensorRates", "SensorAngAccel", "SensorAttitude", "SensorAirData", "SensorAirData2",
                     "SensorLoadFactor")
@@ -84,6 +93,25 @@ class ControllerNode(NodeLogic):
         self._trim_x = tuple((i, float(getattr(self.trim_info, n))) for i, n in _TRIM_SLOTS)
         self._diag_sent = np.zeros(law_mod.N_DIAG)
         self._diag_valid = False
+        # record positions of what the law reads: the tick indexes the inbox's records, no dicts
+        proto = ctx.protocol
+        self._sensor_slots = tuple((m, tuple((proto.message(m).index[n], i) for n, i in slots))
+                                   for m, slots in _SENSOR_SLOTS)
+        st = proto.message("Stick").index
+        self._ix_stick = (st["pitch_deg"], st["roll_deg"], st["hands_on"])
+        status = proto.message("ElevatorServoStatus").index
+        self._ix_status = (status["surface_rad"], status["active"], status["saturated"])
+        for m in ("AileronServoStatus", "RudderServoStatus"):
+            idx = proto.message(m).index
+            if (idx["surface_rad"], idx["active"], idx["saturated"]) != self._ix_status:
+                raise ValueError(f"{m}: the servo status layouts differ (the controller reads them alike)")
+        self._has_rudder = "RudderServoStatus" in self.consumes
+        # SurfaceCmd as a record: (de, da, dr) in the codec's field order, and back
+        cmd_fields = ("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad")
+        if set(self.cmd_codec.fields) != set(cmd_fields):
+            raise ValueError(f"SurfaceCmd: the controller sends {cmd_fields}, the DBC has {self.cmd_codec.fields}")
+        self._cmd_order = itemgetter(*(cmd_fields.index(f) for f in self.cmd_codec.fields))
+        self._ix_cmd = tuple(self.cmd_codec.index[f] for f in cmd_fields)
 
     @property
     def diag(self) -> dict:
@@ -95,33 +123,37 @@ class ControllerNode(NodeLogic):
         return d
 
     def _inputs_array(self, inbox: Inbox) -> np.ndarray:
-        """The law's inputs from the inbox, written into the preallocated input array."""
+        """The law's inputs from the inbox's records, written into the preallocated input array."""
         x = self._x
         x[:] = self._x_default
-        for m, slots in _SENSOR_SLOTS:
-            v = inbox.get(m)
+        record = inbox.record
+        for m, slots in self._sensor_slots:
+            v = record(m)
             if v is not None:
-                for n, i in slots:
-                    if n in v:
-                        x[i] = v[n]
-        if inbox.get("SensorAirData") is None:
+                for j, i in slots:
+                    r = v[j]
+                    if r is not None:  # (values delivered as a partial mapping)
+                        x[i] = r
+        if record("SensorAirData") is None:
             for i, value in self._trim_x:
                 x[i] = value
-        st = inbox.get("Stick")
+        st = record("Stick")
         if st:
-            x[law_mod.X_STICK_PITCH] = st.get("pitch_deg", 0.0)
-            x[law_mod.X_STICK_ROLL] = st.get("roll_deg", 0.0)
-            x[law_mod.X_HANDS_ON] = 1.0 if st.get("hands_on", 0) else 0.0
-        el = inbox.get("ElevatorServoStatus")
-        ai = inbox.get("AileronServoStatus")
-        ru = inbox.get("RudderServoStatus")
-        x[law_mod.X_DE] = el["surface_rad"] if el else self.trim_defl["de_rad"]
-        x[law_mod.X_DA] = ai["surface_rad"] if ai else self.trim_defl["da_rad"]
-        x[law_mod.X_DR] = ru["surface_rad"] if ru else self.trim_defl["dr_rad"]
-        x[law_mod.X_SERVO_ACTIVE] = 1.0 if (el and ai and el["active"] and ai["active"]) else 0.0
-        x[law_mod.X_SAT_DE] = 1.0 if (el and el["saturated"]) else 0.0
-        x[law_mod.X_SAT_DA] = 1.0 if (ai and ai["saturated"]) else 0.0
-        x[law_mod.X_SAT_DR] = 1.0 if (ru and ru["saturated"]) else 0.0
+            i_p, i_r, i_h = self._ix_stick
+            x[law_mod.X_STICK_PITCH] = _or(st[i_p], 0.0)
+            x[law_mod.X_STICK_ROLL] = _or(st[i_r], 0.0)
+            x[law_mod.X_HANDS_ON] = 1.0 if _or(st[i_h], 0) else 0.0
+        el = record("ElevatorServoStatus")
+        ai = record("AileronServoStatus")
+        ru = record("RudderServoStatus") if self._has_rudder else None
+        i_surf, i_act, i_sat = self._ix_status
+        x[law_mod.X_DE] = el[i_surf] if el else self.trim_defl["de_rad"]
+        x[law_mod.X_DA] = ai[i_surf] if ai else self.trim_defl["da_rad"]
+        x[law_mod.X_DR] = ru[i_surf] if ru else self.trim_defl["dr_rad"]
+        x[law_mod.X_SERVO_ACTIVE] = 1.0 if (el and ai and el[i_act] and ai[i_act]) else 0.0
+        x[law_mod.X_SAT_DE] = 1.0 if (el and el[i_sat]) else 0.0
+        x[law_mod.X_SAT_DA] = 1.0 if (ai and ai[i_sat]) else 0.0
+        x[law_mod.X_SAT_DR] = 1.0 if (ru and ru[i_sat]) else 0.0
         return x
 
     def _settings(self, inbox: Inbox, out: dict) -> None:
@@ -155,7 +187,7 @@ class ControllerNode(NodeLogic):
         """The 1 kHz sensor frames timed out (after having arrived): the law flies blind."""
         for m in ("SensorRates", "SensorAngAccel"):
             chk = inbox.checker(m)
-            if chk is not None and chk.state.name != "NODATA" and not chk.fresh:
+            if chk is not None and chk.state is not _NODATA and not chk.fresh:
                 return True
         return False
 
@@ -163,12 +195,11 @@ class ControllerNode(NodeLogic):
         out: dict[str, dict] = {}
         self._settings(inbox, out)
         x = self._inputs_array(inbox)
-        cmd = self.law.step_array(x, self.ctx.dt_s)
-        values = {"de_cmd_rad": float(cmd[0]), "da_cmd_rad": float(cmd[1]), "dr_cmd_rad": float(cmd[2])}
+        de, da, dr = self.law.step_array(x, self.ctx.dt_s).tolist()[:3]
         # fail silent: without fresh sensors, or with a non-finite command, send no command at all;
         # the servos' stale-command watchdog then declutches them (IL-09)
         lost = self._sensors_lost(inbox)
-        if lost or not all(math.isfinite(v) for v in values.values()):
+        if lost or not (math.isfinite(de) and math.isfinite(da) and math.isfinite(dr)):
             if not self.silent:
                 self.silent = True
                 self.ctx.event("fail_silent", {"tick": tick, "reason": "sensors lost" if lost else "non-finite command"})
@@ -177,7 +208,8 @@ class ControllerNode(NodeLogic):
         if self.silent:
             self.silent = False
             self.ctx.event("commands_resumed", {"tick": tick})
-        clipped = self.cmd_codec.clip(values)
+        values = self._cmd_order((de, da, dr))
+        clipped = self.cmd_codec.clip_record(values)
         if clipped != values:
             self.limited += 1
         out["SurfaceCmd"] = clipped
@@ -187,8 +219,8 @@ class ControllerNode(NodeLogic):
         self._diag_valid = True
         if diag_due(tick, self.diag_every):
             d = {k: float(diag[i]) for k, i in _DIAG_SLOTS}
-            d.update({"de_cmd_rad": clipped["de_cmd_rad"], "da_cmd_rad": clipped["da_cmd_rad"],
-                      "dr_cmd_rad": clipped["dr_cmd_rad"], "stick_pitch_deg": float(x[law_mod.X_STICK_PITCH]),
+            d.update({"de_cmd_rad": clipped[self._ix_cmd[0]], "da_cmd_rad": clipped[self._ix_cmd[1]],
+                      "dr_cmd_rad": clipped[self._ix_cmd[2]], "stick_pitch_deg": float(x[law_mod.X_STICK_PITCH]),
                       "stick_roll_deg": float(x[law_mod.X_STICK_ROLL]),
                       "servo_active": float(x[law_mod.X_SERVO_ACTIVE]), "sat_de": float(x[law_mod.X_SAT_DE]),
                       "sat_da": float(x[law_mod.X_SAT_DA])})

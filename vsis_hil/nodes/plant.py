@@ -12,6 +12,7 @@ are the outgoing message values.
 from __future__ import annotations
 
 import math
+from operator import itemgetter
 from typing import Mapping
 
 from sim_plant.kernels import O_AIR, O_LOAD, O_SENS, O_TRUTH
@@ -65,47 +66,67 @@ class PlantNode(NodeLogic):
         self.u = self.sim.u
         self.u[:] = u.as_tuple()
         self.out = self.sim.out
-        self.frames = tuple((m, self.cycles[m], tuple((n, O_SENS + SENSOR_NAMES.index(n)) for n in names))
-                            for m, names in SENSOR_FRAMES.items())
+        # per sensor frame: its schedule, a getter that takes its record (the codec's field order)
+        # straight from the simulator's output list, its clip, and the heading's place in it
+        frames = []
+        for m, names in SENSOR_FRAMES.items():
+            codec = self.codecs[m]
+            if set(codec.fields) != set(names):
+                raise ValueError(f"{m}: the plant sends {sorted(names)}, the DBC has {sorted(codec.fields)}")
+            getter = itemgetter(*(O_SENS + SENSOR_NAMES.index(n) for n in codec.fields))
+            if len(codec.fields) == 1:
+                getter = (lambda g: lambda o: (g(o),))(getter)
+            frames.append((m, self.cycles[m], getter, codec.clip_record, codec.index.get("psi_rad", -1)))
+        self.frames = tuple(frames)
+        loads = self.codecs["SurfaceLoads"]
+        self._loads = (loads.clip_record, itemgetter(*(O_LOAD + ("he_nm", "ha_nm", "hr_nm").index(f)
+                                                      for f in loads.fields)))
+        mech = self.codecs["MechControls"]
         self.mech = {"de_mech_rad": u.de_rad, "da_mech_rad": u.da_rad, "dr_mech_rad": u.dr_rad}
+        self._mech_rec = tuple(self.mech[f] for f in mech.fields)
+        status = ctx.protocol.message("ElevatorServoStatus").index
+        self._i_surface = status["surface_rad"]
 
-    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float] | tuple]:
         t = self.trim_u
-        el = inbox.get("ElevatorServoStatus")
-        ai = inbox.get("AileronServoStatus")
-        ru = inbox.get("RudderServoStatus")
-        de = el["surface_rad"] if el else t.de_rad
-        da = ai["surface_rad"] if ai else t.da_rad
-        dr = ru["surface_rad"] if ru else t.dr_rad
+        record = inbox.record
+        el = record("ElevatorServoStatus")
+        ai = record("AileronServoStatus")
+        ru = record("RudderServoStatus")
+        i = self._i_surface
+        de = el[i] if el else t.de_rad
+        da = ai[i] if ai else t.da_rad
+        dr = ru[i] if ru else t.dr_rad
         u = self.u
         u[0] = de
         u[1] = da
         u[2] = dr
         self.sim.step_into()
         o = self.out.tolist()
-        out: dict[str, dict] = {}
-        for m, (cycle, phase), names in self.frames:
+        out: dict[str, tuple] = {}
+        for m, (cycle, phase), getter, clip, i_psi in self.frames:
             if tick % cycle == phase:
-                vals = {n: o[i] for n, i in names}
-                if m == "SensorAttitude":
-                    vals["psi_rad"] = vals["psi_rad"] % _TWO_PI
-                out[m] = self._clip(m, vals)
-        he, ha, hr = o[O_LOAD], o[O_LOAD + 1], o[O_LOAD + 2]
-        out["SurfaceLoads"] = self._clip("SurfaceLoads", {"he_nm": he, "ha_nm": ha, "hr_nm": hr})
+                rec = getter(o)
+                if i_psi >= 0:
+                    rec = rec[:i_psi] + (rec[i_psi] % _TWO_PI,) + rec[i_psi + 1:]
+                out[m] = self._clip(clip, rec)
+        clip, getter = self._loads
+        out["SurfaceLoads"] = self._clip(clip, getter(o))
         cycle, phase = self.cycles["MechControls"]
         if tick % cycle == phase:
-            out["MechControls"] = dict(self.mech)
+            out["MechControls"] = self._mech_rec
         if diag_due(tick, self.truth_every):
+            he, ha, hr = o[O_LOAD], o[O_LOAD + 1], o[O_LOAD + 2]
             truth = dict(zip(SENSOR_NAMES, o[O_TRUTH:O_TRUTH + len(SENSOR_NAMES)]))
             truth.update({"qbar_pa": o[O_AIR], "mach": o[O_AIR + 1], "he_nm": he, "ha_nm": ha,
                           "hr_nm": hr, "de_rad": de, "da_rad": da, "dr_rad": dr})
             self.ctx.log("/plant/truth", truth)
         return out
 
-    def _clip(self, name: str, values: dict) -> dict:
-        out = self.codecs[name].clip(values)
-        if out != values:
-            self.clipped += sum(out[k] != values[k] for k in values)
+    def _clip(self, clip, rec: tuple) -> tuple:
+        out = clip(rec)
+        if out != rec:
+            self.clipped += sum(a != b for a, b in zip(out, rec))
         return out
 
     def finish(self) -> dict:

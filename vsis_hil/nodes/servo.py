@@ -11,16 +11,37 @@ reason.
 
 from __future__ import annotations
 
+from operator import itemgetter
 from typing import Mapping
 
 from servo_emulator.first_order import ServoBank
-from servo_emulator.interlock import INTERLOCK, Interlock, InterlockInputs, Reason, State, initial_state
+from servo_emulator.interlock import (F_CMD_E2E_ERROR, F_CMD_OK, F_DISCONNECT, F_EXP_PITCH, F_EXP_ROLL, F_HANDS_ON,
+                                      F_HEARTBEAT_OK, F_OVERPOWERED, F_RESET, F_SERVO_FAULT, F_SP_PITCH, F_SP_ROLL,
+                                      INTERLOCK, Q_ACTIVE, Q_STATE, CompiledInterlock, Interlock, InterlockInputs,
+                                      InterlockOutputs, InterlockState, Reason, State, initial_state,
+                                      inputs_from_flags, outputs_from_row, outputs_to_row)
 from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H, I_MECH, O_CMD_DELAYED, O_CURRENT,
                                    O_DOWN_A, O_DOWN_RAD, O_ENGAGED, O_FAULT, O_I_MAX, O_LOAD, O_OVERPOWERED, O_RED,
                                    O_SAT, O_SERVO, O_SURFACE, O_TL, O_UP_A, O_UP_RAD, AxisOutputs, outputs_from_array)
 from servo_emulator.params import InterlockParams, ServoParams
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
+from vsis_hil.protocol.e2e import E2EOutcome, E2EState
 from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
+
+_NODATA = E2EState.NODATA
+_TIMEOUT = E2EOutcome.TIMEOUT
+_RUNNING = NODE_STATES["RUNNING"]
+#: the order in which the tick builds each frame's values (the codec's order comes from the DBC)
+_STATUS_FIELDS = ("surface_rad", "servo_rad", "current_a", "engaged", "active", "saturated", "torque_limited",
+                  "fault", "reduction_active")
+_AUX_FIELDS = ("headroom_up_a", "headroom_down_a", "headroom_up_rad", "headroom_down_rad", "i_max_a",
+               "actuator_model")
+_IL_FIELDS = ("state", "reason", "armed_pitch", "armed_roll", "fault_latched", "event_count")
+
+
+def _value(v, default):
+    """A record's value, or ``default`` where values delivered as a partial mapping left it out."""
+    return default if v is None else v
 
 _AXES = {"elevator": ("Elevator", "de"), "aileron": ("Aileron", "da"), "rudder": ("Rudder", "dr")}
 _DBC_NODE = {"elevator": "SERVO_ELEV", "aileron": "SERVO_AIL", "rudder": "SERVO_RUD"}
@@ -57,8 +78,12 @@ class ServoNode(NodeLogic):
         ServoBank(self.servo_params, ctx.dt_s, surface_rad={a: self.trim_rad.get(a, 0.0) for a in self.axes}).step_arrays()
         self.bank = ServoBank(self.servo_params, ctx.dt_s,
                               surface_rad={a: self.trim_rad.get(a, 0.0) for a in self.axes})
-        self.il_state = initial_state()
-        self.il_out = None
+        # the default interlock runs compiled; a mutant (it overrides condition methods) in Python
+        self._compiled_il = type(self.interlock_logic) is Interlock
+        self._il = CompiledInterlock(self.interlock_params)
+        self._il_py_state = initial_state()
+        self._il_row = self._il.out
+        self._il_stepped = False
         self.staged_model: str | None = None
         # (cycle, phase) of each axis's status and auxiliary frames, and of the interlock status
         self._status_sched: dict[str, tuple[int, int]] = {}
@@ -70,53 +95,107 @@ class ServoNode(NodeLogic):
             self._aux_sched[a] = send_schedule(proto, f"{_AXES[a][0]}ServoAux", ctx.dt_s)
         self._il_cycle, self._il_phase = send_schedule(proto, "InterlockStatus", ctx.dt_s)
         self.events: list[dict] = []
-        # per-axis names and rows of the bank's arrays, resolved once (the tick allocates no inputs)
+        # per-axis rows of the bank's arrays and record positions, resolved once: the tick reads the
+        # inbox's records by position and builds its frames as records (no dicts)
         self._rows = tuple(self.bank.names.index(a) for a in self.axes)
-        self._keys = tuple((f"{_AXES[a][1]}_mech_rad", f"{_AXES[a][1]}_cmd_rad", f"h{_AXES[a][1][1]}_nm",
-                            self.trim_rad.get(a, 0.0)) for a in self.axes)
-        self._force_key = tuple({"elevator": "column_force_n", "aileron": "wheel_force_n"}.get(a) for a in self.axes)
-        self.sat_ticks = {a: 0 for a in self.axes}
+        ix = {n: proto.message(n).index for n in self.consumes}
+        self._ix_trig = {n: (ix[n]["trigger_pitch"], ix[n]["trigger_roll"])
+                         for n in ("SafetyPilotPanel", "ExperimenterTriggers")}
+        self._ix_disc = ix["SafetyPilotPanel"]["disconnect"]
+        self._ix_reset = ix["ExperimenterTriggers"]["fault_reset"]
+        self._ix_stick = tuple(ix["Stick"][f] for f in ("hands_on", "pitch_deg", "roll_deg"))
+        self._ix_state = ix["Heartbeat_CONTROLLER"]["node_state"]
+        self._ix_alt = ix["SensorAirData2"]["alt_m"]
+        force = {"elevator": "column_force_n", "aileron": "wheel_force_n"}
+        # per axis: bank row, positions of its mechanical position, command, hinge moment and crew
+        # force in their messages (None: the axis has no crew force), its trim
+        self._axis_ix = tuple(
+            (k, ix["MechControls"][f"{_AXES[a][1]}_mech_rad"], ix["SurfaceCmd"][f"{_AXES[a][1]}_cmd_rad"],
+             ix["SurfaceLoads"][f"h{_AXES[a][1][1]}_nm"],
+             ix["SafetyPilotPanel"][force[a]] if a in force else None, self.trim_rad.get(a, 0.0))
+            for a, k in zip(self.axes, self._rows))
+        # per axis: (status name, its codec's clip_record, the order of its fields from the row this
+        # node builds), the same for the auxiliary frame
+        self._status_out = tuple(self._record_layout(proto, f"{_AXES[a][0]}ServoStatus", _STATUS_FIELDS)
+                                 for a in self.axes)
+        self._aux_out = tuple(self._record_layout(proto, f"{_AXES[a][0]}ServoAux", _AUX_FIELDS) for a in self.axes)
+        self._il_out_layout = self._record_layout(proto, "InterlockStatus", _IL_FIELDS)
+        self._sat = [0] * len(self.axes)
         self.active_ticks = 0
 
-    # -- inputs ------------------------------------------------------------------------------------
     @staticmethod
-    def _triggers(inbox: Inbox, name: str) -> tuple[dict, bool, bool]:
-        """A trigger frame's values and its pitch/roll triggers as the interlock must see them.
+    def _record_layout(proto, name: str, fields: tuple[str, ...]) -> tuple:
+        codec = proto.message(name)
+        missing = set(codec.fields) ^ set(fields)
+        if missing:
+            raise ValueError(f"{name}: the servo node builds {sorted(fields)}, the DBC has {sorted(codec.fields)}")
+        return name, codec.clip_record, itemgetter(*(fields.index(f) for f in codec.fields))
+
+    # -- the interlock ----------------------------------------------------------------------------------
+    @property
+    def il_out(self) -> InterlockOutputs | None:
+        """The interlock's outputs of the last tick (None before the first)."""
+        return outputs_from_row(self._il_row) if self._il_stepped else None
+
+    @property
+    def il_state(self) -> InterlockState:
+        return self._il.state() if self._compiled_il else self._il_py_state
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def _trigger_bits(self, inbox: Inbox, name: str, rec) -> tuple[bool, bool]:
+        """A trigger frame's pitch and roll triggers as the interlock must see them.
 
         Before the first frame the triggers' state is unknown: they read as held, which keeps the
         power-up inhibit (IL-03) until a real frame shows them released. A frame stream that stops
         (its E2E timeout) reads as released: losing a crew station disengages.
         """
-        values = inbox.get(name)
-        if values is None:
-            return {}, True, True
+        if rec is None:
+            return True, True
         chk = inbox.checker(name)
         # (a checker that never saw a frame: values delivered unchecked, offline without the codec)
-        if chk is not None and chk.state.name != "NODATA" and not chk.fresh:
-            return values, False, False
-        return values, bool(values["trigger_pitch"]), bool(values["trigger_roll"])
+        if chk is not None and chk.state is not _NODATA and not chk.fresh:
+            return False, False
+        ip, ir = self._ix_trig[name]
+        return bool(rec[ip]), bool(rec[ir])
+
+    def _interlock_flags(self, inbox: Inbox, sp, ex, faults: bool, overpowered: bool) -> tuple[int, float, float]:
+        """The interlock's inputs of this tick: its ``F_*`` flags and the stick's two deflections."""
+        sp_p, sp_r = self._trigger_bits(inbox, "SafetyPilotPanel", sp)
+        ex_p, ex_r = self._trigger_bits(inbox, "ExperimenterTriggers", ex)
+        st = inbox.record("Stick")
+        chk = inbox.checker("Stick")
+        if chk is not None and chk.state is not _NODATA and not chk.fresh:
+            st = None  # a stick stream that stopped cannot initiate: hands read as on (IL-05)
+        hands_on, pitch, roll = True, 0.0, 0.0
+        if st is not None:
+            i_h, i_p, i_r = self._ix_stick
+            hands_on = bool(_value(st[i_h], 1))
+            pitch = float(_value(st[i_p], 0.0))
+            roll = float(_value(st[i_r], 0.0))
+        fresh = inbox.fresh
+        flags = ((F_SP_PITCH if sp_p else 0) | (F_SP_ROLL if sp_r else 0) | (F_EXP_PITCH if ex_p else 0)
+                 | (F_EXP_ROLL if ex_r else 0) | (F_HANDS_ON if hands_on else 0)
+                 | (F_SERVO_FAULT if faults else 0) | (F_OVERPOWERED if overpowered else 0))
+        if sp is not None and _value(sp[self._ix_disc], 0):
+            flags |= F_DISCONNECT
+        if ex is not None and _value(ex[self._ix_reset], 0):
+            flags |= F_RESET
+        if fresh.get("SurfaceCmd", 0) > 0:
+            flags |= F_CMD_OK
+        errors = inbox.errors.get("SurfaceCmd")
+        if errors and any(o is not _TIMEOUT for o in errors):
+            flags |= F_CMD_E2E_ERROR
+        if fresh.get("Heartbeat_CONTROLLER", 0) > 0:
+            hb = inbox.record("Heartbeat_CONTROLLER")
+            if hb is not None and hb[self._ix_state] == _RUNNING:
+                flags |= F_HEARTBEAT_OK
+        return flags, pitch, roll
 
     def _interlock_inputs(self, inbox: Inbox, faults: bool, overpowered: bool) -> InterlockInputs:
-        sp, sp_p, sp_r = self._triggers(inbox, "SafetyPilotPanel")
-        ex, ex_p, ex_r = self._triggers(inbox, "ExperimenterTriggers")
-        st = inbox.get("Stick") or {}
-        chk = inbox.checker("Stick")
-        if chk is not None and chk.state.name != "NODATA" and not chk.fresh:
-            st = {}  # a stick stream that stopped cannot initiate: hands read as on (IL-05)
-        hb_fresh = inbox.fresh.get("Heartbeat_CONTROLLER", 0) > 0
-        hb = inbox.get("Heartbeat_CONTROLLER") or {}
-        return InterlockInputs(
-            sp_trig_pitch=sp_p, sp_trig_roll=sp_r, exp_trig_pitch=ex_p, exp_trig_roll=ex_r,
-            sp_disconnect=bool(sp.get("disconnect", 0)),
-            hands_on=bool(st.get("hands_on", 1)),
-            stick_pitch_deg=float(st.get("pitch_deg", 0.0)), stick_roll_deg=float(st.get("roll_deg", 0.0)),
-            cmd_ok=inbox.fresh.get("SurfaceCmd", 0) > 0,
-            cmd_e2e_error=bool(inbox.errors.get("SurfaceCmd")) and any(
-                o.name != "TIMEOUT" for o in inbox.errors["SurfaceCmd"]),
-            heartbeat_ok=hb_fresh and hb.get("node_state") == NODE_STATES["RUNNING"],
-            servo_fault=faults, overpowered=overpowered,
-            reset_request=bool(ex.get("fault_reset", 0)),
-        )
+        """The interlock's inputs of this tick as :class:`InterlockInputs` (the Python step's)."""
+        flags, pitch, roll = self._interlock_flags(inbox, inbox.record("SafetyPilotPanel"),
+                                                   inbox.record("ExperimenterTriggers"), faults, overpowered)
+        return inputs_from_flags(flags, pitch, roll)
 
     def _settings(self, inbox: Inbox) -> None:
         for s in inbox.events.get("VssSetting", ()):
@@ -130,73 +209,74 @@ class ServoNode(NodeLogic):
                 self.staged_model = None
 
     # -- the tick ----------------------------------------------------------------------------------
-    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
-        self._settings(inbox)
-        cmd = inbox.get("SurfaceCmd")
-        loads = inbox.get("SurfaceLoads") or {}
-        mech = inbox.get("MechControls") or {}
-        air = inbox.get("SensorAirData2") or {}
-        sp = inbox.get("SafetyPilotPanel") or {}
-        alt = float(air.get("alt_m", 0.0))
-        engaged = 1.0 if self.il_out is not None and self.il_out.active else 0.0
+    def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float] | tuple]:
+        if inbox.events:
+            self._settings(inbox)
+        record = inbox.record
+        cmd = record("SurfaceCmd")
+        loads = record("SurfaceLoads")
+        mech = record("MechControls")
+        air = record("SensorAirData2")
+        sp = record("SafetyPilotPanel")
+        ex = record("ExperimenterTriggers")
+        alt = float(_value(air[self._ix_alt], 0.0)) if air is not None else 0.0
+        row = self._il_row
+        engaged = 1.0 if self._il_stepped and row[Q_ACTIVE] else 0.0
         u = self.bank.inputs
-        for k, (mech_key, cmd_key, hinge_key, trim) in zip(self._rows, self._keys):
-            mech_rad = float(mech.get(mech_key, trim))
-            u[k, I_CMD] = float(cmd[cmd_key]) if cmd is not None else mech_rad
-            u[k, I_H] = float(loads.get(hinge_key, 0.0))
+        for k, i_mech, i_cmd, i_h, i_force, trim in self._axis_ix:
+            mech_rad = float(_value(mech[i_mech], trim)) if mech is not None else trim
+            u[k, I_CMD] = float(cmd[i_cmd]) if cmd is not None else mech_rad
+            u[k, I_H] = float(_value(loads[i_h], 0.0)) if loads is not None else 0.0
             u[k, I_ALT] = alt
             u[k, I_ENGAGED] = engaged
             u[k, I_MECH] = mech_rad
             u[k, I_FAULT] = 0.0
-        for k, force_key in zip(self._rows, self._force_key):
-            u[k, I_FORCE] = float(sp.get(force_key, 0.0)) if force_key is not None else 0.0
+            u[k, I_FORCE] = float(_value(sp[i_force], 0.0)) if i_force is not None and sp is not None else 0.0
         self.bank.step_arrays()
         o = self.bank.outputs
-        faults = False
-        overpowered = False
-        for k in self._rows:
-            faults = faults or o.item(k, O_FAULT) != 0.0
-            overpowered = overpowered or o.item(k, O_OVERPOWERED) != 0.0
-        il_in = self._interlock_inputs(inbox, faults, overpowered)
-        prev_state = self.il_out.state if self.il_out is not None else State.DECLUTCHED
-        self.il_out, self.il_state = self.interlock_logic.step(self.interlock_params, self.il_state, il_in)
-        il = self.il_out
-        if il.event != Reason.NONE:
-            ev = {"tick": tick, "reason": il.event.name, "from": State(prev_state).name, "to": il.state.name,
-                  "cmd_age_ticks": il.cmd_age_ticks, "e2e_errors": il.e2e_errors}
+        every = o.tolist()
+        rows = [every[k] for k in self._rows]
+        faults = any(r[O_FAULT] != 0.0 for r in rows)
+        overpowered = any(r[O_OVERPOWERED] != 0.0 for r in rows)
+        flags, pitch, roll = self._interlock_flags(inbox, sp, ex, faults, overpowered)
+        prev_state = int(row[Q_STATE]) if self._il_stepped else int(State.DECLUTCHED)
+        if self._compiled_il:
+            self._il.tick(flags, pitch, roll)
+        else:
+            il_py, self._il_py_state = self.interlock_logic.step(
+                self.interlock_params, self._il_py_state, inputs_from_flags(flags, pitch, roll))
+            outputs_to_row(il_py, row)
+        self._il_stepped = True
+        (il_state, active, armed_p, armed_r, event, latched, _fault_reason, last_reason, count, cmd_age,
+         _hb_age, e2e_errors, hands_off) = row.tolist()
+        if event != 0:
+            ev = {"tick": tick, "reason": Reason(event).name, "from": State(prev_state).name,
+                  "to": State(il_state).name, "cmd_age_ticks": cmd_age, "e2e_errors": e2e_errors}
             self.events.append(ev)
             self.ctx.event("interlock", ev)
-        active = il.active
         self.active_ticks += active
-        out: dict[str, dict] = {}
-        proto = self.ctx.protocol
+        out: dict[str, tuple] = {}
         model_code = int(self.bank.model == "first_order")
-        for a, k in zip(self.axes, self._rows):
-            sat = o.item(k, O_SAT) != 0.0
-            self.sat_ticks[a] += sat
-            cycle, phase = self._status_sched[a]
+        sat = self._sat
+        for j, r in enumerate(rows):
+            sat_k = r[O_SAT] != 0.0
+            sat[j] += sat_k
+            cycle, phase = self._status_sched[self.axes[j]]
             if tick % cycle == phase:
-                name = f"{_AXES[a][0]}ServoStatus"
-                out[name] = proto.message(name).clip({
-                    "surface_rad": o.item(k, O_SURFACE), "servo_rad": o.item(k, O_SERVO),
-                    "current_a": o.item(k, O_CURRENT), "engaged": int(o.item(k, O_ENGAGED) != 0.0),
-                    "active": int(active), "saturated": int(sat), "torque_limited": int(o.item(k, O_TL) != 0.0),
-                    "fault": int(o.item(k, O_FAULT) != 0.0), "reduction_active": int(o.item(k, O_RED) != 0.0)})
-            cycle, phase = self._aux_sched[a]
+                name, clip, order = self._status_out[j]
+                out[name] = clip(order((r[O_SURFACE], r[O_SERVO], r[O_CURRENT], int(r[O_ENGAGED] != 0.0), active,
+                                        int(sat_k), int(r[O_TL] != 0.0), int(r[O_FAULT] != 0.0),
+                                        int(r[O_RED] != 0.0))))
+            cycle, phase = self._aux_sched[self.axes[j]]
             if tick % cycle == phase:
-                name = f"{_AXES[a][0]}ServoAux"
-                out[name] = proto.message(name).clip({
-                    "headroom_up_a": o.item(k, O_UP_A), "headroom_down_a": o.item(k, O_DOWN_A),
-                    "headroom_up_rad": o.item(k, O_UP_RAD), "headroom_down_rad": o.item(k, O_DOWN_RAD),
-                    "i_max_a": o.item(k, O_I_MAX), "actuator_model": model_code})
-        if tick % self._il_cycle == self._il_phase or il.event != Reason.NONE:
-            out["InterlockStatus"] = {
-                "state": int(il.state), "reason": int(il.last_reason), "armed_pitch": int(il.armed_pitch),
-                "armed_roll": int(il.armed_roll), "fault_latched": int(il.fault_latched),
-                "event_count": il.event_count % 256}
+                name, clip, order = self._aux_out[j]
+                out[name] = clip(order((r[O_UP_A], r[O_DOWN_A], r[O_UP_RAD], r[O_DOWN_RAD], r[O_I_MAX], model_code)))
+        if tick % self._il_cycle == self._il_phase or event != 0:
+            name, _clip, order = self._il_out_layout
+            out[name] = order((il_state, last_reason, armed_p, armed_r, latched, count % 256))
         if diag_due(tick, self.diag_every):
-            diag = {"interlock_state": int(il.state), "cmd_age_ticks": il.cmd_age_ticks,
-                    "e2e_errors": il.e2e_errors, "hands_off": int(il.hands_off)}
+            diag = {"interlock_state": il_state, "cmd_age_ticks": cmd_age, "e2e_errors": e2e_errors,
+                    "hands_off": hands_off}
             for a, k in zip(self.axes, self._rows):
                 _, short = _AXES[a]
                 diag.update({f"{short}_surface_rad": o.item(k, O_SURFACE), f"{short}_servo_rad": o.item(k, O_SERVO),
@@ -210,6 +290,11 @@ class ServoNode(NodeLogic):
         return out
 
     @property
+    def sat_ticks(self) -> dict[str, int]:
+        """Ticks each axis spent saturated so far."""
+        return dict(zip(self.axes, self._sat))
+
+    @property
     def last_out(self) -> dict[str, AxisOutputs]:
         """The servo outputs of the last tick per axis (built on demand; the tick keeps arrays)."""
         if not self.bank._stepped:
@@ -221,4 +306,4 @@ class ServoNode(NodeLogic):
         return {"interlock_events": list(self.events),
                 "active_s": self.active_ticks * dt,
                 "saturated_s": {a: n * dt for a, n in self.sat_ticks.items()},
-                "final_state": State(self.il_out.state).name if self.il_out is not None else "DECLUTCHED"}
+                "final_state": State(int(self._il_row[Q_STATE])).name if self._il_stepped else "DECLUTCHED"}

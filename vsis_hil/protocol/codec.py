@@ -82,7 +82,7 @@ def _compile(codec: "MessageCodec") -> dict:
     n = len(payload)
     dlc = codec.dlc
     vs = [f"v{i}" for i in range(n)]
-    checks, packs, exprs, clips = [], [], [], []
+    checks, packs, exprs, clips, rclips = [], [], [], [], []
     for i, s in enumerate(payload):
         mask = (1 << s.length) - 1
         eps = abs(s.scale) * 1e-6
@@ -121,6 +121,10 @@ def _compile(codec: "MessageCodec") -> dict:
                      f"            out[{s.py_name!r}] = {mn}\n"
                      f"        elif v > {mx}:\n"
                      f"            out[{s.py_name!r}] = {mx}\n")
+        rclips.append(f"    if {v} < {mn}:\n"
+                      f"        {v} = {mn}\n"
+                      f"    elif {v} > {mx}:\n"
+                      f"        {v} = {mx}\n")
     word = " | ".join(packs) if packs else "0"
     if codec.data_id is not None:
         overlap = any(s.start < 12 for s in payload)
@@ -180,6 +184,11 @@ def _compile(codec: "MessageCodec") -> dict:
         "    out = dict(values)\n"
         + "".join(clips) +
         "    return out\n"
+        "\n"
+        "def clip_record(rec):\n"
+        + block([unpack.replace("seq", "rec")], 1)
+        + "".join(rclips)
+        + "    return (" + "".join(f"{v}, " for v in vs) + ")\n"
     )
     exec(compile(src, f"<codec {codec.name}>", "exec"), ns)
     ns["__source__"] = src
@@ -196,7 +205,8 @@ class MessageCodec:
     - ``decode(data) -> dict``: Python-named physical values (E2E fields excluded);
     - ``decode_record(data) -> tuple``: the same values in :attr:`fields` order;
     - ``as_dict(record) -> dict``: a record as the mapping ``decode`` returns;
-    - ``clip(values) -> dict``: values limited to their DBC ranges.
+    - ``clip(values) -> dict``: values limited to their DBC ranges;
+    - ``clip_record(record) -> tuple``: the same for a record in :attr:`fields` order.
 
     :meth:`encode` is ``encode_frame`` as a ``bytearray``, for callers that patch a frame.
     """
@@ -204,6 +214,7 @@ class MessageCodec:
     __slots__ = ("name", "bus", "frame_id", "dlc", "is_extended", "cycle_time_ms", "start_delay_ms", "min_interval_ms",
                  "send_type", "senders", "receivers", "data_id", "signals", "comment", "lockstep_only",
                  "fields", "index", "encode_frame", "encode_record", "decode", "decode_record", "as_dict", "clip",
+                 "clip_record",
                  "_payload", "_enc", "_dec", "_py_names", "_source")
 
     def __init__(self, *, name: str, bus: str, frame_id: int, dlc: int, is_extended: bool,
@@ -255,6 +266,7 @@ class MessageCodec:
         self.decode_record = ns["decode_record"]
         self.as_dict = ns["as_dict"]
         self.clip = ns["clip"]
+        self.clip_record = ns["clip_record"]
         self._source = ns["__source__"]
 
     @property
