@@ -80,6 +80,7 @@ class ServoNode(NodeLogic):
                               surface_rad={a: self.trim_rad.get(a, 0.0) for a in self.axes})
         # the default interlock runs compiled; a mutant (it overrides condition methods) in Python
         self._compiled_il = type(self.interlock_logic) is Interlock
+        CompiledInterlock(self.interlock_params).tick(0)  # the kernel's load, as the bank's above
         self._il = CompiledInterlock(self.interlock_params)
         self._il_py_state = initial_state()
         self._il_row = self._il.out
