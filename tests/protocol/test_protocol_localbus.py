@@ -59,3 +59,30 @@ def test_send_and_send_data_deliver_the_same_frame(channel):
     finally:
         a.shutdown()
         b.shutdown()
+
+
+def test_raw_entries_for_classic_frames_messages_for_the_rest(channel):
+    """The runners' raw receive: a classic standard-id data frame is (timestamp, id, bytes); an
+    extended-id or remote frame keeps its flags in a message; recv() gives messages for both."""
+    a, b = LocalBus(channel=channel), LocalBus(channel=channel)
+    try:
+        assert b.recv_raw() is None
+        a.send_data(0x40, bytearray(b"\x01\x02"))
+        a.send(can.Message(arbitration_id=0x41, data=b"\x03", is_extended_id=False))
+        a.send(can.Message(arbitration_id=0x1ABCDE, data=b"\x04", is_extended_id=True))
+        a.send(can.Message(arbitration_id=0x42, is_remote_frame=True, dlc=2, is_extended_id=False))
+        first, second, ext, remote = (b.recv_raw() for _ in range(4))
+        assert b.recv_raw() is None
+        assert type(first) is tuple and first[1:] == (0x40, b"\x01\x02") and type(first[2]) is bytes
+        assert type(second) is tuple and second[1:] == (0x41, b"\x03")
+        assert (ext.arbitration_id, ext.is_extended_id, bytes(ext.data)) == (0x1ABCDE, True, b"\x04")
+        assert (remote.arbitration_id, remote.is_remote_frame, remote.dlc) == (0x42, True, 2)
+        a.send_data(0x40, b"\x05")
+        a.send(can.Message(arbitration_id=0x1ABCDE, data=b"\x06", is_extended_id=True))
+        m1, m2 = b.recv(timeout=0.0), b.recv(timeout=0.0)
+        assert isinstance(m1, can.Message) and (m1.arbitration_id, bytes(m1.data), m1.is_extended_id) == \
+            (0x40, b"\x05", False)
+        assert (m2.arbitration_id, m2.is_extended_id) == (0x1ABCDE, True)
+    finally:
+        a.shutdown()
+        b.shutdown()

@@ -29,7 +29,17 @@ def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> di
                       for hb in logic.heartbeat_messages())
         if ctx is not None:
             logic.__dict__["_heartbeat_schedule"] = sched
-    return {hb: {"node_state": NODE_STATES[state]} for hb, cycle, phase in sched if tick % cycle == phase}
+    beats = _NO_BEATS
+    for hb, cycle, phase in sched:
+        if tick % cycle == phase:
+            if beats is _NO_BEATS:
+                beats = {}
+            beats[hb] = {"node_state": NODE_STATES[state]}
+    return beats
+
+
+#: what :func:`heartbeat_outputs` returns on the ticks without a heartbeat (callers only read it)
+_NO_BEATS: dict = {}
 
 
 class OfflineRouter:

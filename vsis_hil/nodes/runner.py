@@ -54,12 +54,12 @@ def delivers_in_send(bus) -> bool:
     return isinstance(bus, (VirtualBus, LocalBus)) if isinstance(bus, can.BusABC) else False
 
 
-def start_up_heartbeat(protocol: Protocol, bus: str, msg) -> bool:
+def start_up_heartbeat(protocol: Protocol, bus: str, frame_id: int, data) -> bool:
     """A ``WAITING`` heartbeat: a node announcing itself before its first clock frame, which may
     cross ``Clock(0)`` on the bus; no acknowledgement announces it."""
-    codec = protocol.bus(bus).by_id.get(msg.arbitration_id)
-    return codec is not None and codec.name.startswith("Heartbeat_") and len(msg.data) == codec.dlc \
-        and codec.decode(msg.data).get("node_state") == _WAITING
+    codec = protocol.bus(bus).by_id.get(frame_id)
+    return codec is not None and codec.name.startswith("Heartbeat_") and len(data) == codec.dlc \
+        and codec.decode(data).get("node_state") == _WAITING
 
 
 class TickTally:
@@ -85,15 +85,20 @@ class TickTally:
 
     def take(self, msg) -> bool:
         """Account for a received frame; True when it was an acknowledgement."""
-        if msg.arbitration_id == ACK_ID and not msg.is_error_frame:
-            values = self._ack.decode(msg.data)
+        if msg.is_error_frame:
+            return False
+        return self.take_data(msg.arbitration_id, msg.data)
+
+    def take_data(self, frame_id: int, data) -> bool:
+        """:meth:`take` for a data frame given by its id and bytes."""
+        if frame_id == ACK_ID:
+            values = self._ack.decode(data)
             if values["tick"] == self.tick and values["node_id"] in self.pending:
                 self.pending.discard(values["node_id"])
                 if self.count:
                     self.announced += values.get("frames", 0)
             return True
-        if self.count and not msg.is_error_frame and msg.arbitration_id != CLOCK_ID \
-                and not start_up_heartbeat(self.protocol, self.bus, msg):
+        if self.count and frame_id != CLOCK_ID and not start_up_heartbeat(self.protocol, self.bus, frame_id, data):
             self.received += 1
         return False
 
@@ -302,10 +307,14 @@ class BusRunner:
 
         #: per bus: vsis_local's send without a sender-side can.Message, else None
         self._send_data = {b: bus.send_data if isinstance(bus, LocalBus) else None for b, bus in self.buses.items()}
+        #: per bus: vsis_local's receive of (timestamp, id, data) entries without a can.Message, else None
+        self._recv_raw = {b: bus.recv_raw if isinstance(bus, LocalBus) else None for b, bus in self.buses.items()}
         self.dt_ns = round(dt_s * 1e9)
         self._on_my_buses: dict[str, bool] = {}
         self.tick = 0
         self._tx = TxBank(protocol)
+        #: message -> (its channel's encode_frame, bus, frame id, vsis_local send_data or None)
+        self._tx_of: dict[str, tuple] = {}
         self._wall0 = time.monotonic()
         clock = self._sim_time if mode == "lockstep" else time.monotonic
         self.inbox = Inbox(protocol, logic.consumes, clock=clock)
@@ -353,25 +362,27 @@ class BusRunner:
             self._log(f"/events/{self.logic.name}", {"event": name, **data}, self.log_time_ns())
 
     # -- frames ----------------------------------------------------------------------------------------
-    def _send(self, name: str, values: Mapping[str, float]) -> None:
+    def _send(self, name: str, values: Mapping[str, float] | tuple) -> None:
         import can
 
-        ch = self._tx.channel(name)
-        data = ch.encode_frame(values)  # encoded once: these bytes go on the bus and into the log
-        bus = ch.codec.bus
-        fast = self._send_data[bus]
+        tx = self._tx_of.get(name)
+        if tx is None:
+            ch = self._tx.channel(name)
+            tx = self._tx_of[name] = (ch.encode_frame, ch.codec.bus, ch.codec.frame_id, self._send_data[ch.codec.bus])
+        encode, bus, frame_id, fast = tx
+        data = encode(values)  # encoded once: these bytes go on the bus and into the log
         try:
             if fast is not None:
-                fast(ch.codec.frame_id, data)
+                fast(frame_id, data)
             else:
-                msg = can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False)
+                msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
                 self.send_retries += send_frame(self.buses[bus], msg)
         except can.CanError as err:
             self.send_retries += getattr(err, "retries", 0)
             self.send_errors += 1
             self._event("send_error", {"message": name, "error": str(err)})
             return
-        self._sent(bus, name, ch.codec.frame_id, data)
+        self._sent(bus, name, frame_id, data)
 
     def _sent(self, bus: str, name: str, frame_id: int, data: bytes) -> None:
         counts = self.tx_frames[bus]
@@ -434,6 +445,17 @@ class BusRunner:
             return
         self.inbox.deliver_frame(name, msg.data, self.tick)
 
+    def _handle_data(self, bus: str, frame_id: int, data: bytes) -> None:
+        """:meth:`_handle` for a classic standard-id data frame taken raw from ``vsis_local``."""
+        name = self._dispatch[bus].get(frame_id)
+        if name is None:
+            if frame_id not in self.protocol.bus(bus).by_id:
+                self.inbox.stats.unknown_id += 1
+            else:
+                self.inbox.stats.ignored += 1
+            return
+        self.inbox.deliver_frame(name, data, self.tick)
+
     def _heartbeat(self, state: str) -> None:
         for hb in self.logic.heartbeat_messages():
             if self.protocol.message(hb).bus in self.buses:
@@ -444,6 +466,22 @@ class BusRunner:
         """Consume frames of ``bus_name`` up to the next clock frame; return its tick."""
         bus = self.buses[bus_name]
         clock_codec = self.protocol.message("Clock", bus_name)
+        raw = self._recv_raw[bus_name]
+        if raw is not None:
+            # what is queued already, without message objects; then wait as below
+            handle = self._handle_data
+            while True:
+                entry = raw()
+                if entry is None:
+                    break
+                if type(entry) is not tuple:
+                    if entry.arbitration_id == CLOCK_ID and not entry.is_error_frame:
+                        return int(clock_codec.decode(entry.data)["tick"])
+                    self._handle(bus_name, entry)
+                elif entry[1] == CLOCK_ID:
+                    return int(clock_codec.decode(entry[2])["tick"])
+                else:
+                    handle(bus_name, entry[1], entry[2])
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -494,6 +532,7 @@ class BusRunner:
         self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
         self.inbox.on_fault = fault_logger(self._event)
         self._tx = TxBank(self.protocol)
+        self._tx_of = {}
 
     def read_clocks(self, deadline: float) -> dict[str, int]:
         """The next clock frame of each bus, consuming the frames before it."""
@@ -538,6 +577,18 @@ class BusRunner:
     # -- real time -------------------------------------------------------------------------------------
     def _drain(self) -> None:
         for b, bus in self.buses.items():
+            raw = self._recv_raw[b]
+            if raw is not None:
+                handle = self._handle_data
+                while True:
+                    entry = raw()
+                    if entry is None:
+                        break
+                    if type(entry) is tuple:
+                        handle(b, entry[1], entry[2])
+                    else:
+                        self._handle(b, entry)
+                continue
             while True:
                 msg = bus.recv(timeout=0.0)
                 if msg is None:
@@ -888,9 +939,12 @@ class ClockNode:
                     msg = bus.recv(timeout=0.0)
 
     def _wait_acks(self, tick: int) -> None:
+        from vsis_hil.protocol.localbus import LocalBus
+
         deadline = time.monotonic() + self.tick_timeout_s
         for b, bus in self.buses.items():
             tally = TickTally(self.protocol, b, tick, self.expected[b], self.count_frames[b])
+            raw = bus.recv_raw if isinstance(bus, LocalBus) else None
             while not tally.done:
                 if self.stop.is_set():
                     raise NodeError(f"clock: stopped at tick {tick}")
@@ -903,6 +957,13 @@ class ClockNode:
                     raise NodeError(f"clock: bus {b} lost frames in tick {tick}: the nodes' acknowledgements "
                                     f"announce {tally.announced}, {tally.received} arrived within "
                                     f"{self.tick_timeout_s:g} s")
+                entry = raw() if raw is not None else None
+                if entry is not None:
+                    if type(entry) is tuple:
+                        tally.take_data(entry[1], entry[2])
+                    else:
+                        tally.take(entry)
+                    continue
                 msg = bus.recv(timeout=min(remaining, 0.1))
                 if msg is not None:
                     tally.take(msg)

@@ -2,10 +2,14 @@
 
 python-can's ``virtual`` interface deep-copies every frame once per receiver (about 11 us a copy
 here: a 1 kHz bench frame sent to seven bus objects costs some 80 us, see
-``tools/bench_protocol.py --buses``), and filters only when a receiver reads. This interface sends
-one shared, immutable-by-contract :class:`can.Message` to every bus object on the channel and applies
-each receiver's ``can_filters`` at send time, as a SocketCAN kernel filter does, so a node only
-wakes for the frames it consumes. It is selected by name like any python-can interface
+``tools/bench_protocol.py --buses``), and filters only when a receiver reads. This interface
+queues one shared entry per frame to every bus object on the channel and applies each receiver's
+``can_filters`` at send time, as a SocketCAN kernel filter does, so a node only wakes for the
+frames it consumes. A classic data frame with a standard id travels as a plain
+``(timestamp, arbitration id, data bytes)`` tuple: :meth:`LocalBus.recv` makes the receiver's
+:class:`can.Message` of it, and the bench's runners take the tuple itself
+(:meth:`LocalBus.recv_raw`) without a message object at either end. Other frames (extended ids,
+remote and error frames, CAN FD) travel as one shared, immutable-by-contract message. It is selected by name like any python-can interface
 (``interface: vsis_local``; registered through the ``can.interface`` entry point) and behaves like
 ``virtual`` otherwise: a channel is a name, no bitrate, error frames never occur.
 
@@ -137,6 +141,12 @@ class LocalBus(can.BusABC):
     def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
         if not self._open:
             raise can.CanOperationError("bus is shut down")
+        if not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd
+                or self.preserve_timestamps or msg.dlc != len(msg.data)):
+            entry = (time.time(), msg.arbitration_id, bytes(msg.data))
+            for q in self._route(msg.arbitration_id, False):
+                q.put(entry)
+            return
         shared = _received(msg.timestamp if self.preserve_timestamps else time.time(), msg.arbitration_id,
                            msg.data, is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                            is_error_frame=msg.is_error_frame, dlc=msg.dlc, is_fd=msg.is_fd,
@@ -146,24 +156,37 @@ class LocalBus(can.BusABC):
             q.put(shared)
 
     def send_data(self, arbitration_id: int, data: bytes) -> None:
-        """Send a classic standard-id data frame without building the sender's :class:`can.Message`
-        (the bench's runners send this way; ``send`` is the python-can surface)."""
+        """Send a classic standard-id data frame without building a :class:`can.Message` (the
+        bench's runners send this way; ``send`` is the python-can surface)."""
         if not self._open:
             raise can.CanOperationError("bus is shut down")
-        shared = _received(time.time(), arbitration_id, data, channel=self.channel_id)
+        entry = (time.time(), arbitration_id, data if type(data) is bytes else bytes(data))
         for q in self._route(arbitration_id, False):
-            q.put(shared)
+            q.put(entry)
 
     def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
         """As :meth:`can.BusABC.recv`; the filters already acted at send time."""
         try:
             if timeout is None:
-                return self._queue.get()
-            if timeout <= 0:
-                return self._queue.get_nowait()
-            return self._queue.get(timeout=timeout)
+                entry = self._queue.get()
+            elif timeout <= 0:
+                entry = self._queue.get_nowait()
+            else:
+                entry = self._queue.get(timeout=timeout)
         except queue.Empty:
             return None
+        if type(entry) is tuple:
+            return _received(entry[0], entry[1], entry[2], channel=self.channel_id)
+        return entry
+
+    def recv_raw(self):
+        """The next queued frame without waiting, or None: a classic standard-id data frame as
+        ``(timestamp, arbitration id, data bytes)``, any other frame as its :class:`can.Message`.
+        One consumer per bus object (the node that owns it), as for :meth:`recv`."""
+        q = self._queue
+        if q.empty():
+            return None
+        return q.get_nowait()
 
     def _recv_internal(self, timeout: Optional[float]):
         return self.recv(timeout), True
