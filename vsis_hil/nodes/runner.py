@@ -78,6 +78,8 @@ class TickTally:
         self.announced = 0
         self.received = 0
         self._ack = protocol.message("ClockAck", bus)
+        if self._ack.fields != ("node_id", "tick", "frames"):
+            raise ValueError(f"ClockAck: expected the signals NodeId, Tick, Frames, got {self._ack.fields}")
 
     @property
     def done(self) -> bool:
@@ -92,11 +94,11 @@ class TickTally:
     def take_data(self, frame_id: int, data) -> bool:
         """:meth:`take` for a data frame given by its id and bytes."""
         if frame_id == ACK_ID:
-            values = self._ack.decode(data)
-            if values["tick"] == self.tick and values["node_id"] in self.pending:
-                self.pending.discard(values["node_id"])
+            node_id, tick, frames = self._ack.decode_record(data)
+            if tick == self.tick and node_id in self.pending:
+                self.pending.discard(node_id)
                 if self.count:
-                    self.announced += values.get("frames", 0)
+                    self.announced += frames
             return True
         if self.count and frame_id != CLOCK_ID and not start_up_heartbeat(self.protocol, self.bus, frame_id, data):
             self.received += 1
@@ -307,6 +309,10 @@ class BusRunner:
 
         #: per bus: vsis_local's send without a sender-side can.Message, else None
         self._send_data = {b: bus.send_data if isinstance(bus, LocalBus) else None for b, bus in self.buses.items()}
+        self._clock_codecs = {b: protocol.message("Clock", b) for b in self.buses}
+        self._ack_codec = protocol.message("ClockAck", next(iter(self.buses))) if self.buses else None
+        if self._ack_codec is not None and self._ack_codec.fields != ("node_id", "tick", "frames"):
+            raise ValueError(f"ClockAck: expected the signals NodeId, Tick, Frames, got {self._ack_codec.fields}")
         #: per bus: vsis_local's receive of (timestamp, id, data) entries without a can.Message, else None
         self._recv_raw = {b: bus.recv_raw if isinstance(bus, LocalBus) else None for b, bus in self.buses.items()}
         self.dt_ns = round(dt_s * 1e9)
@@ -465,7 +471,7 @@ class BusRunner:
     def _read_until_clock(self, bus_name: str, deadline: float) -> int | None:
         """Consume frames of ``bus_name`` up to the next clock frame; return its tick."""
         bus = self.buses[bus_name]
-        clock_codec = self.protocol.message("Clock", bus_name)
+        clock_codec = self._clock_codecs[bus_name]
         raw = self._recv_raw[bus_name]
         if raw is not None:
             # what is queued already, without message objects; then wait as below
@@ -479,7 +485,7 @@ class BusRunner:
                         return int(clock_codec.decode(entry.data)["tick"])
                     self._handle(bus_name, entry)
                 elif entry[1] == CLOCK_ID:
-                    return int(clock_codec.decode(entry[2])["tick"])
+                    return int(clock_codec.decode_record(entry[2])[0])
                 else:
                     handle(bus_name, entry[1], entry[2])
         while True:
@@ -559,7 +565,7 @@ class BusRunner:
         outputs = self._step_logic(k)
         self._send_outputs(outputs)
         self.inbox.begin_tick()
-        ack = self.protocol.message("ClockAck", next(iter(self.buses)))
+        encode = self._ack_codec.encode_record  # a record (node_id, tick, frames), checked at init
         payloads: dict[int, bytes] = {}
         for b in self.buses:
             n = self._bus_sent[b] - sent0[b]
@@ -568,7 +574,7 @@ class BusRunner:
                 if n > 255:  # a 1 Mbit/s bus carries about eight frames a millisecond
                     raise NodeError(f"node {self.logic.name}: {n} frames on bus {b} in tick {k}; "
                                     f"an acknowledgement announces at most 255")
-                payload = payloads[n] = bytes(ack.encode({"node_id": self._node_id, "tick": k, "frames": n}))
+                payload = payloads[n] = encode((self._node_id, k, n))
             self._send_raw(b, ACK_ID, payload, "ClockAck")
         if self._rec is not None:
             self._rec.poll()
@@ -910,11 +916,16 @@ class ClockNode:
     def _send_clock(self, tick: int) -> None:
         import can
 
+        from vsis_hil.protocol.localbus import LocalBus
+
         # the stop frame belongs to the tick after the last one run
         at = self.ticks_done if tick == STOP_TICK else tick
         for b, bus in self.buses.items():
-            data = bytes(self.protocol.message("Clock", b).encode({"tick": tick}))
-            send_frame(bus, can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
+            data = self.protocol.message("Clock", b).encode_record((tick,))
+            if isinstance(bus, LocalBus):
+                bus.send_data(CLOCK_ID, data)
+            else:
+                send_frame(bus, can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
             counts = self.tx_frames[b]
             counts["Clock"] = counts.get("Clock", 0) + 1
             if self._rec is not None:
