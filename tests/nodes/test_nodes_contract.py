@@ -229,3 +229,57 @@ def test_timing_groups_compute_by_the_tick_it_ran_not_the_loop_index():
     by = t.compute_by_phase(20)
     assert by[0] == 900.0 and by[1] == 501.0 and by[5] == 505.0 and by[7] == 0.0
     assert t.loops == len(ticks)  # the arrays grew past expected_loops
+
+
+def test_lockstep_refuses_frames_in_formats_the_dbc_does_not_have_and_malformed_clock_frames():
+    """An intruder on the bus sends SurfaceCmd look-alikes (29-bit id 0x40, CAN FD, a remote
+    request), a Clock frame without data and a one-byte ClockAck mid-run: python-can's ``virtual``
+    bus, like ``udp_multicast``, hands every one of them to the readers. Each is counted by reason
+    and refused; the run goes on to its end and equals offline frame for frame."""
+    n = 200
+    ch = {b: f"intruder-{b}" for b in ("fbw", "sim")}
+    logics = [Commander(), Follower()]
+    buses, runners = [], []
+    for logic in logics:
+        bs = {b: can.Bus(interface="virtual", channel=ch[b]) for b in ch}
+        buses += bs.values()
+        runners.append(BusRunner(logic, PROTOCOL, bs, mode="lockstep"))
+    cbuses = {b: can.Bus(interface="virtual", channel=ch[b]) for b in ch}
+    intruder = can.Bus(interface="virtual", channel=ch["fbw"])
+    buses += [*cbuses.values(), intruder]
+    clock = ClockNode(PROTOCOL, cbuses, {b: {"CONTROLLER", "SERVO_ELEV"} for b in ch})
+    cmd = PROTOCOL.message("SurfaceCmd")
+    forged = cmd.encode_frame({"de_cmd_rad": 0.2, "da_cmd_rad": 0.0, "dr_cmd_rad": 0.0}, 5)
+    bad = [can.Message(arbitration_id=cmd.frame_id, data=forged, is_extended_id=True),
+           can.Message(arbitration_id=cmd.frame_id, data=forged, is_extended_id=False, is_fd=True),
+           can.Message(arbitration_id=cmd.frame_id, is_remote_frame=True, dlc=8, is_extended_id=False),
+           can.Message(arbitration_id=0x010, data=b"", is_extended_id=False),
+           can.Message(arbitration_id=0x011, data=b"\x01", is_extended_id=False)]
+
+    def intrude():
+        while clock.ticks_done < 50:
+            threading.Event().wait(0.001)
+        for m in bad:
+            intruder.send(m)
+
+    threads = [threading.Thread(target=r.run, daemon=True) for r in runners]
+    threads.append(threading.Thread(target=intrude, daemon=True))
+    try:
+        for t in threads:
+            t.start()
+        done = clock.run(n)
+    finally:
+        for t in threads:
+            t.join(timeout=10)
+        for b in buses:
+            b.shutdown()
+    assert done == n
+    ref = [Commander(), Follower()]
+    OfflineRouter(PROTOCOL, ref).run(n)
+    assert logics[1].cmds == ref[1].cmds and logics[0].seen == ref[0].seen
+    rx = runners[1].summary["rx"]
+    assert (rx["extended_id"], rx["fd_frame"], rx["remote_frame"], rx["malformed_clock"]) == (1, 1, 1, 1)
+    assert rx["e2e_errors"] == 0
+    assert runners[0].summary["rx"]["malformed_clock"] == 1
+    # the clock reads everything on virtual: the three look-alikes and the short acknowledgement
+    assert clock.rejected_frames == {"fbw": 4, "sim": 0}

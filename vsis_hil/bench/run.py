@@ -501,7 +501,8 @@ def _with_tx(summaries: dict, clock) -> dict:
         summaries = dict(summaries)
         summaries["bus"] = {"tx": {b: dict(c) for b, c in clock.tx_frames.items() if c},
                             "lockstep": {"counted_buses": sorted(b for b, on in clock.count_frames.items() if on),
-                                         "unannounced_frames": dict(clock.unannounced_frames)}}
+                                         "unannounced_frames": dict(clock.unannounced_frames),
+                                         "rejected_frames": dict(clock.rejected_frames)}}
     return summaries
 
 

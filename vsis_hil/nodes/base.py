@@ -39,11 +39,21 @@ def diag_due(tick: int, every: int) -> bool:
 
 @dataclass
 class RxStats:
+    """What a node received, by outcome. ``frames`` are the frames of consumed messages (checked
+    and decoded or rejected); the others were rejected before: ``extended_id``, ``fd_frame``,
+    ``remote_frame`` are frames in a format no message of the DBC has (a 29-bit id, CAN FD, a
+    remote request) whatever their id; ``malformed_clock`` are lock-step clock frames of the wrong
+    length."""
+
     frames: int = 0
     unknown_id: int = 0
     malformed: int = 0
     e2e_errors: int = 0
     ignored: int = 0
+    extended_id: int = 0
+    fd_frame: int = 0
+    remote_frame: int = 0
+    malformed_clock: int = 0
 
 
 class Inbox:

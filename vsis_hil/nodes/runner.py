@@ -38,6 +38,8 @@ STOP_TICK = 0xFFFFFFFF
 CLOCK_ID = 0x010
 ACK_ID = 0x011
 _WAITING = NODE_STATES["WAITING"]
+#: rejected frames of one reason reported as events, per node (the counts go on)
+_FORMAT_EVENTS = 20
 
 LogFn = Callable[[str, dict, int], None]  # (topic, data, log_time_ns)
 
@@ -67,7 +69,7 @@ class TickTally:
     ``ClockAck``, and (when ``count``) the frames their acknowledgements announce against the
     frames that arrived. :attr:`done` once every node acknowledged and every announced frame came."""
 
-    __slots__ = ("protocol", "bus", "tick", "pending", "count", "announced", "received", "_ack")
+    __slots__ = ("protocol", "bus", "tick", "pending", "count", "announced", "received", "rejected", "_ack")
 
     def __init__(self, protocol: Protocol, bus: str, tick: int, expected, count: bool) -> None:
         self.protocol = protocol
@@ -77,6 +79,7 @@ class TickTally:
         self.count = count
         self.announced = 0
         self.received = 0
+        self.rejected = 0
         self._ack = protocol.message("ClockAck", bus)
         if self._ack.fields != ("node_id", "tick", "frames"):
             raise ValueError(f"ClockAck: expected the signals NodeId, Tick, Frames, got {self._ack.fields}")
@@ -86,14 +89,22 @@ class TickTally:
         return not self.pending and self.received >= self.announced
 
     def take(self, msg) -> bool:
-        """Account for a received frame; True when it was an acknowledgement."""
+        """Account for a received frame; True when it was an acknowledgement. A frame in a format
+        no DBC message has (29-bit id, CAN FD, remote request) counts in :attr:`rejected`."""
         if msg.is_error_frame:
+            return False
+        if msg.is_extended_id or msg.is_fd or msg.is_remote_frame:
+            self.rejected += 1
             return False
         return self.take_data(msg.arbitration_id, msg.data)
 
     def take_data(self, frame_id: int, data) -> bool:
-        """:meth:`take` for a data frame given by its id and bytes."""
+        """:meth:`take` for a classic data frame given by its id and bytes. An acknowledgement of
+        the wrong length counts in :attr:`rejected` (and is one, so True)."""
         if frame_id == ACK_ID:
+            if len(data) != self._ack.dlc:
+                self.rejected += 1
+                return True
             node_id, tick, frames = self._ack.decode_record(data)
             if tick == self.tick and node_id in self.pending:
                 self.pending.discard(node_id)
@@ -438,9 +449,32 @@ class BusRunner:
         if changed or new_class:
             self._event("bus_error", {"bus": bus, **info.as_dict()})
 
+    def _wrong_format(self, bus: str, msg) -> bool:
+        """Count and report a frame in a format the DBC has no message in (every message is a
+        classic data frame with an 11-bit id); True when ``msg`` is one. Interfaces that do not
+        filter by format (``virtual``, ``udp_multicast``) would otherwise hand a 29-bit 0x40 or an
+        FD frame on as the message with that id."""
+        if msg.is_extended_id:
+            reason = "extended_id"
+        elif msg.is_fd:
+            reason = "fd_frame"
+        elif msg.is_remote_frame:
+            reason = "remote_frame"
+        else:
+            return False
+        stats = self.inbox.stats
+        n = getattr(stats, reason) + 1
+        setattr(stats, reason, n)
+        if n <= _FORMAT_EVENTS:
+            self._event("frame_rejected", {"bus": bus, "reason": reason, "id": msg.arbitration_id,
+                                           "dlc": msg.dlc, "capped": n == _FORMAT_EVENTS})
+        return True
+
     def _handle(self, bus: str, msg) -> None:
         if msg.is_error_frame:
             self._bus_error(bus, msg)
+            return
+        if self._wrong_format(bus, msg):
             return
         name = self._dispatch[bus].get(msg.arbitration_id)
         if name is None:
@@ -481,11 +515,13 @@ class BusRunner:
                 if entry is None:
                     break
                 if type(entry) is not tuple:
-                    if entry.arbitration_id == CLOCK_ID and not entry.is_error_frame:
-                        return int(clock_codec.decode(entry.data)["tick"])
-                    self._handle(bus_name, entry)
+                    tick = self._clock_tick(bus_name, entry)
+                    if tick is not None:
+                        return tick
                 elif entry[1] == CLOCK_ID:
-                    return int(clock_codec.decode_record(entry[2])[0])
+                    if len(entry[2]) == clock_codec.dlc:
+                        return int(clock_codec.decode_record(entry[2])[0])
+                    self._malformed_clock(bus_name, entry[2])
                 else:
                     handle(bus_name, entry[1], entry[2])
         while True:
@@ -497,9 +533,30 @@ class BusRunner:
                 if self.stop.is_set():
                     return STOP_TICK
                 continue
-            if msg.arbitration_id == CLOCK_ID and not msg.is_error_frame:
-                return int(clock_codec.decode(msg.data)["tick"])
+            tick = self._clock_tick(bus_name, msg)
+            if tick is not None:
+                return tick
+
+    def _clock_tick(self, bus_name: str, msg) -> int | None:
+        """The tick of a clock frame; any other frame (and a malformed clock frame, which is
+        counted and reported) is handled as received, and gives None."""
+        if msg.arbitration_id != CLOCK_ID or msg.is_error_frame:
             self._handle(bus_name, msg)
+            return None
+        if self._wrong_format(bus_name, msg):
+            return None
+        codec = self._clock_codecs[bus_name]
+        if len(msg.data) != codec.dlc:
+            self._malformed_clock(bus_name, msg.data)
+            return None
+        return int(codec.decode_record(msg.data)[0])
+
+    def _malformed_clock(self, bus_name: str, data) -> None:
+        stats = self.inbox.stats
+        stats.malformed_clock += 1
+        if stats.malformed_clock <= _FORMAT_EVENTS:
+            self._event("frame_rejected", {"bus": bus_name, "reason": "malformed_clock", "id": CLOCK_ID,
+                                           "dlc": len(data), "capped": stats.malformed_clock == _FORMAT_EVENTS})
 
     def _run_lockstep(self) -> None:
         # announce readiness until the first clock frame arrives on every bus
@@ -908,6 +965,9 @@ class ClockNode:
         #: per bus: frames received beyond what the acknowledgements announced (a sender the clock
         #: does not tick, or a node sending outside its ticks)
         self.unannounced_frames = {b: 0 for b in self.buses}
+        #: per bus: frames the clock rejected (a malformed acknowledgement, a frame in a format no
+        #: DBC message has)
+        self.rejected_frames = {b: 0 for b in self.buses}
         wanted = sorted({ACK_ID, *(0x700 + i for i in set().union(*self.expected.values()))})
         for b, bus in self.buses.items():
             if not self.count_frames[b]:  # counting needs every frame
@@ -980,6 +1040,7 @@ class ClockNode:
                     tally.take(msg)
             if tally.received > tally.announced:
                 self.unannounced_frames[b] += tally.received - tally.announced
+            self.rejected_frames[b] += tally.rejected
 
     def run(self, n_ticks: int) -> int:
         try:
