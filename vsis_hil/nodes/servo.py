@@ -29,6 +29,8 @@ from vsis_hil.protocol.e2e import E2EOutcome, E2EState
 from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
 
 _NODATA = E2EState.NODATA
+_INIT = E2EState.INIT
+_VALID = E2EState.VALID
 _TIMEOUT = E2EOutcome.TIMEOUT
 _RUNNING = NODE_STATES["RUNNING"]
 #: the order in which the tick builds each frame's values (the codec's order comes from the DBC)
@@ -144,18 +146,30 @@ class ServoNode(NodeLogic):
 
     # -- inputs ------------------------------------------------------------------------------------
     def _trigger_bits(self, inbox: Inbox, name: str, rec) -> tuple[bool, bool]:
-        """A trigger frame's pitch and roll triggers as the interlock must see them.
+        """A trigger frame's pitch and roll triggers as the interlock must see them: fail-safe.
 
-        Before the first frame the triggers' state is unknown: they read as held, which keeps the
-        power-up inhibit (IL-03) until a real frame shows them released. A frame stream that stops
-        (its E2E timeout) reads as released: losing a crew station disengages.
+        Before the first frame, and while the stream's E2E checker is still starting up (INIT), the
+        triggers' state is unknown: they read as held, which keeps the power-up inhibit (IL-03)
+        until valid frames show them released. After that a stream counts only while its checker is
+        VALID and fresh: a stream that stopped (E2E timeout) or went INVALID (corrupted, repeated or
+        out-of-sequence frames beyond the checker's budget, as when a second sender pre-empts the
+        station's frames) reads as released, and so does the safety pilot's panel in a tick with
+        any E2E failure of its frames: losing or doubting a crew station disengages.
         """
         if rec is None:
             return True, True
         chk = inbox.checker(name)
         # (a checker that never saw a frame: values delivered unchecked, offline without the codec)
-        if chk is not None and chk.state is not _NODATA and not chk.fresh:
-            return False, False
+        if chk is not None and chk.state is not _NODATA:
+            state = chk.state
+            if state is _INIT:
+                return True, True
+            if state is not _VALID or not chk.fresh:
+                return False, False
+            if name == "SafetyPilotPanel":
+                errors = inbox.errors.get(name)
+                if errors and any(o is not _TIMEOUT for o in errors):
+                    return False, False
         ip, ir = self._ix_trig[name]
         return bool(rec[ip]), bool(rec[ir])
 
@@ -165,8 +179,8 @@ class ServoNode(NodeLogic):
         ex_p, ex_r = self._trigger_bits(inbox, "ExperimenterTriggers", ex)
         st = inbox.record("Stick")
         chk = inbox.checker("Stick")
-        if chk is not None and chk.state is not _NODATA and not chk.fresh:
-            st = None  # a stick stream that stopped cannot initiate: hands read as on (IL-05)
+        if chk is not None and chk.state is not _NODATA and (chk.state is not _VALID or not chk.fresh):
+            st = None  # a stick stream not (or no longer) valid cannot initiate: hands read as on (IL-05)
         hands_on, pitch, roll = True, 0.0, 0.0
         if st is not None:
             i_h, i_p, i_r = self._ix_stick

@@ -1,0 +1,135 @@
+"""The servo node reads the crew's streams fail-safe: a trigger stream counts only while its E2E
+checker is VALID, and the safety pilot's panel not in a tick with any E2E failure of its frames.
+
+Found by attacking the bench: a second sender that pre-empts every genuine SafetyPilotPanel frame
+with a "held, disconnect 0" frame carrying the counter the panel is about to use makes the genuine
+frame REPEATED; the checker went INVALID, but the node only asked whether the stream was fresh and
+kept the servos ACTIVE for 200 ms after the safety pilot let go. The harness feeds one servo node the
+frames of a healthy bench tick by tick (E2E protected, at their DBC cycles) and attacks them.
+"""
+
+from __future__ import annotations
+
+from servo_emulator.interlock import Reason, State
+from servo_emulator.params import InterlockParams, ServoParams
+from vsis_hil.nodes.base import Inbox, NodeContext, send_schedule
+from vsis_hil.nodes.servo import ServoNode
+from vsis_hil.protocol import load_protocol
+from vsis_hil.protocol.codec import TxChannel
+from vsis_hil.protocol.names import NODE_STATES
+
+PROTOCOL = load_protocol()
+DT = 0.001
+HELD_FROM, HANDS_OFF_AT = 50, 120
+
+
+class Bench:
+    """One servo node and the frames the other nodes would send it."""
+
+    def __init__(self) -> None:
+        self.node = ServoNode(ServoParams(), InterlockParams(), trim_rad={"elevator": -0.0116, "aileron": 0.0})
+        self.node.init(NodeContext(protocol=PROTOCOL, dt_s=DT, mode="lockstep"))
+        self.k = 0
+        self.inbox = Inbox(PROTOCOL, self.node.consumes, clock=lambda: self.k * DT)
+        self.tx = {n: TxChannel(PROTOCOL.message(n)) for n in self.node.consumes if n != "VssSetting"}
+        self.sched = {n: send_schedule(PROTOCOL, n) for n in self.tx}
+        self.sp_held = self.exp_held = False
+        self.hands_on = True
+        #: message -> values a rogue sender puts on the bus just before each genuine frame, with the
+        #: counter the genuine sender is about to use
+        self.preempt: dict[str, dict] = {}
+
+    def values(self, name: str) -> dict:
+        if name == "SafetyPilotPanel":
+            h = int(self.sp_held)
+            return {"trigger_pitch": h, "trigger_roll": h, "disconnect": 0, "column_force_n": 0.0,
+                    "wheel_force_n": 0.0}
+        if name == "ExperimenterTriggers":
+            h = int(self.exp_held)
+            return {"trigger_pitch": h, "trigger_roll": h, "fault_reset": 0}
+        if name == "Stick":
+            return {"pitch_deg": 0.0, "roll_deg": 0.0, "hands_on": int(self.hands_on)}
+        if name == "Heartbeat_CONTROLLER":
+            return {"node_state": NODE_STATES["RUNNING"]}
+        if name == "SurfaceCmd":
+            return {"de_cmd_rad": -0.0116, "da_cmd_rad": 0.0, "dr_cmd_rad": 0.0}
+        if name == "MechControls":
+            return {"de_mech_rad": -0.0116, "da_mech_rad": 0.0, "dr_mech_rad": 0.0}
+        if name == "SensorAirData2":
+            return {"ias_m_s": 90.5, "alt_m": 4000.0, "roc_m_s": 0.0}
+        return {"he_nm": 0.0, "ha_nm": 0.0, "hr_nm": 0.0}
+
+    def tick(self):
+        k = self.k
+        inbox = self.inbox
+        inbox.begin_tick()
+        for name, tx in self.tx.items():
+            cycle, phase = self.sched[name]
+            if k % cycle != phase:
+                continue
+            rogue = self.preempt.get(name)
+            if rogue is not None:
+                inbox.deliver_frame(name, tx.codec.encode_frame(rogue, tx.counter), k)
+            inbox.deliver_frame(name, tx.encode_frame(self.values(name)), k)
+        inbox.poll_timeouts()
+        self.node.step(k, inbox)
+        self.k += 1
+        return self.node.il_out
+
+    def run_until(self, k_end: int) -> None:
+        while self.k < k_end:
+            self.sp_held = self.exp_held = self.k >= HELD_FROM
+            self.hands_on = self.k < HANDS_OFF_AT
+            self.tick()
+
+    def engaged(self) -> None:
+        self.run_until(HANDS_OFF_AT + 30)
+        assert self.node.il_out.state == State.ACTIVE, self.node.il_out
+
+
+def _release_under(rogue_on: str | None, release: str) -> tuple[int, Reason]:
+    """Engage, start pre-empting ``rogue_on``'s frames with 'held', release ``release``'s triggers;
+    the ticks until the interlock leaves ACTIVE and the reason it gives."""
+    b = Bench()
+    b.engaged()
+    if rogue_on is not None:
+        b.preempt[rogue_on] = {**b.values(rogue_on)}
+    t0 = b.k
+    setattr(b, "sp_held" if release == "SafetyPilotPanel" else "exp_held", False)
+    for _ in range(500):
+        b.hands_on = False
+        out = b.tick()
+        if out.state != State.ACTIVE:
+            return b.k - t0, out.event
+    raise AssertionError(f"still ACTIVE 500 ms after the {release} release (rogue on {rogue_on})")
+
+
+def test_a_release_disengages_within_one_frame_period():
+    ticks, reason = _release_under(None, "SafetyPilotPanel")
+    assert ticks <= 20 + 1 and reason == Reason.SP_TRIGGER_RELEASED
+
+
+def test_preempted_safety_pilot_panel_disengages_at_its_first_repeated_frame():
+    """Every genuine panel frame is REPEATED behind the rogue's 'held': the first one already reads
+    as released (any E2E failure on the panel), within one panel period (20 ms) of the release."""
+    ticks, reason = _release_under("SafetyPilotPanel", "SafetyPilotPanel")
+    assert ticks <= 20 + 1, ticks
+    assert reason == Reason.SP_TRIGGER_RELEASED
+
+
+def test_preempted_experimenter_station_disengages_once_its_checker_is_invalid():
+    """The experimenter's station: three REPEATED frames (the checker's error budget) make its
+    checker INVALID and the stream reads as released, within four 20 ms periods."""
+    ticks, reason = _release_under("ExperimenterTriggers", "ExperimenterTriggers")
+    assert ticks <= 4 * 20 + 1, ticks
+    assert reason == Reason.EXP_TRIGGER_RELEASED
+
+
+def test_start_up_frames_keep_the_power_up_inhibit():
+    """Triggers held from the very first frame (checker still INIT, then VALID) never arm: the
+    inhibit needs valid frames showing them released (IL-03)."""
+    b = Bench()
+    for _ in range(200):
+        b.sp_held = b.exp_held = True
+        out = b.tick()
+        assert out.state == State.DECLUTCHED and not out.armed_pitch and not out.armed_roll
