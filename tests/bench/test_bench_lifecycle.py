@@ -115,6 +115,80 @@ def test_killed_node_process_is_named(tmp_path):
         t.join()
 
 
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_a_dead_node_ends_a_realtime_processes_run_at_once(tmp_path):
+    """Real time, one process per node: a node killed mid-run ends the run within a few seconds,
+    named, instead of the others running on to the scenario's end."""
+    buses = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.5", "kwargs": {"port": 43505}},
+             "sim": {"interface": "udp_multicast", "channel": "239.74.163.6", "kwargs": {"port": 43506}}}
+    cfg = load_config(overrides=merge(SHORT, {"buses": buses, "scenario": {"duration_s": 40.0},
+                                              "deployment": {"mode": "realtime", "placement": "processes"}}))
+    import threading
+
+    killed = []
+
+    def killer():
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            out = subprocess.run(["pgrep", "-f", f"vsis_hil node stick --config {tmp_path}"], capture_output=True,
+                                 text=True).stdout.split()
+            if out and (tmp_path / "nodes" / "stick.mcap").exists():
+                time.sleep(2.0)
+                os.kill(int(out[0]), signal.SIGKILL)
+                killed.append(time.monotonic())
+                return
+            time.sleep(0.1)
+
+    t = threading.Thread(target=killer)
+    t.start()
+    try:
+        with pytest.raises(NodeError, match=r"stick \(exit -9"):
+            run_bench(cfg, tmp_path, figures=False)
+        ended = time.monotonic()
+    finally:
+        t.join()
+    assert killed and ended - killed[0] < 10.0, "the run went on after the node died"
+
+
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_a_killed_bench_leaves_no_node_process_behind(tmp_path):
+    """SIGKILL of the bench (no chance to clean up): its node processes stop within seconds
+    (the kernel's parent-death signal), rather than commanding on unlogged."""
+    cfg = tmp_path / "cfg.yaml"
+    import yaml
+
+    cfg.write_text(yaml.safe_dump({"buses": {
+        "fbw": {"interface": "udp_multicast", "channel": "239.74.163.7", "kwargs": {"port": 43507}},
+        "sim": {"interface": "udp_multicast", "channel": "239.74.163.8", "kwargs": {"port": 43508}}},
+        "deployment": {"mode": "realtime", "placement": "processes"}}))
+    out = tmp_path / "run"
+    bench = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--config", str(cfg), "--duration", "60",
+                              "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def nodes():
+        return subprocess.run(["pgrep", "-f", f"vsis_hil node .* --config {out}"], capture_output=True,
+                              text=True).stdout.split()
+    try:
+        deadline = time.monotonic() + 90
+        while len(nodes()) < 6 or not (out / "nodes" / "controller.mcap").exists():
+            assert bench.poll() is None and time.monotonic() < deadline, "the bench did not start its nodes"
+            time.sleep(0.2)
+        time.sleep(1.0)
+        bench.kill()
+        bench.wait()
+        deadline = time.monotonic() + 10.0
+        while nodes() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert nodes() == [], "node processes outlived the bench"
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+        for pid in nodes():
+            os.kill(int(pid), signal.SIGKILL)
+
+
 def test_controller_fails_silent_when_its_sensors_stop(tmp_path):
     """The plant stops sending mid-run: the controller sends no more commands and the servo
     interlock declutches on the stale command (COMMAND_STALE)."""
