@@ -188,10 +188,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _closed_pipe()
+    except OSError as err:  # a file the command was told to write or read: named, no traceback
+        if args.debug:
+            traceback.print_exc()
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"error: {where}{err.strerror or err}", file=sys.stderr)
+        return 1
     if result is None:
         return 0
-    _emit(result, bool(getattr(args, "json", False)))
+    try:
+        _emit(result, bool(getattr(args, "json", False)))
+    except BrokenPipeError:
+        return _closed_pipe()
     return result.exit_code
+
+
+def _closed_pipe() -> int:
+    """The reader of our output went away (``| head``): stop quietly, as command-line tools do,
+    with the shell's status for SIGPIPE."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError:
+        pass
+    return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,6 +12,7 @@ default; ``vsis_hil/data/default.yaml`` is the shipped default scenario.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -69,6 +70,13 @@ class SettingChange:
     t_s: float = field(default=0.0, metadata={"ge": 0, "unit": "s"})
     setting: str = field(default="ZETA_Q", metadata={"choices": SETTING_NAMES})
     value: float = 0.0
+
+    def __post_init__(self) -> None:
+        # the range the controller (or the servos, for their actuator model) would check on the bus:
+        # a value it would refuse is refused here, before the run, not found REJECTED in the summary
+        from vsis_hil.control.settings import check_setting_value
+
+        check_setting_value(self.setting, self.value, key="value")
 
 
 @dataclass(frozen=True)
@@ -180,14 +188,43 @@ class BenchConfig:
         return nodes
 
 
-def read_yaml(path: str | Path) -> dict[str, Any]:
+class _Loader(yaml.SafeLoader):
+    """YAML 1.1 as PyYAML reads it, and numbers in exponent form without a dot (``1e9``, ``-2E-3``)
+    as floats, as YAML 1.2 and JSON read them (PyYAML's 1.1 resolver makes them strings)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def load_yaml(text: str):
+    """Parse YAML text the way every configuration, mapping and override of the bench is read."""
+    return yaml.load(text, Loader=_Loader)
+
+
+def read_text_file(path: str | Path, what: str = "configuration file") -> str:
+    """The text of ``path`` (UTF-8), or a :class:`ConfigError` naming the file and what is wrong."""
     p = Path(path)
     try:
-        text = p.read_text()
+        return p.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise ConfigError("", f"configuration file not found: {p}") from None
+        raise ConfigError("", f"{what} not found: {p}") from None
+    except IsADirectoryError:
+        raise ConfigError("", f"{p}: expected a {what}, got a directory") from None
+    except PermissionError:
+        raise ConfigError("", f"{p}: {what} not readable (permission denied)") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError("", f"{p}: expected UTF-8 text, got byte 0x{err.object[err.start]:02X} at offset "
+                              f"{err.start}") from None
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    text = read_text_file(p)
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as err:
         raise ConfigError("", f"{p}: not valid YAML: {err}") from None
     if data is None:

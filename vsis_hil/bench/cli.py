@@ -84,8 +84,10 @@ def parse_sets(items) -> dict:
         if "=" not in item:
             raise ConfigError("--set", f"expected KEY=VALUE, got {item!r}")
         key, raw = item.split("=", 1)
+        from vsis_hil.config import load_yaml
+
         try:
-            value = yaml.safe_load(raw)
+            value = load_yaml(raw)
         except yaml.YAMLError:
             value = raw
         node: dict = {}

@@ -106,6 +106,23 @@ def _coerce(name: str, value: Any) -> Any:
     return value
 
 
+def check_setting_value(setting: str, value: Any, key: str = "value") -> None:
+    """Refuse a value the bus would refuse for ``setting`` (a DBC setting name, e.g. ``ZETA_Q``):
+    the law's range for its own settings, 0 or 1 for the servos' ``ACTUATOR_MODEL``. Raises
+    :class:`ConfigError` under ``key``, naming the setting, the range and the value."""
+    if setting in FOREIGN_SETTINGS:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value not in (0, 1):
+            raise ConfigError(key, f"{setting}: expected 0 (non-linear servo model) or 1 (first order), got {value!r}")
+        return
+    name = _field_name(setting)
+    if name is None:
+        raise ConfigError(key, f"{setting}: not a setting of the law")
+    try:
+        _coerce(name, value)
+    except ConfigError as err:
+        raise ConfigError(key, f"{setting}: {err.detail}") from None
+
+
 class SettingsBuffer:
     """Staged values on top of the current :class:`VssSettings`.
 

@@ -17,7 +17,7 @@ from typing import Mapping
 from servo_emulator.first_order import ServoBank
 from servo_emulator.interlock import (F_CMD_E2E_ERROR, F_CMD_OK, F_DISCONNECT, F_EXP_PITCH, F_EXP_ROLL, F_HANDS_ON,
                                       F_HEARTBEAT_OK, F_OVERPOWERED, F_RESET, F_SERVO_FAULT, F_SP_PITCH, F_SP_ROLL,
-                                      INTERLOCK, Q_ACTIVE, Q_STATE, CompiledInterlock, Interlock, InterlockInputs,
+                                      INTERLOCK, Q_ACTIVE, Q_STATE, CompiledInterlock, Interlock,
                                       InterlockOutputs, InterlockState, Reason, State, initial_state,
                                       inputs_from_flags, outputs_from_row, outputs_to_row)
 from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H, I_MECH, O_CMD_DELAYED, O_CURRENT,
@@ -205,12 +205,6 @@ class ServoNode(NodeLogic):
             if hb is not None and hb[self._ix_state] == _RUNNING:
                 flags |= F_HEARTBEAT_OK
         return flags, pitch, roll
-
-    def _interlock_inputs(self, inbox: Inbox, faults: bool, overpowered: bool) -> InterlockInputs:
-        """The interlock's inputs of this tick as :class:`InterlockInputs` (the Python step's)."""
-        flags, pitch, roll = self._interlock_flags(inbox, inbox.record("SafetyPilotPanel"),
-                                                   inbox.record("ExperimenterTriggers"), faults, overpowered)
-        return inputs_from_flags(flags, pitch, roll)
 
     def _settings(self, inbox: Inbox) -> None:
         for s in inbox.events.get("VssSetting", ()):

@@ -484,11 +484,18 @@ def load_mapping(source: str | os.PathLike | Mapping | None, protocol: Protocol)
         name, doc = "<mapping>", dict(source)
     else:
         name = os.fspath(source)
+        from vsis_hil.config import load_yaml
+
         try:
-            with open(name, encoding="utf-8") as f:
-                doc = yaml.safe_load(f)
+            with open(name, "rb") as f:
+                doc = load_yaml(f.read().decode("utf-8"))
+        except IsADirectoryError:
+            raise InputFileError(f"{name}: expected a mapping file, got a directory") from None
         except OSError as err:
             raise InputFileError(f"{name}: cannot read: {err.strerror or err}") from err
+        except UnicodeDecodeError as err:
+            raise InputFileError(f"{name}: expected UTF-8 text, got byte 0x{err.object[err.start]:02X} at offset "
+                                 f"{err.start}") from None
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
             line = f" line {mark.line + 1}" if mark is not None else ""

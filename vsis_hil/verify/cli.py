@@ -71,12 +71,21 @@ def cmd_list(args) -> CommandResult:
     return CommandResult(data={"scenarios": data}, text=table(["id", "requirements", "scenario", "needs"], rows))
 
 
+def _check_mutant(name: str | None) -> None:
+    from servo_emulator import mutants
+    from vsis_hil.errors import ConfigError
+
+    if name and name not in mutants.MUTANTS:
+        raise ConfigError("--mutant", f"expected one of {', '.join(sorted(mutants.MUTANTS))}, got {name!r}")
+
+
 def cmd_mcdc(args) -> CommandResult:
     from servo_emulator import mutants
     from servo_emulator.interlock import INTERLOCK
     from vsis_hil.verify import mcdc
 
     cfg = _params(args)
+    _check_mutant(args.mutant)
     lock = mutants.build(args.mutant) if args.mutant else INTERLOCK
     res = mcdc.analyse(lock, cfg.interlock)
     lines = [f"MC/DC of interlock {res.interlock!r}: {'PASSED' if res.passed else 'FAILED'}"]
@@ -132,6 +141,7 @@ def cmd_verify(args) -> CommandResult:
 
     if args.target == "external" and args.mutant:
         raise ConfigError("--mutant", "expected only with --target emulator, got an external target")
+    _check_mutant(args.mutant)
     cfg = _params(args)
     vp = VerifyParams(controller_kind=args.controller, startup_timeout_s=args.startup_timeout)
     if args.latency_ms is not None:

@@ -1,0 +1,85 @@
+"""Bad input gets one ``error:`` line naming the file, key or option, and exit status 1, never a
+traceback (a table: each row gave a traceback or a wrong answer before)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from vsis_hil import cli
+from vsis_hil.config import load_config, read_yaml
+from vsis_hil.errors import ConfigError
+
+
+@pytest.fixture
+def files(tmp_path):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "latin1.yaml").write_bytes(b"scenario:\n  duration_s: 2\n# \xe9t\xe9\n")
+    (tmp_path / "csv.csv").write_text("t_s,q\n0,0\n")
+    return tmp_path
+
+
+CASES = [
+    # (argv with {d} for the folder, what the error line must say)
+    (["bench", "--config", "{d}/adir"], "{d}/adir: expected a configuration file, got a directory"),
+    (["bench", "--config", "{d}/latin1.yaml"], "{d}/latin1.yaml: expected UTF-8 text, got byte 0xE9 at offset 28"),
+    (["verify-interlocks", "--mutant", "bogus"], "--mutant: expected one of ignore_e2e, "),
+    (["verify-interlocks", "--mcdc", "--mutant", "bogus"], "--mutant: expected one of ignore_e2e, "),
+    (["bench", "--duration", "0.5", "--set", "scenario.settings_changes=[{t_s: 0.1, setting: CAP, value: -3}]"],
+     "scenario.settings_changes[0].value: CAP: expected >= 0.05, got -3.0"),
+    (["bench", "--duration", "0.5", "--set", "scenario.settings_changes=[{t_s: 0.1, setting: ZETA_Q, value: 1e6}]"],
+     "scenario.settings_changes[0].value: ZETA_Q: expected <= 2.0, got 1000000.0"),
+    (["replay", "sensors", "{d}/csv.csv", "--mapping", "{d}/latin1.yaml"],
+     "{d}/latin1.yaml: expected UTF-8 text, got byte 0xE9 at offset 28"),
+    (["replay", "sensors", "{d}/csv.csv", "--mapping", "{d}/adir"], "{d}/adir: expected a mapping file, got a directory"),
+]
+
+
+@pytest.mark.parametrize("argv, said", CASES, ids=[" ".join(c[0][:2]) + f" #{i}" for i, c in enumerate(CASES)])
+def test_a_bad_input_is_one_error_line(files, capsys, argv, said):
+    argv = [a.replace("{d}", str(files)) for a in argv]
+    rc = cli.main(argv)
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    lines = [ln for ln in err.splitlines() if ln.startswith("error: ")]
+    assert lines and said.replace("{d}", str(files)) in lines[-1], err
+    assert "Traceback" not in err
+
+
+def test_an_output_file_that_cannot_be_written_is_named(tmp_path, capsys):
+    from vsis_hil.bench.run import run_bench
+
+    run_bench(load_config(overrides={"scenario": {"duration_s": 0.2}, "deployment": {"mode": "offline"}}),
+              tmp_path / "run", figures=False)
+    rc = cli.main(["log", "export", str(tmp_path / "run" / "run.mcap"), "--to", "asc",
+                   "--out", str(tmp_path / "missing" / "dir" / "x.asc")])
+    err = capsys.readouterr().err
+    assert rc == 1 and f"error: {tmp_path}/missing/dir/x.asc: No such file or directory" in err, err
+    assert "Traceback" not in err
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """``vsis-hil ... | head -1``: the pipe closes under the command; status 141 (SIGPIPE), no
+    BrokenPipeError on stderr. The pipe is made 4 KiB small so the 35 KB catalogue cannot fit."""
+    import fcntl
+
+    p = subprocess.Popen([sys.executable, "-m", "vsis_hil", "dbc", "catalogue", "--json"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    fcntl.fcntl(p.stdout.fileno(), 1031, 4096)  # F_SETPIPE_SZ, before the command has imported
+    p.stdout.read(20)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait() == 141 and "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def test_numbers_in_exponent_form_are_numbers(tmp_path):
+    (tmp_path / "c.yaml").write_text("scenario:\n  duration_s: 3e1\n  settings_changes:\n"
+                                     "    - {t_s: 1E1, setting: ZETA_Q, value: 15e-2}\n")
+    assert read_yaml(tmp_path / "c.yaml")["scenario"]["duration_s"] == 30.0
+    cfg = load_config(tmp_path / "c.yaml")
+    assert cfg.scenario.duration_s == 30.0
+    assert cfg.scenario.settings_changes[0].t_s == 10.0 and cfg.scenario.settings_changes[0].value == 0.15
+    with pytest.raises(ConfigError, match=r"settings_changes\[0\]\.value: ZETA_Q: expected <= 2"):
+        load_config(overrides={"scenario": {"settings_changes": [{"t_s": 1, "setting": "ZETA_Q", "value": 3.0}]}})
