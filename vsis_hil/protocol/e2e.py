@@ -121,9 +121,10 @@ class E2EChecker:
     sync_frames : a frame out of sequence (a step beyond ``max_delta_counter``) is rejected and its
         counter not adopted: the checker moves to a new sequence only after this many consecutive
         in-sequence frames of it with no frame of the old sequence between them (a sender that
-        restarted). A second sender interleaving its own counters with a genuine stream, or a
-        replay of captured frames, therefore never takes the stream over while the genuine frames
-        keep coming; its frames count as WRONG_SEQUENCE errors.
+        restarted). A second sender whose frames alternate with the genuine ones never takes the
+        stream over; one that gets ``sync_frames`` in sequence between two genuine frames (a replay
+        faster than the genuine cycle) does, but every switch costs WRONG_SEQUENCE errors, which
+        soon make the checker INVALID.
     clock : monotonic time source in seconds.
     """
 
