@@ -94,16 +94,13 @@ def test_repeat_duplicates_the_frame_so_its_counter_repeats():
     assert _outcomes(rec.frames) == ["OK", "REPEATED", "OK", "OK"]
 
 
-@pytest.mark.parametrize("amount, expect", [(1, ["LOST", "OK", "OK"]),
-                                            # beyond the step a loss may take: the receiver follows
-                                            # the sender's new sequence at its third frame
-                                            (4, ["WRONG_SEQUENCE", "WRONG_SEQUENCE", "OK"])])
+@pytest.mark.parametrize("amount, expect", [(1, "LOST"), (4, "WRONG_SEQUENCE")])
 def test_skip_counter_moves_the_senders_counter_for_good(amount, expect):
     rec, clock, bus, ch = _rig()
     _send(bus, clock, ch, 2)
     bus.add(FaultRule("skip_counter", CMD.frame_id, count=1, amount=amount))
     _send(bus, clock, ch, 3)
-    assert _outcomes(rec.frames) == ["OK", "OK", *expect]
+    assert _outcomes(rec.frames) == ["OK", "OK", expect, "OK", "OK"]
     assert CMD.counter_of(rec.frames[2].data) == (2 + amount) % 15
 
 
@@ -115,9 +112,8 @@ def test_drop_and_the_gap_it_leaves():
     assert len(rec.frames) == 4
     assert send_times(bus.sent, CMD.frame_id) == [0.0, 1.0, 5.0, 6.0]
     assert max_gap_ms(send_times(bus.sent, CMD.frame_id)) == 4.0
-    # three frames lost: a counter step of 4, beyond the receiver's accepted 3; the next frame is in
-    # sequence with it, the second of the three the receiver wants before it follows again
-    assert _outcomes(rec.frames) == ["OK", "OK", "WRONG_SEQUENCE", "WRONG_SEQUENCE"]
+    # three frames lost: a counter step of 4, beyond the receiver's accepted 3
+    assert _outcomes(rec.frames) == ["OK", "OK", "WRONG_SEQUENCE", "OK"]
 
 
 def test_delay_holds_frames_back_in_order():

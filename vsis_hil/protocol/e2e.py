@@ -14,12 +14,6 @@ default, the simulated clock in lock-step runs), never on frame timestamps. The 
 
     NODATA --first valid frame--> INIT --min_ok consecutive OK--> VALID
     VALID --error budget spent or timeout--> INVALID --min_ok consecutive OK--> VALID
-
-A frame whose counter steps beyond ``max_delta_counter`` (WRONG_SEQUENCE) is rejected without
-adopting its counter; only ``sync_frames`` consecutive frames of one new sequence, with no frame of
-the current sequence between them, move the checker to it (a restarted sender). The alive counter
-and CRC guard against faults, not against a sender that computes them: such a sender can still
-interleave frames that are in sequence (``docs/verify.md``).
 """
 
 from __future__ import annotations
@@ -118,13 +112,6 @@ class E2EChecker:
         a larger one WRONG_SEQUENCE.
     min_ok : consecutive good frames needed to leave INIT or INVALID.
     max_errors : errors within ``window`` frames that make a VALID channel INVALID.
-    sync_frames : a frame out of sequence (a step beyond ``max_delta_counter``) is rejected and its
-        counter not adopted: the checker moves to a new sequence only after this many consecutive
-        in-sequence frames of it with no frame of the old sequence between them (a sender that
-        restarted). A second sender whose frames alternate with the genuine ones never takes the
-        stream over; one that gets ``sync_frames`` in sequence between two genuine frames (a replay
-        faster than the genuine cycle) does, but every switch costs WRONG_SEQUENCE errors, which
-        soon make the checker INVALID.
     clock : monotonic time source in seconds.
     """
 
@@ -134,7 +121,6 @@ class E2EChecker:
     min_ok: int = 2
     max_errors: int = 3
     window: int = 10
-    sync_frames: int = 3
     clock: Callable[[], float] = time.monotonic
     state: E2EState = E2EState.NODATA
     counts: dict = field(default_factory=lambda: {o.name: 0 for o in E2EOutcome})
@@ -144,9 +130,6 @@ class E2EChecker:
     _ok_run: int = 0
     _recent: list = field(default_factory=list)
     _timed_out: bool = False
-    #: the last counter of a sequence out of step with the stream's, and how many in a row it has
-    _sync_counter: int | None = None
-    _sync_run: int = 0
     _crc0: int = field(default=0, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -171,7 +154,6 @@ class E2EChecker:
             self._last_counter = counter
             self._last_ok_time = now
             self._timed_out = False
-            self._sync_counter = None
             self.counts["OK"] += 1
             recent = self._recent
             recent.append(False)
@@ -198,17 +180,10 @@ class E2EChecker:
                 outcome = E2EOutcome.LOST
                 self.lost_frames += delta - 1
             else:
-                # out of sequence: not adopted, unless it is the sync_frames-th in a row of one new
-                # sequence (see the class's description)
-                sync = self._sync_counter
-                self._sync_run = self._sync_run + 1 if sync is not None and (counter - sync) % COUNTER_MODULO == 1 else 1
-                self._sync_counter = counter
-                if self._sync_run < self.sync_frames:
-                    return self._record(E2EOutcome.WRONG_SEQUENCE, now)
-                outcome = E2EOutcome.OK
-        self._sync_counter = None
-        self._sync_run = 0
+                outcome = E2EOutcome.WRONG_SEQUENCE
         self._last_counter = counter
+        if outcome is E2EOutcome.WRONG_SEQUENCE:
+            return self._record(outcome, now)
         self._last_ok_time = now
         self._timed_out = False
         return self._record(outcome, now)
@@ -265,5 +240,3 @@ class E2EChecker:
         self._ok_run = 0
         self._recent = []
         self._timed_out = False
-        self._sync_counter = None
-        self._sync_run = 0

@@ -552,24 +552,8 @@ def fi02(ctx: Ctx) -> None:
                           16 + ctx.v.hold_ms)
     t.clear_faults()
     jump = ctx.v.e2e_max_delta_counter + 1
-    rule = FaultRule("skip_counter", cmd_id, every=2, amount=jump)
-    what = f"counter jumps by {jump + 1} on every second frame"
-    if ctx.v.e2e_sync_frames <= 2:
-        # the receiver follows each jump at the next frame: the jumps alone are errors
-        _e2e_detect(ctx, "IL-10", what, rule, "skip_counter")
-        return
-    # the receiver follows a jumped counter only after e2e_sync_frames frames in sequence, which
-    # the next jump never lets come: every frame from the first jump on is an E2E error
-    start = t.now_ms()
-    t.bus_of("SurfaceCmd").add(rule)
-    ctx.wait_il(lambda x: x["state"] != State.ACTIVE, start, 2 * ctx.p.e2e_error_limit + ctx.timing.wait_ms(0) + 2)
-    t.clear_faults()
-    at = _nth_action(ctx, "SurfaceCmd", "skip_counter", 1, start)
-    if at is None:
-        ctx.check("IL-10", f"{what}: the first jump sent", "sent", "not sent", False)
-        return
-    ctx.expect_disengage("IL-10", f"{what} (from the first jump; no frame followed after it)", at,
-                         Reason.COMMAND_E2E_FAILED, latched=True, nominal_ms=ctx.p.e2e_error_limit)
+    _e2e_detect(ctx, "IL-10", f"counter jumps by {jump + 1}",
+                FaultRule("skip_counter", cmd_id, every=2, amount=jump), "skip_counter")
 
 
 def _masquerade_source(ctx: Ctx, source: str, target: str):

@@ -58,9 +58,6 @@ class VerifyParams:
         "gt": 0, "unit": "ms", "doc": "time a declutched surface is given to follow a step of the mechanical controls"})
     e2e_max_delta_counter: int = field(default=3, metadata={
         "ge": 1, "le": 14, "doc": "largest counter step the receivers accept (E2E profile 1: steps 2.. are lost frames)"})
-    e2e_sync_frames: int = field(default=3, metadata={
-        "ge": 1, "le": 15, "doc": "frames in sequence after a counter jump before the receivers follow the sender again "
-                                  "(the jump and the frames before count as E2E errors)"})
     startup_timeout_s: float = field(default=20.0, metadata={"gt": 0, "unit": "s"})
     controller_kind: str = field(default="standin", metadata={
         "choices": ("standin", "node"),
