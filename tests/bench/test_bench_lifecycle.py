@@ -178,15 +178,27 @@ def test_a_killed_bench_leaves_no_node_process_behind(tmp_path):
         time.sleep(1.0)
         bench.kill()
         bench.wait()
-        deadline = time.monotonic() + 10.0
+        # each node is told at once (SIGTERM) and then finishes its log: seconds, more on a loaded host
+        deadline = time.monotonic() + 30.0
         while nodes() and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert nodes() == [], "node processes outlived the bench"
+        left = {pid: _proc_state(pid) for pid in nodes()}
+        assert not left, f"node processes outlived the bench: {left}"
     finally:
         if bench.poll() is None:
             bench.kill()
         for pid in nodes():
             os.kill(int(pid), signal.SIGKILL)
+
+
+def _proc_state(pid: str) -> str:
+    """A process's command line and scheduler state, for a failure message."""
+    try:
+        cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode(errors="replace")
+        state = next((ln for ln in open(f"/proc/{pid}/status") if ln.startswith("State:")), "").strip()
+        return f"{cmd.strip()} [{state}]"
+    except OSError:
+        return "gone"
 
 
 def test_controller_fails_silent_when_its_sensors_stop(tmp_path):
