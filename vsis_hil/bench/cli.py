@@ -210,6 +210,10 @@ def cmd_node(args) -> CommandResult:
 
     def on_signal(signum, frame):
         stop.set()
+        if signum == signal.SIGTERM:
+            # told to stop (by the bench, or by the kernel when the bench died): finish the log,
+            # but end within seconds whatever blocks
+            signal.alarm(5)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     opened = []
