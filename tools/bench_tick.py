@@ -14,6 +14,9 @@ runs in a child process, is printed beside it. Also the whole run's wall time an
 runs the same measurement on it in the same session, alternating with the current tree, so the
 ratio holds on a shared, noisy machine; the table gives min and median of the repeats.
 
+``--nodes`` also times each node logic's ``step`` inside the offline runs (wall time per tick),
+which shows what the node glue costs apart from the frame path around it.
+
 ``--only realtime`` runs the default scenario in real time on the executive (every node on one
 1 ms loop) and reports the loop's deadline-miss rate and compute time per tick (p50, p99) instead,
 and the median compute by tick % 20 (where the 10 and 20 ms messages and the diagnostics fall).
@@ -58,6 +61,20 @@ def ex_run(self, *a, **k):
     executive["ex"] = self
     return _ex_run(self, *a, **k)
 rn.Executive.run = ex_run
+steps = {}
+if os.environ.get("BENCH_TICK_NODES"):  # each node logic's step, timed inside the offline router
+    _router_init = off.OfflineRouter.__init__
+    def router_init(self, *a, **k):
+        _router_init(self, *a, **k)
+        for lg in self.logics:
+            def step(tick, inbox, f=lg.step, name=lg.name):
+                t = time.perf_counter_ns()
+                try:
+                    return f(tick, inbox)
+                finally:
+                    steps[name] = steps.get(name, 0) + time.perf_counter_ns() - t
+            lg.step = step
+    off.OfflineRouter.__init__ = router_init
 cfg = load_config(overrides={"scenario": {"duration_s": duration}, "deployment": {"mode": mode}})
 with tempfile.TemporaryDirectory() as tmp:
     w0 = time.perf_counter()
@@ -77,12 +94,15 @@ print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "compute_
                   "tick_cpu_us": loop.get("cpu_s", 0.0) / ticks * 1e6, "loop_wall_s": loop.get("wall_s", 0.0),
                   "child_cpu_us": (children.ru_utime + children.ru_stime) / ticks * 1e6,
                   "run_wall_s": wall, "speed_x": duration / wall,
-                  "log_status": res.summary.get("log", {}).get("status", "n/a")}))
+                  "log_status": res.summary.get("log", {}).get("status", "n/a"),
+                  "node_step_us": {n: v / ticks / 1e3 for n, v in steps.items()}}))
 """
 
 
-def measure(tree: Path, mode: str, duration: float) -> dict:
+def measure(tree: Path, mode: str, duration: float, nodes: bool = False) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
+    if nodes:
+        env["BENCH_TICK_NODES"] = "1"
     out = subprocess.run([sys.executable, "-c", SNIPPET, mode, str(duration)], cwd=tree, env=env,
                          capture_output=True, text=True)
     if out.returncode != 0:
@@ -96,6 +116,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--baseline", help="git revision to compare against (checked out into a temporary worktree)")
     ap.add_argument("--only", default="offline,lockstep")
+    ap.add_argument("--nodes", action="store_true",
+                    help="also time each node logic's step in the offline runs (wall time per tick, "
+                         "its wrapper ~0.3 us included)")
     args = ap.parse_args()
     modes = args.only.split(",")
     trees = {"current": ROOT}
@@ -105,11 +128,16 @@ def main() -> None:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", tmp, args.baseline], check=True)
         trees = {f"baseline {args.baseline}": Path(tmp), "current": ROOT}
     try:
+        # a fresh checkout (the baseline's worktree) compiles the numeric kernels on its first run,
+        # partly inside the tick loop: one short run per tree fills its cache before anything counts
+        for tree in trees.values():
+            measure(tree, "offline", 0.5)
         results: dict[tuple[str, str], list[dict]] = {}
         for _ in range(args.repeat):
             for mode in modes:
                 for label, tree in trees.items():
-                    results.setdefault((label, mode), []).append(measure(tree, mode, args.duration))
+                    results.setdefault((label, mode), []).append(
+                        measure(tree, mode, args.duration, nodes=args.nodes and mode == "offline"))
         print(f"{args.duration:g} s of the default scenario, {args.repeat} repeats (min / median)")
         rt = [(k, rs) for k, rs in results.items() if k[1] == "realtime"]
         results = {k: rs for k, rs in results.items() if k[1] != "realtime"}
@@ -138,6 +166,14 @@ def main() -> None:
                 best = max(r["speed_x"] for r in rs)
                 print(f"{label:24s} {mode:9s} {mm('tick_cpu_us'):>16s} {mm('child_cpu_us'):>16s} "
                       f"{best:8.2f} / {statistics.median(r['speed_x'] for r in rs):5.2f}  {rs[-1]['log_status']}")
+            for (label, mode), rs in results.items():
+                names = sorted({n for r in rs for n in r.get("node_step_us", {})})
+                if names:
+                    cells = []
+                    for n in names:
+                        v = [r["node_step_us"].get(n, 0.0) for r in rs]
+                        cells.append(f"{n} {min(v):.1f} / {statistics.median(v):.1f}")
+                    print(f"{label:24s} node step us (min / median): " + ", ".join(cells))
             if args.baseline:
                 for mode in modes:
                     base = statistics.median(r["tick_cpu_us"] for r in results[(f"baseline {args.baseline}", mode)])
