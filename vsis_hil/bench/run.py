@@ -541,8 +541,7 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
                    "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
                    "--summary", str(nodes_dir / f"{name}.json")]
             err_files.append(open(nodes_dir / f"{name}.err", "wb"))
-            procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err_files[-1],
-                                           preexec_fn=die_with_parent())
+            procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err_files[-1])
         stop = threading.Event()
 
         def watchdog():
@@ -610,35 +609,6 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
             b.shutdown()
         for f in err_files:
             f.close()
-
-
-def die_with_parent():
-    """A ``preexec_fn`` that has the kernel send the child SIGTERM when the process that started it
-    dies, however it dies (``PR_SET_PDEATHSIG``; Linux), so that node processes of a killed bench
-    stop commanding at once; elsewhere None (the bench's own shutdown still stops them)."""
-    if _LIBC is None:
-        return None
-    parent = os.getpid()
-
-    def preexec() -> None:  # between fork and exec: nothing that takes a lock
-        _LIBC.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
-        if os.getppid() != parent:  # the parent died before the call
-            os._exit(1)
-    return preexec
-
-
-def _libc():
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        import ctypes
-
-        return ctypes.CDLL(None, use_errno=True)
-    except OSError:
-        return None
-
-
-_LIBC = _libc()
 
 
 def _dead_nodes(procs, nodes_dir: Path) -> str:
