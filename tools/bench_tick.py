@@ -56,11 +56,16 @@ def timed(cls, name):
 timed(off.OfflineRouter, "run")
 timed(rn.LockstepExecutive, "run")
 executive = {}
-_ex_run = rn.Executive.run
-def ex_run(self, *a, **k):
-    executive["ex"] = self
-    return _ex_run(self, *a, **k)
-rn.Executive.run = ex_run
+def keep(cls):
+    orig = cls.run
+    def ex_run(self, *a, **k):
+        executive["ex"] = self
+        return orig(self, *a, **k)
+    cls.run = ex_run
+# the real-time executive over the buses, and (where the tree has it) the one that routes the frames itself
+for cls in (rn.Executive, getattr(rn, "RoutedExecutive", None)):
+    if cls is not None:
+        keep(cls)
 steps = {}
 if os.environ.get("BENCH_TICK_NODES"):  # each node logic's step, timed inside the offline router
     _router_init = off.OfflineRouter.__init__

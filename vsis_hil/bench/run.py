@@ -218,7 +218,8 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
             bar.close()
     wall = time.perf_counter() - wall0
     extras = {k: node_summaries.pop(k) for k in ("bus", "executive") if k in node_summaries}
-    log_summary = _log_summary(log_stats, node_summaries, extras.get("bus"))
+    log_summary = _log_summary(log_stats, node_summaries, extras.get("bus"),
+                               frames_logged=mode != "offline" or cfg.logging.raw_frames)
     if log_summary["status"] != "ok":
         print(f"warning: the log is incomplete: {log_summary['status']}", file=sys.stderr)
     # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
@@ -285,20 +286,25 @@ def _run_offline(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     dt_ns = round(dt * 1e9)
     logics = list(make_logics(world).values())
     rec = log.recorder()
-    bus_i = rec.bus_index
-    frame = rec.frame
-    sent: dict[tuple[str, int], int] = {}
 
-    def frame_sink(bus: str, frame_id: int, data: bytes, tick: int) -> None:
-        key = (bus, frame_id)
-        sent[key] = sent.get(key, 0) + 1
-        frame(bus_i[bus], frame_id, data, tick, t0_ns + tick * dt_ns)
+    def log_ns(tick: int) -> int:
+        return t0_ns + tick * dt_ns
 
     def diag(topic: str, data: dict, tick: int) -> None:
         rec.record(topic, data, t0_ns + tick * dt_ns)
 
-    router = OfflineRouter(world.protocol, logics, quantise=cfg.deployment.quantise_offline,
-                           frame_sink=frame_sink if cfg.logging.raw_frames else None, log=diag, dt_s=dt)
+    quantise = cfg.deployment.quantise_offline
+    if cfg.logging.raw_frames and not quantise:  # unquantised values, each frame also encoded for the log
+        bus_i = rec.bus_index
+
+        def frame_sink(bus: str, frame_id: int, data: bytes, tick: int) -> None:
+            rec.frame(bus_i[bus], frame_id, data, tick, t0_ns + tick * dt_ns)
+
+        router = OfflineRouter(world.protocol, logics, quantise=False, frame_sink=frame_sink, log=diag, dt_s=dt)
+    elif cfg.logging.raw_frames:
+        router = OfflineRouter(world.protocol, logics, recorder=rec, log_ns=log_ns, log=diag, dt_s=dt)
+    else:
+        router = OfflineRouter(world.protocol, logics, quantise=quantise, log=diag, dt_s=dt)
 
     def step_progress(tick: int) -> None:
         sim["tick"] = tick
@@ -307,13 +313,8 @@ def _run_offline(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             bar(tick * dt)
 
     router.run(n_ticks, progress=step_progress)
-    out = router.finish()
-    # offline the router is the bus: what it handed on is what the nodes sent
-    tx: dict[str, dict[str, int]] = {}
-    for (bus, fid), n in sent.items():
-        tx.setdefault(bus, {})[world.protocol.bus(bus).by_id[fid].name] = n
-    out["bus"] = {"tx": tx}
-    return out
+    # offline the router is the bus: each node's "tx" is what it handed on
+    return router.finish()
 
 
 def _external_ids(cfg: BenchConfig, protocol) -> dict[str, set[int]]:
@@ -345,17 +346,18 @@ def sent_frames(node_summaries: dict, bus_summary: dict | None = None) -> dict[s
     return tx
 
 
-def _log_summary(stats: dict, node_summaries: dict, bus_summary: dict | None) -> dict:
+def _log_summary(stats: dict, node_summaries: dict, bus_summary: dict | None, frames_logged: bool = True) -> dict:
     """The log's own figures, and whether it holds every frame the bench's nodes sent.
 
     ``missing_frames`` lists, per bus and message, frames the senders counted that the log lacks;
-    any makes the status other than ``ok``.
+    any makes the status other than ``ok``. ``frames_logged=False``: the run was told not to log
+    frames (offline with ``logging.raw_frames: false``), so none are missing.
     """
     dropped = stats.get("dropped_frames") or {}
     logged = stats.get("frames_by_message") or {}
     sent = sent_frames(node_summaries, bus_summary)
     missing: dict[str, dict[str, int]] = {}
-    for b, counts in sent.items():
+    for b, counts in (sent.items() if frames_logged else ()):
         for name, n in counts.items():
             have = logged.get(b, {}).get(name, 0)
             if have < n:
@@ -371,6 +373,42 @@ def _log_summary(stats: dict, node_summaries: dict, bus_summary: dict | None) ->
 
 # -- threads on python-can buses ---------------------------------------------------------------------
 
+def _in_process_only(cfg: BenchConfig) -> bool:
+    """Every node in this process on buses nothing outside it can reach (the run's private
+    ``vsis_local`` / ``virtual`` channels)."""
+    return (cfg.deployment.placement == "executive" and not cfg.deployment.external
+            and all(b.interface in ("vsis_local", "virtual") for b in cfg.buses.values()))
+
+
+def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
+    """Real time, every node in this process on in-process buses: the executive routes the frames
+    (:class:`~vsis_hil.nodes.runner.RoutedExecutive`)."""
+    from vsis_hil.nodes.runner import RealtimeSettings, RoutedExecutive
+
+    cfg = world.cfg
+    dt = cfg.control.dt_s
+    dt_ns = round(dt * 1e9)
+    rec = log.recorder()
+    record = rec.record
+    base = [t0_ns]  # tick 0's log time: the loop's start, once it starts
+
+    def log_ns(tick: int) -> int:
+        return base[0] + tick * dt_ns
+
+    def diag(topic: str, data: dict, tick: int) -> None:
+        record(topic, data, base[0] + tick * dt_ns)
+
+    def started(ns: int) -> None:
+        base[0] = ns
+
+    router = OfflineRouter(world.protocol, list(make_logics(world).values()), recorder=rec, log_ns=log_ns,
+                           log=diag, dt_s=dt, mode="realtime")
+    ex = RoutedExecutive(router, duration_s=cfg.scenario.duration_s, dt_s=dt,
+                         settings=RealtimeSettings.from_config(cfg.deployment), poll=rec.poll,
+                         on_start=started, diag=diag)
+    return ex.run()
+
+
 def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     import can
 
@@ -379,6 +417,8 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     cfg = world.cfg
     dt = cfg.control.dt_s
     mode = cfg.deployment.mode
+    if mode == "realtime" and _in_process_only(cfg):
+        return _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns)
     buses_cfg = _private_buses(cfg.buses, uuid.uuid4().hex[:8])
     external = set(cfg.deployment.external)
     logics = {n: lg for n, lg in make_logics(world).items() if n not in external}

@@ -132,6 +132,36 @@ class FrameRecorder:
         if n >= self._cap:
             self.handoff()
 
+    def reserve(self, k: int) -> tuple[np.ndarray, int] | None:
+        """Room for ``k`` frames written by the caller (a compiled sender writes whole records):
+        the block as bytes and the first record index, after which the caller calls
+        :meth:`commit`; None when the writer is behind and the recorder is bounded (the caller
+        counts the frames with :meth:`drop`). ``k`` is at most a block's capacity."""
+        if self._block is not None and self._n + k > self._cap:
+            self.handoff()
+        block = self._block
+        if block is None:
+            block = self._block = self._new_block()
+            if block is None:
+                return None
+        return np.frombuffer(block, dtype=np.uint8), self._n
+
+    def commit(self, k: int, by_bus: Sequence[int]) -> None:
+        """``k`` frames written after :meth:`reserve`, ``by_bus[i]`` of them on bus ``i``."""
+        for i, c in enumerate(by_bus):
+            self.recorded[i] += c
+        n = self._n + k
+        self._n = n
+        if n and self._opened is None:
+            self._opened = time.monotonic()
+        if n >= self._cap:
+            self.handoff()
+
+    def drop(self, by_bus: Sequence[int]) -> None:
+        """Frames that found no room (see :meth:`reserve`), counted per bus."""
+        for i, c in enumerate(by_bus):
+            self.dropped[i] += c
+
     def record(self, topic: str, data: Mapping[str, Any], log_ns: int) -> None:
         """A diagnostics record (``/diag/...``) or an event (``/events/<node>``, field ``event``)."""
         self._records.append((topic, data, log_ns))

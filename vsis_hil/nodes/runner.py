@@ -794,24 +794,17 @@ class LockstepExecutive:
         return out
 
 
-class Executive:
-    """Several nodes on one real-time loop: a cyclic executive, as HIL rigs run models on one core.
+class _PacedLoop:
+    """The executives' 1 ms loop: each tick starts at its scheduled time on the monotonic clock.
 
-    Every tick steps each node in turn (frames still go over the buses), so in one Python process
-    the nodes do not fight over the interpreter lock the way one thread per node does. The loop
-    thread runs under :class:`RealtimeThread` (SCHED_FIFO when permitted, optional CPU affinity,
-    garbage collector frozen and off), sleeps until ``spin_s`` before each tick and spins the rest.
-    Each node's timing records the lateness of its own slot (the scheduled tick plus the nodes
-    stepped before it) and its compute time; :attr:`timing` holds the whole tick's.
+    The loop thread runs under :class:`RealtimeThread` (SCHED_FIFO when permitted, optional CPU
+    affinity, garbage collector frozen and off), sleeps until ``spin_s`` before each tick and spins
+    the rest. A loop that fell more than 10 ticks behind skips ahead (the skipped ticks are
+    counted) instead of bursting. Subclasses step the tick (:meth:`_tick`).
     """
 
-    def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
-                 stop: threading.Event | None = None, spin_s: float | None = None,
-                 settings: RealtimeSettings | None = None, diag_every_ticks: int = 1000,
-                 external: tuple[str, ...] = (), startup_timeout_s: float = 20.0) -> None:
-        self.runners = list(runners)
-        self.external = tuple(external)
-        self.startup_timeout_s = startup_timeout_s
+    def _init_loop(self, *, duration_s: float, dt_s: float, stop: threading.Event | None, spin_s: float | None,
+                   settings: RealtimeSettings | None, diag_every_ticks: int) -> None:
         self.duration_s = duration_s
         self.dt_s = dt_s
         self.stop = stop or threading.Event()
@@ -826,64 +819,127 @@ class Executive:
         self.misses = 0
         self.loops = 0
 
-    def run(self) -> dict[str, dict]:
+    def _tick(self, k: int, scheduled: int, deadline: int, t_tick: int) -> int:
+        """Run tick ``k`` (scheduled at ``scheduled``, due by ``deadline``, started at ``t_tick``,
+        all monotonic ns); returns the clock's reading at its end."""
+        raise NotImplementedError
+
+    def _started(self, t0_ns: int) -> None:
+        """The loop starts now: tick 0 is at ``t0_ns`` on the Unix epoch (the records' log time)."""
+
+    def _skipped(self, n: int) -> None:
+        """``n`` ticks were skipped."""
+
+    def _diag(self, topic: str, data: dict) -> None:
+        """A diagnostics record at the current tick."""
+
+    def _loop(self) -> None:
         period = round(self.dt_s * 1e9)
         spin = round(self.settings.spin_s * 1e9)
         now_ns = time.monotonic_ns
         sleep = time.sleep
-        runners = self.runners
         timing = self.timing
         every = self.diag_every
-        first = runners[0] if runners else None
+        with RealtimeThread(self.settings) as rt:
+            self.scheduler = rt.scheduler
+            start = now_ns()
+            self._started(time.time_ns())
+            end = start + round(self.duration_s * 1e9)
+            k = 0
+            tick = self._tick
+            while not self.stop.is_set():
+                scheduled = start + k * period
+                if scheduled >= end:
+                    break
+                wait = scheduled - now_ns() - spin
+                if wait > 0:
+                    sleep(wait / 1e9)
+                while now_ns() < scheduled:
+                    pass
+                t_tick = now_ns()
+                deadline = scheduled + period
+                t_end = tick(k, scheduled, deadline, t_tick)
+                timing.add(t_tick - scheduled, t_end - t_tick, k)
+                if t_end > deadline:
+                    timing.misses += 1
+                k += 1
+                self.loops += 1
+                if every and k % every == 0:
+                    self._diag_window(k, every)
+                behind = (now_ns() - start) // period - k
+                if behind > 10:
+                    self._skipped(behind)
+                    timing.skipped += behind
+                    k += behind
+        self.misses = timing.misses
+
+    def _diag_window(self, k: int, n: int) -> None:
+        """The loop's figures over the last ``n`` ticks on ``/diag/executive``."""
+        t = self.timing
+        lo = max(0, t.loops - n)
+        late = t._late[lo: t.loops]
+        comp = t._comp[lo: t.loops]
+        self._diag("/diag/executive", {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
+                                       "lateness_max_us": float(late.max()) / 1e3,
+                                       "compute_max_us": float(comp.max()) / 1e3,
+                                       "compute_mean_us": float(comp.mean()) / 1e3})
+
+
+class Executive(_PacedLoop):
+    """Several nodes on one real-time loop: a cyclic executive, as HIL rigs run models on one core.
+
+    Every tick steps each node in turn (frames still go over the buses), so in one Python process
+    the nodes do not fight over the interpreter lock the way one thread per node does. The loop is
+    :class:`_PacedLoop`'s. Each node's timing records the lateness of its own slot (the scheduled
+    tick plus the nodes stepped before it) and its compute time; :attr:`timing` holds the whole
+    tick's.
+    """
+
+    def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
+                 stop: threading.Event | None = None, spin_s: float | None = None,
+                 settings: RealtimeSettings | None = None, diag_every_ticks: int = 1000,
+                 external: tuple[str, ...] = (), startup_timeout_s: float = 20.0) -> None:
+        self.runners = list(runners)
+        self.external = tuple(external)
+        self.startup_timeout_s = startup_timeout_s
+        self._init_loop(duration_s=duration_s, dt_s=dt_s, stop=stop, spin_s=spin_s, settings=settings,
+                        diag_every_ticks=diag_every_ticks)
+
+    def _started(self, t0_ns: int) -> None:
+        for r in self.runners:
+            r.loop_t0_ns = t0_ns
+
+    def _tick(self, k: int, scheduled: int, deadline: int, t_tick: int) -> int:
+        now_ns = time.monotonic_ns
+        t0 = t_tick
+        for r in self.runners:
+            r.realtime_tick(k)
+            t1 = now_ns()
+            rt_ = r.timing
+            rt_.add(t0 - scheduled, t1 - t0, k)
+            if t1 > deadline:
+                rt_.misses += 1
+            t0 = t1
+        return t0
+
+    def _skipped(self, n: int) -> None:
+        for r in self.runners:
+            r.timing.skipped += n
+
+    def _diag(self, topic: str, data: dict) -> None:
+        if self.runners:
+            self.runners[0]._diag(topic, data)
+
+    def run(self) -> dict[str, dict]:
         try:
-            for r in runners:
+            for r in self.runners:
                 r._heartbeat("WAITING")
             if self.external:
                 self.wait_for_external()
-            with RealtimeThread(self.settings) as rt:
-                self.scheduler = rt.scheduler
-                start = now_ns()
-                t0_ns = time.time_ns()
-                for r in runners:
-                    r.loop_t0_ns = t0_ns
-                end = start + round(self.duration_s * 1e9)
-                k = 0
-                while not self.stop.is_set():
-                    scheduled = start + k * period
-                    if scheduled >= end:
-                        break
-                    wait = scheduled - now_ns() - spin
-                    if wait > 0:
-                        sleep(wait / 1e9)
-                    while now_ns() < scheduled:
-                        pass
-                    t_tick = t0 = now_ns()
-                    deadline = scheduled + period
-                    for r in runners:
-                        r.realtime_tick(k)
-                        t1 = now_ns()
-                        rt_ = r.timing
-                        rt_.add(t0 - scheduled, t1 - t0, k)
-                        if t1 > deadline:
-                            rt_.misses += 1
-                        t0 = t1
-                    timing.add(t_tick - scheduled, t0 - t_tick, k)
-                    if t0 > deadline:
-                        timing.misses += 1
-                    k += 1
-                    self.loops += 1
-                    if every and k % every == 0 and first is not None:
-                        self._diag_window(first, k, every)
-                    behind = (now_ns() - start) // period - k
-                    if behind > 10:
-                        for r in runners:
-                            r.timing.skipped += behind
-                        timing.skipped += behind
-                        k += behind
-            self.misses = timing.misses
+            self._loop()
         finally:
-            out = {r.logic.name: r.finish_summary() for r in runners}
-        out["executive"] = {"timing": timing.summary(), "scheduler": self.scheduler}
+            out = {r.logic.name: r.finish_summary() for r in self.runners}
+        out["executive"] = {"timing": self.timing.summary(), "scheduler": self.scheduler}
         return out
 
     def wait_for_external(self) -> None:
@@ -914,16 +970,85 @@ class Executive:
         for r in self.runners:
             r.discard_pending()
 
-    def _diag_window(self, runner: BusRunner, k: int, n: int) -> None:
-        """The loop's figures over the last ``n`` ticks on ``/diag/executive``."""
-        t = self.timing
-        lo = max(0, t.loops - n)
-        late = t._late[lo: t.loops]
-        comp = t._comp[lo: t.loops]
-        runner._diag("/diag/executive", {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
-                                            "lateness_max_us": float(late.max()) / 1e3,
-                                            "compute_max_us": float(comp.max()) / 1e3,
-                                            "compute_mean_us": float(comp.mean()) / 1e3})
+
+class RoutedExecutive(_PacedLoop):
+    """The real-time executive of a bench whose every node is in this process on in-process buses.
+
+    Nothing outside the process can see such a bus (``vsis_local`` and ``virtual`` channels are
+    private to the run), so the loop hands the frames on itself: an
+    :class:`~vsis_hil.nodes.offline.OfflineRouter` paced by :class:`_PacedLoop`. Every frame is
+    encoded, protected, recorded, E2E-checked and decoded exactly as on a bus, and every node sees at
+    tick ``k`` what was sent before it, as in lock-step and offline: a real-time run is the offline
+    run frame for frame as long as no tick is skipped (a late tick still delivers by tick; a skipped
+    one is missing, and the E2E timeouts and the interlock's watchdogs, which count ticks, see the
+    gap). Each node's timing is its share of the tick (its step); the delivery of the tick's frames
+    before the first node and their encoding after the last count in the tick's :attr:`timing`
+    only.
+
+    ``poll`` is called once per tick after the nodes (the log recorder's hand-off);
+    ``on_start(t0_ns)`` when the loop starts, with tick 0's time on the Unix epoch.
+    """
+
+    def __init__(self, router, *, duration_s: float, dt_s: float = TICK_S, stop: threading.Event | None = None,
+                 spin_s: float | None = None, settings: RealtimeSettings | None = None,
+                 diag_every_ticks: int = 1000, poll: Callable[[], None] | None = None,
+                 on_start: Callable[[int], None] | None = None,
+                 diag: Callable[[str, dict, int], None] | None = None) -> None:
+        self.router = router
+        self._poll = poll
+        self._on_start = on_start
+        self._log = diag
+        n = len(router.logics)
+        self._marks = [0] * (n + 1)
+        self.node_timing = [TimingStats(period_s=dt_s, expected_loops=round(duration_s / dt_s) + 1)
+                            for _ in range(n)]
+        self._tick_now = 0
+        self._init_loop(duration_s=duration_s, dt_s=dt_s, stop=stop, spin_s=spin_s, settings=settings,
+                        diag_every_ticks=diag_every_ticks)
+
+    def _started(self, t0_ns: int) -> None:
+        if self._on_start is not None:
+            self._on_start(t0_ns)
+
+    def _tick(self, k: int, scheduled: int, deadline: int, t_tick: int) -> int:
+        router = self.router
+        router.tick = k
+        self._tick_now = k
+        marks = self._marks
+        try:
+            router.step(marks, time.monotonic_ns)
+        except NodeError:
+            raise
+        except Exception as err:
+            raise NodeError(f"executive failed at tick {k}: {type(err).__name__}: {err}") from err
+        t0 = marks[0]
+        for i, nt in enumerate(self.node_timing):
+            t1 = marks[i + 1]
+            nt.add(t0 - scheduled, t1 - t0, k)
+            if t1 > deadline:
+                nt.misses += 1
+            t0 = t1
+        if self._poll is not None:
+            self._poll()
+        return time.monotonic_ns()
+
+    def _skipped(self, n: int) -> None:
+        for nt in self.node_timing:
+            nt.skipped += n
+
+    def _diag(self, topic: str, data: dict) -> None:
+        if self._log is not None:
+            self._log(topic, data, self._tick_now)
+
+    def run(self) -> dict[str, dict]:
+        try:
+            self._loop()
+        finally:
+            out = self.router.finish()
+            for logic, nt in zip(self.router.logics, self.node_timing):
+                out[logic.name]["timing"] = nt.summary()
+        out["executive"] = {"timing": self.timing.summary(), "scheduler": self.scheduler, "routing": "in-process"}
+        return out
 
 
 class ClockNode:

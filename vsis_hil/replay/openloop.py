@@ -68,11 +68,7 @@ _STOP_TICK = 0xFFFFFFFF
 
 class ReplayRouter(OfflineRouter):
     """An :class:`OfflineRouter` that also delivers recorded frames, as recorded, at the next
-    tick (like the frames its own logics send)."""
-
-    def inject(self, name: str, data: bytes) -> None:
-        """Deliver frame bytes of message ``name`` to its consumers at the next :meth:`step`."""
-        self._pending.append((name, bytes(data)))
+    tick (like the frames its own logics send): :meth:`OfflineRouter.inject`."""
 
 
 def emit_ticks(frames: Sequence, protocol: Protocol, dt_s: float, t0_s: float | None = None
