@@ -151,6 +151,59 @@ def test_a_dead_node_ends_a_realtime_processes_run_at_once(tmp_path):
     assert killed and ended - killed[0] < 10.0, "the run went on after the node died"
 
 
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_a_killed_bench_leaves_no_node_process_behind(tmp_path):
+    """SIGKILL of the bench (no chance to clean up): its node processes stop within seconds (each
+    watches that the bench is still its parent), rather than commanding on unlogged."""
+    cfg = tmp_path / "cfg.yaml"
+    import yaml
+
+    cfg.write_text(yaml.safe_dump({"buses": {
+        "fbw": {"interface": "udp_multicast", "channel": "239.74.163.7", "kwargs": {"port": 43507}},
+        "sim": {"interface": "udp_multicast", "channel": "239.74.163.8", "kwargs": {"port": 43508}}},
+        "deployment": {"mode": "realtime", "placement": "processes"}}))
+    out = tmp_path / "run"
+    bench = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--config", str(cfg), "--duration", "60",
+                              "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def nodes():
+        return subprocess.run(["pgrep", "-f", f"vsis_hil node .* --config {out}"], capture_output=True,
+                              text=True).stdout.split()
+    try:
+        deadline = time.monotonic() + 90
+        while len(nodes()) < 6 or not (out / "nodes" / "controller.mcap").exists():
+            assert bench.poll() is None and time.monotonic() < deadline, "the bench did not start its nodes"
+            time.sleep(0.2)
+        time.sleep(1.0)
+        bench.kill()
+        bench.wait()
+        # each node notices within 0.2 s and then finishes its log (at most 5 s, by its alarm)
+        deadline = time.monotonic() + 30.0
+        while nodes() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = {pid: _proc_state(pid) for pid in nodes()}
+        assert not left, f"node processes outlived the bench: {left}"
+        # and each left a finished log
+        for name in ("controller", "servo", "plant"):
+            assert McapLog(out / "nodes" / f"{name}.mcap").complete, name
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+        for pid in nodes():
+            os.kill(int(pid), signal.SIGKILL)
+
+
+def _proc_state(pid: str) -> str:
+    """A process's command line and scheduler state, for a failure message."""
+    try:
+        cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode(errors="replace")
+        state = next((ln for ln in open(f"/proc/{pid}/status") if ln.startswith("State:")), "").strip()
+        return f"{cmd.strip()} [{state}]"
+    except OSError:
+        return "gone"
+
+
 def test_controller_fails_silent_when_its_sensors_stop(tmp_path):
     """The plant stops sending mid-run: the controller sends no more commands and the servo
     interlock declutches on the stale command (COMMAND_STALE)."""

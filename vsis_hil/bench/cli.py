@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import threading
 import time
@@ -59,6 +60,9 @@ def register_cli(sub) -> None:
     n.add_argument("--t0-ns", type=int, help="log time of tick 0 (lock-step), ns since the Unix epoch")
     n.add_argument("--log", metavar="FILE", help="write this node's diagnostics (logger: every frame) to FILE")
     n.add_argument("--summary", metavar="FILE", help="write the node's summary JSON to FILE at exit")
+    n.add_argument("--parent-pid", type=int, metavar="PID",
+                   help="stop (as on SIGTERM) when process PID is no longer this node's parent: the bench "
+                        "that started it died, even by SIGKILL")
     add_bus_arguments(n)
     n.set_defaults(func=cmd_node)
 
@@ -189,6 +193,23 @@ def cmd_config_show(args) -> CommandResult:
     return CommandResult(data=data, text=yaml.safe_dump(data, sort_keys=False).rstrip())
 
 
+def _watch_parent(pid: int, stop: threading.Event, period_s: float = 0.2) -> threading.Thread:
+    """A thread that stops this node once ``pid`` is no longer its parent (the bench died, even by
+    SIGKILL, and the node was handed to another process): a SIGTERM to itself (finish the log) and,
+    from this thread, the 5 s alarm that ends the process whatever its main thread is blocked in."""
+    def watch() -> None:
+        while not stop.is_set():
+            if os.getppid() != pid:
+                signal.alarm(5)
+                os.kill(os.getpid(), signal.SIGTERM)
+                return
+            time.sleep(period_s)
+
+    t = threading.Thread(target=watch, name="parent-watch", daemon=True)
+    t.start()
+    return t
+
+
 def cmd_node(args) -> CommandResult:
     from vsis_hil.bench.run import NODE_BUSES, log_record, make_decoder
     from vsis_hil.bench.world import build_world, make_logics
@@ -216,6 +237,8 @@ def cmd_node(args) -> CommandResult:
             signal.alarm(5)
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if args.parent_pid is not None:
+        _watch_parent(args.parent_pid, stop)
     opened = []
     summary: dict = {}
     logger = None

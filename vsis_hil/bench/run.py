@@ -579,7 +579,7 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
         for name in names:
             cmd = [sys.executable, "-m", "vsis_hil", "node", name, "--config", str(cfg_path),
                    "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
-                   "--summary", str(nodes_dir / f"{name}.json")]
+                   "--summary", str(nodes_dir / f"{name}.json"), "--parent-pid", str(os.getpid())]
             err_files.append(open(nodes_dir / f"{name}.err", "wb"))
             procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err_files[-1])
         stop = threading.Event()
