@@ -224,3 +224,36 @@ def test_controller_fails_silent_when_its_sensors_stop(tmp_path):
     assert reasons == ["ARMED", "ENGAGED", "COMMAND_STALE"]
     stale = summary["servo"]["interlock_events"][-1]["tick"]
     assert 1500 < stale < 1515  # sensor timeout (3 ms) + one tick per link + command timeout (3 ticks)
+
+
+@pytest.mark.parametrize("placement", ["executive", "threads"])
+def test_lockstep_heartbeats_run_on_from_start_up_and_the_clock_beats(tmp_path, placement):
+    """A receiver that E2E-checks every heartbeat of a lock-step run from its start-up on counts no
+    error: the alive counters run on from the WAITING heartbeats into the run (they used to restart
+    at tick 0, which a receiver counts as REPEATED), and the clock sends its own heartbeat on its
+    DBC cycle (declared and never sent before)."""
+    from vsis_hil.mcaplog.schemas import RAW_FRAME_SCHEMA_NAME
+    from vsis_hil.protocol.dbc import load_protocol
+    from vsis_hil.protocol.e2e import E2EChecker
+    from vsis_hil.protocol.names import NODE_STATES
+
+    res = run_bench(load_config(overrides=merge(SHORT, {"scenario": {"duration_s": 1.0},
+                                                        "deployment": {"mode": "lockstep", "placement": placement}})),
+                    tmp_path, figures=False)
+    protocol = load_protocol()
+    frames: dict[str, list[bytes]] = {}
+    for m in McapLog(res.mcap_path).messages("/can/"):
+        if m.schema_name != RAW_FRAME_SCHEMA_NAME:
+            continue
+        bus = m.topic.split("/")[2]
+        codec = protocol.bus(bus).by_id.get(m.data["id"])
+        if codec is not None and codec.name.startswith("Heartbeat_"):
+            frames.setdefault(codec.name, []).append(bytes.fromhex(m.data["data"]))
+    assert {"Heartbeat_CONTROLLER", "Heartbeat_PLANT", "Heartbeat_CLOCK"} <= set(frames), sorted(frames)
+    for name, datas in frames.items():
+        chk = E2EChecker(protocol.message(name).data_id, timeout_s=float("inf"), clock=lambda: 0.0)
+        outcomes = [chk.check(d).name for d in datas]
+        assert set(outcomes) == {"OK"}, (name, outcomes)
+    states = [protocol.message("Heartbeat_CLOCK").decode(d)["node_state"] for d in frames["Heartbeat_CLOCK"]]
+    running = [s for s in states if s == NODE_STATES["RUNNING"]]
+    assert len(running) == 10 and states[0] == NODE_STATES["WAITING"], states  # 1 s at 100 ms

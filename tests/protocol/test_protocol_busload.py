@@ -30,9 +30,10 @@ def test_fbw_and_sim_totals_by_hand():
     present = ["CONTROLLER", "SERVO_ELEV", "SERVO_AIL", "PLANT", "STICK", "SP_PANEL", "EXP_STATION", "CLOCK"]
     # fbw: SurfaceCmd + 2 servo status at 1 kHz; aux x2 at 50 Hz; SP panel (5 B) 50 Hz;
     # experimenter (2 B) 50 Hz; interlock (4 B) 50 Hz; stick (6 B) 100 Hz; settings (8 B) and ack (4 B)
-    # at their 10 ms minimum interval; 7 heartbeats (2 B) at 10 Hz (no rudder)
+    # at their 10 ms minimum interval; 6 heartbeats (2 B) at 10 Hz (no rudder; the clock's is sent in
+    # lock-step only)
     fbw_bits = (135 * 3000 + 135 * 100 + 105 * 50 + 75 * 50 + 95 * 50 + 115 * 100
-                + 135 * 100 + 95 * 100 + 75 * 70)
+                + 135 * 100 + 95 * 100 + 75 * 60)
     r = bus_load(p.bus("fbw"), bitrate=1_000_000, present_nodes=present)
     assert r.total_pct == pytest.approx(fbw_bits / 1e4, rel=1e-9)
     # sim: SurfaceLoads + rates + accel at 1 kHz; attitude 200 Hz; 3 air-data/load frames

@@ -37,6 +37,7 @@ from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
 STOP_TICK = 0xFFFFFFFF
 CLOCK_ID = 0x010
 ACK_ID = 0x011
+CLOCK_HEARTBEAT_ID = 0x700 + NODE_IDS["CLOCK"]  #: the clock's own heartbeat: never one of a tick's counted frames
 _WAITING = NODE_STATES["WAITING"]
 #: rejected frames of one reason reported as events, per node (the counts go on)
 _FORMAT_EVENTS = 20
@@ -111,7 +112,8 @@ class TickTally:
                 if self.count:
                     self.announced += frames
             return True
-        if self.count and frame_id != CLOCK_ID and not start_up_heartbeat(self.protocol, self.bus, frame_id, data):
+        if (self.count and frame_id != CLOCK_ID and frame_id != CLOCK_HEARTBEAT_ID
+                and not start_up_heartbeat(self.protocol, self.bus, frame_id, data)):
             self.received += 1
         return False
 
@@ -591,10 +593,15 @@ class BusRunner:
         return n
 
     def lockstep_reset(self) -> None:
-        """What came before tick 0 was start-up traffic: start from a clean slate, as offline does."""
+        """What came before tick 0 was start-up traffic: start from a clean slate, as offline does,
+        except for the heartbeats' alive counters, which run on from the start-up heartbeats (a
+        receiver that saw those would count the restarted counter as REPEATED)."""
         self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
         self.inbox.on_fault = fault_logger(self._event)
+        old = self._tx
         self._tx = TxBank(self.protocol)
+        for hb in self.logic.heartbeat_messages():
+            self._tx.channel(hb).counter = old.channel(hb).counter
         self._tx_of = {}
 
     def read_clocks(self, deadline: float) -> dict[str, int]:
@@ -1097,6 +1104,17 @@ class ClockNode:
         for b, bus in self.buses.items():
             if not self.count_frames[b]:  # counting needs every frame
                 set_receive_filters(bus, wanted)
+        #: the clock's own heartbeat (bus, channel, cycle, phase), on its DBC cycle while it runs
+        self._hb = None
+        try:
+            hb = protocol.message("Heartbeat_CLOCK")
+        except Exception:  # a DBC without one
+            hb = None
+        if hb is not None and hb.bus in self.buses:
+            from vsis_hil.nodes.base import send_schedule
+            from vsis_hil.protocol.codec import TxChannel
+
+            self._hb = (hb.bus, TxChannel(hb), *send_schedule(protocol, hb.name, dt_s))
 
     def _send_clock(self, tick: int) -> None:
         import can
@@ -1115,14 +1133,38 @@ class ClockNode:
             counts["Clock"] = counts.get("Clock", 0) + 1
             if self._rec is not None:
                 self._rec.frame(self._rec.bus_index[b], CLOCK_ID, data, at, self.t0_ns + at * self.dt_ns)
+        if self._hb is not None and tick != STOP_TICK and tick % self._hb[2] == self._hb[3]:
+            self._heartbeat("RUNNING", at)
         if self._rec is not None:
             self._rec.poll()
+
+    def _heartbeat(self, state: str, tick: int) -> None:
+        """``Heartbeat_CLOCK`` with ``state``, its alive counter running on from the last one."""
+        import can
+
+        from vsis_hil.protocol.localbus import LocalBus
+
+        b, ch = self._hb[0], self._hb[1]
+        data = ch.encode_record((NODE_STATES[state],))
+        bus = self.buses[b]
+        if isinstance(bus, LocalBus):
+            bus.send_data(ch.codec.frame_id, data)
+        else:
+            send_frame(bus, can.Message(arbitration_id=ch.codec.frame_id, data=data, is_extended_id=False))
+        counts = self.tx_frames[b]
+        counts[ch.codec.name] = counts.get(ch.codec.name, 0) + 1
+        if self._rec is not None:
+            self._rec.frame(self._rec.bus_index[b], ch.codec.frame_id, data, tick, self.t0_ns + tick * self.dt_ns)
 
     def _wait_heartbeats(self) -> None:
         # a node's heartbeat is on its home bus: wait for each node on any bus
         want = set().union(*self.expected.values())
         deadline = time.monotonic() + self.startup_timeout_s
+        next_hb = 0.0
         while want:
+            if self._hb is not None and time.monotonic() >= next_hb:
+                self._heartbeat("WAITING", 0)
+                next_hb = time.monotonic() + 0.05
             if time.monotonic() > deadline:
                 missing = sorted(self._names[i] for i in want)
                 raise NodeError(f"clock: no heartbeat from {', '.join(missing)} within {self.startup_timeout_s:g} s")
