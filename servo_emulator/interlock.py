@@ -71,6 +71,11 @@ class Reason(enum.IntEnum):
     FAULT_RESET = 10
     ARMED = 11
     DISARMED = 12
+    SP_PANEL_LOST = 13
+    """the safety-pilot panel's frames stopped (E2E timeout), went invalid or failed their check: its
+    triggers count as released, and the disengage says why"""
+    EXP_STATION_LOST = 14
+    """the same for the experimenter station's frames"""
 
 
 #: disengage reasons that latch FAULT_LATCHED until an experimenter reset (IL-12)
@@ -79,7 +84,8 @@ LATCHING = frozenset({Reason.COMMAND_STALE, Reason.COMMAND_E2E_FAILED,
 
 #: when several disengage conditions hold in one tick, the first of these is reported (IL-14)
 DISENGAGE_PRIORITY = (Reason.SERVO_FAULT, Reason.SP_DISCONNECT, Reason.OVERPOWERED,
-                      Reason.SP_TRIGGER_RELEASED, Reason.EXP_TRIGGER_RELEASED,
+                      Reason.SP_PANEL_LOST, Reason.SP_TRIGGER_RELEASED, Reason.EXP_STATION_LOST,
+                      Reason.EXP_TRIGGER_RELEASED,
                       Reason.CONTROLLER_HEARTBEAT_LOST, Reason.COMMAND_E2E_FAILED,
                       Reason.COMMAND_STALE)
 
@@ -118,6 +124,11 @@ class InterlockInputs(NamedTuple):
     """any fitted servo reports the safety pilot overpowering it"""
     reset_request: bool = False
     """experimenter station requests a latched-fault reset"""
+    sp_stream_lost: bool = False
+    """the safety-pilot panel's stream is not valid (timed out, invalid, an E2E failure this tick):
+    its triggers are given as released, and a disengage reports SP_PANEL_LOST"""
+    exp_stream_lost: bool = False
+    """the same for the experimenter station (EXP_STATION_LOST)"""
 
 
 class InterlockState(NamedTuple):
@@ -287,9 +298,9 @@ class Interlock:
                 elif self.overpower(op_ticks, params):
                     event = Reason.OVERPOWERED
                 elif not (sp_p and sp_r):
-                    event = Reason.SP_TRIGGER_RELEASED
+                    event = Reason.SP_PANEL_LOST if inputs.sp_stream_lost else Reason.SP_TRIGGER_RELEASED
                 elif not (ex_p and ex_r):
-                    event = Reason.EXP_TRIGGER_RELEASED
+                    event = Reason.EXP_STATION_LOST if inputs.exp_stream_lost else Reason.EXP_TRIGGER_RELEASED
                 elif not self.heartbeat_fresh(hb_age, params):
                     event = Reason.CONTROLLER_HEARTBEAT_LOST
                 elif self.e2e_failed(e2e_errors, params):
@@ -345,7 +356,7 @@ K_STATE, K_CMD_AGE, K_HB_AGE, K_MASK_LO, K_MASK_HI, K_OP_TICKS, K_INH_P, K_INH_R
 K_STATE_SIZE = 12
 # the input flags (bits of one integer)
 F_SP_PITCH, F_SP_ROLL, F_EXP_PITCH, F_EXP_ROLL, F_DISCONNECT, F_HANDS_ON, F_CMD_OK, F_CMD_E2E_ERROR, \
-    F_HEARTBEAT_OK, F_SERVO_FAULT, F_OVERPOWERED, F_RESET = (1 << i for i in range(12))
+    F_HEARTBEAT_OK, F_SERVO_FAULT, F_OVERPOWERED, F_RESET, F_SP_LOST, F_EXP_LOST = (1 << i for i in range(14))
 # the integer parameters
 P_CMD_TIMEOUT, P_E2E_LIMIT, P_E2E_WINDOW, P_HB_TIMEOUT, P_OVERPOWER, P_HANDS_ON_FIRST = range(6)
 # the output row
@@ -355,7 +366,7 @@ Q_SIZE = 13
 
 _DECLUTCHED, _ARMED, _ACTIVE, _LATCHED = 0, 1, 2, 3
 _R_NONE, _R_ENGAGED, _R_SP_REL, _R_EXP_REL, _R_DISC, _R_STALE, _R_E2E, _R_HB, _R_FAULT, _R_OVERPOWER, \
-    _R_RESET, _R_ARMED, _R_DISARMED = range(13)
+    _R_RESET, _R_ARMED, _R_DISARMED, _R_SP_LOST, _R_EXP_LOST = range(15)
 _AGE_CAP_K = _AGE_CAP
 _LOW32 = 0xFFFFFFFF
 
@@ -449,9 +460,9 @@ def interlock_tick(p, deadband_deg, s, flags, stick_pitch_deg, stick_roll_deg, o
             elif op_ticks >= p[P_OVERPOWER]:
                 event = _R_OVERPOWER
             elif not (sp_p and sp_r):
-                event = _R_SP_REL
+                event = _R_SP_LOST if flags & F_SP_LOST else _R_SP_REL
             elif not (ex_p and ex_r):
-                event = _R_EXP_REL
+                event = _R_EXP_LOST if flags & F_EXP_LOST else _R_EXP_REL
             elif not hb_fresh:
                 event = _R_HB
             elif e2e_failed:
@@ -510,7 +521,8 @@ def input_flags(inputs: InterlockInputs) -> int:
             | (F_DISCONNECT if inputs.sp_disconnect else 0) | (F_HANDS_ON if inputs.hands_on else 0)
             | (F_CMD_OK if inputs.cmd_ok else 0) | (F_CMD_E2E_ERROR if inputs.cmd_e2e_error else 0)
             | (F_HEARTBEAT_OK if inputs.heartbeat_ok else 0) | (F_SERVO_FAULT if inputs.servo_fault else 0)
-            | (F_OVERPOWERED if inputs.overpowered else 0) | (F_RESET if inputs.reset_request else 0))
+            | (F_OVERPOWERED if inputs.overpowered else 0) | (F_RESET if inputs.reset_request else 0)
+            | (F_SP_LOST if inputs.sp_stream_lost else 0) | (F_EXP_LOST if inputs.exp_stream_lost else 0))
 
 
 def inputs_from_flags(flags: int, stick_pitch_deg: float = 0.0, stick_roll_deg: float = 0.0) -> InterlockInputs:
@@ -522,7 +534,8 @@ def inputs_from_flags(flags: int, stick_pitch_deg: float = 0.0, stick_roll_deg: 
         stick_pitch_deg=stick_pitch_deg, stick_roll_deg=stick_roll_deg, cmd_ok=bool(flags & F_CMD_OK),
         cmd_e2e_error=bool(flags & F_CMD_E2E_ERROR), heartbeat_ok=bool(flags & F_HEARTBEAT_OK),
         servo_fault=bool(flags & F_SERVO_FAULT), overpowered=bool(flags & F_OVERPOWERED),
-        reset_request=bool(flags & F_RESET))
+        reset_request=bool(flags & F_RESET), sp_stream_lost=bool(flags & F_SP_LOST),
+        exp_stream_lost=bool(flags & F_EXP_LOST))
 
 
 class CompiledInterlock:

@@ -111,10 +111,11 @@ def test_a_release_disengages_within_one_frame_period():
 
 def test_preempted_safety_pilot_panel_disengages_at_its_first_repeated_frame():
     """Every genuine panel frame is REPEATED behind the rogue's 'held': the first one already reads
-    as released (any E2E failure on the panel), within one panel period (20 ms) of the release."""
+    as released (any E2E failure on the panel), within one panel period (20 ms) of the release, and
+    the interlock names the panel lost, not a release it never saw."""
     ticks, reason = _release_under("SafetyPilotPanel", "SafetyPilotPanel")
     assert ticks <= 20 + 1, ticks
-    assert reason == Reason.SP_TRIGGER_RELEASED
+    assert reason == Reason.SP_PANEL_LOST
 
 
 def test_preempted_experimenter_station_disengages_once_its_checker_is_invalid():
@@ -122,7 +123,26 @@ def test_preempted_experimenter_station_disengages_once_its_checker_is_invalid()
     checker INVALID and the stream reads as released, within four 20 ms periods."""
     ticks, reason = _release_under("ExperimenterTriggers", "ExperimenterTriggers")
     assert ticks <= 4 * 20 + 1, ticks
-    assert reason == Reason.EXP_TRIGGER_RELEASED
+    assert reason == Reason.EXP_STATION_LOST
+
+
+def test_a_stopped_crew_stream_disengages_as_lost_not_released():
+    """The panel's (or the station's) frames stop while ACTIVE, the last ones showing the triggers
+    held (a skipped real-time stretch, a pulled connector): its E2E timeout (3 periods) disengages
+    the servos, and the reason names the stream lost. Before, the interlock logged
+    SP_TRIGGER_RELEASED for a release no frame showed."""
+    for name, want in (("SafetyPilotPanel", Reason.SP_PANEL_LOST), ("ExperimenterTriggers", Reason.EXP_STATION_LOST)):
+        b = Bench()
+        b.engaged()
+        period = b.sched[name][0]
+        del b.tx[name]  # the stream stops; the triggers stay held in its last frame
+        t0 = b.k
+        for _ in range(200):
+            out = b.tick()
+            if out.state != State.ACTIVE:
+                break
+        assert out.state == State.DECLUTCHED and out.event == want, (name, out)
+        assert b.k - t0 <= 4 * period + 1, b.k - t0
 
 
 def test_start_up_frames_keep_the_power_up_inhibit():

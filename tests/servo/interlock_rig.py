@@ -317,7 +317,9 @@ _CAUSE = {
     Reason.SERVO_FAULT: dict(servo_fault=True),
     Reason.SP_DISCONNECT: dict(sp_disconnect=True),
     Reason.OVERPOWERED: dict(overpowered=True),
+    Reason.SP_PANEL_LOST: dict(sp_trig_pitch=False, sp_trig_roll=False, sp_stream_lost=True),
     Reason.SP_TRIGGER_RELEASED: dict(sp_trig_roll=False),
+    Reason.EXP_STATION_LOST: dict(exp_trig_pitch=False, exp_trig_roll=False, exp_stream_lost=True),
     Reason.EXP_TRIGGER_RELEASED: dict(exp_trig_pitch=False),
     Reason.CONTROLLER_HEARTBEAT_LOST: dict(heartbeat_ok=False),
     Reason.COMMAND_E2E_FAILED: dict(cmd_e2e_error=True),
@@ -338,7 +340,7 @@ def scenario_il_14(lock: Interlock = INTERLOCK) -> None:
             lead = {k: v for c in (first, second) if c in slow for k, v in _CAUSE[c].items()}
             if lead:
                 assert rig.tick(**lead).active, "timeouts of one tick tripped early"
-            rig.set(**_CAUSE[first], **_CAUSE[second])
+            rig.set(**{**_CAUSE[second], **_CAUSE[first]})
             out = rig.tick()
             assert out.event == first, \
                 f"{first.name} with {second.name} reported {out.event.name}"

@@ -42,7 +42,7 @@ def _stream(rng: random.Random, n: int):
     spell = "normal"
     for _ in range(n):
         if rng.random() < 0.004:
-            spell = rng.choice(("normal", "normal", "heartbeat", "command", "e2e", "overpower"))
+            spell = rng.choice(("normal", "normal", "heartbeat", "command", "e2e", "overpower", "sp_lost", "exp_lost"))
         if rng.random() < 0.002:  # the crew arms or stands down together
             value = not all(held.values())
             held = dict.fromkeys(held, value)
@@ -54,8 +54,17 @@ def _stream(rng: random.Random, n: int):
         if rng.random() < 0.05:
             pitch = rng.choice((0.0, 0.5, -0.9, 1.0, 1.0001, -3.0))
             roll = rng.choice((0.0, 0.3, 1.0, -1.2))
+        # a crew station's stream lost: its triggers read as released, now and then
+        sp_lost = spell == "sp_lost" and rng.random() < 0.5
+        exp_lost = spell == "exp_lost" and rng.random() < 0.5
+        trig = dict(held)
+        if sp_lost:
+            trig.update(sp_trig_pitch=False, sp_trig_roll=False)
+        if exp_lost:
+            trig.update(exp_trig_pitch=False, exp_trig_roll=False)
         yield InterlockInputs(
-            **held, sp_disconnect=rng.random() < 0.002, hands_on=hands_on, stick_pitch_deg=pitch,
+            **trig, sp_stream_lost=sp_lost, exp_stream_lost=exp_lost,
+            sp_disconnect=rng.random() < 0.002, hands_on=hands_on, stick_pitch_deg=pitch,
             stick_roll_deg=roll,
             cmd_ok=rng.random() < (0.3 if spell == "command" else 0.98),
             cmd_e2e_error=rng.random() < (0.5 if spell == "e2e" else 0.01),

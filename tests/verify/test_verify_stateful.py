@@ -3,7 +3,8 @@ implementation and the executable requirement table (vsis_hil.verify.reference) 
 every output of every tick must agree.
 
 Hypothesis draws each sequence as bytes, two per segment, decoded into held-input changes
-(triggers, disconnect, hand and stick, command and heartbeat frames arriving or not), pulses (an E2E
+(triggers, a crew station's stream lost, disconnect, hand and stick, command and heartbeat frames
+arriving or not), pulses (an E2E
 failure, an overpowered servo, a servo fault, a reset request) or the nominal engage procedure, each
 held for a few ticks. Bytes keep the generation cheap (10,000 sequences in seconds) and shrink
 towards idle ticks. The CI run checks 10,000 sequences and shows that they reach every state and
@@ -47,6 +48,11 @@ def decode(data: bytes) -> list[tuple]:
             out.append(({}, n, ()))
         elif kind <= 4:
             out.append(({TRIGGERS[kind - 1]: flag}, n, ()))
+        elif kind == 5 and b & 6:
+            # a crew station's stream lost (its triggers read as released) or back
+            station = ("sp_trig_pitch", "sp_trig_roll", "sp_stream_lost") if b & 2 else \
+                ("exp_trig_pitch", "exp_trig_roll", "exp_stream_lost")
+            out.append(({station[0]: flag, station[1]: flag, station[2]: not flag}, n, ()))
         elif kind == 5:
             out.append((dict.fromkeys(TRIGGERS, flag), n, ()))
         elif kind == 6:
@@ -74,7 +80,8 @@ def run_back_to_back(lock, params, data: bytes, seen: set | None = None) -> int:
     ticks = 0
     for changes, n, pulses in decode(data):
         if changes is None:
-            steps = [({**dict.fromkeys(TRIGGERS, False), "sp_disconnect": False, "hands_on": True,
+            steps = [({**dict.fromkeys(TRIGGERS, False), "sp_stream_lost": False, "exp_stream_lost": False,
+                       "sp_disconnect": False, "hands_on": True,
                        "stick_pitch_deg": 0.0, "stick_roll_deg": 0.0, "cmd_ok": True, "heartbeat_ok": True}, 1),
                      (dict.fromkeys(TRIGGERS, True), 2), ({"hands_on": False}, 1)]
         else:

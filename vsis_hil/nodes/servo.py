@@ -15,8 +15,9 @@ from operator import itemgetter
 from typing import Mapping
 
 from servo_emulator.first_order import ServoBank
-from servo_emulator.interlock import (F_CMD_E2E_ERROR, F_CMD_OK, F_DISCONNECT, F_EXP_PITCH, F_EXP_ROLL, F_HANDS_ON,
-                                      F_HEARTBEAT_OK, F_OVERPOWERED, F_RESET, F_SERVO_FAULT, F_SP_PITCH, F_SP_ROLL,
+from servo_emulator.interlock import (F_CMD_E2E_ERROR, F_CMD_OK, F_DISCONNECT, F_EXP_LOST, F_EXP_PITCH, F_EXP_ROLL,
+                                      F_HANDS_ON, F_HEARTBEAT_OK, F_OVERPOWERED, F_RESET, F_SERVO_FAULT, F_SP_LOST,
+                                      F_SP_PITCH, F_SP_ROLL,
                                       INTERLOCK, Q_ACTIVE, Q_STATE, CompiledInterlock, Interlock,
                                       InterlockOutputs, InterlockState, Reason, State, initial_state,
                                       inputs_from_flags, outputs_from_row, outputs_to_row)
@@ -145,8 +146,9 @@ class ServoNode(NodeLogic):
         return self._il.state() if self._compiled_il else self._il_py_state
 
     # -- inputs ------------------------------------------------------------------------------------
-    def _trigger_bits(self, inbox: Inbox, name: str, rec) -> tuple[bool, bool]:
-        """A trigger frame's pitch and roll triggers as the interlock must see them: fail-safe.
+    def _trigger_bits(self, inbox: Inbox, name: str, rec) -> tuple[bool, bool, bool]:
+        """A trigger frame's pitch and roll triggers as the interlock must see them, fail-safe, and
+        whether the stream is lost (the triggers read as released because of it).
 
         Before the first frame, and while the stream's E2E checker is still starting up (INIT), the
         triggers' state is unknown: they read as held, which keeps the power-up inhibit (IL-03)
@@ -154,29 +156,30 @@ class ServoNode(NodeLogic):
         VALID and fresh: a stream that stopped (E2E timeout) or went INVALID (corrupted, repeated or
         out-of-sequence frames beyond the checker's budget, as when a second sender pre-empts the
         station's frames) reads as released, and so does the safety pilot's panel in a tick with
-        any E2E failure of its frames: losing or doubting a crew station disengages.
+        any E2E failure of its frames: losing or doubting a crew station disengages, and the
+        interlock reports it as the station lost (SP_PANEL_LOST, EXP_STATION_LOST), not a release.
         """
         if rec is None:
-            return True, True
+            return True, True, False
         chk = inbox.checker(name)
         # (a checker that never saw a frame: values delivered unchecked, offline without the codec)
         if chk is not None and chk.state is not _NODATA:
             state = chk.state
             if state is _INIT:
-                return True, True
+                return True, True, False
             if state is not _VALID or not chk.fresh:
-                return False, False
+                return False, False, True
             if name == "SafetyPilotPanel":
                 errors = inbox.errors.get(name)
                 if errors and any(o is not _TIMEOUT for o in errors):
-                    return False, False
+                    return False, False, True
         ip, ir = self._ix_trig[name]
-        return bool(rec[ip]), bool(rec[ir])
+        return bool(rec[ip]), bool(rec[ir]), False
 
     def _interlock_flags(self, inbox: Inbox, sp, ex, faults: bool, overpowered: bool) -> tuple[int, float, float]:
         """The interlock's inputs of this tick: its ``F_*`` flags and the stick's two deflections."""
-        sp_p, sp_r = self._trigger_bits(inbox, "SafetyPilotPanel", sp)
-        ex_p, ex_r = self._trigger_bits(inbox, "ExperimenterTriggers", ex)
+        sp_p, sp_r, sp_lost = self._trigger_bits(inbox, "SafetyPilotPanel", sp)
+        ex_p, ex_r, ex_lost = self._trigger_bits(inbox, "ExperimenterTriggers", ex)
         st = inbox.record("Stick")
         chk = inbox.checker("Stick")
         if chk is not None and chk.state is not _NODATA and (chk.state is not _VALID or not chk.fresh):
@@ -190,7 +193,8 @@ class ServoNode(NodeLogic):
         fresh = inbox.fresh
         flags = ((F_SP_PITCH if sp_p else 0) | (F_SP_ROLL if sp_r else 0) | (F_EXP_PITCH if ex_p else 0)
                  | (F_EXP_ROLL if ex_r else 0) | (F_HANDS_ON if hands_on else 0)
-                 | (F_SERVO_FAULT if faults else 0) | (F_OVERPOWERED if overpowered else 0))
+                 | (F_SERVO_FAULT if faults else 0) | (F_OVERPOWERED if overpowered else 0)
+                 | (F_SP_LOST if sp_lost else 0) | (F_EXP_LOST if ex_lost else 0))
         if sp is not None and _value(sp[self._ix_disc], 0):
             flags |= F_DISCONNECT
         if ex is not None and _value(ex[self._ix_reset], 0):

@@ -23,9 +23,9 @@ __all__ = ["RefState", "RefOutputs", "step", "LATCHING_REASONS", "PRIORITY"]
 LATCHING_REASONS = frozenset({Reason.COMMAND_STALE, Reason.COMMAND_E2E_FAILED, Reason.CONTROLLER_HEARTBEAT_LOST,
                               Reason.SERVO_FAULT, Reason.OVERPOWERED})
 #: IL-14, in the table's order
-PRIORITY = (Reason.SERVO_FAULT, Reason.SP_DISCONNECT, Reason.OVERPOWERED, Reason.SP_TRIGGER_RELEASED,
-            Reason.EXP_TRIGGER_RELEASED, Reason.CONTROLLER_HEARTBEAT_LOST, Reason.COMMAND_E2E_FAILED,
-            Reason.COMMAND_STALE)
+PRIORITY = (Reason.SERVO_FAULT, Reason.SP_DISCONNECT, Reason.OVERPOWERED, Reason.SP_PANEL_LOST,
+            Reason.SP_TRIGGER_RELEASED, Reason.EXP_STATION_LOST, Reason.EXP_TRIGGER_RELEASED,
+            Reason.CONTROLLER_HEARTBEAT_LOST, Reason.COMMAND_E2E_FAILED, Reason.COMMAND_STALE)
 
 
 class RefState(NamedTuple):
@@ -101,8 +101,11 @@ def step(p: InterlockParams, s: RefState, i: InterlockInputs) -> tuple[RefOutput
         causes = {
             Reason.SP_DISCONNECT: i.sp_disconnect,
             Reason.OVERPOWERED: run >= p.overpower_ticks,
-            Reason.SP_TRIGGER_RELEASED: not (i.sp_trig_pitch and i.sp_trig_roll),
-            Reason.EXP_TRIGGER_RELEASED: not (i.exp_trig_pitch and i.exp_trig_roll),
+            # IL-06 / IL-07: a release, or the station's stream lost, which reads as one
+            Reason.SP_TRIGGER_RELEASED: not (i.sp_trig_pitch and i.sp_trig_roll) and not i.sp_stream_lost,
+            Reason.SP_PANEL_LOST: not (i.sp_trig_pitch and i.sp_trig_roll) and i.sp_stream_lost,
+            Reason.EXP_TRIGGER_RELEASED: not (i.exp_trig_pitch and i.exp_trig_roll) and not i.exp_stream_lost,
+            Reason.EXP_STATION_LOST: not (i.exp_trig_pitch and i.exp_trig_roll) and i.exp_stream_lost,
             Reason.CONTROLLER_HEARTBEAT_LOST: not hb_ok,
             Reason.COMMAND_E2E_FAILED: not e2e_ok,
             Reason.COMMAND_STALE: not cmd_ok,
