@@ -83,3 +83,42 @@ def test_numbers_in_exponent_form_are_numbers(tmp_path):
     assert cfg.scenario.settings_changes[0].t_s == 10.0 and cfg.scenario.settings_changes[0].value == 0.15
     with pytest.raises(ConfigError, match=r"settings_changes\[0\]\.value: ZETA_Q: expected <= 2"):
         load_config(overrides={"scenario": {"settings_changes": [{"t_s": 1, "setting": "ZETA_Q", "value": 3.0}]}})
+
+
+def _damaged_copies(tmp_path):
+    """A 2 s offline log and two damaged copies: one whose third chunk has a flipped length (the
+    file still ends with its footer) and one cut in the middle (a killed writer)."""
+    from mcap.reader import make_reader
+
+    from vsis_hil.bench.run import run_bench
+
+    res = run_bench(load_config(overrides={"scenario": {"duration_s": 2.0}, "deployment": {"mode": "offline"},
+                                           "logging": {"chunk_seconds": 0.25}}), tmp_path / "run", figures=False)
+    good = res.mcap_path.read_bytes()
+    with open(res.mcap_path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) >= 3
+    bad = bytearray(good)
+    at = chunks[2].chunk_start_offset
+    bad[at + 1 + 2] ^= 0x10  # the chunk record's length, third byte
+    (tmp_path / "damaged.mcap").write_bytes(bytes(bad))
+    (tmp_path / "cut.mcap").write_bytes(good[: chunks[2].chunk_start_offset + 100])
+    return tmp_path / "damaged.mcap", tmp_path / "cut.mcap", at
+
+
+def test_a_damaged_log_is_corrupt_not_truncated(tmp_path, capsys):
+    """A complete file with a damaged record inside was reported TRUNCATED (writer killed) and
+    replayed in part with exit status 0. Now log info and replay refuse it, naming the byte;
+    --salvage reads what comes before the damage and says so; a cut file is still TRUNCATED."""
+    damaged, cut, at = _damaged_copies(tmp_path)
+    for argv in (["log", "info", str(damaged)], ["replay", "frames", str(damaged), "--interface", "virtual", "--afap"]):
+        rc = cli.main(argv)
+        err = capsys.readouterr().err
+        assert rc == 1 and f"error: {damaged}: corrupt: the record at byte {at} is damaged" in err, (argv, err)
+        assert "Traceback" not in err
+    assert cli.main(["log", "info", str(damaged), "--salvage"]) == 0
+    assert f"status:    CORRUPT at byte {at}" in capsys.readouterr().out
+    assert cli.main(["replay", "frames", str(damaged), "--interface", "virtual", "--afap", "--salvage"]) == 0
+    assert f"warning: {damaged}: corrupt at byte {at}; replaying the" in capsys.readouterr().err
+    assert cli.main(["log", "info", str(cut)]) == 0
+    assert "status:    TRUNCATED (no footer" in capsys.readouterr().out

@@ -10,7 +10,9 @@ EXAMPLES = """examples:
   vsis-hil log info run.mcap            topics, counts, rates, duration, E2E faults
   vsis-hil log info run.mcap --json     the same as one JSON document
   vsis-hil log export run.mcap --to candump   the raw frames as a candump log (asc, blf, trc, csv, mat)
-A file whose writer was killed is read up to its last complete chunk and reported TRUNCATED.
+A file whose writer was killed is read up to its last complete chunk and reported TRUNCATED; a
+file written to its end but damaged inside is refused as corrupt, naming the byte (--salvage reads
+what comes before the damage and reports it CORRUPT).
 """
 
 
@@ -21,6 +23,8 @@ def register_cli(subparsers) -> None:
     info = log_sub.add_parser("info", help="summarise a log", epilog=EXAMPLES,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     info.add_argument("file", metavar="FILE", help="MCAP file (complete or truncated)")
+    info.add_argument("--salvage", action="store_true",
+                      help="a file damaged inside: summarise what comes before the damage")
     add_json_flag(info)
     info.set_defaults(func=_info)
     from vsis_hil.replay.cli import register_export
@@ -31,5 +35,5 @@ def register_cli(subparsers) -> None:
 def _info(args) -> CommandResult:
     from vsis_hil.mcaplog.info import format_summary, summarize
 
-    data = summarize(args.file)
+    data = summarize(args.file, salvage=args.salvage)
     return CommandResult(data=data, text=format_summary(data))

@@ -39,9 +39,11 @@ def _status_ok(value: Any) -> bool:
     return value == 0
 
 
-def summarize(path: str | os.PathLike) -> dict[str, Any]:
-    """One pass over the log; a JSON-able summary (see ``vsis-hil log info --json``)."""
-    log = McapLog(path)
+def summarize(path: str | os.PathLike, *, salvage: bool = False) -> dict[str, Any]:
+    """One pass over the log; a JSON-able summary (see ``vsis-hil log info --json``). A file
+    damaged inside is refused (:class:`~vsis_hil.errors.InputFileError` naming the byte) unless
+    ``salvage``, which summarises what comes before the damage."""
+    log = McapLog(path, salvage=salvage)
     topics: dict[str, TopicSummary] = {}
     by_channel: dict[int, TopicSummary] = {}
     schemas: dict[int, Schema] = {}
@@ -103,6 +105,7 @@ def summarize(path: str | os.PathLike) -> dict[str, Any]:
     return {
         "file": log.path,
         "truncated": log.truncated,
+        "corrupt_at": log.corrupt_at,
         "file_bytes": log.file_bytes,
         "recovered_bytes": log.recovered_bytes,
         "messages": total,
@@ -152,7 +155,10 @@ def format_summary(info: dict[str, Any]) -> str:
     """The readable form of :func:`summarize`'s result."""
     from vsis_hil.cliutil import table
 
-    if info["truncated"]:
+    if info.get("corrupt_at") is not None:
+        state = (f"CORRUPT at byte {info['corrupt_at']} (the file has its footer: damaged, not cut); "
+                 f"shown: the {info['recovered_bytes']} of {info['file_bytes']} bytes before the damage")
+    elif info["truncated"]:
         state = (f"TRUNCATED (no footer: writer killed or still writing); recovered "
                  f"{info['recovered_bytes']} of {info['file_bytes']} bytes")
     else:

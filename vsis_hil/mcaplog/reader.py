@@ -118,22 +118,55 @@ class McapLog:
     recovered_bytes : int
         Bytes up to the end of the last complete record (``file_bytes`` for a complete file).
     complete : bool
-        The file ends with a footer and the closing magic.
+        The file ends with a footer and the closing magic, reached record by record.
+    corrupt_at : int or None
+        The file ends with a footer and the closing magic, but the records from the start do not
+        lead there: the record at this byte offset is damaged (a flipped length, overwritten
+        bytes). None for a complete or a truncated file.
+    salvage : bool
+        Read a corrupt file's records before the damage (``corrupt_at``) instead of refusing it.
     """
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike, *, salvage: bool = False) -> None:
         self.path = os.fspath(path)
+        self.salvage = salvage
         try:
             with open(self.path, "rb") as f:
                 self.file_bytes = os.fstat(f.fileno()).st_size
                 self.complete, self.recovered_bytes = self._scan(f)
+                self.corrupt_at = None if self.complete else self._damage(f)
         except OSError as err:
             raise InputFileError(f"{self.path}: cannot read: {err.strerror or err}") from err
 
     @property
     def truncated(self) -> bool:
         """The file has no footer: its writer was killed (or is still writing)."""
-        return not self.complete
+        return not self.complete and self.corrupt_at is None
+
+    @property
+    def corrupt(self) -> bool:
+        """The file was written to its end (footer and magic) but a record in it is damaged."""
+        return self.corrupt_at is not None
+
+    def _damage(self, f: IO[bytes]) -> int | None:
+        """Where the record walk stopped, when the file nevertheless ends with a footer and the
+        closing magic (so it was not cut: it is damaged there); else None."""
+        footer_at = self.file_bytes - len(MAGIC) - (_HEADER.size + 20)
+        if footer_at <= self.recovered_bytes:
+            return None
+        f.seek(self.file_bytes - len(MAGIC))
+        if f.read(len(MAGIC)) != MAGIC:
+            return None
+        f.seek(footer_at)
+        opcode, length = _HEADER.unpack(f.read(_HEADER.size))
+        return self.recovered_bytes if opcode == Opcode.FOOTER and length == 20 else None
+
+    def _refuse_corrupt(self) -> None:
+        if self.corrupt_at is not None and not self.salvage:
+            raise InputFileError(
+                f"{self.path}: corrupt: the record at byte {self.corrupt_at} is damaged, although the file was "
+                f"written to its end (it has its footer); nothing after it can be trusted. --salvage reads "
+                f"the {self.corrupt_at} bytes before it")
 
     def _scan(self, f: IO[bytes]) -> tuple[bool, int]:
         head = f.read(len(MAGIC))
@@ -161,6 +194,7 @@ class McapLog:
     def records(self, emit_chunks: bool = False) -> Iterator[Any]:
         """Every record of the readable part in file order (chunks opened unless
         ``emit_chunks``), as ``mcap.records`` objects."""
+        self._refuse_corrupt()
         limit = self.file_bytes if self.complete else self.recovered_bytes
         if limit < len(MAGIC):
             return
@@ -201,6 +235,8 @@ class McapLog:
         the magic) with one of ``opcodes``, parsed; every other record (message indexes,
         statistics, summary) is skipped by its header alone. A record running past ``end`` is the
         cut of a truncated file when ``end`` is the readable part's end, else corruption."""
+        if end is None:
+            self._refuse_corrupt()
         limit = (self.file_bytes if self.complete else self.recovered_bytes) if end is None else end
         parsers = {Opcode.CHUNK: Chunk, Opcode.MESSAGE: Message, Opcode.CHANNEL: Channel,
                    Opcode.SCHEMA: Schema}

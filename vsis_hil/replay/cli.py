@@ -99,6 +99,9 @@ def _input_arguments(p) -> None:
                    help="put the log's channel CHANNEL on bus BUS (repeatable)")
     p.add_argument("--mcap-source", choices=("auto", "raw", "decoded"), default="auto",
                    help="MCAP: replay raw frames or re-encode decoded topics (default: raw if any)")
+    p.add_argument("--salvage", action="store_true",
+                   help="MCAP damaged in the middle (it has its footer but a record is corrupt): replay "
+                        "what comes before the damage instead of refusing the file")
 
 
 def _timing_arguments(p) -> None:
@@ -127,7 +130,7 @@ def _load(args):
     from vsis_hil.replay.inputs import load_recording
 
     return load_recording(args.file, mapping=args.mapping, channel_map=_channel_map(args.map),
-                          mcap_source=args.mcap_source)
+                          mcap_source=args.mcap_source, salvage=getattr(args, "salvage", False))
 
 
 def cmd_frames(args) -> CommandResult:

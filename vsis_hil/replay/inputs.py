@@ -41,6 +41,7 @@ import csv
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping
@@ -114,7 +115,7 @@ def format_of(path: str | os.PathLike, fmt: str | None = None) -> str:
 def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
                    mapping: str | os.PathLike | Mapping | None = None,
                    channel_map: Mapping[str, str] | None = None, fmt: str | None = None,
-                   mcap_source: str = "auto") -> Recording:
+                   mcap_source: str = "auto", salvage: bool = False) -> Recording:
     """Read and check a whole recording.
 
     Parameters
@@ -147,9 +148,13 @@ def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
     if kind == "mcap":
         from vsis_hil.mcaplog.reader import McapLog
 
-        frames, encoded = read_mcap_frames(path, protocol, mcap_source)
+        frames, encoded = read_mcap_frames(path, protocol, mcap_source, salvage=salvage)
         channels = resolve_channels(frames, protocol, channel_map, path) if not encoded else {}
-        return Recording(path, kind, frames, encoded, channels, truncated=McapLog(path).truncated)
+        log = McapLog(path, salvage=salvage)
+        if log.corrupt:
+            print(f"warning: {path}: corrupt at byte {log.corrupt_at}; replaying the {len(frames)} frames before "
+                  f"it (--salvage)", file=sys.stderr)
+        return Recording(path, kind, frames, encoded, channels, truncated=log.truncated or log.corrupt)
     if kind == "yaml":
         if mapping is not None:
             raise InputFileError(f"{path}: a mapping file is the recording itself; give no "
@@ -300,7 +305,8 @@ def _check_times(path: str, frames: list, unit: str) -> None:
 
 
 # ---------------------------------------------------------------- MCAP
-def read_mcap_frames(path: str, protocol: Protocol, source: str = "auto") -> tuple[list, bool]:
+def read_mcap_frames(path: str, protocol: Protocol, source: str = "auto", *,
+                     salvage: bool = False) -> tuple[list, bool]:
     """Frames of a bench MCAP log at their log times (s); ``encoded`` is True when they were
     encoded from decoded topics because the file has no raw frames (or ``source="decoded"``).
 
@@ -313,7 +319,7 @@ def read_mcap_frames(path: str, protocol: Protocol, source: str = "auto") -> tup
 
     if source not in ("auto", "raw", "decoded"):
         raise InputFileError(f"{path}: expected mcap source auto, raw or decoded, got {source!r}")
-    log = McapLog(path)
+    log = McapLog(path, salvage=salvage)
     topics = log.topics()
     raw_topics = [t for t, s in topics.items() if s.schema_name == RAW_FRAME_SCHEMA_NAME]
     if source == "raw" or (source == "auto" and raw_topics):
