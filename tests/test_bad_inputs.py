@@ -18,6 +18,7 @@ def files(tmp_path):
     (tmp_path / "adir").mkdir()
     (tmp_path / "latin1.yaml").write_bytes(b"scenario:\n  duration_s: 2\n# \xe9t\xe9\n")
     (tmp_path / "csv.csv").write_text("t_s,q\n0,0\n")
+    (tmp_path / "empty.log").write_text("")
     return tmp_path
 
 
@@ -34,6 +35,9 @@ CASES = [
     (["replay", "sensors", "{d}/csv.csv", "--mapping", "{d}/latin1.yaml"],
      "{d}/latin1.yaml: expected UTF-8 text, got byte 0xE9 at offset 28"),
     (["replay", "sensors", "{d}/csv.csv", "--mapping", "{d}/adir"], "{d}/adir: expected a mapping file, got a directory"),
+    # an empty recording: replay frames sent nothing and exited 0, the other modes refused it
+    (["replay", "frames", "{d}/empty.log", "--interface", "virtual", "--afap"], "{d}/empty.log: no frames to replay"),
+    (["replay", "commands", "{d}/empty.log"], "{d}/empty.log: no frames to replay"),
 ]
 
 

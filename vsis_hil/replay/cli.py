@@ -147,6 +147,11 @@ def cmd_frames(args) -> CommandResult:
         from vsis_hil.protocol import load_protocol
 
         rec.frames = without_messages(rec.frames, load_protocol(), args.skip)
+    if not rec.frames:  # as the other modes: an empty recording is an error, not a replay of nothing
+        from vsis_hil.errors import InputFileError
+
+        raise InputFileError(f"{rec.path}: no frames to replay"
+                             + (" (after --skip)" if args.skip else ""))
     configs = apply_bus_arguments(load_config(args.config).buses, args)
     needed = sorted(rec.counts())
     with open_buses(configs, needed) as buses:
