@@ -312,7 +312,8 @@ def read_mcap_frames(path: str, protocol: Protocol, source: str = "auto", *,
 
     The log time, not the frame's ``timestamp_s``, is the replay time base: it is the run's own
     time (wall time in real-time runs, simulated time in lock-step and offline runs), whereas
-    ``timestamp_s`` is whatever clock the interface stamped with.
+    ``timestamp_s`` is whatever clock the interface stamped with. The frames come in log-time
+    order (file order within one log time).
     """
     from vsis_hil.mcaplog.reader import McapLog
     from vsis_hil.mcaplog.schemas import RAW_FRAME_SCHEMA_NAME
@@ -325,8 +326,20 @@ def read_mcap_frames(path: str, protocol: Protocol, source: str = "auto", *,
     if source == "raw" or (source == "auto" and raw_topics):
         if not raw_topics:
             raise InputFileError(f"{path}: no raw frame topics (/can/<bus>/raw)")
-        return list(iter_mcap_raw(log, raw_topics)), False
-    return _encode_decoded_topics(path, log, topics, protocol), True
+        frames = list(iter_mcap_raw(log, raw_topics))
+        encoded = False
+    else:
+        frames = _encode_decoded_topics(path, log, topics, protocol)
+        encoded = True
+    # a bench log holds each block's frames bus by bus, so file order runs back in time at every
+    # switch (by up to a block, about a second); replay goes by log time. The sort is stable: the
+    # frames of one tick keep their order
+    frames.sort(key=_log_time)
+    return frames, encoded
+
+
+def _log_time(msg: can.Message) -> float:
+    return msg.timestamp
 
 
 def iter_mcap_raw(log, topics: Iterable[str]) -> Iterator[can.Message]:
