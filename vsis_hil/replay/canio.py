@@ -94,7 +94,9 @@ class McapWriter(MessageWriter):
 
 
 class McapReader(MessageReader):
-    """Iterate the raw frames of a bench MCAP log (a python-can ``MessageReader``)."""
+    """Iterate the raw frames of a bench MCAP log (a python-can ``MessageReader``), in log-time
+    order: the file holds each block's frames bus by bus, so the frames are read whole and sorted
+    (stable: each bus keeps its order), about 240 bytes a frame in memory."""
 
     def __init__(self, file: Any, bus_name: str | None = None, **kwargs: Any) -> None:
         from vsis_hil.mcaplog.reader import McapLog
@@ -115,7 +117,11 @@ class McapReader(MessageReader):
             topics = [t for t in topics if t == f"/can/{self._bus_name}/raw"]
             if not topics:
                 raise InputFileError(f"{self._log.path}: no raw frames of bus {self._bus_name!r}")
-        yield from iter_mcap_raw(self._log, topics)
+        yield from sorted(iter_mcap_raw(self._log, topics), key=_log_time)
 
     def stop(self) -> None:
         """Nothing to release: every read opens and closes the file."""
+
+
+def _log_time(msg: can.Message) -> float:
+    return msg.timestamp
