@@ -26,3 +26,25 @@ def test_an_mcap_recording_is_in_log_time_order(tmp_path):
         want = [(i, d) for _, b, i, d in in_file if b == bus]
         got = [(m.arbitration_id, m.data.hex()) for m in rec.frames if m.channel == bus]
         assert got == want, bus
+
+
+def test_sensors_replay_with_nothing_to_compare_says_so_and_plots(tmp_path, capsys):
+    """A recording without the frames the replay compares (here: no SurfaceCmd): the report says
+    nothing was compared instead of 'differs from the recording', and --plot writes its figure
+    (it raised 'Number of rows must be a positive integer, not 0')."""
+    from vsis_hil import cli
+    from vsis_hil.protocol import load_protocol
+
+    assert cli.main(["replay", "synth", "--out", str(tmp_path), "--duration", "1", "--formats", "candump"]) == 0
+    cmd_id = f"{load_protocol().message('SurfaceCmd').frame_id:03X}#"
+    lines = (tmp_path / "flight.log").read_text().splitlines()
+    kept = [ln for ln in lines if cmd_id not in ln]
+    assert len(kept) < len(lines)
+    (tmp_path / "nocmd.log").write_text("\n".join(kept) + "\n")
+    capsys.readouterr()
+    png = tmp_path / "cmp.png"
+    assert cli.main(["replay", "sensors", str(tmp_path / "nocmd.log"), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "nothing compared: no tick has both a live and a recorded SurfaceCmd frame" in out, out
+    assert "differs from the recording" not in out
+    assert png.stat().st_size > 1000

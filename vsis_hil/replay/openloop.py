@@ -253,7 +253,15 @@ def compare(protocol: Protocol, run: Mapping[str, Any], compared: Mapping[str, S
                         "t_s": (ticks - ticks[0]) * dt_s, "recorded": recd, "live": live}
             # one count: the recorded value was itself quantised once on its way to the log
             ok &= counts <= 1.0 + 1e-9
-    return {"signals": out, "within_quantisation": bool(ok)}
+    compared = sum(v["samples"] for v in out.values())
+    return {"signals": out, "within_quantisation": bool(ok) and compared > 0, "compared_samples": compared}
+
+
+def nothing_compared(result: Mapping[str, Any]) -> str:
+    """Why a comparison has no samples, in one sentence."""
+    names = sorted({k.split(".", 1)[0] for k in result["signals"]})
+    return (f"nothing compared: no tick has both a live and a recorded {' / '.join(names)} frame "
+            f"(the recording has none in the window, or the live nodes sent none)")
 
 
 def plot_comparison(result: Mapping[str, Any], path: str | os.PathLike, title: str) -> str:
@@ -264,6 +272,14 @@ def plot_comparison(result: Mapping[str, Any], path: str | os.PathLike, title: s
     import matplotlib.pyplot as plt
 
     sigs = [(k, v) for k, v in result["signals"].items() if v["samples"]]
+    if not sigs:  # nothing to compare: the figure says so rather than the command failing
+        fig, ax = plt.subplots(figsize=(8, 2.5))
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"{title}\n\n{nothing_compared(result)}", ha="center", va="center", fontsize=9,
+                wrap=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return os.fspath(path)
     fig, axes = plt.subplots(len(sigs), 2, figsize=(11, 2.2 * max(len(sigs), 1)), squeeze=False,
                              gridspec_kw={"width_ratios": [3, 1.4]})
     for row, (key, v) in zip(axes, sigs):
@@ -389,8 +405,12 @@ def format_comparison(result: Mapping[str, Any]) -> str:
     head = (f"replay {result['mode']}: {result['recording']['path']} "
             f"(live: {', '.join(result['live_nodes'])}; ticks {result['ticks'][0]}..{result['ticks'][1]} "
             f"from {result['tick_source']}; configuration: {result['config']})")
-    verdict = ("reproduces the recording within the DBC quantisation" if result["within_quantisation"]
-               else "differs from the recording by more than the DBC quantisation")
+    if not result.get("compared_samples", 1):
+        verdict = nothing_compared(result)
+    elif result["within_quantisation"]:
+        verdict = "reproduces the recording within the DBC quantisation"
+    else:
+        verdict = "differs from the recording by more than the DBC quantisation"
     text = head + "\n" + table(("signal", "samples", "rms error", "max error", "quantum",
                                 "max [counts]", "unit"), rows) + f"\n{verdict}"
     if result.get("plot"):
