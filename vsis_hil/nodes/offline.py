@@ -321,6 +321,8 @@ class OfflineRouter:
         n = len(plan) // 2
         if not n:
             return
+        if n > self._txp.max_frames or (self._plane is not None and n > self._plane.max_frames):
+            raise ValueError(f"router: {n} frames in tick {tick}, room for {self._txp.max_frames}")
         vals, self._vals = self._vals, []
         self._plan = []
         txp, plane, rec = self._txp, self._plane, self._rec
