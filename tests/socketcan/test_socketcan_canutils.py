@@ -142,6 +142,16 @@ def heartbeats(bus, node: str):
     return bus.send_periodic(frames, (codec.cycle_time_ms or 100) / 1000.0)
 
 
+def canplay_pairs(pairs, path, iface: str = "vcan0", step_s: float = 0.010) -> None:
+    """``canplayer`` the pairs of frames, each pair at once, one pair every ``step_s``: for frames
+    that must keep a stream alive. A crew station's stream times out after three 20 ms cycles, and
+    ``cansend`` (one process per frame, about 30 ms a pair in the test VM, more under load) is too
+    slow for that."""
+    lines = [f"({k * step_s:.6f}) {iface} {f}" for k, pair in enumerate(pairs) for f in pair]
+    path.write_text("\n".join(lines) + "\n")
+    subprocess.run(["canplayer", "-I", str(path)], check=True, timeout=60)
+
+
 def cansend_pairs(pairs, iface: str = "vcan0") -> None:
     """``cansend`` each pair of frames at once (two processes started together), pair after pair:
     the two crew stations' frames arrive within each other's E2E timeout however slow the machine."""
@@ -204,8 +214,11 @@ def test_candump_sees_the_bench_frames_and_cantools_decodes_them(tmp_path):
 # -- cansend arms the servo emulator ------------------------------------------------------------------
 
 @socketcan_only
-@needs("cansend")
+@needs("cansend", "canplayer")
 def test_cansend_triggers_arm_the_servo_emulator_and_a_bad_crc_does_not(tmp_path):
+    """Hand-made crew frames arm the servo emulator; the safety pilot's frames with a wrong CRC do
+    not. The frames with the wrong CRC go out with ``cansend``; the streams that must stay alive
+    (the stations' frames at their cycle, within their E2E timeout) with ``canplayer``."""
     panel = PROTOCOL.message("SafetyPilotPanel")
     exp = PROTOCOL.message("ExperimenterTriggers")
     status = PROTOCOL.message("InterlockStatus")
@@ -236,13 +249,13 @@ def test_cansend_triggers_arm_the_servo_emulator_and_a_bad_crc_does_not(tmp_path
                     for ke, kp in zip(exp_counters, panel_counters)]
 
         # power-up: both stations report their triggers released (clears the power-up inhibit)
-        cansend_pairs(pairs(released, range(0, 4), range(0, 4)))
+        canplay_pairs(pairs(released, range(0, 4), range(0, 4)), tmp_path / "released.log")
         # both press both triggers; the safety pilot's frames carry a wrong CRC
         cansend_pairs(pairs(held, range(4, 8), range(4, 8), corrupt_panel=True))
         before = armed_flags(0.5)
         assert before and all(s == (0, 0, 0) for s in before)
         # the same frames with the right CRC (the panel's counter goes on from its last valid frame)
-        cansend_pairs(pairs(held, range(8, 12), range(4, 8)))
+        canplay_pairs(pairs(held, range(8, 12), range(4, 8)), tmp_path / "held.log")
         after = armed_flags(0.5)
         assert (1, 1, 1) in after  # ARMED, pitch and roll
     finally:
