@@ -83,7 +83,8 @@ class FrameRecorder:
     """
 
     __slots__ = ("_sink", "bus_index", "buses", "_pool", "_block", "_n", "_cap", "_records",
-                 "dropped", "recorded", "_extra", "_max_extra", "_opened", "handoff_s", "_pack", "_since")
+                 "dropped", "recorded", "_extra", "_max_extra", "_opened", "handoff_s", "_pack", "_since",
+                 "_view", "_view_of")
 
     def __init__(self, sink, buses: Sequence[str], pool, *, max_blocks: int | None = None,
                  handoff_s: float = 0.25) -> None:
@@ -103,6 +104,9 @@ class FrameRecorder:
         self.handoff_s = handoff_s
         self._pack = RECORD.pack_into
         self._since = 0
+        #: :meth:`reserve`'s byte view of the current block, and the block it views
+        self._view = None
+        self._view_of = None
 
     def _new_block(self) -> bytearray | None:
         block = self._pool()
@@ -144,7 +148,9 @@ class FrameRecorder:
             block = self._block = self._new_block()
             if block is None:
                 return None
-        return np.frombuffer(block, dtype=np.uint8), self._n
+        if self._view_of is not block:
+            self._view, self._view_of = np.frombuffer(block, dtype=np.uint8), block
+        return self._view, self._n
 
     def commit(self, k: int, by_bus: Sequence[int]) -> None:
         """``k`` frames written after :meth:`reserve`, ``by_bus[i]`` of them on bus ``i``."""

@@ -28,9 +28,10 @@ from typing import Callable, Mapping
 import numpy as np
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger
+from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger, send_schedule
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
+from vsis_hil.protocol.codec import TxChannel
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
 
@@ -1111,9 +1112,6 @@ class ClockNode:
         except Exception:  # a DBC without one
             hb = None
         if hb is not None and hb.bus in self.buses:
-            from vsis_hil.nodes.base import send_schedule
-            from vsis_hil.protocol.codec import TxChannel
-
             self._hb = (hb.bus, TxChannel(hb), *send_schedule(protocol, hb.name, dt_s))
 
     def _send_clock(self, tick: int) -> None:

@@ -40,8 +40,8 @@ _NODATA, _INIT, _VALID, _INVALID = range(4)
 # slot configuration columns (int64)
 C_MSG, C_DLC, C_PROT, C_CRC0, C_POLL, C_MAXD, C_MINOK, C_MAXERR, C_WINDOW, C_EVENT, N_C = range(11)
 # slot state columns (int64): the checker's, then its outcome counts, then the inbox's counts
-S_STATE, S_LAST, S_OKRUN, S_RBITS, S_RLEN, S_TIMED_OUT, S_HAS_OK, S_LOST_FRAMES = range(8)
-S_COUNTS = 8  # 6 outcome counts
+S_STATE, S_LAST, S_OKRUN, S_RBITS, S_TIMED_OUT, S_HAS_OK, S_LOST_FRAMES = range(7)
+S_COUNTS = 7  # 6 outcome counts
 S_FRAMES, S_MALFORMED, S_E2E_ERRORS = S_COUNTS + 6, S_COUNTS + 7, S_COUNTS + 8
 N_S = S_COUNTS + 9
 # layout columns per field (int64): start bit, length, signed, kind (0 raw, 1 raw * scale, 2 raw * scale + offset)
@@ -50,8 +50,8 @@ L_START, L_LEN, L_SIGNED, L_KIND = range(4)
 
 # the workspaces' header (the first N_H ints of the int workspace): the sizes, then where each
 # table starts, in the int workspace (cfg ... codes) or the float workspace (tmo ... ev_vals)
-H_S, H_M, H_FMAX, H_CAP_E, H_CAP_V, H_CFG, H_ST, H_LAY, H_NF, H_TABLE, H_TOUCH, H_ERRS, H_EVS, H_CODES, \
-    F_TMO, F_STF, F_LAYF, F_LATEST, F_TVALS, F_EVALS, N_H = range(21)
+H_S, H_M, H_FMAX, H_CAP_E, H_CAP_V, H_CFG, H_ST, H_LAY, H_NF, H_TABLE, H_TOUCH, H_ERRS, H_EVS, \
+    F_TMO, F_STF, F_LAYF, F_LATEST, F_TVALS, F_EVALS, N_H = range(20)
 
 
 @njit(cache=True)
@@ -61,9 +61,8 @@ def _record(ib, cs, ss, outcome):
     ib[ss + S_COUNTS + outcome] += 1
     good = outcome == _OK or outcome == _LOST
     window = ib[cs + C_WINDOW]
+    # the last ``window`` outcomes as bits, newest lowest: their popcount is the checker's sum(recent)
     ib[ss + S_RBITS] = ((ib[ss + S_RBITS] << 1) | (0 if good else 1)) & ((1 << window) - 1)
-    if ib[ss + S_RLEN] < window:
-        ib[ss + S_RLEN] += 1
     state = ib[ss + S_STATE]
     if good:
         ib[ss + S_OKRUN] += 1
@@ -74,7 +73,6 @@ def _record(ib, cs, ss, outcome):
         if ib[ss + S_OKRUN] >= ib[cs + C_MINOK]:
             ib[ss + S_STATE] = _VALID
             ib[ss + S_RBITS] = 0
-            ib[ss + S_RLEN] = 0
     else:
         ib[ss + S_OKRUN] = 0
         if outcome == _TIMEOUT:
@@ -264,18 +262,18 @@ class FramePlane:
                  max_frames: int = 256) -> None:
         self.protocol = protocol
         names: list[str] = []
+        codecs = []
         self.msg_index: dict[str, int] = {}
         slots: list[tuple[int, str]] = []
         for i, consumes in enumerate(consumers):
-            for name in consumes:
+            for name, bus in consumes.items():
                 if name not in self.msg_index:
                     self.msg_index[name] = len(names)
                     names.append(name)
+                    codecs.append(protocol.message(name, bus))
                 slots.append((i, name))
         self.names = names
         self.slots = slots
-        codecs = [protocol.message(n, dict(consumers[i])[n]) for i, n in
-                  ((next(i for i, c in enumerate(consumers) if n in c), n) for n in names)]
         self.codecs = codecs
         n_m, n_s = len(names), len(slots)
         fmax = max([len(c.fields) for c in codecs] + [1])
@@ -298,7 +296,7 @@ class FramePlane:
         ib = self.ib
         ib[H_S], ib[H_M], ib[H_FMAX], ib[H_CAP_E], ib[H_CAP_V] = s1, m1, fmax, cap_e, cap_v
         for h, key in ((H_CFG, "cfg"), (H_ST, "st"), (H_LAY, "lay"), (H_NF, "nf"), (H_TABLE, "table"),
-                       (H_TOUCH, "touched"), (H_ERRS, "errs"), (H_EVS, "ev_slot"), (H_CODES, "codes")):
+                       (H_TOUCH, "touched"), (H_ERRS, "errs"), (H_EVS, "ev_slot")):
             ib[h] = offs_i[key]
         for h, key in ((F_TMO, "tmo"), (F_STF, "stf"), (F_LAYF, "layf"), (F_LATEST, "latest"), (F_TVALS, "tvals"),
                        (F_EVALS, "ev_vals")):
@@ -479,7 +477,7 @@ def encode_tick(ti, tf, te, table, vals, plan, n, out, codes, block, r0, tick, l
         dlc = ti[m, T_DLC]
         if ti[m, T_PROT] != 0:
             c = ti[m, T_COUNTER]
-            w = (w & ~np.int64(0xFFF)) | (np.int64(c % COUNTER_MODULO) << 8)
+            w |= np.int64(c % COUNTER_MODULO) << 8  # bits 8..11 are free: index() refuses a payload there
             ti[m, T_COUNTER] = (c + 1) % COUNTER_MODULO
             crc = ti[m, T_CRC0]
             for i in range(1, dlc):
@@ -549,6 +547,8 @@ class TxPlane:
         if m is not None:
             return m
         codec = self.protocol.message(name)
+        if codec.protected and any(sig.start < 12 for sig in codec._payload):
+            raise ValueError(f"{name}: a payload signal inside the E2E header")
         m = len(self.codecs)
         if m == self.ti.shape[0]:
             raise ValueError(f"send plane: more than {m} messages")
@@ -558,8 +558,6 @@ class TxPlane:
         self.ti[m] = (codec.dlc, int(codec.protected), crc_prefix(codec.data_id) if codec.protected else 0,
                       codec.frame_id, self.bus_index.get(codec.bus, 0), len(codec.fields), plane_m, 0)
         for f, sig in enumerate(codec._payload):
-            if any(sig.start < 12 for sig in codec._payload) and codec.protected:
-                raise ValueError(f"{name}: a payload signal inside the E2E header")
             exact_int = max(abs(sig.minimum), abs(sig.maximum)) < 2.0 ** 53
             if sig.scale == 1 and sig.offset == 0 and exact_int:
                 kind = 0
