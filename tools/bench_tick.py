@@ -63,7 +63,7 @@ def keep(cls):
         return orig(self, *a, **k)
     cls.run = ex_run
 # the real-time executive over the buses, and (where the tree has it) the one that routes the frames itself
-for cls in (rn.Executive, getattr(rn, "RoutedExecutive", None)):
+for cls in (getattr(rn, "Executive", None), getattr(rn, "RoutedExecutive", None)):
     if cls is not None:
         keep(cls)
 steps = {}

@@ -14,6 +14,7 @@ every bus frame raw and decoded, node diagnostics, events, the effective configu
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -381,8 +382,12 @@ def _in_process_only(cfg: BenchConfig) -> bool:
 
 
 def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
-    """Real time, every node in this process on in-process buses: the executive routes the frames
-    (:class:`~vsis_hil.nodes.runner.RoutedExecutive`)."""
+    """Real time on the executive: the executive routes the frames of the nodes in this process
+    (:class:`~vsis_hil.nodes.runner.RoutedExecutive`). Buses that others can reach (any interface
+    but the run's private ``vsis_local`` / ``virtual`` channels), and with an external node every
+    bus, are joined to the routing by a :class:`~vsis_hil.nodes.bridge.BusBridge`: the nodes'
+    frames go on them, and what the external nodes send comes in."""
+    from vsis_hil.nodes.bridge import BusBridge
     from vsis_hil.nodes.runner import RealtimeSettings, RoutedExecutive
 
     cfg = world.cfg
@@ -401,12 +406,31 @@ def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     def started(ns: int) -> None:
         base[0] = ns
 
-    router = OfflineRouter(world.protocol, list(make_logics(world).values()), recorder=rec, log_ns=log_ns,
-                           log=diag, dt_s=dt, mode="realtime")
-    ex = RoutedExecutive(router, duration_s=cfg.scenario.duration_s, dt_s=dt,
-                         settings=RealtimeSettings.from_config(cfg.deployment), poll=rec.poll,
-                         on_start=started, diag=diag)
-    return ex.run()
+    external = set(cfg.deployment.external)
+    bridged = [n for n, b in cfg.buses.items() if external or b.interface not in ("vsis_local", "virtual")]
+    logics = [lg for n, lg in make_logics(world).items() if n not in external]
+    router = OfflineRouter(world.protocol, logics, recorder=rec, log_ns=log_ns, log=diag, dt_s=dt, mode="realtime",
+                           wire=bool(bridged))
+    with contextlib.ExitStack() as stack:
+        bridge = None
+        if bridged:
+            buses_cfg = _private_buses(cfg.buses, uuid.uuid4().hex[:8])
+            buses = {}
+            for name in bridged:
+                bus = open_bus(name, buses_cfg[name])
+                stack.callback(bus.shutdown)
+                buses[name] = bus
+            def event(name: str, data: dict) -> None:
+                diag("/events/executive", {"event": name, **data}, router.tick)
+
+            bridge = BusBridge(router, buses, recorder=rec, log_ns=log_ns, event=event)
+            stack.callback(bridge.close)
+        ex = RoutedExecutive(router, duration_s=cfg.scenario.duration_s, dt_s=dt,
+                             settings=RealtimeSettings.from_config(cfg.deployment), poll=rec.poll,
+                             on_start=started, diag=diag, bridge=bridge,
+                             external=tuple(NODE_DBC[n] for n in cfg.deployment.external),
+                             startup_timeout_s=cfg.deployment.startup_timeout_s)
+        return ex.run()
 
 
 def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
@@ -417,7 +441,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     cfg = world.cfg
     dt = cfg.control.dt_s
     mode = cfg.deployment.mode
-    if mode == "realtime" and _in_process_only(cfg):
+    if mode == "realtime" and cfg.deployment.placement == "executive":
         return _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns)
     buses_cfg = _private_buses(cfg.buses, uuid.uuid4().hex[:8])
     external = set(cfg.deployment.external)
@@ -474,18 +498,6 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             clock = clock_for()
             try:
                 return _with_tx(LockstepExecutive(clock, list(runners.values())).run(n_ticks), clock)
-            except KeyboardInterrupt:
-                stop.set()
-                raise
-        if mode == "realtime" and one_thread:
-            from vsis_hil.nodes.runner import Executive, RealtimeSettings
-
-            try:
-                # an external node's acknowledging DBC node (a peer's heartbeat every bench node reads)
-                ext = tuple(NODE_DBC[n] for n in cfg.deployment.external)
-                return Executive(list(runners.values()), duration_s=cfg.scenario.duration_s, dt_s=dt, stop=stop,
-                                 settings=RealtimeSettings.from_config(cfg.deployment),
-                                 external=ext, startup_timeout_s=cfg.deployment.startup_timeout_s).run()
             except KeyboardInterrupt:
                 stop.set()
                 raise

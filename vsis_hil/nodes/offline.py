@@ -113,9 +113,11 @@ class OfflineRouter:
     def __init__(self, protocol: Protocol, logics: Sequence[NodeLogic], *, quantise: bool = True,
                  frame_sink: FrameSink | None = None, log: Callable[[str, dict, int], None] | None = None,
                  dt_s: float = TICK_S, mode: str = "offline", recorder=None,
-                 log_ns: Callable[[int], int] | None = None) -> None:
+                 log_ns: Callable[[int], int] | None = None, wire: bool = False) -> None:
         if recorder is not None and (frame_sink is not None or not quantise or log_ns is None):
             raise ValueError("OfflineRouter: a recorder needs quantise=True, log_ns and no frame_sink")
+        if wire and recorder is None:
+            raise ValueError("OfflineRouter: wire copies come from the compiled send side, which needs a recorder")
         self.protocol = protocol
         self.logics = list(logics)
         self.quantise = quantise
@@ -176,6 +178,15 @@ class OfflineRouter:
 
             self._txp = TxPlane(protocol, self._plane, recorder.buses)
             self._emit = self._emit_record
+        #: with ``wire``: every frame of the last send (tick or :meth:`announce`) for a bus, as
+        #: :func:`~vsis_hil.protocol.plane.encode_tick` writes them; ``wire_n`` frames
+        self.wire = self.wire_codes = None
+        self.wire_n = 0
+        if wire:
+            m = self._txp.max_frames
+            self.wire = np.zeros(8 * m, dtype=np.uint8)
+            self.wire_codes = np.zeros(m, dtype=np.int64)
+            self._aside = (np.zeros(8 * m, dtype=np.uint8), np.zeros(m, dtype=np.int64))
 
     def _apply(self, res: tuple[int, int, int], tick: int) -> None:
         """A plane call's results into the receivers' inboxes (``tick``: the frames' tick)."""
@@ -315,12 +326,35 @@ class OfflineRouter:
         plan.append(len(self._vals))
         self._vals.extend(values)
 
-    def _send_tick(self, tick: int) -> None:
-        """Encode, protect, record and hand on the tick's records (see the class docstring)."""
+    def room(self) -> int:
+        """Frames :meth:`inject` can still take for the next step."""
+        plane = self._plane
+        if plane is None:
+            return 1 << 30
+        return plane.max_frames - (self._waiting if self._txp is not None else len(self._pm))
+
+    def announce(self, state: str, tick: int = 0) -> int:
+        """Every logic's heartbeats with node state ``state`` (start-up, before the first step):
+        encoded and protected on the messages' own alive counters, recorded and counted as sent,
+        and left in :attr:`wire` for a bus; the logics here do not receive them. Returns the
+        number of frames."""
+        if self._txp is None:
+            raise ValueError("router: announce needs the compiled send side (a recorder)")
+        values = {"node_state": NODE_STATES[state]}
+        for logic, _inbox, counts in self._nodes:
+            self._counts = counts
+            for hb in logic.heartbeat_messages():
+                self._emit_record(hb, values, tick)
+        return self._send_tick(tick, deliver=False)
+
+    def _send_tick(self, tick: int, deliver: bool = True) -> int:
+        """Encode, protect, record and hand on the tick's records (see the class docstring);
+        ``deliver=False``: not to this router's logics. Returns the number of frames."""
         plan = self._plan
         n = len(plan) // 2
+        self.wire_n = 0
         if not n:
-            return
+            return 0
         if n > self._txp.max_frames or (self._plane is not None and n > self._plane.max_frames):
             raise ValueError(f"router: {n} frames in tick {tick}, room for {self._txp.max_frames}")
         vals, self._vals = self._vals, []
@@ -333,15 +367,26 @@ class OfflineRouter:
         pa = np.array(plan, dtype=np.int64)
         room = rec.reserve(n)
         block, r0 = room if room is not None else (None, 0)
-        k = txp.encode(arr, pa, n, plane.frames if plane is not None else txp._no_block, plane.codes
-                       if plane is not None else pa, block, r0, tick, self._log_ns(tick), time.time_ns())
+        if not deliver:
+            out, codes = self._aside if self.wire is not None else (np.zeros(8 * n, dtype=np.uint8),
+                                                                    np.zeros(n, dtype=np.int64))
+        elif plane is not None:
+            out, codes = plane.frames, plane.codes
+        else:
+            out, codes = txp._no_block, pa
+        k = txp.encode(arr, pa, n, out, codes, block, r0, tick, self._log_ns(tick), time.time_ns(),
+                       self.wire, self.wire_codes)
         if k < 0:
             self._raise_refused(plan, vals, -k - 1)
         if room is not None:
             rec.commit(n, txp.by_bus.tolist())
         else:
             rec.drop(txp.by_bus.tolist())
-        self._waiting = k
+        if deliver:
+            self._waiting = k
+        if self.wire is not None:
+            self.wire_n = n
+        return n
 
     def _raise_refused(self, plan: list[int], vals: list, j: int) -> None:
         """The codec's error for the first frame from ``j`` on the compiled encoder refused."""

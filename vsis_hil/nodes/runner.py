@@ -893,92 +893,6 @@ class _PacedLoop:
                                        "compute_mean_us": float(comp.mean()) / 1e3})
 
 
-class Executive(_PacedLoop):
-    """Several nodes on one real-time loop: a cyclic executive, as HIL rigs run models on one core.
-
-    Every tick steps each node in turn (frames still go over the buses), so in one Python process
-    the nodes do not fight over the interpreter lock the way one thread per node does. The loop is
-    :class:`_PacedLoop`'s. Each node's timing records the lateness of its own slot (the scheduled
-    tick plus the nodes stepped before it) and its compute time; :attr:`timing` holds the whole
-    tick's.
-    """
-
-    def __init__(self, runners: list[BusRunner], *, duration_s: float, dt_s: float = TICK_S,
-                 stop: threading.Event | None = None, spin_s: float | None = None,
-                 settings: RealtimeSettings | None = None, diag_every_ticks: int = 1000,
-                 external: tuple[str, ...] = (), startup_timeout_s: float = 20.0) -> None:
-        self.runners = list(runners)
-        self.external = tuple(external)
-        self.startup_timeout_s = startup_timeout_s
-        self._init_loop(duration_s=duration_s, dt_s=dt_s, stop=stop, spin_s=spin_s, settings=settings,
-                        diag_every_ticks=diag_every_ticks)
-
-    def _started(self, t0_ns: int) -> None:
-        for r in self.runners:
-            r.loop_t0_ns = t0_ns
-
-    def _tick(self, k: int, scheduled: int, deadline: int, t_tick: int) -> int:
-        now_ns = time.monotonic_ns
-        t0 = t_tick
-        for r in self.runners:
-            r.realtime_tick(k)
-            t1 = now_ns()
-            rt_ = r.timing
-            rt_.add(t0 - scheduled, t1 - t0, k)
-            if t1 > deadline:
-                rt_.misses += 1
-            t0 = t1
-        return t0
-
-    def _skipped(self, n: int) -> None:
-        for r in self.runners:
-            r.timing.skipped += n
-
-    def _diag(self, topic: str, data: dict) -> None:
-        if self.runners:
-            self.runners[0]._diag(topic, data)
-
-    def run(self) -> dict[str, dict]:
-        try:
-            for r in self.runners:
-                r._heartbeat("WAITING")
-            if self.external:
-                self.wait_for_external()
-            self._loop()
-        finally:
-            out = {r.logic.name: r.finish_summary() for r in self.runners}
-        out["executive"] = {"timing": self.timing.summary(), "scheduler": self.scheduler}
-        return out
-
-    def wait_for_external(self) -> None:
-        """Announce the nodes until every external DBC node (a servo box in its own process) has
-        sent a heartbeat, so the scenario's time line starts with everyone on the bus. What
-        arrives meanwhile is start-up traffic and is dropped."""
-        want = {0x700 + NODE_IDS[n] for n in self.external}
-        names = {0x700 + NODE_IDS[n]: n for n in self.external}
-        deadline = time.monotonic() + self.startup_timeout_s
-        next_hb = 0.0
-        while want:
-            now = time.monotonic()
-            if now > deadline:
-                raise NodeError(f"executive: no heartbeat from {', '.join(sorted(names[i] for i in want))} "
-                                f"within {self.startup_timeout_s:g} s (is the external node running on these buses?)")
-            if self.stop.is_set():
-                raise NodeError("executive: stopped before start-up completed")
-            if now >= next_hb:
-                for r in self.runners:
-                    r._heartbeat("WAITING")
-                next_hb = now + 0.05
-            for r in self.runners:
-                for bus in r.buses.values():
-                    msg = bus.recv(timeout=0.005)
-                    while msg is not None:
-                        want.discard(msg.arbitration_id)
-                        msg = bus.recv(timeout=0.0)
-        for r in self.runners:
-            r.discard_pending()
-
-
 class RoutedExecutive(_PacedLoop):
     """The real-time executive of a bench whose every node is in this process on in-process buses.
 
@@ -993,6 +907,12 @@ class RoutedExecutive(_PacedLoop):
     before the first node and their encoding after the last count in the tick's :attr:`timing`
     only.
 
+    With a ``bridge`` (:class:`~vsis_hil.nodes.bridge.BusBridge`) the routing is joined to buses:
+    each tick starts by taking what arrived from outside the process (a servo box in its own
+    process, a real device) into the router, and ends by putting the tick's frames on their buses.
+    Before the loop the executive announces its nodes until every DBC node in ``external`` has sent
+    a heartbeat (within ``startup_timeout_s``).
+
     ``poll`` is called once per tick after the nodes (the log recorder's hand-off);
     ``on_start(t0_ns)`` when the loop starts, with tick 0's time on the Unix epoch.
     """
@@ -1001,8 +921,12 @@ class RoutedExecutive(_PacedLoop):
                  spin_s: float | None = None, settings: RealtimeSettings | None = None,
                  diag_every_ticks: int = 1000, poll: Callable[[], None] | None = None,
                  on_start: Callable[[int], None] | None = None,
-                 diag: Callable[[str, dict, int], None] | None = None) -> None:
+                 diag: Callable[[str, dict, int], None] | None = None, bridge=None,
+                 external: tuple[str, ...] = (), startup_timeout_s: float = 20.0) -> None:
         self.router = router
+        self.bridge = bridge
+        self.external = tuple(external)
+        self.startup_timeout_s = startup_timeout_s
         self._poll = poll
         self._on_start = on_start
         self._log = diag
@@ -1023,8 +947,13 @@ class RoutedExecutive(_PacedLoop):
         router.tick = k
         self._tick_now = k
         marks = self._marks
+        bridge = self.bridge
         try:
+            if bridge is not None:
+                bridge.take(k)
             router.step(marks, time.monotonic_ns)
+            if bridge is not None:
+                bridge.send_wire()
         except NodeError:
             raise
         except Exception as err:
@@ -1050,12 +979,17 @@ class RoutedExecutive(_PacedLoop):
 
     def run(self) -> dict[str, dict]:
         try:
+            if self.bridge is not None and self.external:
+                self.bridge.wait_for(self.external, self.startup_timeout_s, self.stop)
             self._loop()
         finally:
             out = self.router.finish()
             for logic, nt in zip(self.router.logics, self.node_timing):
                 out[logic.name]["timing"] = nt.summary()
-        out["executive"] = {"timing": self.timing.summary(), "scheduler": self.scheduler, "routing": "in-process"}
+        out["executive"] = {"timing": self.timing.summary(), "scheduler": self.scheduler,
+                            "routing": "in-process" if self.bridge is None else "in-process, bridged to the buses"}
+        if self.bridge is not None:
+            out["executive"]["bridge"] = self.bridge.summary()
         return out
 
 

@@ -431,6 +431,13 @@ T_DLC, T_PROT, T_CRC0, T_ID, T_BUS, T_NF, T_PLANE, T_COUNTER, N_T = range(9)
 E_START, E_LEN, E_KIND = range(3)
 #: one recorded frame in a recorder block (:data:`vsis_hil.mcaplog.recorder.RECORD`): offsets
 R_TICK, R_LOG, R_WALL, R_ID, R_BUS, R_FLAGS, R_DLC, R_DATA, R_SIZE = 0, 8, 16, 24, 28, 29, 30, 32, 96
+#: a wire code (:func:`encode_tick`'s ``wcode``): frame id in bits 0..11, dlc from bit 12, bus index from 16
+WIRE_DLC_SHIFT, WIRE_BUS_SHIFT = 12, 16
+
+
+def wire_fields(code: int) -> tuple[int, int, int]:
+    """``(frame id, dlc, bus index)`` of a wire code."""
+    return code & 0xFFF, (code >> WIRE_DLC_SHIFT) & 0xF, code >> WIRE_BUS_SHIFT
 
 
 @njit(cache=True)
@@ -440,12 +447,15 @@ def _put_i64(buf, o, v):
 
 
 @njit(cache=True)
-def encode_tick(ti, tf, te, table, vals, plan, n, out, codes, block, r0, tick, log_ns, wall_ns, by_bus):
+def encode_tick(ti, tf, te, table, vals, plan, n, out, codes, block, r0, tick, log_ns, wall_ns, by_bus, wire,
+                wcode):
     """Encode the ``n`` frames of ``plan`` (per frame: message index, offset of its values in
     ``vals``) as the codec's ``encode_record`` does, with each message's alive counter and CRC;
     append each frame with a receiver to ``out`` / ``codes`` (the frame plane's delivery buffer),
     and write every frame as a recorder record into ``block`` from record ``r0`` (none when
-    ``block`` is empty); ``by_bus`` counts the frames per bus.
+    ``block`` is empty); ``by_bus`` counts the frames per bus. With a non-empty ``wire`` every
+    frame also goes there for a bus (frame ``j``'s bytes at ``8 j``, ``wcode[j]`` its id, dlc and
+    bus index: :func:`wire_fields`).
 
     Returns the number of frames for the plane, or ``-(j + 1)`` when frame ``j`` has a value out of
     its range (or not finite): nothing of frame ``j`` or later is sent then, the caller raises the
@@ -508,6 +518,11 @@ def encode_tick(ti, tf, te, table, vals, plan, n, out, codes, block, r0, tick, l
                 block[ro + R_DATA + i] = (w >> (8 * i)) & 0xFF
             for i in range(dlc, 64):
                 block[ro + R_DATA + i] = 0
+        if wire.shape[0] > 0:
+            o = 8 * j
+            for i in range(8):
+                wire[o + i] = (w >> (8 * i)) & 0xFF if i < dlc else 0
+            wcode[j] = ti[m, T_ID] | (dlc << WIRE_DLC_SHIFT) | (ti[m, T_BUS] << WIRE_BUS_SHIFT)
         by_bus[ti[m, T_BUS]] += 1
     return k
 
@@ -539,7 +554,7 @@ class TxPlane:
         # the kernel's load (or first compile) now, not in a real-time loop's first tick
         nothing = np.zeros(0, dtype=np.int64)
         encode_tick(self.ti, self.tf, self.te, self.table, np.zeros(0), nothing, 0, self._no_block, nothing,
-                    self._no_block, 0, 0, 0, 0, self.by_bus)
+                    self._no_block, 0, 0, 0, 0, self.by_bus, self._no_block, nothing)
 
     def index(self, name: str) -> int:
         """The message's row (added at its first frame)."""
@@ -576,7 +591,12 @@ class TxPlane:
         return int(self.ti[m, T_COUNTER])
 
     def encode(self, vals: np.ndarray, plan: np.ndarray, n: int, out: np.ndarray, codes: np.ndarray,
-               block: np.ndarray | None, r0: int, tick: int, log_ns: int, wall_ns: int) -> int:
+               block: np.ndarray | None, r0: int, tick: int, log_ns: int, wall_ns: int,
+               wire: np.ndarray | None = None, wcode: np.ndarray | None = None) -> int:
+        """:func:`encode_tick` with this plane's tables (``wire``/``wcode`` None: no wire copy)."""
         self.by_bus[:] = 0
+        if wire is None:
+            wire, wcode = self._no_block, codes
         return encode_tick(self.ti, self.tf, self.te, self.table, vals, plan, n, out, codes,
-                           self._no_block if block is None else block, r0, tick, log_ns, wall_ns, self.by_bus)
+                           self._no_block if block is None else block, r0, tick, log_ns, wall_ns, self.by_bus,
+                           wire, wcode)

@@ -1,0 +1,138 @@
+#!/usr/bin/env python3
+"""The HIL placement in real time: the servo emulators in their own process, every other node on
+the bench's executive, over a real inter-process bus; against a baseline revision in the same run.
+
+    python tools/bench_hil.py --interface udp_multicast [--duration 20] [--repeat 3] [--baseline REV]
+
+udp_multicast only inside a private loopback-only network namespace
+(``VSIS_LOOPBACK_NS=1 loopback-ns python tools/bench_hil.py ...``); socketcan on a vcan0/vcan1
+(``vcan-vm python tools/bench_hil.py --interface socketcan ...``). Each run starts
+``vsis-hil node servo`` with the shipped ``hil`` preset (its buses moved to the interface), runs
+the bench on the preset for ``--duration`` s, and reports:
+
+- the executive's loop: deadline misses, lateness p99, tick compute p50 / p99, skipped ticks;
+- the servo box's own loop: its deadline misses;
+- watchdog trips: the servo interlock's transitions for a stale or failed command, a lost
+  controller heartbeat or a lost crew stream (the bus or a loop too late, never the scenario),
+  and the time the servos were engaged;
+- the log's status.
+
+``--baseline REV`` checks REV out into a temporary worktree and alternates its runs with the
+current tree's; the table gives min / median of the repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SNIPPET = r"""
+import json, subprocess, sys, tempfile, time
+from pathlib import Path
+import yaml
+iface, duration = sys.argv[1], float(sys.argv[2])
+from vsis_hil.bench.run import run_bench
+from vsis_hil.config import load_config, resolve_config_path
+from vsis_hil.mcaplog.reader import McapLog
+data = yaml.safe_load(resolve_config_path("hil").read_text())
+if iface == "udp_multicast":
+    data["buses"] = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.21", "kwargs": {"port": 43521}},
+                     "sim": {"interface": "udp_multicast", "channel": "239.74.163.22", "kwargs": {"port": 43522}}}
+else:
+    data["buses"] = {"fbw": {"interface": "socketcan", "channel": "vcan0"},
+                     "sim": {"interface": "socketcan", "channel": "vcan1"}}
+data["scenario"]["duration_s"] = duration
+data["deployment"]["startup_timeout_s"] = 60.0
+with tempfile.TemporaryDirectory() as tmp:
+    tmp = Path(tmp)
+    cfg_path = tmp / "hil.yaml"
+    cfg_path.write_text(yaml.safe_dump(data))
+    servo = subprocess.Popen([sys.executable, "-m", "vsis_hil", "node", "servo", "--config", str(cfg_path),
+                              "--duration", str(duration + 15), "--log", str(tmp / "servo.mcap"),
+                              "--summary", str(tmp / "servo.json")],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        res = run_bench(load_config(cfg_path), tmp / "run", figures=False)
+    finally:
+        servo.terminate()
+        _, err = servo.communicate(timeout=60)
+    sv = json.loads((tmp / "servo.json").read_text()) if (tmp / "servo.json").exists() else {}
+    events = [m.data for m in McapLog(tmp / "servo.mcap").messages(topics=["/events/servo"])
+              if m.data.get("name") == "interlock"]
+ex = res.summary.get("executive", {}).get("timing", {})
+watchdogs = {"COMMAND_STALE", "COMMAND_E2E_FAILED", "CONTROLLER_HEARTBEAT_LOST", "SP_PANEL_LOST", "EXP_STATION_LOST"}
+trips = [e["reason"] for e in events if e.get("reason") in watchdogs]
+timing = sv.get("timing", {})
+print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "late_p99_us": ex.get("jitter_p99_us", 0.0),
+                  "compute_p50_us": ex.get("compute_p50_us", 0.0), "compute_p99_us": ex.get("compute_p99_us", 0.0),
+                  "skipped": ex.get("ticks_skipped", 0), "servo_miss_pct": 100 * timing.get("deadline_miss_rate", 0.0),
+                  "trips": trips, "engaged_s": sv.get("active_s", 0.0),
+                  "log_status": res.summary.get("log", {}).get("status", "n/a"),
+                  "routing": res.summary.get("executive", {}).get("routing", "over the buses")}))
+"""
+
+
+def measure(tree: Path, iface: str, duration: float) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, "-c", SNIPPET, iface, str(duration)], cwd=tree, env=env,
+                         capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"{tree}: failed\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--interface", choices=("udp_multicast", "socketcan"), default="udp_multicast")
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds per run")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", help="git revision to compare against (checked out into a temporary worktree)")
+    args = ap.parse_args()
+    if args.interface == "udp_multicast" and os.environ.get("VSIS_LOOPBACK_NS") != "1":
+        raise SystemExit("udp_multicast runs only inside a loopback-only network namespace: "
+                         "VSIS_LOOPBACK_NS=1 loopback-ns python tools/bench_hil.py ...")
+    if args.interface == "socketcan" and not Path("/sys/class/net/vcan0").exists():
+        raise SystemExit("no vcan0 here: run it under vcan-vm (or after `vsis-hil vcan up`)")
+    trees = {"current": ROOT}
+    tmp = None
+    if args.baseline:
+        tmp = tempfile.mkdtemp(prefix="vsis-baseline-")
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", tmp, args.baseline], check=True)
+        trees = {f"baseline {args.baseline}": Path(tmp), "current": ROOT}
+    try:
+        for tree in trees.values():  # a fresh checkout compiles its kernels first: not in a timed run
+            measure(tree, args.interface, 2.0)
+        results: dict[str, list[dict]] = {}
+        for _ in range(args.repeat):
+            for label, tree in trees.items():
+                results.setdefault(label, []).append(measure(tree, args.interface, args.duration))
+        print(f"HIL preset over {args.interface}, {args.duration:g} s, {args.repeat} repeats (min / median); "
+              f"load {os.getloadavg()[0]:.1f}")
+        cols = [("miss_pct", "misses %", 2), ("late_p99_us", "late p99 us", 0), ("compute_p50_us", "compute p50", 0),
+                ("compute_p99_us", "compute p99", 0), ("skipped", "skipped", 0), ("servo_miss_pct", "servo misses %", 2),
+                ("engaged_s", "engaged s", 1)]
+        print(f"{'tree':24s} " + " ".join(f"{h:>18s}" for _, h, _ in cols) + "  trips / log")
+        for label, rs in results.items():
+            cells = []
+            for key, _h, d in cols:
+                v = [r[key] for r in rs]
+                cells.append(f"{min(v):.{d}f} / {statistics.median(v):.{d}f}")
+            trips = [len(r["trips"]) for r in rs]
+            print(f"{label:24s} " + " ".join(f"{c:>18s}" for c in cells)
+                  + f"  {trips} {sorted({t for r in rs for t in r['trips']})} / {rs[-1]['log_status']}")
+            print(f"{'':24s} routing: {rs[-1]['routing']}")
+    finally:
+        if tmp:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
+
+
+if __name__ == "__main__":
+    main()

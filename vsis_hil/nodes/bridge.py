@@ -1,0 +1,464 @@
+"""The routed executive's link to real buses: the in-process nodes' frames out, the others' in.
+
+A real-time bench whose nodes all run in this process routes their frames itself
+(:class:`~vsis_hil.nodes.runner.RoutedExecutive`). When some node sits outside (a servo box in its
+own process, the HIL placement, or a real device) or a bus is one others can reach (SocketCAN,
+udp_multicast, a CAN adapter), a :class:`BusBridge` joins that routing to the buses, one bus
+object per bus:
+
+- every frame the in-process nodes send goes on its bus after the tick, in the order they sent
+  them (the compiled send side's wire copy: the bytes the log records);
+- at the start of each tick the bridge takes what arrived (at most ``max_frames`` per bus and
+  tick; the rest waits for the next tick) and hands each frame of a message an in-process node
+  consumes to the router, which checks and decodes it with the node's own frames. Every frame it
+  takes is recorded in the log as received (``FLAG_RX``).
+
+Frames of messages an in-process node sends are the router's: a copy read back from a bus (on
+``udp_multicast`` the bus loops the bridge's own frames back; on SocketCAN it would be a second
+sender) is counted in ``own_ids`` and neither delivered nor recorded. Error frames are counted by
+class and state (an event when either changes), frames in a format no DBC message has (29-bit id,
+CAN FD, remote) and unknown ids are counted and recorded, never delivered; a frame the interface
+refuses to send is counted (``send_errors``, an event for the first ``_EVENTS`` per bus) and stays
+in the log, which holds what the nodes sent.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Mapping
+
+from vsis_hil.errors import NodeError
+from vsis_hil.mcaplog.recorder import FLAG_BRS, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, FLAG_RX
+from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
+from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.protocol.names import NODE_IDS
+from vsis_hil.protocol.plane import wire_fields
+
+#: events per bus and kind (send errors, rejected formats) before they are only counted
+_EVENTS = 10
+
+
+class BusBridge:
+    """Join an :class:`~vsis_hil.nodes.offline.OfflineRouter` (built with ``wire=True``) to buses.
+
+    Parameters
+    ----------
+    router : the router whose logics run in this process.
+    buses : open python-can buses by bus name (the router's recorder's bus names).
+    recorder : the router's :class:`~vsis_hil.mcaplog.recorder.FrameRecorder`; received frames are
+        recorded into it.
+    log_ns : the log time of a tick.
+    event : ``(name, data)`` of an event record (bus errors, send errors, rejected frames).
+    max_frames : frames taken from one bus in one tick.
+    """
+
+    def __init__(self, router, buses: Mapping[str, object], *, recorder, log_ns: Callable[[int], int],
+                 event: Callable[[str, dict], None] | None = None, max_frames: int = 64) -> None:
+        from vsis_hil.protocol.localbus import LocalBus
+
+        if router.wire is None:
+            raise ValueError("BusBridge: the router needs wire=True (the compiled send side's wire copy)")
+        self.router = router
+        protocol: Protocol = router.protocol
+        self.protocol = protocol
+        self.recorder = recorder
+        self.log_ns = log_ns
+        self._event = event
+        self.max_frames = max_frames
+        mine = {n for lg in router.logics for n in lg.dbc_nodes}
+        #: per bus: (name, bus, recorder bus index, frame id -> (message, from an in-process
+        #: sender, an in-process consumer)), and its send function
+        self._buses = []
+        self._links: list = []
+        self._send: dict[int, Callable[[int, bytes], int]] = {}
+        consumed = {n for lg in router.logics for n in lg.consumes}
+        for name, bus in buses.items():
+            bi = recorder.bus_index[name]
+            ids = {}
+            for codec in protocol.bus(name).messages.values():
+                own = bool(codec.senders) and set(codec.senders) <= mine
+                ids[codec.frame_id] = (codec.name, own, codec.name in consumed)
+            link = link_for(bus, LocalBus)
+            self._links.append(link)
+            self._buses.append((name, link, bi, ids))
+            self._send[bi] = link.send
+        self._bus_names = {bi: name for name, _b, bi, _i in self._buses}
+        self.rx: dict[str, dict[str, int]] = {
+            name: {"frames": 0, "delivered": 0, "own_ids": 0, "not_consumed": 0, "unknown_id": 0,
+                   "extended_id": 0, "fd_frame": 0, "remote_frame": 0, "error_frames": 0, "held_over": 0,
+                   "echoes": 0, "malformed": 0}
+            for name, *_ in self._buses}
+        self.tx: dict[str, dict[str, int]] = {name: {"frames": 0, "send_errors": 0, "send_retries": 0}
+                                              for name, *_ in self._buses}
+        self.bus_errors: dict[str, dict] = {}
+
+    # -- sending -----------------------------------------------------------------------------------
+    def send_wire(self) -> int:
+        """Put the router's last send (its :attr:`~vsis_hil.nodes.offline.OfflineRouter.wire`) on
+        the buses; returns the frames sent."""
+        import can
+
+        router = self.router
+        n = router.wire_n
+        if not n:
+            return 0
+        raw = router.wire[:8 * n].tobytes()
+        sent = 0
+        for j, code in enumerate(router.wire_codes[:n].tolist()):
+            fid, dlc, bi = wire_fields(code)
+            send = self._send.get(bi)
+            if send is None:  # a bus this bridge does not join
+                continue
+            tx = self.tx[self._bus_names[bi]]
+            try:
+                tx["send_retries"] += send(fid, raw[8 * j:8 * j + dlc])
+            except can.CanError as err:
+                tx["send_retries"] += getattr(err, "retries", 0)
+                tx["send_errors"] += 1
+                if tx["send_errors"] <= _EVENTS:
+                    self._emit("send_error", {"bus": self._bus_names[bi], "id": fid, "error": str(err),
+                                              "capped": tx["send_errors"] == _EVENTS})
+                continue
+            tx["frames"] += 1
+            sent += 1
+        return sent
+
+    # -- receiving ---------------------------------------------------------------------------------
+    def take(self, tick: int) -> int:
+        """What arrived since the last call, into the router for its next step and into the log;
+        returns the frames delivered."""
+        router = self.router
+        log_ns = self.log_ns(tick)
+        delivered = 0
+        for name, link, bi, ids in self._buses:
+            st = self.rx[name]
+            room = min(self.max_frames, router.room())
+            recv = link.recv
+            taken = 0
+            while taken < room:
+                frame = recv()
+                if frame is None:
+                    break
+                if frame is ECHO:
+                    st["echoes"] += 1
+                    continue
+                taken += 1
+                delivered += self._take(name, bi, ids, st, frame, tick, log_ns, True)
+            if taken == room:
+                st["held_over"] += 1
+            st["malformed"] = link.malformed
+        return delivered
+
+    def _take(self, name: str, bi: int, ids: dict, st: dict, frame: tuple, tick: int, log_ns: int,
+              deliver: bool) -> int:
+        """One received frame ``(id, data, kind)``: counted, recorded unless it is a message of an
+        in-process sender, and with ``deliver`` handed to the router when an in-process node
+        consumes it (returns 1 then)."""
+        st["frames"] += 1
+        fid, data, kind = frame
+        if kind:
+            self._odd(name, bi, fid, data, kind, tick, log_ns, st)
+            return 0
+        entry = ids.get(fid)
+        if entry is None:
+            st["unknown_id"] += 1
+            self.recorder.frame(bi, fid, data, tick, log_ns, FLAG_RX)
+            return 0
+        mname, own, consumed = entry
+        if own:
+            st["own_ids"] += 1
+            return 0
+        self.recorder.frame(bi, fid, data, tick, log_ns, FLAG_RX)
+        if consumed and deliver:
+            self.router.inject(mname, data)
+            st["delivered"] += 1
+            return 1
+        if not consumed:
+            st["not_consumed"] += 1
+        return 0
+
+    def _odd(self, name: str, bi: int, fid: int, data: bytes, kind: int, tick: int, log_ns: int, st: dict) -> None:
+        """An error frame, or a frame in a format no DBC message has: counted and recorded."""
+        self.recorder.frame(bi, fid, data, tick, log_ns, FLAG_RX | kind)
+        if kind & FLAG_ERROR:
+            st["error_frames"] += 1
+            self._bus_error(name, fid, data)
+            return
+        reason = "extended_id" if kind & FLAG_EXTENDED else "fd_frame" if kind & FLAG_FD else "remote_frame"
+        st[reason] += 1
+        if st[reason] <= _EVENTS:
+            self._emit("frame_rejected", {"bus": name, "reason": reason, "id": fid, "dlc": len(data),
+                                          "capped": st[reason] == _EVENTS})
+
+    def _bus_error(self, name: str, fid: int, data: bytes) -> None:
+        info = decode_error_frame(fid, data)
+        st = self.bus_errors.setdefault(name, {"error_frames": 0, "classes": {}, "state": None, "worst_state": None})
+        st["error_frames"] += 1
+        new_class = False
+        for c in info.classes:
+            new_class |= c not in st["classes"]
+            st["classes"][c] = st["classes"].get(c, 0) + 1
+        changed = info.state is not None and info.state != st["state"]
+        if changed:
+            st["state"] = info.state
+            if st["worst_state"] is None or BUS_STATES.index(info.state) > BUS_STATES.index(st["worst_state"]):
+                st["worst_state"] = info.state
+        if changed or new_class:
+            self._emit("bus_error", {"bus": name, **info.as_dict()})
+
+    def _emit(self, name: str, data: dict) -> None:
+        if self._event is not None:
+            self._event(name, data)
+
+    # -- start-up ------------------------------------------------------------------------------------
+    def wait_for(self, external: tuple[str, ...], timeout_s: float, stop=None, every_s: float = 0.05) -> None:
+        """Announce the in-process nodes (WAITING heartbeats, on their own alive counters) until
+        every DBC node in ``external`` has sent a heartbeat, so the time line starts with everyone
+        on the bus. What arrives meanwhile is start-up traffic: counted and recorded (at tick 0),
+        not delivered."""
+        want = {0x700 + NODE_IDS[n]: n for n in external}
+        deadline = time.monotonic() + timeout_s
+        next_hb = 0.0
+        while want:
+            now = time.monotonic()
+            if now > deadline:
+                raise NodeError(f"executive: no heartbeat from {', '.join(sorted(want.values()))} within "
+                                f"{timeout_s:g} s (is the external node running on these buses?)")
+            if stop is not None and stop.is_set():
+                raise NodeError("executive: stopped before start-up completed")
+            if now >= next_hb:
+                self.router.announce("WAITING")
+                self.send_wire()
+                next_hb = now + every_s
+            log_ns = self.log_ns(0)
+            for name, link, bi, ids in self._buses:
+                while (frame := link.recv()) is not None:
+                    if frame is ECHO:
+                        self.rx[name]["echoes"] += 1
+                        continue
+                    if not frame[2]:
+                        want.pop(frame[0], None)
+                    self._take(name, bi, ids, self.rx[name], frame, 0, log_ns, False)
+            time.sleep(0.002)
+
+    def close(self) -> None:
+        """Let go of the links' own sockets (the buses stay open: their owner shuts them down)."""
+        for link in self._links:
+            link.close()
+
+    def summary(self) -> dict:
+        return {"buses": sorted(self.rx), "rx": {b: dict(v) for b, v in self.rx.items()},
+                "tx": {b: dict(v) for b, v in self.tx.items()},
+                "bus_errors": {b: dict(v) for b, v in self.bus_errors.items()}}
+
+
+# -- links: one bus's frames without a can.Message per frame --------------------------------------
+
+#: what a link's ``recv`` returns for a datagram that is its own frame looped back by the bus
+ECHO = ("echo",)
+
+
+def _kind(msg) -> int:
+    """A can.Message's format as recorder flags (0: a classic data frame with an 11-bit id)."""
+    return (FLAG_EXTENDED if msg.is_extended_id else 0) | (FLAG_ERROR if msg.is_error_frame else 0) \
+        | (FLAG_REMOTE if msg.is_remote_frame else 0) \
+        | ((FLAG_FD | (FLAG_BRS if msg.bitrate_switch else 0)) if msg.is_fd else 0)
+
+
+class _MessageLink:
+    """Any python-can bus: ``bus.send`` (retrying a full queue) and ``bus.recv(0)``."""
+
+    def __init__(self, bus) -> None:
+        import can
+
+        self.bus = bus
+        self._message = can.Message
+        self.malformed = 0
+
+    def send(self, frame_id: int, data: bytes) -> int:
+        return send_frame(self.bus, self._message(arbitration_id=frame_id, data=data, is_extended_id=False))
+
+    def recv(self):
+        msg = self.bus.recv(timeout=0.0)
+        if msg is None:
+            return None
+        return msg.arbitration_id, bytes(msg.data), _kind(msg)
+
+    def close(self) -> None:
+        pass
+
+
+class _LocalLink(_MessageLink):
+    """``vsis_local``: its raw send and receive."""
+
+    def __init__(self, bus) -> None:
+        super().__init__(bus)
+        self._send_data = bus.send_data
+        self._raw = bus.recv_raw
+
+    def send(self, frame_id: int, data: bytes) -> int:
+        self._send_data(frame_id, data)
+        return 0
+
+    def recv(self):
+        entry = self._raw()
+        if entry is None:
+            return None
+        if type(entry) is tuple:
+            return entry[1], bytes(entry[2]), 0
+        return entry.arbitration_id, bytes(entry.data), _kind(entry)
+
+
+class _SocketcanLink:
+    """SocketCAN: the bus's raw CAN socket (a duplicate of its descriptor), ``struct can_frame``
+    in and out, non-blocking reads (``MSG_DONTWAIT``); a full transmit queue (``ENOBUFS``) is
+    retried as :func:`~vsis_hil.protocol.buses.send_frame` does."""
+
+    _EFF, _RTR, _ERR = 0x80000000, 0x40000000, 0x20000000
+
+    def __init__(self, bus) -> None:
+        import socket
+        import struct
+
+        self.sock = socket.fromfd(bus.fileno(), socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+        self._frame = struct.Struct("=IB3x8s")
+        self._head = struct.Struct("=IBB")
+        self._dontwait = socket.MSG_DONTWAIT
+        self.malformed = 0
+
+    def send(self, frame_id: int, data: bytes) -> int:
+        import can
+        import errno
+
+        from vsis_hil.protocol.buses import SEND_BACKOFF_S, SEND_RETRIES
+
+        raw = self._frame.pack(frame_id, len(data), data)
+        delay = SEND_BACKOFF_S
+        for attempt in range(SEND_RETRIES + 1):
+            try:
+                self.sock.send(raw)
+                return attempt
+            except OSError as err:
+                if attempt == SEND_RETRIES or err.errno not in (errno.ENOBUFS, errno.EAGAIN):
+                    e = can.CanOperationError(f"Failed to transmit: {err.strerror}", err.errno)
+                    e.retries = attempt
+                    raise e from err
+            time.sleep(delay)
+            delay *= 2
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def recv(self):
+        while True:
+            try:
+                raw = self.sock.recv(72, self._dontwait)
+            except BlockingIOError:
+                return None
+            if len(raw) in (16, 72):
+                break
+            self.malformed += 1
+        can_id, n, fd_flags = self._head.unpack_from(raw)
+        ext = can_id & self._EFF
+        kind = (FLAG_EXTENDED if ext else 0) | (FLAG_REMOTE if can_id & self._RTR else 0) \
+            | (FLAG_ERROR if can_id & self._ERR else 0)
+        if len(raw) == 72:
+            kind |= FLAG_FD | (FLAG_BRS if fd_flags & 1 else 0)
+        return can_id & (0x1FFFFFFF if ext else 0x7FF), raw[8:8 + n], kind
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class _UdpMulticastLink:
+    """python-can's ``udp_multicast``: its socket (a duplicate of the descriptor) and its wire
+    format (one msgpack map per frame, :func:`can.interfaces.udp_multicast.utils.pack_message`'s
+    keys), non-blocking reads. The group loops every datagram back to its sender's socket too:
+    a datagram byte for byte one this link sent (each carries its send time) is reported as
+    :data:`ECHO` and not parsed; one that is not a frame is counted in ``malformed``."""
+
+    def __init__(self, bus) -> None:
+        import collections
+        import socket
+
+        import msgpack
+
+        group, port = bus._multicast._send_destination[:2]
+        family = socket.AF_INET6 if ":" in group else socket.AF_INET
+        self.sock = socket.fromfd(bus.fileno(), family, socket.SOCK_DGRAM)
+        self._dest = bus._multicast._send_destination
+        self._max = bus._multicast.max_buffer
+        self._dontwait = socket.MSG_DONTWAIT
+        self._pack = msgpack.packb
+        self._unpack = msgpack.unpackb
+        self._sent: dict[bytes, int] = {}
+        self._order: collections.deque = collections.deque()
+        self._keep = 4096
+        self.malformed = 0
+
+    def send(self, frame_id: int, data: bytes) -> int:
+        import can
+
+        raw = self._pack({"timestamp": time.time(), "arbitration_id": frame_id, "is_extended_id": False,
+                          "is_remote_frame": False, "is_error_frame": False, "channel": None, "dlc": len(data),
+                          "data": data, "is_fd": False, "bitrate_switch": False, "error_state_indicator": False},
+                         use_bin_type=True)
+        try:
+            self.sock.sendto(raw, self._dest)
+        except OSError as err:
+            raise can.CanOperationError(f"failed to send via socket: {err}") from err
+        sent = self._sent
+        sent[raw] = sent.get(raw, 0) + 1
+        order = self._order
+        order.append(raw)
+        if len(order) > self._keep:
+            old = order.popleft()
+            c = sent.get(old, 0) - 1
+            if c > 0:
+                sent[old] = c
+            else:
+                sent.pop(old, None)
+        return 0
+
+    def recv(self):
+        sent = self._sent
+        while True:
+            try:
+                raw = self.sock.recv(self._max, self._dontwait)
+            except BlockingIOError:
+                return None
+            c = sent.get(raw)
+            if c is not None:
+                if c > 1:
+                    sent[raw] = c - 1
+                else:
+                    del sent[raw]
+                return ECHO
+            try:
+                d = self._unpack(raw, raw=False)
+                fid = int(d["arbitration_id"])
+                data = bytes(d["data"])
+                kind = (FLAG_EXTENDED if d.get("is_extended_id") else 0) | (FLAG_ERROR if d.get("is_error_frame") else 0) \
+                    | (FLAG_REMOTE if d.get("is_remote_frame") else 0) \
+                    | ((FLAG_FD | (FLAG_BRS if d.get("bitrate_switch") else 0)) if d.get("is_fd") else 0)
+            except Exception:
+                self.malformed += 1
+                continue
+            return fid, data, kind
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def link_for(bus, local_bus_type):
+    """The fastest link this module has for ``bus``'s interface (python-can's own methods for the
+    others)."""
+    if isinstance(bus, local_bus_type):
+        return _LocalLink(bus)
+    kind = type(bus).__name__
+    try:
+        if kind == "SocketcanBus":
+            return _SocketcanLink(bus)
+        if kind == "UdpMulticastBus":
+            return _UdpMulticastLink(bus)
+    except (AttributeError, ImportError, OSError):
+        pass  # another python-can layout: its own methods still work
+    return _MessageLink(bus)
