@@ -51,3 +51,13 @@ def test_hil_preset_servo_box_in_its_own_process(tmp_path):
                if m.data.get("name") == "interlock"]
     assert reasons and reasons[0] == "ARMED", reasons
     assert s["executive"]["timing"]["loops"] > 0 and s["executive"]["scheduler"]
+    # the executive routes its own nodes' frames and bridges them to the buses: everything it sent
+    # went out, its own datagrams looped back by the group were recognised, the servo's came in
+    ex = s["executive"]
+    assert ex["routing"] == "in-process, bridged to the buses"
+    br = ex["bridge"]
+    sent = sum(n for b in log["sent_frames"].values() for n in b.values())
+    assert br["tx"]["fbw"]["frames"] + br["tx"]["sim"]["frames"] == sent
+    assert br["tx"]["fbw"]["send_errors"] == br["tx"]["sim"]["send_errors"] == 0
+    assert br["rx"]["fbw"]["echoes"] > 0 and br["rx"]["fbw"]["own_ids"] == 0 and br["rx"]["fbw"]["malformed"] == 0
+    assert br["rx"]["fbw"]["delivered"] > 0.25 * n_ticks

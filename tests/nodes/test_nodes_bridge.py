@@ -18,7 +18,6 @@ from vsis_hil.mcaplog.recorder import _DTYPE, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD
 from vsis_hil.nodes.bridge import BusBridge
 from vsis_hil.nodes.offline import OfflineRouter
 from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RoutedExecutive
-from vsis_hil.schema import merge
 
 SHORT = {"scenario": {"duration_s": 1.5, "task": {"start_s": 1.0},
                       "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}},
@@ -94,8 +93,8 @@ def test_servo_box_on_the_bus_runs_with_the_routed_executive():
             logged.setdefault((int(r["bus"]), int(r["id"])), []).append(bytes(r["data"][:r["dlc"]]))
         servo_ids = {world.protocol.message(n).frame_id for n in ("ElevatorServoStatus", "AileronServoStatus",
                                                                    "InterlockStatus", "Heartbeat_SERVO_ELEV")}
-        for key, frames in logged.items():
-            assert seen.get(key, [])[-len(frames):] == frames, f"bus {key[0]} id {key[1]:#x}: bus != log"
+        for key, got in logged.items():
+            assert seen.get(key, []) == got, f"bus {key[0]} id {key[1]:#x}: bus != log"
         tx = out["executive"]["bridge"]["tx"]
         assert tx["fbw"]["send_errors"] == tx["sim"]["send_errors"] == 0
         counted = sum(sum(c.values()) for s in out.values() if isinstance(s, dict) for c in s.get("tx", {}).values())

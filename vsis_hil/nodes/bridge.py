@@ -448,11 +448,9 @@ class _UdpMulticastLink:
         self.sock.close()
 
 
-def link_for(bus, local_bus_type):
-    """The fastest link this module has for ``bus``'s interface (python-can's own methods for the
-    others)."""
-    if isinstance(bus, local_bus_type):
-        return _LocalLink(bus)
+def raw_link(bus):
+    """A link on ``bus``'s own socket for SocketCAN and udp_multicast; None for other interfaces
+    (or a python-can whose bus does not expose what the link needs)."""
     kind = type(bus).__name__
     try:
         if kind == "SocketcanBus":
@@ -461,4 +459,12 @@ def link_for(bus, local_bus_type):
             return _UdpMulticastLink(bus)
     except (AttributeError, ImportError, OSError):
         pass  # another python-can layout: its own methods still work
-    return _MessageLink(bus)
+    return None
+
+
+def link_for(bus, local_bus_type):
+    """The fastest link this module has for ``bus``'s interface (python-can's own methods for the
+    others)."""
+    if isinstance(bus, local_bus_type):
+        return _LocalLink(bus)
+    return raw_link(bus) or _MessageLink(bus)

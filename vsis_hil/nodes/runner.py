@@ -28,6 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from vsis_hil.errors import NodeError
+from vsis_hil.nodes.bridge import ECHO, raw_link
 from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger, send_schedule
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
@@ -64,6 +65,19 @@ def start_up_heartbeat(protocol: Protocol, bus: str, frame_id: int, data) -> boo
     codec = protocol.bus(bus).by_id.get(frame_id)
     return codec is not None and codec.name.startswith("Heartbeat_") and len(data) == codec.dlc \
         and codec.decode(data).get("node_state") == _WAITING
+
+
+def _as_message(frame_id: int, data: bytes, kind: int):
+    """A link's frame that is not a classic 11-bit data frame, as the can.Message
+    :meth:`BusRunner._handle` reports it from."""
+    import can
+
+    from vsis_hil.mcaplog.recorder import FLAG_BRS, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE
+
+    return can.Message(arbitration_id=frame_id, data=data, is_extended_id=bool(kind & FLAG_EXTENDED),
+                       is_fd=bool(kind & FLAG_FD), bitrate_switch=bool(kind & FLAG_BRS),
+                       is_error_frame=bool(kind & FLAG_ERROR), is_remote_frame=bool(kind & FLAG_REMOTE),
+                       check=False)
 
 
 class TickTally:
@@ -329,6 +343,10 @@ class BusRunner:
             raise ValueError(f"ClockAck: expected the signals NodeId, Tick, Frames, got {self._ack_codec.fields}")
         #: per bus: vsis_local's receive of (timestamp, id, data) entries without a can.Message, else None
         self._recv_raw = {b: bus.recv_raw if isinstance(bus, LocalBus) else None for b, bus in self.buses.items()}
+        #: per bus: its frames as (id, data, format) without a can.Message per frame, where the
+        #: interface allows (SocketCAN, udp_multicast; :mod:`vsis_hil.nodes.bridge`), else None:
+        #: the real-time loop's receive and every send
+        self._links = {b: None if isinstance(bus, LocalBus) else raw_link(bus) for b, bus in self.buses.items()}
         self.dt_ns = round(dt_s * 1e9)
         self._on_my_buses: dict[str, bool] = {}
         self.tick = 0
@@ -394,6 +412,8 @@ class BusRunner:
         try:
             if fast is not None:
                 fast(frame_id, data)
+            elif self._links[bus] is not None:
+                self.send_retries += self._links[bus].send(frame_id, data)
             else:
                 msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
                 self.send_retries += send_frame(self.buses[bus], msg)
@@ -424,6 +444,8 @@ class BusRunner:
         fast = self._send_data[bus]
         if fast is not None:
             fast(frame_id, data)
+        elif self._links[bus] is not None:
+            self.send_retries += self._links[bus].send(frame_id, data)
         else:
             import can
 
@@ -648,6 +670,18 @@ class BusRunner:
     # -- real time -------------------------------------------------------------------------------------
     def _drain(self) -> None:
         for b, bus in self.buses.items():
+            link = self._links[b]
+            if link is not None:
+                handle = self._handle_data
+                while (frame := link.recv()) is not None:
+                    if frame is ECHO:
+                        continue
+                    fid, data, kind = frame
+                    if kind:
+                        self._handle(b, _as_message(fid, data, kind))
+                    else:
+                        handle(b, fid, data)
+                continue
             raw = self._recv_raw[b]
             if raw is not None:
                 handle = self._handle_data
@@ -762,7 +796,15 @@ class BusRunner:
                 self._run_realtime()
         finally:
             self.finish_summary()
+            self.close_links()
         return self.summary
+
+    def close_links(self) -> None:
+        """Let go of the links' duplicate sockets (the buses themselves stay open)."""
+        for b, link in self._links.items():
+            if link is not None:
+                link.close()
+                self._links[b] = None
 
 
 class LockstepExecutive:
