@@ -172,10 +172,14 @@ def test_every_runtime_dependency_is_used():
     assert not unused, f"declared but never imported by the shipped packages: {sorted(unused)}"
 
 
+#: distributions whose import name is not their name with "-" as "_"
+_IMPORT_NAMES = {"autosar-e2e": "e2e"}
+
+
 def test_every_test_requirement_is_used_by_the_tests():
     text = "\n".join(p.read_text() for p in (ROOT / "tests").rglob("*.py"))
     for spec in PROJECT["optional-dependencies"]["test"]:
         name = _requirement(spec)[0]
-        module = name.replace("-", "_")
+        module = _IMPORT_NAMES.get(name, name.replace("-", "_"))
         assert re.search(rf"^\s*(import|from) {module}\b", text, flags=re.M), \
             f"test extra declares {name}, no test imports it"

@@ -153,3 +153,29 @@ def test_start_up_frames_keep_the_power_up_inhibit():
         b.sp_held = b.exp_held = True
         out = b.tick()
         assert out.state == State.DECLUTCHED and not out.armed_pitch and not out.armed_roll
+
+
+def test_a_second_sender_out_of_sequence_never_arms():
+    """A rogue sender puts two ExperimenterTriggers 'held' frames with a valid CRC on the bus after
+    every genuine 'released' frame, the first out of sequence, the second in sequence with it (the
+    issue's 9-then-10), while the safety pilot holds his triggers. Before, the checker took the
+    counter of the frame it had just rejected and delivered the second: both axes armed at the
+    rogue's first pair. Now the second is SYNC (profile 1 follows a new counter only after its SYNC
+    frames), nothing of the rogue's reaches the node, and the jumps spend the checker's error
+    budget: no axis arms, whatever the rogue's counter."""
+    for offset in range(4, 12):
+        b = Bench()
+        tx = b.tx["ExperimenterTriggers"]
+        cycle, phase = b.sched["ExperimenterTriggers"]
+        held = {"trigger_pitch": 1, "trigger_roll": 1, "fault_reset": 0}
+        for _ in range(800):
+            b.sp_held = b.k >= HELD_FROM
+            b.exp_held = False
+            out = b.tick()
+            if b.k > 100 and (b.k - 1) % cycle == phase:  # right after a genuine frame
+                c = (tx.counter + offset) % 15
+                for j in range(2):
+                    b.inbox.deliver_frame("ExperimenterTriggers", tx.codec.encode_frame(held, (c + j) % 15), b.k)
+            assert not (out.armed_pitch or out.armed_roll) and out.state == State.DECLUTCHED, (offset, b.k, out)
+        counts = b.inbox.checker("ExperimenterTriggers").counts
+        assert counts["WRONG_SEQUENCE"] > 10 and counts["SYNC"] > 10, counts

@@ -82,10 +82,30 @@ def test_repetition_loss_and_reordering(tx):
     for _ in range(5):
         frame(tx)  # five lost: beyond max_delta_counter
     assert chk.check(frame(tx)) is O.WRONG_SEQUENCE
+    # the new counter is followed, but its first sync_frames frames are SYNC: no data, no error
+    for _ in range(chk.sync_frames):
+        assert chk.check(frame(tx)) is O.SYNC
+    assert chk.check(frame(tx)) is O.OK and chk.counts["SYNC"] == chk.sync_frames
     older = frame(tx)
     newer = frame(tx)
     assert chk.check(newer) is O.LOST  # newer arrives first: one (older) missing
     assert chk.check(older) is O.WRONG_SEQUENCE  # reordered: step of 14 back
+
+
+def test_a_frame_out_of_sequence_and_the_next_in_sequence_with_it_deliver_nothing(tx):
+    """Profile 1's SYNC (issue 15, finding 2): genuine 0, 1, 2, then a second sender's 9 (WRONG_SEQUENCE)
+    and 10: the 10 used to be OK (the checker had taken the 9's counter). Now it and the next ones
+    in that sequence are SYNC, and a genuine frame in between is WRONG_SEQUENCE again."""
+    chk, clock = make_checker(tx)
+    for _ in range(3):
+        assert chk.check(frame(tx)) in (O.OK,)
+    rogue = TxChannel(tx.codec)
+    rogue.counter = 9
+    values = {f: 0 for f in tx.codec.fields}
+    assert chk.check(rogue.encode_frame(values)) is O.WRONG_SEQUENCE
+    assert chk.check(rogue.encode_frame(values)) is O.SYNC
+    assert chk.check(frame(tx)) is O.WRONG_SEQUENCE  # the genuine sender's next frame
+    assert chk.counts["OK"] == 3 and chk.counts["SYNC"] == 1
 
 
 def test_error_budget_makes_channel_invalid_and_recovery_needs_min_ok(tx):
@@ -97,8 +117,10 @@ def test_error_budget_makes_channel_invalid_and_recovery_needs_min_ok(tx):
         bad[0] ^= 0xFF
         chk.check(bad)
     assert chk.state is S.INVALID
-    # the corrupted frames used counters: the next good one resynchronises the sequence
+    # the corrupted frames used counters: the next good one is a new sequence, then SYNC
     assert chk.check(frame(tx)) is O.WRONG_SEQUENCE and chk.state is S.INVALID
+    for _ in range(chk.sync_frames):
+        assert chk.check(frame(tx)) is O.SYNC and chk.state is S.INVALID
     assert chk.check(frame(tx)) is O.OK and chk.state is S.INVALID
     assert chk.check(frame(tx)) is O.OK and chk.state is S.VALID
 
@@ -179,4 +201,46 @@ def test_crc_tail_continues_the_data_id_state():
 
     for n in (1, 2, 5, 8, 12):
         f = bytes(range(30, 30 + n))
-        assert crc_tail(crc_prefix(0x0BCD), f) == frame_crc(0x0BCD, f) == crc8_j1850(bytes([0xCD, 0x0B]) + f[1:])
+        # profile 1: the J1850 polynomial from start value 0x00, no final XOR
+        assert crc_tail(crc_prefix(0x0BCD), f) == frame_crc(0x0BCD, f) == \
+            crc8_j1850(bytes([0xCD, 0x0B]) + f[1:], crc=0x00, final_xor=False)
+
+
+def test_every_protected_message_is_autosar_profile_1():
+    """The frames of every protected DBC message, at every counter value and with payloads from
+    all-zero to all-one, are what AUTOSAR E2E profile 1 (``autosar-e2e``'s ``e2e_p01_protect``,
+    data id mode BOTH, CRC at byte 0, counter in the low nibble of byte 1) writes, and its
+    ``e2e_p01_check`` accepts ours: a P01 ECU and the bench understand each other."""
+    import random
+
+    from e2e import p01  # autosar-e2e, a test dependency
+
+    from vsis_hil.protocol import load_protocol
+
+    proto = load_protocol()
+    rng = random.Random(1)
+    n = 0
+    for b in proto.buses:
+        for codec in proto.bus(b).messages.values():
+            if not codec.protected:
+                continue
+            for counter in range(15):
+                for fill in (0x00, 0xFF, None):
+                    body = bytearray(codec.dlc)
+                    for i in range(1, codec.dlc):
+                        body[i] = fill if fill is not None else rng.randrange(256)
+                    body[1] = (body[1] & 0xF0) | counter
+                    ref = bytearray(body)
+                    p01.e2e_p01_protect(ref, codec.data_id, data_id_mode=p01.E2E_P01_DATAID_BOTH,
+                                        increment_counter=False)
+                    assert frame_crc(codec.data_id, body) == ref[0], (codec.name, counter, body.hex())
+                    body[0] = ref[0]
+                    assert p01.e2e_p01_check(bytearray(body), codec.data_id, data_id_mode=p01.E2E_P01_DATAID_BOTH)
+                    n += 1
+            # and what the codec itself encodes (counter from the sender's own sequence)
+            data = codec.encode_record(tuple(0 if sig.minimum <= 0 <= sig.maximum else sig.minimum
+                                             for sig in codec._payload), 7)
+            ref = bytearray(data)
+            p01.e2e_p01_protect(ref, codec.data_id, data_id_mode=p01.E2E_P01_DATAID_BOTH, increment_counter=False)
+            assert bytes(ref) == bytes(data), codec.name
+    assert n > 100

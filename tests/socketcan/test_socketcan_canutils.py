@@ -38,14 +38,15 @@ def needs(*tools: str):
     return pytest.mark.skipif(bool(missing), reason=f"can-utils tool(s) {', '.join(missing)} not installed")
 
 
-def crc8_sae_j1850(data: bytes) -> int:
-    """CRC-8 SAE J1850 bit by bit (poly 0x1D, init 0xFF, xorout 0xFF), written from the standard."""
-    crc = 0xFF
+def crc8_p01(data: bytes) -> int:
+    """AUTOSAR E2E profile 1's CRC bit by bit (the SAE J1850 polynomial 0x1D, start value 0x00, no
+    final XOR), written from the specification."""
+    crc = 0x00
     for byte in data:
         crc ^= byte
         for _ in range(8):
             crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
+    return crc
 
 
 def protected_frame(data_id: int, payload_bits: dict[int, int], dlc: int, counter: int, corrupt: bool = False) -> str:
@@ -55,7 +56,7 @@ def protected_frame(data_id: int, payload_bits: dict[int, int], dlc: int, counte
     for bit, value in payload_bits.items():
         word |= value << (bit - 8)
     body = word.to_bytes(dlc - 1, "little")
-    crc = crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + body)
+    crc = crc8_p01(bytes([data_id & 0xFF, data_id >> 8]) + body)
     if corrupt:
         crc ^= 0x01
     return f"{data_id:03X}#{crc:02X}{body.hex().upper()}"

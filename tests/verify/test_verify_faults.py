@@ -94,13 +94,15 @@ def test_repeat_duplicates_the_frame_so_its_counter_repeats():
     assert _outcomes(rec.frames) == ["OK", "REPEATED", "OK", "OK"]
 
 
-@pytest.mark.parametrize("amount, expect", [(1, "LOST"), (4, "WRONG_SEQUENCE")])
+@pytest.mark.parametrize("amount, expect", [(1, ["LOST", "OK", "OK"]), (4, ["WRONG_SEQUENCE", "SYNC", "SYNC"])])
 def test_skip_counter_moves_the_senders_counter_for_good(amount, expect):
+    """A skipped counter: within the accepted step the frame is LOST and the next are OK; beyond
+    it WRONG_SEQUENCE, and the receiver follows the new counter after its SYNC frames."""
     rec, clock, bus, ch = _rig()
     _send(bus, clock, ch, 2)
     bus.add(FaultRule("skip_counter", CMD.frame_id, count=1, amount=amount))
     _send(bus, clock, ch, 3)
-    assert _outcomes(rec.frames) == ["OK", "OK", expect, "OK", "OK"]
+    assert _outcomes(rec.frames) == ["OK", "OK", *expect]
     assert CMD.counter_of(rec.frames[2].data) == (2 + amount) % 15
 
 
@@ -112,8 +114,8 @@ def test_drop_and_the_gap_it_leaves():
     assert len(rec.frames) == 4
     assert send_times(bus.sent, CMD.frame_id) == [0.0, 1.0, 5.0, 6.0]
     assert max_gap_ms(send_times(bus.sent, CMD.frame_id)) == 4.0
-    # three frames lost: a counter step of 4, beyond the receiver's accepted 3
-    assert _outcomes(rec.frames) == ["OK", "OK", "WRONG_SEQUENCE", "OK"]
+    # three frames lost: a counter step of 4, beyond the receiver's accepted 3; then SYNC
+    assert _outcomes(rec.frames) == ["OK", "OK", "WRONG_SEQUENCE", "SYNC"]
 
 
 def test_delay_holds_frames_back_in_order():

@@ -137,6 +137,8 @@ class Inbox:
         if checker is not None:
             outcome = checker.check(data, now)
             if outcome is not _OK and outcome is not _LOST:
+                if outcome is _SYNC:  # following a new counter: not data yet, not an error
+                    return
                 self.stats.e2e_errors += 1
                 self._error(name, outcome)
                 return
@@ -211,6 +213,7 @@ class Inbox:
 _OK = E2EOutcome.OK
 _LOST = E2EOutcome.LOST
 _TIMEOUT = E2EOutcome.TIMEOUT
+_SYNC = E2EOutcome.SYNC
 
 
 def fault_logger(event: Callable[[str, dict], None], cap: int = 50) -> Callable[[str, E2EOutcome], None]:

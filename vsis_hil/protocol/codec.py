@@ -134,7 +134,7 @@ def _compile(codec: "MessageCodec") -> dict:
             crc = f"_T[{crc} ^ b[{k}]]"
         finish = [f"w = (({word}){keep}) | ((counter % {COUNTER_MODULO}) << 8)",
                   f"b = w.to_bytes({dlc}, 'little')",
-                  f"return (w | ({crc} ^ 0xFF)).to_bytes({dlc}, 'little')"]
+                  f"return (w | {crc}).to_bytes({dlc}, 'little')"]
     else:
         finish = [f"return ({word}).to_bytes({dlc}, 'little')"]
     cond = " and ".join(checks) if checks else "True"

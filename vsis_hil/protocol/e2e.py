@@ -1,16 +1,25 @@
-"""End-to-end protection of safety-relevant frames (AUTOSAR E2E profile 1 style).
+"""End-to-end protection of safety-relevant frames: AUTOSAR E2E profile 1 (P01).
 
-Layout used by every protected message of the DBC: byte 0 is the CRC, the low nibble of byte 1 the
-alive counter (0..14, 15 never sent, as in profile 1), the payload follows from bit 12. The CRC is
-CRC-8 SAE J1850 (polynomial 0x1D, initial value 0xFF, final XOR 0xFF; check value 0x4B for the ASCII
-string "123456789") computed over the 16-bit data id (low byte, then high byte) and then bytes
-1..n-1 of the frame. The data id is per message (DBC attribute ``E2EDataID``), so a frame copied onto
-another id (masquerade) fails its CRC.
+Layout used by every protected message of the DBC (P01's default offsets): byte 0 is the CRC, the
+low nibble of byte 1 the alive counter (0..14, 15 never sent), the payload follows from bit 12. The
+CRC is P01's: the SAE J1850 polynomial 0x1D with start value 0x00 and no final XOR (AUTOSAR's
+``Crc_CalculateCRC8`` chained as profile 1 chains it), over the 16-bit data id (low byte, then high
+byte: data id mode BOTH) and then bytes 1..n-1 of the frame, bit for bit what the ``autosar-e2e``
+package's ``e2e_p01_protect`` writes (``tests/protocol/test_protocol_e2e.py`` checks every message
+against it). The data id is per message (DBC attribute ``E2EDataID``), so a frame copied onto
+another id (masquerade) fails its CRC. :func:`crc8_j1850` is the plain SAE J1850 CRC (start and
+final XOR 0xFF, check value 0x4B for "123456789"), kept for its check values.
 
 The receiver side runs one :class:`E2EChecker` per message. Each received frame gives an outcome
-(OK, WRONG_CRC, REPEATED, LOST, WRONG_SEQUENCE) and :meth:`E2EChecker.poll` gives TIMEOUT when no
-valid frame came within the timeout, measured on an injected monotonic clock (``time.monotonic`` by
-default, the simulated clock in lock-step runs), never on frame timestamps. The state machine:
+(OK, WRONG_CRC, REPEATED, LOST, WRONG_SEQUENCE, SYNC) and :meth:`E2EChecker.poll` gives TIMEOUT when
+no valid frame came within the timeout, measured on an injected monotonic clock
+(``time.monotonic`` by default, the simulated clock in lock-step runs), never on frame timestamps.
+As profile 1's check does, a counter jump beyond ``max_delta_counter`` (WRONG_SEQUENCE) is followed:
+the checker takes the new counter, but the next ``sync_frames`` frames in sequence with it are SYNC,
+neither an error nor data (their values are not used, they do not refresh the timeout); only the
+frame after them is OK. So one frame out of sequence followed by one in sequence with it (a second
+sender, a replay of captured frames) delivers nothing, and a sender that resumes after a gap is
+back after ``sync_frames + 1`` frames. The state machine:
 
     NODATA --first valid frame--> INIT --min_ok consecutive OK--> VALID
     VALID --error budget spent or timeout--> INVALID --min_ok consecutive OK--> VALID
@@ -39,14 +48,18 @@ def _make_table() -> tuple[int, ...]:
 _TABLE = _make_table()
 
 
+#: profile 1's CRC start value (and, the same, its final XOR: none)
+P01_START = 0x00
+
+
 def crc_prefix(data_id: int) -> int:
-    """CRC-8 state after the data id (low byte, then high byte): constant per message, so a
+    """P01 CRC state after the data id (low byte, then high byte): constant per message, so a
     message computes it once and :func:`crc_tail` continues from it."""
-    return _TABLE[_TABLE[0xFF ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
+    return _TABLE[_TABLE[P01_START ^ (data_id & 0xFF)] ^ ((data_id >> 8) & 0xFF)]
 
 
 def crc_tail(state: int, frame: bytes | bytearray) -> int:
-    """E2E CRC from the data-id ``state`` of :func:`crc_prefix` over bytes 1..n-1 of ``frame``.
+    """P01 CRC from the data-id ``state`` of :func:`crc_prefix` over bytes 1..n-1 of ``frame``.
 
     An 8-byte frame is one expression of seven table lookups (no loop, no iterator), the common
     case on classic CAN; other lengths take the loop.
@@ -54,10 +67,10 @@ def crc_tail(state: int, frame: bytes | bytearray) -> int:
     t = _TABLE
     if len(frame) == 8:
         return t[t[t[t[t[t[t[state ^ frame[1]] ^ frame[2]] ^ frame[3]] ^ frame[4]] ^ frame[5]]
-                   ^ frame[6]] ^ frame[7]] ^ 0xFF
+                   ^ frame[6]] ^ frame[7]]
     for b in memoryview(frame)[1:]:
         state = t[state ^ b]
-    return state ^ 0xFF
+    return state
 
 
 def crc8_j1850(data: bytes | bytearray, crc: int = 0xFF, final_xor: bool = True) -> int:
@@ -69,7 +82,7 @@ def crc8_j1850(data: bytes | bytearray, crc: int = 0xFF, final_xor: bool = True)
 
 
 def frame_crc(data_id: int, frame: bytes | bytearray) -> int:
-    """E2E CRC of a protected frame: over the data id (low, high) then bytes 1..n-1."""
+    """P01 CRC of a protected frame: over the data id (low, high) then bytes 1..n-1."""
     return crc_tail(crc_prefix(data_id), frame)
 
 
@@ -87,6 +100,7 @@ class E2EOutcome(enum.Enum):
     LOST = "LOST"  # valid frame, but 1..max_delta-1 frames were lost before it
     WRONG_SEQUENCE = "WRONG_SEQUENCE"
     TIMEOUT = "TIMEOUT"
+    SYNC = "SYNC"  # in sequence with a counter taken after WRONG_SEQUENCE: neither an error nor data
 
 
 class E2EState(enum.Enum):
@@ -111,6 +125,8 @@ class E2EChecker:
     max_delta_counter : largest accepted counter step; a step of 2..max_delta_counter is LOST(n-1),
         a larger one WRONG_SEQUENCE.
     min_ok : consecutive good frames needed to leave INIT or INVALID.
+    sync_frames : frames in sequence after a WRONG_SEQUENCE that are SYNC before one is OK again
+        (profile 1's ``SyncCounterInit``).
     max_errors : errors within ``window`` frames that make a VALID channel INVALID.
     clock : monotonic time source in seconds.
     """
@@ -119,6 +135,7 @@ class E2EChecker:
     timeout_s: float = 0.003
     max_delta_counter: int = 3
     min_ok: int = 2
+    sync_frames: int = 3
     max_errors: int = 3
     window: int = 10
     clock: Callable[[], float] = time.monotonic
@@ -130,6 +147,7 @@ class E2EChecker:
     _ok_run: int = 0
     _recent: list = field(default_factory=list)
     _timed_out: bool = False
+    _sync: int = 0
     _crc0: int = field(default=0, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -142,13 +160,13 @@ class E2EChecker:
         if n == 8:
             t = _TABLE
             if frame[0] != t[t[t[t[t[t[t[self._crc0 ^ frame[1]] ^ frame[2]] ^ frame[3]] ^ frame[4]] ^ frame[5]]
-                               ^ frame[6]] ^ frame[7]] ^ 0xFF:
+                               ^ frame[6]] ^ frame[7]]:
                 return self._record(E2EOutcome.WRONG_CRC, now)
         elif n < 2 or frame[0] != crc_tail(self._crc0, frame):
             return self._record(E2EOutcome.WRONG_CRC, now)
         counter = frame[1] & 0x0F
         last = self._last_counter
-        if self.state is _VALID and last is not None and counter == (last + 1) % COUNTER_MODULO:
+        if self.state is _VALID and last is not None and counter == (last + 1) % COUNTER_MODULO and not self._sync:
             # the steady state, one frame after the other on a valid channel: what the general
             # path below and _record do for an OK frame in VALID, without the branches
             self._last_counter = counter
@@ -183,7 +201,12 @@ class E2EChecker:
                 outcome = E2EOutcome.WRONG_SEQUENCE
         self._last_counter = counter
         if outcome is E2EOutcome.WRONG_SEQUENCE:
+            self._sync = self.sync_frames
             return self._record(outcome, now)
+        if self._sync:
+            self._sync -= 1
+            self.counts["SYNC"] += 1
+            return E2EOutcome.SYNC
         self._last_ok_time = now
         self._timed_out = False
         return self._record(outcome, now)
@@ -235,6 +258,7 @@ class E2EChecker:
 
     def reset(self) -> None:
         self.state = E2EState.NODATA
+        self._sync = 0
         self._last_counter = None
         self._last_ok_time = None
         self._ok_run = 0

@@ -6,7 +6,7 @@ used to cost a Python call per receiver: the E2E checker's state machine, the de
 bookkeeping. The plane keeps all of that in arrays and runs it for the whole tick in one numba
 kernel, :func:`deliver_tick`: every frame goes to the receivers of its message (the *slots*: one per
 receiving inbox and message), is checked by the slot's E2E state machine (the
-:class:`~vsis_hil.protocol.e2e.E2EChecker` of profile 1 style, state for state and count for
+:class:`~vsis_hil.protocol.e2e.E2EChecker` (AUTOSAR E2E profile 1), state for state and count for
 count), decoded with the message's bit layout into the slot's row of latest values, and counted;
 then every cyclic protected slot is polled for its timeout. What comes back to Python is the list of
 slots that received a valid frame, the E2E outcomes that were errors (in the order the checkers
@@ -26,24 +26,24 @@ import numpy as np
 from numba import njit
 
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.protocol.e2e import _TABLE, COUNTER_MODULO, E2EOutcome, E2EState, crc_prefix
+from vsis_hil.protocol.e2e import _TABLE, COUNTER_MODULO, E2EChecker, E2EOutcome, E2EState, crc_prefix
 
 #: outcome codes of the kernel, in :class:`E2EOutcome` order
 OUTCOMES = (E2EOutcome.OK, E2EOutcome.WRONG_CRC, E2EOutcome.REPEATED, E2EOutcome.LOST, E2EOutcome.WRONG_SEQUENCE,
-            E2EOutcome.TIMEOUT)
-_OK, _WRONG_CRC, _REPEATED, _LOST, _WRONG_SEQ, _TIMEOUT = range(6)
+            E2EOutcome.TIMEOUT, E2EOutcome.SYNC)
+_OK, _WRONG_CRC, _REPEATED, _LOST, _WRONG_SEQ, _TIMEOUT, _SYNC = range(7)
 #: "malformed frame of an unprotected message": no outcome (an inbox records none)
 _NO_OUTCOME = -1
 STATES = (E2EState.NODATA, E2EState.INIT, E2EState.VALID, E2EState.INVALID)
 _NODATA, _INIT, _VALID, _INVALID = range(4)
 
 # slot configuration columns (int64)
-C_MSG, C_DLC, C_PROT, C_CRC0, C_POLL, C_MAXD, C_MINOK, C_MAXERR, C_WINDOW, C_EVENT, N_C = range(11)
+C_MSG, C_DLC, C_PROT, C_CRC0, C_POLL, C_MAXD, C_MINOK, C_MAXERR, C_WINDOW, C_EVENT, C_SYNC, N_C = range(12)
 # slot state columns (int64): the checker's, then its outcome counts, then the inbox's counts
-S_STATE, S_LAST, S_OKRUN, S_RBITS, S_TIMED_OUT, S_HAS_OK, S_LOST_FRAMES = range(7)
-S_COUNTS = 7  # 6 outcome counts
-S_FRAMES, S_MALFORMED, S_E2E_ERRORS = S_COUNTS + 6, S_COUNTS + 7, S_COUNTS + 8
-N_S = S_COUNTS + 9
+S_STATE, S_LAST, S_OKRUN, S_RBITS, S_TIMED_OUT, S_HAS_OK, S_LOST_FRAMES, S_SYNC = range(8)
+S_COUNTS = 8  # 7 outcome counts
+S_FRAMES, S_MALFORMED, S_E2E_ERRORS = S_COUNTS + 7, S_COUNTS + 8, S_COUNTS + 9
+N_S = S_COUNTS + 10
 # layout columns per field (int64): start bit, length, signed, kind (0 raw, 1 raw * scale, 2 raw * scale + offset)
 L_START, L_LEN, L_SIGNED, L_KIND = range(4)
 
@@ -96,7 +96,7 @@ def _check(ib, fb, cs, ss, fs, tab, frames, fo, n, now):
     crc = ib[cs + C_CRC0]
     for i in range(1, n):
         crc = ib[tab + (crc ^ frames[fo + i])]
-    if n < 2 or frames[fo] != (crc ^ 0xFF):
+    if n < 2 or frames[fo] != crc:
         _record(ib, cs, ss, _WRONG_CRC)
         return _WRONG_CRC
     counter = frames[fo + 1] & 0x0F
@@ -119,10 +119,17 @@ def _check(ib, fb, cs, ss, fs, tab, frames, fo, n, now):
         else:
             outcome = _WRONG_SEQ
     ib[ss + S_LAST] = counter
-    if outcome != _WRONG_SEQ:
-        fb[fs] = now
-        ib[ss + S_HAS_OK] = 1
-        ib[ss + S_TIMED_OUT] = 0
+    if outcome == _WRONG_SEQ:
+        ib[ss + S_SYNC] = ib[cs + C_SYNC]
+        _record(ib, cs, ss, outcome)
+        return outcome
+    if ib[ss + S_SYNC] > 0:
+        ib[ss + S_SYNC] -= 1
+        ib[ss + S_COUNTS + _SYNC] += 1
+        return _SYNC
+    fb[fs] = now
+    ib[ss + S_HAS_OK] = 1
+    ib[ss + S_TIMED_OUT] = 0
     _record(ib, cs, ss, outcome)
     return outcome
 
@@ -193,6 +200,8 @@ def deliver_tick(ib, fb, frames, o_codes, n_frames, now, poll_lo, poll_hi, route
             if ib[cs + C_PROT] != 0:
                 outcome = _check(ib, fb, cs, ss, o_stf + s, o_tab, frames, fo, n, now)
                 if outcome != _OK and outcome != _LOST:
+                    if outcome == _SYNC:  # following a new counter: not data yet, not an error
+                        continue
                     ib[ss + S_E2E_ERRORS] += 1
                     if n_e < cap_e:
                         ib[o_errs + 2 * n_e] = s
@@ -329,6 +338,8 @@ class FramePlane:
                 lay[m, f] = (sig.start, sig.length, int(sig.signed), kind)
                 layf[m, f] = (float(sig.scale), float(sig.offset))
         self.tmo[:] = math.inf
+        d = E2EChecker(0)  # the checker's parameters, as every inbox's checker has them
+        budget = (d.max_delta_counter, d.min_ok, d.max_errors, d.window)
         routes: list[list[int]] = [[] for _ in names]
         for s, (i, name) in enumerate(slots):
             m = self.msg_index[name]
@@ -337,7 +348,7 @@ class FramePlane:
             period = (codec.cycle_time_ms or codec.min_interval_ms or 100) / 1000.0
             cyclic = codec.send_type == "Cyclic"
             self.cfg[s] = (m, codec.dlc, int(codec.protected), crc_prefix(codec.data_id) if codec.protected else 0,
-                           int(codec.protected and cyclic), 3, 2, 3, 10, int(codec.send_type == "Event"))
+                           int(codec.protected and cyclic), *budget, int(codec.send_type == "Event"), d.sync_frames)
             if codec.protected and cyclic:
                 self.tmo[s] = timeout_cycles * period
         self.st[:, S_LAST] = -1
@@ -492,7 +503,7 @@ def encode_tick(ti, tf, te, table, vals, plan, n, out, codes, block, r0, tick, l
             crc = ti[m, T_CRC0]
             for i in range(1, dlc):
                 crc = table[crc ^ ((w >> (8 * i)) & 0xFF)]
-            w |= crc ^ 0xFF
+            w |= crc
         pm = ti[m, T_PLANE]
         if pm >= 0:
             o = 8 * k

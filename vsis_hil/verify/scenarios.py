@@ -552,8 +552,31 @@ def fi02(ctx: Ctx) -> None:
                           16 + ctx.v.hold_ms)
     t.clear_faults()
     jump = ctx.v.e2e_max_delta_counter + 1
-    _e2e_detect(ctx, "IL-10", f"counter jumps by {jump + 1}",
-                FaultRule("skip_counter", cmd_id, every=2, amount=jump), "skip_counter")
+    # every second frame jumps: each jump is WRONG_SEQUENCE, and the frame after it, in sequence with
+    # the new counter, is SYNC (profile 1 follows a new counter only after its SYNC frames), so no
+    # command is valid from the first jump on. Whichever watchdog is first drops the servos: the
+    # E2E error limit (at the limit+1-th jump) or the command timeout (from the last valid frame)
+    bus = t.bus_of("SurfaceCmd")
+    n = ctx.p.e2e_error_limit + 1
+    start = t.now_ms()
+    rule = bus.add(FaultRule("skip_counter", cmd_id, every=2, amount=jump))
+    ctx.wait_il(lambda x: x["state"] != State.ACTIVE, start, 2 * n + ctx.timing.wait_ms(0) + ctx.p.e2e_window_ticks
+                + ctx.p.cmd_timeout_ticks)
+    bus.remove(rule)
+    first = _nth_action(ctx, "SurfaceCmd", "skip_counter", 1, start)
+    nth = _nth_action(ctx, "SurfaceCmd", "skip_counter", n, start)
+    last = ctx.last_sent_before("SurfaceCmd", first) if first is not None else None
+    what = f"counter jumps by {jump + 1} on every second frame"
+    if first is None or last is None:
+        ctx.check("IL-10", f"{what}: a jumped frame after a valid one", "sent", "none", False)
+        return
+    stale_at = last + ctx.p.cmd_timeout_ticks + 1
+    if nth is None or stale_at < nth:
+        ctx.expect_disengage("IL-10", f"{what} (the commands after the first jump are not valid)", last,
+                             Reason.COMMAND_STALE, latched=True, nominal_ms=ctx.p.cmd_timeout_ticks + 1)
+    else:
+        ctx.expect_disengage("IL-10", f"{what} (from jumped frame {n})", nth, Reason.COMMAND_E2E_FAILED,
+                             latched=True, nominal_ms=0)
 
 
 def _masquerade_source(ctx: Ctx, source: str, target: str):

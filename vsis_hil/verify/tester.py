@@ -378,7 +378,8 @@ class BusTester:
                 self.target_e2e_errors[name] += 1
             return
         checker = self._checkers.get(name)
-        if checker is not None and checker.check(msg.data) not in (E2EOutcome.OK, E2EOutcome.LOST):
+        # an observer: the frames in sequence after a counter jump (SYNC) are the target's too
+        if checker is not None and checker.check(msg.data) not in (E2EOutcome.OK, E2EOutcome.LOST, E2EOutcome.SYNC):
             self.target_e2e_errors[name] += 1
             return
         obs = Obs(t_ms, codec.decode(msg.data))
