@@ -721,6 +721,15 @@ def fi08(ctx: Ctx) -> None:
                          cmd is not None):
             return
         t.sleep(ctx.p.e2e_window_ticks + 5)
+        # the process's heartbeat is a new sequence at the target: its first frame out of sequence,
+        # the next ones SYNC (profile 1); engage once one after them has gone out
+        from vsis_hil.protocol.e2e import E2EChecker
+
+        need = E2EChecker(0).sync_frames + 2
+        hb_ms = t.protocol.message("Heartbeat_CONTROLLER").cycle_time_ms or 100
+        deadline = t.now_ms() + (need + 2) * hb_ms
+        while len(t.frames("Heartbeat_CONTROLLER", t0)) < need and t.now_ms() < deadline:
+            t.sleep(hb_ms / 4)
         e = t.set(**_triggers(sp_pitch=True, sp_roll=True, exp_pitch=True, exp_roll=True))
         if ctx.wait_il(_is(State.ARMED), e, ctx.timing.wait_ms(0)) is None:
             ctx.check("IL-09", "arm with the controller process", "ARMED", state_text(t.latest(IL)), False)

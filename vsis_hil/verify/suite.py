@@ -308,6 +308,10 @@ class Ctx:
                         state_text(t.latest(self.IL)))
         # earlier E2E failures leave the window before the scenario acts
         t.sleep(max(self.p.e2e_window_ticks + 2, 5))
+        # and a stream switched back on (a heartbeat stopped by the last scenario) is data again
+        wait = getattr(t, "resync_due_ms", 0.0) - t.now_ms()
+        if wait > 0:
+            t.sleep(wait)
 
     def arm(self, requirement: str | None = None) -> float:
         """From the baseline: all four triggers -> ARMED; returns the time ARMED was reported."""

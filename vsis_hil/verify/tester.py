@@ -132,6 +132,8 @@ _TX: dict[str, tuple[str, tuple[str, ...], Callable[[Stimulus], dict], Callable[
                        lambda s: {"ias_m_s": s.ias_m_s, "alt_m": s.alt_m, "roc_m_s": s.roc_m_s}, lambda s: True),
     "Heartbeat_PLANT": ("sim", (), lambda s: {"node_state": NODE_STATES["RUNNING"]}, lambda s: True),
 }
+#: frames in sequence after a counter jump that the target's checker holds as SYNC
+_SYNC_FRAMES = E2EChecker(0).sync_frames
 _FIELD_MESSAGES: dict[str, tuple[str, ...]] = {}
 for _name, (_bus, _flds, _v, _e) in _TX.items():
     for _f in _flds:
@@ -196,6 +198,8 @@ class BusTester:
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()} if bus_kwargs else None
         self._wall0 = time.time()
         self._k = 0
+        #: tester time from which every stream switched back on is valid at the target again
+        self.resync_due_ms = 0.0
         self.stim = Stimulus()
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
@@ -288,7 +292,15 @@ class BusTester:
             raise KeyError(f"controller_state: expected one of {', '.join(NODE_STATES)}, "
                            f"got {changes['controller_state']!r}")
         with self._lock:
+            old = self.stim
             self.stim = replace(self.stim, **changes)
+            # a stream switched back on continues the tester's own counter, which the target's
+            # checker takes as a new sequence: WRONG_SEQUENCE, then SYNC frames before it is data
+            # again (profile 1); ``resync_due_ms`` is when its frames are valid at the target
+            for m, (_bus, _f, _v, enabled) in _TX.items():
+                if m in self._tx and not enabled(old) and enabled(self.stim):
+                    due = self.now_ms() + (_SYNC_FRAMES + 2) * self._cycle_ticks(m)
+                    self.resync_due_ms = max(self.resync_due_ms, due)
             msgs = {m for f in changes for m in _FIELD_MESSAGES.get(f, ()) if m in self._tx}
             edge = Edge(dict(changes), set(msgs))
             for m in msgs:
