@@ -13,9 +13,9 @@ object per bus:
   consumes to the router, which checks and decodes it with the node's own frames. Every frame it
   takes is recorded in the log as received (``FLAG_RX``).
 
-Frames of messages an in-process node sends are the router's: a copy read back from a bus (on
-``udp_multicast`` the bus loops the bridge's own frames back; on SocketCAN it would be a second
-sender) is counted in ``own_ids`` and neither delivered nor recorded. Error frames are counted by
+Frames of messages an in-process node sends are the router's: the bridge's own datagrams that
+``udp_multicast`` loops back are recognised and counted in ``echoes``; any other copy (a second
+sender on such an id) is counted in ``own_ids``; neither is delivered or recorded. Error frames are counted by
 class and state (an event when either changes), frames in a format no DBC message has (29-bit id,
 CAN FD, remote) and unknown ids are counted and recorded, never delivered; a frame the interface
 refuses to send is counted (``send_errors``, an event for the first ``_EVENTS`` per bus) and stays
@@ -66,8 +66,8 @@ class BusBridge:
         self._event = event
         self.max_frames = max_frames
         mine = {n for lg in router.logics for n in lg.dbc_nodes}
-        #: per bus: (name, bus, recorder bus index, frame id -> (message, from an in-process
-        #: sender, an in-process consumer)), and its send function
+        #: per bus: (name, its link, recorder bus index, frame id -> (message, from an in-process
+        #: sender, an in-process consumer)); per recorder bus index its link's send
         self._buses = []
         self._links: list = []
         self._send: dict[int, Callable[[int, bytes], int]] = {}
