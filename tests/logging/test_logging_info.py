@@ -98,3 +98,37 @@ def test_info_errors_are_one_line(tmp_path, capsys):
     assert capsys.readouterr().err == f"error: {bad}: not an MCAP file (bad magic b'hello')\n"
     assert main(["log", "info", str(tmp_path / "missing.mcap")]) == 1
     assert capsys.readouterr().err.startswith("error: ")
+
+
+def _no_record_walk(monkeypatch):
+    """Make reading every record fail: what is left must come from the summary section."""
+    from vsis_hil.mcaplog import info as info_mod
+
+    def walk(self, *a, **k):
+        raise AssertionError("log info read every record of a complete file")
+    monkeypatch.setattr(info_mod.McapLog, "records", walk)
+
+
+def test_a_complete_log_is_answered_from_its_summary(log_path, monkeypatch):
+    """The summary (counts, rates, first/last times per topic, E2E faults, metadata) comes from the
+    summary section and the indexes, and equals what reading every record gives."""
+    from vsis_hil.mcaplog.info import summarize
+
+    full = summarize(log_path, full=True)
+    _no_record_walk(monkeypatch)
+    assert summarize(log_path) == full
+    assert full["e2e_faults"]["total"] == 5
+
+
+def test_a_bench_log_is_answered_from_its_summary(tmp_path, monkeypatch):
+    """A bench log with many chunks (0.25 s each), frames of both buses, events and diagnostics."""
+    from vsis_hil.bench.run import run_bench
+    from vsis_hil.config import load_config
+    from vsis_hil.mcaplog.info import summarize
+
+    res = run_bench(load_config(overrides={"scenario": {"duration_s": 2.0}, "deployment": {"mode": "offline"},
+                                           "logging": {"chunk_seconds": 0.25}}), tmp_path / "run", figures=False)
+    full = summarize(res.mcap_path, full=True)
+    assert full["messages"] > 10_000 and len(full["topics"]) > 20
+    _no_record_walk(monkeypatch)
+    assert summarize(res.mcap_path) == full

@@ -39,11 +39,21 @@ def _status_ok(value: Any) -> bool:
     return value == 0
 
 
-def summarize(path: str | os.PathLike, *, salvage: bool = False) -> dict[str, Any]:
-    """One pass over the log; a JSON-able summary (see ``vsis-hil log info --json``). A file
-    damaged inside is refused (:class:`~vsis_hil.errors.InputFileError` naming the byte) unless
-    ``salvage``, which summarises what comes before the damage."""
+def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = False) -> dict[str, Any]:
+    """A JSON-able summary of the log (see ``vsis-hil log info --json``). A file damaged inside is
+    refused (:class:`~vsis_hil.errors.InputFileError` naming the byte) unless ``salvage``, which
+    summarises what comes before the damage.
+
+    A complete file is answered from its summary section (statistics, channels, chunk and
+    metadata indexes): the counts and times per topic come from the statistics and the chunks'
+    message indexes, and only the chunks holding events are opened, for the E2E faults. ``full``
+    (and every truncated or salvaged file) reads every record instead, checking every chunk's CRC;
+    both give the same summary."""
     log = McapLog(path, salvage=salvage)
+    if log.complete and not full:
+        fast = _from_summary(log)
+        if fast is not None:
+            return fast
     topics: dict[str, TopicSummary] = {}
     by_channel: dict[int, TopicSummary] = {}
     schemas: dict[int, Schema] = {}
@@ -95,6 +105,10 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False) -> dict[str, An
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
 
+    return _result(log, topics, total, start, end, event_faults, status_faults, metadata)
+
+
+def _result(log, topics, total, start, end, event_faults, status_faults, metadata) -> dict[str, Any]:
     duration_s = (end - start) * 1e-9 if start is not None else 0.0
     faults = [{"topic": topic, "kind": "event", "name": name, "message": message,
                "outcome": outcome, "count": n}
@@ -125,6 +139,94 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False) -> dict[str, An
         "metadata": sorted(metadata),
         "logger_stats": _logger_stats(metadata.get("logger_stats")),
     }
+
+
+def _from_summary(log: McapLog) -> dict[str, Any] | None:
+    """:func:`summarize` of a complete file from its summary section; None when the file has no
+    statistics or chunk indexes (then the records are read)."""
+    import struct
+
+    from mcap.reader import make_reader
+
+    with open(log.path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        if summary is None or summary.statistics is None or not summary.chunk_indexes:
+            return None
+        stats = summary.statistics
+        counts = stats.channel_message_counts
+        topics: dict[str, TopicSummary] = {}
+        by_channel: dict[int, TopicSummary] = {}
+        watch: dict[int, str] = {}
+        for cid in sorted(summary.channels):
+            ch = summary.channels[cid]
+            schema = summary.schemas.get(ch.schema_id)
+            schema_doc = _schema_dict(schema)
+            if ch.topic not in topics:
+                topics[ch.topic] = TopicSummary(ch.topic, schema.name if schema else "", schema=schema_doc)
+            by_channel[cid] = topics[ch.topic]
+            if ch.topic.startswith("/events/"):
+                watch[cid] = "event"
+            elif E2E_STATUS_FIELD in (schema_doc.get("properties") or {}):
+                watch[cid] = "status"
+        # first and last log time per channel: the message index of the earliest (latest) chunks
+        # holding it, until a chunk cannot hold an earlier (later) one
+        index = struct.Struct("<BQHI")
+
+        def times(chunk, cid):
+            off = chunk.message_index_offsets[cid]
+            f.seek(off)
+            _op, _length, _cid, n = index.unpack(f.read(index.size))
+            raw = f.read(n)
+            ts = struct.unpack_from(f"<{n // 8}Q", raw)[0::2]
+            return (min(ts), max(ts)) if ts else None
+
+        holding: dict[int, list] = {}
+        for c in summary.chunk_indexes:
+            for cid in c.message_index_offsets:
+                holding.setdefault(cid, []).append(c)
+        for cid, chunks in holding.items():
+            s = by_channel.get(cid)
+            if s is None:
+                continue
+            first = last = None
+            for c in sorted(chunks, key=lambda c: c.message_start_time):
+                if first is not None and c.message_start_time > first:
+                    break
+                t = times(c, cid)
+                if t is not None:
+                    first = t[0] if first is None else min(first, t[0])
+            for c in sorted(chunks, key=lambda c: c.message_end_time, reverse=True):
+                if last is not None and c.message_end_time < last:
+                    break
+                t = times(c, cid)
+                if t is not None:
+                    last = t[1] if last is None else max(last, t[1])
+            if first is not None:
+                s.first_log_time_ns = first if s.first_log_time_ns is None else min(s.first_log_time_ns, first)
+                s.last_log_time_ns = last if s.last_log_time_ns is None else max(s.last_log_time_ns, last)
+        for cid, n in counts.items():
+            if cid in by_channel:
+                by_channel[cid].count += n
+        total = stats.message_count
+        start = stats.message_start_time if total else None
+        end = stats.message_end_time if total else None
+        event_faults: Counter = Counter()
+        status_faults: Counter = Counter()
+        wanted = [summary.channels[cid].topic for cid in watch if counts.get(cid)]
+        if wanted:
+            for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
+                kind = watch.get(channel.id)
+                data = _json(message.data)
+                if kind == "event":
+                    name = str(data.get("name", ""))
+                    if name.startswith("e2e"):
+                        event_faults[(channel.topic, name, str(data.get("message", "")),
+                                      str(data.get("outcome", "")))] += 1
+                elif kind == "status" and E2E_STATUS_FIELD in data and not _status_ok(data[E2E_STATUS_FIELD]):
+                    status_faults[(channel.topic, str(data[E2E_STATUS_FIELD]))] += 1
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    return _result(log, topics, total, start, end, event_faults, status_faults, metadata)
 
 
 def _json(payload: bytes) -> dict[str, Any]:
