@@ -75,7 +75,7 @@ def test_info_text(log_path, capsys):
     assert "undecodable frames: 0" in out
     lines = out.splitlines()
     raw = next(line for line in lines if line.startswith("/can/fbw/raw "))
-    assert raw.split() == ["/can/fbw/raw", "vsis_hil.CanFrame", "1001", "100", "0", "10"]
+    assert raw.split() == ["/can/fbw/raw", "vsis_hil.CanFrame", "1001", "100.00", "0.000", "10.000"]
     assert "E2E faults: 5" in out
     fault = next(line for line in lines if line.startswith("/events/servo_elevator ")
                  and "WRONG_CRC" in line)

@@ -282,9 +282,12 @@ def format_summary(info: dict[str, Any]) -> str:
                             if undecodable else ""))
         lines.append(f"logger status: {stats.get('status', '-')}")
     lines.append("")
+    def fixed(v, digits):  # one format per column: rates to 0.01 Hz, times to the millisecond
+        return "-" if v is None else f"{v:.{digits}f}"
+
     lines.append(table(["topic", "schema", "count", "rate_hz", "first_s", "last_s"],
-                       [[t["topic"], t["schema"], t["count"], t["rate_hz"], t["first_s"],
-                         t["last_s"]] for t in info["topics"]]))
+                       [[t["topic"], t["schema"], t["count"], fixed(t["rate_hz"], 2), fixed(t["first_s"], 3),
+                         fixed(t["last_s"], 3)] for t in info["topics"]]))
     lines.append("")
     faults = info["e2e_faults"]
     if faults["total"] == 0:
