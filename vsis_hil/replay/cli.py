@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from vsis_hil.cliutil import CommandResult, add_json_flag, table
 from vsis_hil.errors import ConfigError
@@ -60,6 +61,8 @@ def register_cli(subparsers) -> None:
                                         "configuration stored in the MCAP log, else the shipped one)")
         p.add_argument("--plot", metavar="PNG", help="write a comparison plot")
         p.add_argument("--out", metavar="MCAP", help="log the live node's frames to this MCAP file")
+        p.add_argument("--no-plausibility", action="store_true",
+                       help="replay a recording whose air data fails the plausibility check (units)")
         add_json_flag(p)
         p.set_defaults(func=cmd_sensors if mode == "sensors" else cmd_commands)
 
@@ -209,17 +212,39 @@ def cmd_export(args) -> CommandResult:
     return CommandResult(data=rep, text=table(("log export", ""), rows))
 
 
+def _plausible(rec, args) -> dict:
+    """The recording's air data checked against the standard atmosphere and itself; a failure is
+    an error naming the likely unit mistake unless ``--no-plausibility`` (then a warning)."""
+    from vsis_hil.errors import InputFileError
+    from vsis_hil.protocol import load_protocol
+    from vsis_hil.replay.plausibility import check_air_data
+
+    res = check_air_data(rec.frames, load_protocol())
+    if res.problems:
+        text = f"{rec.path}: the air data is not plausible: " + "; ".join(res.problems)
+        if not args.no_plausibility:
+            raise InputFileError(text + " (--no-plausibility replays it anyway)")
+        print(f"warning: {text}", file=sys.stderr)
+    return {"checks": res.checks, "problems": res.problems}
+
+
 def cmd_sensors(args) -> CommandResult:
     from vsis_hil.replay.openloop import format_comparison, replay_sensors
 
-    result = replay_sensors(_load(args), config=args.config, start_s=args.start, end_s=args.end,
+    rec = _load(args)
+    plausibility = _plausible(rec, args)
+    result = replay_sensors(rec, config=args.config, start_s=args.start, end_s=args.end,
                             plot=args.plot, out=args.out)
+    result["plausibility"] = plausibility
     return CommandResult(data=result, text=format_comparison(result))
 
 
 def cmd_commands(args) -> CommandResult:
     from vsis_hil.replay.openloop import format_comparison, replay_commands
 
-    result = replay_commands(_load(args), config=args.config, start_s=args.start, end_s=args.end,
+    rec = _load(args)
+    plausibility = _plausible(rec, args)
+    result = replay_commands(rec, config=args.config, start_s=args.start, end_s=args.end,
                              plot=args.plot, out=args.out)
+    result["plausibility"] = plausibility
     return CommandResult(data=result, text=format_comparison(result))
