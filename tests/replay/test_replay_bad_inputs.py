@@ -15,6 +15,7 @@ from vsis_hil.replay.inputs import load_recording
 
 RATES_MAPPING = ("time: t\nsignals:\n  q: {signal: SensorRates.Q, unit: deg/s}\n"
                  "  p: SensorRates.P\n  r: SensorRates.R\n")
+RATES_MAPPING_ALL = "time: t\nsignals:\n  q: SensorRates.Q\n  p: SensorRates.P\n  r: SensorRates.R\n"
 GOOD_LOG = "(1.000000) fbw 040#8ED00A1F153F0000\n"
 ASC_HEAD = "date Thu Jan 01 00:00:00.000 2026\nbase hex  timestamps absolute\nno internal events logged\n"
 
@@ -37,7 +38,8 @@ TEXT_CASES = [
     ("bad_cell.csv", "t,p,q,r\n0.0,0,1,0\n0.001,0,abc,0\n", RATES_MAPPING,
      "{p} line 3: column 'q': expected a number, got 'abc'"),
     ("out_of_range.csv", "t,p,q,r\n0.0,0,1,0\n0.001,0,500,0\n", RATES_MAPPING,
-     "{p} line 3: SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s, got 8.726646259971648"),
+     "{p} line 3: SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s, got 8.726646259971648"
+     " (--clip clamps them to the range and counts them)"),
     ("time_backwards.csv", "t,p,q,r\n0.0,0,1,0\n-0.001,0,5,0\n", RATES_MAPPING,
      "{p} line 3: time -0.001 s is before the previous row's 0 s"),
     ("missing_column.csv", "t,p,r\n0.0,0,1\n", RATES_MAPPING,
@@ -104,7 +106,8 @@ def _mat(path, **variables):
     ("infinite.mat", lambda p: _mat(p, t=np.arange(3.0), q=np.array([0, 0, np.inf])),
      "{p} sample 3 (t=2 s): variable 'q': expected a finite number, got inf"),
     ("out_of_range.mat", lambda p: _mat(p, t=np.arange(3.0), q=np.array([0, 0, 9.0])),
-     "{p} sample 3 (t=2 s): SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s, got 9.0"),
+     "{p} sample 3 (t=2 s): SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s, got 9.0"
+     " (--clip clamps them to the range and counts them)"),
     ("missing_variable.mat", lambda p: _mat(p, t=np.arange(3.0)),
      "{p}: no variable 'q' (the mapping <mapping> names it)"),
     ("not_a_mat.mat", lambda p: p.write_bytes(b"garbage" * 30),
@@ -198,3 +201,25 @@ def test_no_such_file(tmp_path):
     with pytest.raises(InputFileError) as err:
         load_recording(tmp_path / "nope.log")
     assert str(err.value) == f"{tmp_path / 'nope.log'}: no such file"
+
+
+def test_every_signal_out_of_range_is_reported_and_clip_counts_them(tmp_path):
+    """Every signal outside its DBC range at once, earliest first, with its first row, the rows and
+    the values' extremes (it used to stop at the first violation); --clip clamps and counts them."""
+    p = tmp_path / "two.csv"
+    rows = ["t,p,q,r"] + [f"{0.001 * i:.3f},{9.0 if i >= 4 else 0},{-9.0 if i in (2, 3, 7) else 1},0"
+                          for i in range(10)]
+    p.write_text("\n".join(rows) + "\n")
+    m = tmp_path / "mapping.yaml"
+    m.write_text(RATES_MAPPING_ALL)
+    with pytest.raises(InputFileError) as err:
+        load_recording(p, mapping=m)
+    text = str(err.value)
+    q_at, p_at = text.index("SensorRates.Q"), text.index("SensorRates.P")
+    assert q_at < p_at, text  # Q leaves its range at line 4, P at line 6
+    assert f"{p} line 4: SensorRates.Q (q_rad_s): expected -3.2768..3.2767 rad/s" in text
+    assert "(3 rows out of range, " in text and f"{p} line 6: SensorRates.P" in text and "(6 rows out of range" in text
+    assert text.endswith("(--clip clamps them to the range and counts them)")
+    rec = load_recording(p, mapping=m, clip=True)
+    assert rec.clipped == {"SensorRates.Q": 3, "SensorRates.P": 6}
+    assert rec.summary()["clipped"] == rec.clipped

@@ -98,6 +98,8 @@ def register_export(log_sub) -> None:
 def _input_arguments(p) -> None:
     p.add_argument("file", metavar="FILE", help="recording: .log .asc .blf .trc .mcap .csv .mat .yaml")
     p.add_argument("--mapping", metavar="YAML", help="column mapping of a CSV or .mat file")
+    p.add_argument("--clip", action="store_true",
+                   help="CSV/.mat: clamp values outside a signal's DBC range to it (counted) instead of refusing")
     p.add_argument("--map", action="append", default=[], metavar="CHANNEL=BUS",
                    help="put the log's channel CHANNEL on bus BUS (repeatable)")
     p.add_argument("--mcap-source", choices=("auto", "raw", "decoded"), default="auto",
@@ -132,8 +134,13 @@ def _channel_map(items) -> dict[str, str]:
 def _load(args):
     from vsis_hil.replay.inputs import load_recording
 
-    return load_recording(args.file, mapping=args.mapping, channel_map=_channel_map(args.map),
-                          mcap_source=args.mcap_source, salvage=getattr(args, "salvage", False))
+    rec = load_recording(args.file, mapping=args.mapping, channel_map=_channel_map(args.map),
+                         mcap_source=args.mcap_source, salvage=getattr(args, "salvage", False),
+                         clip=getattr(args, "clip", False))
+    if rec.clipped:
+        print(f"warning: {rec.path}: clamped to the DBC range (--clip): "
+              + ", ".join(f"{k} {n} rows" for k, n in rec.clipped.items()), file=sys.stderr)
+    return rec
 
 
 def cmd_frames(args) -> CommandResult:

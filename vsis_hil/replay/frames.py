@@ -53,6 +53,8 @@ class Recording:
     truncated : bool
         An MCAP log without its footer (its writer was killed): the frames up to its last
         complete chunk.
+    clipped : dict
+        ``"Message.Signal"`` -> rows whose value was clamped to the DBC range (``--clip``).
     """
 
     path: str
@@ -61,6 +63,7 @@ class Recording:
     encoded: bool = False
     channels: dict = field(default_factory=dict)
     truncated: bool = False
+    clipped: dict = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -79,7 +82,7 @@ class Recording:
         return {"path": self.path, "format": self.format, "frames": len(self.frames),
                 "frames_per_bus": self.counts(), "duration_s": self.duration_s,
                 "encoded_from_signals": self.encoded, "channels": dict(self.channels),
-                "truncated": self.truncated}
+                "truncated": self.truncated, "clipped": dict(self.clipped)}
 
 
 def _key(channel: Any) -> str:

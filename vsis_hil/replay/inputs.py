@@ -115,7 +115,7 @@ def format_of(path: str | os.PathLike, fmt: str | None = None) -> str:
 def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
                    mapping: str | os.PathLike | Mapping | None = None,
                    channel_map: Mapping[str, str] | None = None, fmt: str | None = None,
-                   mcap_source: str = "auto", salvage: bool = False) -> Recording:
+                   mcap_source: str = "auto", salvage: bool = False, clip: bool = False) -> Recording:
     """Read and check a whole recording.
 
     Parameters
@@ -130,6 +130,10 @@ def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
         Log channel (as text) -> bus name, for CAN logs.
     mcap_source : {"auto", "raw", "decoded"}
         For MCAP: the raw frames, the decoded topics, or raw when the file has any.
+    clip : bool
+        CSV and .mat: clamp values outside a signal's DBC range to it and count them
+        (:attr:`Recording.clipped`) instead of refusing the file. Refused, the error lists every
+        signal out of range with its first row and the number of rows.
 
     Raises
     ------
@@ -167,11 +171,12 @@ def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
         for f in spec.files:
             sub = os.path.join(os.path.dirname(path), f)
             tables.extend(_tables_of(sub, format_of(sub), spec, protocol))
+        frames, clipped = _encode_tables(tables, protocol, clip)
         return Recording(path, "csv" if all(f.endswith(".csv") for f in spec.files) else "mat",
-                         _encode_tables(tables, protocol), True)
+                         frames, True, clipped=clipped)
     spec = load_mapping(mapping, protocol) if mapping is not None else None
-    return Recording(path, kind, _encode_tables(_tables_of(path, kind, spec, protocol), protocol),
-                     True)
+    frames, clipped = _encode_tables(_tables_of(path, kind, spec, protocol), protocol, clip)
+    return Recording(path, kind, frames, True, clipped=clipped)
 
 
 # ---------------------------------------------------------------- CAN logs via python-can
@@ -826,9 +831,15 @@ def _load_mat73(path: str) -> dict:
         raise InputFileError(f"{path}: cannot read the HDF5 .mat file: {err}") from err
 
 
-def _encode_tables(tables: list[_Table], protocol: Protocol) -> list[can.Message]:
-    """Encode every table row into frames; merged in recorded order (``index``) or by time."""
+def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False
+                   ) -> tuple[list[can.Message], dict[str, int]]:
+    """Encode every table row into frames; merged in recorded order (``index``) or by time.
+    Values outside a signal's DBC range are clamped and counted with ``clip``; without it every
+    such signal is reported at once (its first row, the rows, the values' extremes) and nothing
+    is encoded. Returns the frames and the clamped rows per ``Message.Signal``."""
     keyed: list[tuple[float, int, int, can.Message]] = []
+    #: "Message.Signal" -> [first (table, row), where, value, rows, lowest, highest, signal]
+    outside: dict[str, list] = {}
     for ti, tab in enumerate(tables):
         spec = tab.spec
         groups: dict[tuple[str, str], list[ColumnMap]] = {}
@@ -844,6 +855,7 @@ def _encode_tables(tables: list[_Table], protocol: Protocol) -> list[can.Message
         seq = 0
         for (bus, name), cols in groups.items():
             codec = protocol.message(name, bus)
+            limits = {s.py_name: s for s in codec.signals}
             const = spec.constants.get((bus, name), {})
             arrays = [(c, tab.columns[c.column]) for c in cols]
             for i in range(tab.time_s.size):
@@ -865,6 +877,16 @@ def _encode_tables(tables: list[_Table], protocol: Protocol) -> list[can.Message
                                                  f"{name}.{c.signal} must be an integer, got {v!r}")
                         e2e[c.py_name] = int(v)
                     else:
+                        sig = limits[c.py_name]
+                        eps = abs(sig.scale) * 1e-6
+                        if math.isfinite(v) and not sig.minimum - eps <= v <= sig.maximum + eps:
+                            key = f"{name}.{sig.dbc_name}"
+                            o = outside.get(key)
+                            if o is None:
+                                o = outside[key] = [(ti, i), tab.where(i), v, 0, v, v, sig]
+                            o[3] += 1
+                            o[4], o[5] = min(o[4], v), max(o[5], v)
+                            v = min(max(v, sig.minimum), sig.maximum)
                         values[c.py_name] = v
                 data = _encode_one(codec, values, e2e, counters, (bus, name), tab.where(i))
                 order = tab.index[i] if tab.index is not None else tab.time_s[i]
@@ -877,4 +899,11 @@ def _encode_tables(tables: list[_Table], protocol: Protocol) -> list[can.Message
     else:
         # rows in time order; at equal times, the row's messages in mapping order
         keyed.sort(key=lambda k: (k[3].timestamp, k[1], k[2]))
-    return [k[3] for k in keyed]
+    if outside and not clip:
+        parts = []
+        for key, (_first, where, v, n, lo, hi, sig) in sorted(outside.items(), key=lambda kv: kv[1][0]):
+            unit = f" {sig.unit}" if sig.unit else ""
+            parts.append(f"{where}: {key} ({sig.py_name}): expected {sig.minimum:g}..{sig.maximum:g}{unit}, "
+                         f"got {v!r}" + (f" ({n} rows out of range, {lo:.6g}..{hi:.6g})" if n > 1 else ""))
+        raise InputFileError("; ".join(parts) + " (--clip clamps them to the range and counts them)")
+    return [k[3] for k in keyed], {key: o[3] for key, o in outside.items()}
