@@ -223,3 +223,29 @@ def test_every_signal_out_of_range_is_reported_and_clip_counts_them(tmp_path):
     rec = load_recording(p, mapping=m, clip=True)
     assert rec.clipped == {"SensorRates.Q": 3, "SensorRates.P": 6}
     assert rec.summary()["clipped"] == rec.clipped
+
+
+def test_one_column_feeds_several_signals_and_constant_messages_are_sent(tmp_path, protocol):
+    """A column mapped to a list of signals feeds each; a message given only as constants goes out
+    at its DBC cycle over the recording's time span (it was never sent)."""
+    p = tmp_path / "rates.csv"
+    p.write_text("t,q\n" + "".join(f"{0.001 * i:.3f},{0.005 * i:.3f}\n" for i in range(200)))
+    m = tmp_path / "mapping.yaml"
+    m.write_text("time: t\nsignals:\n  q: [SensorRates.Q, {signal: SensorRates.P, scale: 2}]\n"
+                 "constants:\n  SensorRates.R: 0\n  SensorAirData2.Ias: 90.5\n  SensorAirData2.Altitude: 4000\n"
+                 "  SensorAirData2.Roc: 0\n")
+    rec = load_recording(p, mapping=m)
+    rates = protocol.message("SensorRates")
+    air = protocol.message("SensorAirData2")
+    got = [rates.decode(bytes(f.data)) for f in rec.frames if f.arbitration_id == rates.frame_id]
+    assert len(got) == 200
+    assert got[150]["q_rad_s"] == pytest.approx(0.75, abs=1e-4) and got[150]["p_rad_s"] == pytest.approx(1.5, abs=1e-4)
+    airs = [f for f in rec.frames if f.arbitration_id == air.frame_id and f.channel == air.bus]
+    cycle = air.cycle_time_ms / 1000.0
+    assert len(airs) == int(0.199 / cycle + 1e-9) + 1 and airs[0].timestamp == 0.0
+    assert air.decode(bytes(airs[-1].data))["alt_m"] == pytest.approx(4000.0, abs=0.05)
+    counters = [air.counter_of(bytes(f.data)) for f in airs]
+    assert counters == [k % 15 for k in range(len(airs))]  # a sequence, as a sender's
+    with pytest.raises(InputFileError, match=r"signals\.q: expected one or more signals, got an empty list"):
+        m.write_text("time: t\nsignals:\n  q: []\n")
+        load_recording(p, mapping=m)

@@ -499,6 +499,19 @@ def _number(value: Any, where: str) -> float:
     return float(value)
 
 
+def _signal_entries(signals: Mapping, name: str):
+    """``(column, entry, where)`` of a mapping's ``signals``; a column given a list feeds every
+    signal in it (``q: [SensorRates.Q, {signal: Other.Q, unit: deg/s}]``)."""
+    for column, entry in signals.items():
+        if isinstance(entry, list):
+            if not entry:
+                raise InputFileError(f"{name}: signals.{column}: expected one or more signals, got an empty list")
+            for k, e in enumerate(entry):
+                yield column, e, f"{name}: signals.{column}[{k}]"
+        else:
+            yield column, entry, f"{name}: signals.{column}"
+
+
 def load_mapping(source: str | os.PathLike | Mapping | None, protocol: Protocol) -> TableMapping:
     """Parse and check a mapping (YAML file or an already loaded mapping).
 
@@ -554,8 +567,7 @@ def load_mapping(source: str | os.PathLike | Mapping | None, protocol: Protocol)
     elif not isinstance(signals, Mapping) or not signals:
         raise InputFileError(f"{name}: signals: expected a mapping column -> Message.Signal, got {signals!r}")
     else:
-        for column, entry in signals.items():
-            where = f"{name}: signals.{column}"
+        for column, entry, where in _signal_entries(signals, name):
             if isinstance(entry, str):
                 entry = {"signal": entry}
             if not isinstance(entry, Mapping) or "signal" not in entry:
@@ -893,6 +905,22 @@ def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False
                 keyed.append((float(order), ti, seq, can.Message(
                     timestamp=float(tab.time_s[i]), arbitration_id=codec.frame_id,
                     is_extended_id=codec.is_extended, data=data, channel=bus, check=False)))
+                seq += 1
+        # a message given only as constants: a frame at its DBC cycle over the table's time span
+        # (once, at the first row, for a message without a cycle)
+        for (bus, name), const in spec.constants.items():
+            if (bus, name) in groups or not tab.time_s.size:
+                continue
+            codec = protocol.message(name, bus)
+            t0, t1 = float(tab.time_s[0]), float(tab.time_s[-1])
+            cycle = (codec.cycle_time_ms or 0) / 1000.0
+            times = [t0 + k * cycle for k in range(int((t1 - t0) / cycle + 1e-9) + 1)] if cycle > 0 else [t0]
+            for t in times:
+                data = _encode_one(codec, dict(const), {}, counters, (bus, name), f"{tab.source}: constants of {name}")
+                order = t if tab.index is None else float(np.interp(t, tab.time_s, tab.index))
+                keyed.append((order, ti, seq, can.Message(timestamp=t, arbitration_id=codec.frame_id,
+                                                         is_extended_id=codec.is_extended, data=data,
+                                                         channel=bus, check=False)))
                 seq += 1
     if tables and all(t.index is not None for t in tables):
         keyed.sort(key=lambda k: k[0])
