@@ -146,3 +146,18 @@ def test_bench_run_exported_and_read_back_is_the_same_frame_sequence(lockstep_fi
     write_frames(frames, out, fmt)
     back = load_recording(out / "index.yaml" if fmt == "csv" else out).frames
     assert frame_keys(back) == frame_keys(frames)
+
+
+def test_frames_of_unknown_ids_are_counted_and_named(offline_run, capsys):
+    """A frame whose id no DBC message of its bus has is not replayed: counted per bus and id in
+    the result and named in a warning (it was dropped without a word)."""
+    rec = load_recording(offline_run)
+    frames = list(rec.frames)
+    t = frames[10].timestamp
+    frames[10:10] = [can.Message(timestamp=t, arbitration_id=0x5A5, data=b"\x01\x02", channel="fbw",
+                                 is_extended_id=False) for _ in range(3)]
+    result = replay_sensors(Recording(rec.path, rec.format, frames))
+    assert result["unknown_ids"] == {"fbw 0x5A5": 3}
+    err = capsys.readouterr().err
+    assert "3 frames of ids no DBC message has, not replayed: fbw 0x5A5 (3)" in err, err
+    assert result["within_quantisation"]  # the rest replays as before

@@ -38,6 +38,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -175,9 +176,13 @@ def run_open_loop(frames: Sequence, protocol: Protocol, logics: Sequence, dt_s: 
     # deliveries[k]: recorded frames to deliver at tick k (sent at k - 1)
     deliveries: dict[int, list[tuple[str, bytes]]] = {}
     recorded: dict[str, tuple[list, list]] = {n: ([], []) for n in watch}
+    #: "bus 0xID" -> frames of an id no DBC message of that bus has (counted, not delivered)
+    unknown: dict[str, int] = {}
     for m, k in zip(frames, ticks.tolist()):
         codec = by_id.get(m.channel, {}).get(m.arbitration_id)
         if codec is None:
+            key = f"{m.channel} 0x{m.arbitration_id:03X}"
+            unknown[key] = unknown.get(key, 0) + 1
             continue
         if codec.name in watch and codec.bus == protocol.message(codec.name).bus:
             recorded[codec.name][0].append(k)
@@ -205,7 +210,7 @@ def run_open_loop(frames: Sequence, protocol: Protocol, logics: Sequence, dt_s: 
         router.step()
     return {"live": live, "recorded": recorded, "ticks": [k0, k_last], "tick_source": source,
             "delivered": delivered, "nodes": router.finish(),
-            "fed_messages": sorted(f"{b}.{n}" for b, n in feed)}
+            "fed_messages": sorted(f"{b}.{n}" for b, n in feed), "unknown_ids": unknown}
 
 
 @dataclass
@@ -372,7 +377,12 @@ def _replay(rec: Recording, mode: str, *, config=None, start_s=None, end_s=None,
     result = compare(protocol, run, compared, dt)
     result.update(mode=mode, recording=rec.summary(), config=cfg_source, ticks=run["ticks"],
                   tick_source=run["tick_source"], delivered_frames=run["delivered"],
-                  fed_messages=run["fed_messages"], live_nodes=names, nodes=run["nodes"])
+                  fed_messages=run["fed_messages"], live_nodes=names, nodes=run["nodes"],
+                  unknown_ids=run["unknown_ids"])
+    if run["unknown_ids"]:
+        print(f"warning: {rec.path}: {sum(run['unknown_ids'].values())} frames of ids no DBC message has, "
+              f"not replayed: " + ", ".join(f"{k} ({n})" for k, n in sorted(run["unknown_ids"].items())),
+              file=sys.stderr)
     if plot is not None:
         result["plot"] = plot_comparison(result, plot, f"replay {mode}: {os.path.basename(rec.path)}")
     if out is not None:
