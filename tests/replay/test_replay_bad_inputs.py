@@ -249,3 +249,38 @@ def test_one_column_feeds_several_signals_and_constant_messages_are_sent(tmp_pat
     with pytest.raises(InputFileError, match=r"signals\.q: expected one or more signals, got an empty list"):
         m.write_text("time: t\nsignals:\n  q: []\n")
         load_recording(p, mapping=m)
+
+
+def test_a_lower_rate_recording_is_resampled_to_the_dbc_cycle(tmp_path, protocol):
+    """SensorRates and ElevatorServoStatus (1 ms cycles) recorded at 100 Hz: resampled to their
+    cycle, the rate and the surface position by linear interpolation, the Active flag held;
+    Stick recorded at its own cycle (10 ms) as recorded; --no-resample keeps one frame per row
+    (at 100 Hz the controller went fail-silent on two ticks of three)."""
+    p = tmp_path / "slow.csv"
+    p.write_text("t,q,pos,active,hands\n" + "".join(
+        f"{0.01 * i:.2f},{0.01 * i:.3f},{0.001 * i:.4f},{1 if i >= 5 else 0},1\n" for i in range(11)))
+    m = tmp_path / "mapping.yaml"
+    m.write_text("time: t\nsignals:\n  q: SensorRates.Q\n  pos: ElevatorServoStatus.SurfacePos\n"
+                 "  active: ElevatorServoStatus.Active\n  hands: Stick.HandsOn\n"
+                 "constants:\n  SensorRates.P: 0\n  SensorRates.R: 0\n  Stick.PitchStick: 0\n  Stick.RollStick: 0\n"
+                 "  ElevatorServoStatus.ServoPos: 0\n  ElevatorServoStatus.Current: 0\n  ElevatorServoStatus.Engaged: 1\n"
+                 "  ElevatorServoStatus.Saturated: 0\n  ElevatorServoStatus.TorqueLimited: 0\n"
+                 "  ElevatorServoStatus.Fault: 0\n  ElevatorServoStatus.ReductionActive: 0\n")
+    rec = load_recording(p, mapping=m)
+    rates, status, stick = (protocol.message(n) for n in ("SensorRates", "ElevatorServoStatus", "Stick"))
+    r = [f for f in rec.frames if f.arbitration_id == rates.frame_id and f.channel == rates.bus]
+    assert rec.resampled["SensorRates"] == {"recorded_ms": 10.0, "cycle_ms": rates.cycle_time_ms, "rows": 11,
+                                             "frames": len(r)}
+    assert len(r) == round(0.1 / (rates.cycle_time_ms / 1000.0)) + 1 and "Stick" not in rec.resampled
+    q = [rates.decode(bytes(f.data))["q_rad_s"] for f in r]
+    assert q[15] == pytest.approx(0.015, abs=1e-4)  # halfway between two rows
+    st = [status.decode(bytes(f.data)) for f in rec.frames if f.arbitration_id == status.frame_id
+          and f.channel == status.bus]
+    assert st[15]["surface_rad"] == pytest.approx(0.0015, abs=2e-5)
+    active = [v["active"] for v in st]
+    assert set(active) == {0, 1} and active == sorted(active) and active.index(1) == 50  # held, not blended
+    assert sum(1 for f in rec.frames if f.arbitration_id == stick.frame_id) == 11
+    assert rec.summary()["resampled"] == rec.resampled
+    as_recorded = load_recording(p, mapping=m, resample=False)
+    assert as_recorded.resampled == {}
+    assert sum(1 for f in as_recorded.frames if f.arbitration_id == rates.frame_id) == 11

@@ -100,6 +100,9 @@ def _input_arguments(p) -> None:
     p.add_argument("--mapping", metavar="YAML", help="column mapping of a CSV or .mat file")
     p.add_argument("--clip", action="store_true",
                    help="CSV/.mat: clamp values outside a signal's DBC range to it (counted) instead of refusing")
+    p.add_argument("--no-resample", action="store_true",
+                   help="CSV/.mat: one frame per recorded row, even for a message recorded less often than "
+                        "its DBC cycle (default: resampled to the cycle by linear interpolation)")
     p.add_argument("--map", action="append", default=[], metavar="CHANNEL=BUS",
                    help="put the log's channel CHANNEL on bus BUS (repeatable)")
     p.add_argument("--mcap-source", choices=("auto", "raw", "decoded"), default="auto",
@@ -136,7 +139,11 @@ def _load(args):
 
     rec = load_recording(args.file, mapping=args.mapping, channel_map=_channel_map(args.map),
                          mcap_source=args.mcap_source, salvage=getattr(args, "salvage", False),
-                         clip=getattr(args, "clip", False))
+                         clip=getattr(args, "clip", False), resample=not getattr(args, "no_resample", False))
+    for name, r in rec.resampled.items():
+        print(f"warning: {rec.path}: {name} recorded every {r['recorded_ms']:g} ms, its DBC cycle is "
+              f"{r['cycle_ms']:g} ms: resampled by linear interpolation ({r['rows']} rows -> {r['frames']} "
+              f"frames; --no-resample sends one frame per row)", file=sys.stderr)
     if rec.clipped:
         print(f"warning: {rec.path}: clamped to the DBC range (--clip): "
               + ", ".join(f"{k} {n} rows" for k, n in rec.clipped.items()), file=sys.stderr)

@@ -55,6 +55,8 @@ class Recording:
         complete chunk.
     clipped : dict
         ``"Message.Signal"`` -> rows whose value was clamped to the DBC range (``--clip``).
+    resampled : dict
+        Message -> how it was resampled to its DBC cycle (recorded interval, cycle, rows, frames).
     """
 
     path: str
@@ -64,6 +66,7 @@ class Recording:
     channels: dict = field(default_factory=dict)
     truncated: bool = False
     clipped: dict = field(default_factory=dict)
+    resampled: dict = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -82,7 +85,7 @@ class Recording:
         return {"path": self.path, "format": self.format, "frames": len(self.frames),
                 "frames_per_bus": self.counts(), "duration_s": self.duration_s,
                 "encoded_from_signals": self.encoded, "channels": dict(self.channels),
-                "truncated": self.truncated, "clipped": dict(self.clipped)}
+                "truncated": self.truncated, "clipped": dict(self.clipped), "resampled": dict(self.resampled)}
 
 
 def _key(channel: Any) -> str:

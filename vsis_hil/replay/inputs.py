@@ -115,7 +115,8 @@ def format_of(path: str | os.PathLike, fmt: str | None = None) -> str:
 def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
                    mapping: str | os.PathLike | Mapping | None = None,
                    channel_map: Mapping[str, str] | None = None, fmt: str | None = None,
-                   mcap_source: str = "auto", salvage: bool = False, clip: bool = False) -> Recording:
+                   mcap_source: str = "auto", salvage: bool = False, clip: bool = False,
+                   resample: bool = True) -> Recording:
     """Read and check a whole recording.
 
     Parameters
@@ -134,6 +135,10 @@ def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
         CSV and .mat: clamp values outside a signal's DBC range to it and count them
         (:attr:`Recording.clipped`) instead of refusing the file. Refused, the error lists every
         signal out of range with its first row and the number of rows.
+    resample : bool
+        CSV and .mat: a message recorded less often than its DBC cycle is resampled to the cycle
+        by linear interpolation between its rows (noted in :attr:`Recording.resampled`); off:
+        one frame per row, as recorded.
 
     Raises
     ------
@@ -171,12 +176,14 @@ def load_recording(path: str | os.PathLike, *, protocol: Protocol | None = None,
         for f in spec.files:
             sub = os.path.join(os.path.dirname(path), f)
             tables.extend(_tables_of(sub, format_of(sub), spec, protocol))
-        frames, clipped = _encode_tables(tables, protocol, clip)
+        resampled: dict = {}
+        frames, clipped = _encode_tables(tables, protocol, clip, resample, resampled)
         return Recording(path, "csv" if all(f.endswith(".csv") for f in spec.files) else "mat",
-                         frames, True, clipped=clipped)
+                         frames, True, clipped=clipped, resampled=resampled)
     spec = load_mapping(mapping, protocol) if mapping is not None else None
-    frames, clipped = _encode_tables(_tables_of(path, kind, spec, protocol), protocol, clip)
-    return Recording(path, kind, frames, True, clipped=clipped)
+    resampled = {}
+    frames, clipped = _encode_tables(_tables_of(path, kind, spec, protocol), protocol, clip, resample, resampled)
+    return Recording(path, kind, frames, True, clipped=clipped, resampled=resampled)
 
 
 # ---------------------------------------------------------------- CAN logs via python-can
@@ -843,12 +850,45 @@ def _load_mat73(path: str) -> dict:
         raise InputFileError(f"{path}: cannot read the HDF5 .mat file: {err}") from err
 
 
-def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False
-                   ) -> tuple[list[can.Message], dict[str, int]]:
+def _resampled(rows: list, codec, tab, resample: bool, resampled: dict) -> list:
+    """A message recorded less often than its DBC cycle (rows more than 1.5 cycles apart, median),
+    resampled to the cycle from its checked rows ``(where, time, order, values, e2e)``
+    (``resample``): continuous signals by linear interpolation, integer ones (flags, states) held
+    from the last row; noted in ``resampled``; a message with recorded Counter/Crc
+    columns is kept as recorded (its E2E sequence is the recording's)."""
+    cycle = (codec.cycle_time_ms or 0) / 1000.0
+    if not resample or cycle <= 0 or len(rows) < 2 or any(r[4] for r in rows):
+        return rows
+    times = np.array([r[1] for r in rows])
+    step = float(np.median(np.diff(times)))
+    if step <= 1.5 * cycle:
+        return rows
+    grid = times[0] + cycle * np.arange(int((times[-1] - times[0]) / cycle + 1e-9) + 1)
+    keys = list(rows[0][3])
+    discrete = {sig.py_name for sig in codec.signals if sig.integer}
+    held = np.searchsorted(times, grid, side="right") - 1  # the last row at or before each frame
+    series = {}
+    for k in keys:
+        col = np.array([r[3][k] for r in rows], dtype=float)
+        # integers (flags, states, counts) are held; the others interpolated linearly
+        series[k] = col[held] if k in discrete else np.interp(grid, times, col)
+    order = grid if tab.index is None else np.interp(grid, times, np.array([r[2] for r in rows]))
+    resampled[codec.name] = {"recorded_ms": round(step * 1000.0, 3), "cycle_ms": codec.cycle_time_ms,
+                             "rows": len(rows), "frames": int(grid.size)}
+    return [(f"{tab.source}: {codec.name} resampled at t={t:.6g} s", float(t), float(o),
+             {key: float(series[key][k]) for key in keys}, {})
+            for k, (t, o) in enumerate(zip(grid, order))]
+
+
+def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False, resample: bool = True,
+                   resampled: dict | None = None) -> tuple[list[can.Message], dict[str, int]]:
     """Encode every table row into frames; merged in recorded order (``index``) or by time.
     Values outside a signal's DBC range are clamped and counted with ``clip``; without it every
     such signal is reported at once (its first row, the rows, the values' extremes) and nothing
-    is encoded. Returns the frames and the clamped rows per ``Message.Signal``."""
+    is encoded. A message recorded less often than its DBC cycle is resampled to it
+    (:func:`_resampled`, noted in ``resampled``) unless ``resample`` is off. Returns the frames
+    and the clamped rows per ``Message.Signal``."""
+    resampled = {} if resampled is None else resampled
     keyed: list[tuple[float, int, int, can.Message]] = []
     #: "Message.Signal" -> [first (table, row), where, value, rows, lowest, highest, signal]
     outside: dict[str, list] = {}
@@ -870,6 +910,7 @@ def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False
             limits = {s.py_name: s for s in codec.signals}
             const = spec.constants.get((bus, name), {})
             arrays = [(c, tab.columns[c.column]) for c in cols]
+            rows = []  # (row index, where, time, order, raw values)
             for i in range(tab.time_s.size):
                 raw = [(c, a[i]) for c, a in arrays]
                 filled = [not math.isnan(v) for _, v in raw]
@@ -879,13 +920,17 @@ def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False
                     empty = [c.column for (c, _), ok in zip(raw, filled) if not ok]
                     raise InputFileError(f"{tab.where(i)}: message {name} is partly filled: "
                                          f"column {empty[0]!r} empty")
+                rows.append((i, tab.where(i), float(tab.time_s[i]),
+                             float(tab.index[i] if tab.index is not None else tab.time_s[i]), raw))
+            done = []  # (where, time, order, values, e2e): checked, in the DBC units
+            for i, where, t_row, order, raw in rows:
                 values = dict(const)
                 e2e = {}
                 for c, v in raw:
                     v = float(v) * c.scale + c.offset
                     if c.py_name in ("counter", "crc") and c.signal in _E2E:
                         if v != int(v):
-                            raise InputFileError(f"{tab.where(i)}: column {c.column!r}: "
+                            raise InputFileError(f"{where}: column {c.column!r}: "
                                                  f"{name}.{c.signal} must be an integer, got {v!r}")
                         e2e[c.py_name] = int(v)
                     else:
@@ -895,15 +940,16 @@ def _encode_tables(tables: list[_Table], protocol: Protocol, clip: bool = False
                             key = f"{name}.{sig.dbc_name}"
                             o = outside.get(key)
                             if o is None:
-                                o = outside[key] = [(ti, i), tab.where(i), v, 0, v, v, sig]
+                                o = outside[key] = [(ti, i), where, v, 0, v, v, sig]
                             o[3] += 1
                             o[4], o[5] = min(o[4], v), max(o[5], v)
                             v = min(max(v, sig.minimum), sig.maximum)
                         values[c.py_name] = v
-                data = _encode_one(codec, values, e2e, counters, (bus, name), tab.where(i))
-                order = tab.index[i] if tab.index is not None else tab.time_s[i]
-                keyed.append((float(order), ti, seq, can.Message(
-                    timestamp=float(tab.time_s[i]), arbitration_id=codec.frame_id,
+                done.append((where, t_row, order, values, e2e))
+            for where, t_row, order, values, e2e in _resampled(done, codec, tab, resample, resampled):
+                data = _encode_one(codec, values, e2e, counters, (bus, name), where)
+                keyed.append((order, ti, seq, can.Message(
+                    timestamp=t_row, arbitration_id=codec.frame_id,
                     is_extended_id=codec.is_extended, data=data, channel=bus, check=False)))
                 seq += 1
         # a message given only as constants: a frame at its DBC cycle over the table's time span
