@@ -284,3 +284,19 @@ def test_a_lower_rate_recording_is_resampled_to_the_dbc_cycle(tmp_path, protocol
     as_recorded = load_recording(p, mapping=m, resample=False)
     assert as_recorded.resampled == {}
     assert sum(1 for f in as_recorded.frames if f.arbitration_id == rates.frame_id) == 11
+
+
+def test_the_documented_mapping_example_is_a_valid_mapping(protocol):
+    """docs/replay.md's mapping example, as written, is accepted (every signal of each mapped
+    message a column or a constant)."""
+    from pathlib import Path
+
+    import yaml
+
+    from vsis_hil.replay.inputs import load_mapping
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "replay.md").read_text()
+    start = text.index("```yaml\ntime: {column: time_s") + len("```yaml\n")
+    spec = load_mapping(yaml.safe_load(text[start:text.index("```", start)]), protocol)
+    assert {c.column for c in spec.columns} >= {"q_deg_s", "alt_ft", "da_deg"}
+    assert sum(1 for c in spec.columns if c.column == "da_deg") == 2
