@@ -4,9 +4,8 @@ Layout used by every protected message of the DBC (P01's default offsets): byte 
 low nibble of byte 1 the alive counter (0..14, 15 never sent), the payload follows from bit 12. The
 CRC is P01's: the SAE J1850 polynomial 0x1D with start value 0x00 and no final XOR, over the
 16-bit data id (low byte, then high byte: data id mode BOTH) and then bytes 1..n-1 of the frame,
-bit for bit what the ``autosar-e2e``
-package's ``e2e_p01_protect`` writes (``tests/protocol/test_protocol_e2e.py`` checks every message
-against it). The data id is per message (DBC attribute ``E2EDataID``), so a frame copied onto
+bit for bit what the ``autosar-e2e`` package's ``e2e_p01_protect`` writes
+(``tests/protocol/test_protocol_e2e.py`` checks every message against it). The data id is per message (DBC attribute ``E2EDataID``), so a frame copied onto
 another id (masquerade) fails its CRC. :func:`crc8_j1850` is the plain SAE J1850 CRC (start and
 final XOR 0xFF, check value 0x4B for "123456789"), kept for its check values.
 
