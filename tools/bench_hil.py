@@ -24,15 +24,14 @@ current tree's; the table gives min / median of the repeats.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+from bench_tick import run_snippet, trees as bench_trees  # noqa: E402  (the benchmarks' shared runner)
 
 SNIPPET = r"""
 import json, subprocess, sys, tempfile, time
@@ -81,12 +80,7 @@ print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "late_p99
 
 
 def measure(tree: Path, iface: str, duration: float) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    out = subprocess.run([sys.executable, "-c", SNIPPET, iface, str(duration)], cwd=tree, env=env,
-                         capture_output=True, text=True)
-    if out.returncode != 0:
-        raise SystemExit(f"{tree}: failed\n{out.stderr[-3000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_snippet(tree, SNIPPET, [iface, str(duration)])
 
 
 def main() -> None:
@@ -101,37 +95,32 @@ def main() -> None:
                          "VSIS_LOOPBACK_NS=1 loopback-ns python tools/bench_hil.py ...")
     if args.interface == "socketcan" and not Path("/sys/class/net/vcan0").exists():
         raise SystemExit("no vcan0 here: run it under vcan-vm (or after `vsis-hil vcan up`)")
-    trees = {"current": ROOT}
-    tmp = None
-    if args.baseline:
-        tmp = tempfile.mkdtemp(prefix="vsis-baseline-")
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", tmp, args.baseline], check=True)
-        trees = {f"baseline {args.baseline}": Path(tmp), "current": ROOT}
-    try:
-        for tree in trees.values():  # a fresh checkout compiles its kernels first: not in a timed run
-            measure(tree, args.interface, 2.0)
-        results: dict[str, list[dict]] = {}
-        for _ in range(args.repeat):
-            for label, tree in trees.items():
-                results.setdefault(label, []).append(measure(tree, args.interface, args.duration))
-        print(f"HIL preset over {args.interface}, {args.duration:g} s, {args.repeat} repeats (min / median); "
-              f"load {os.getloadavg()[0]:.1f}")
-        cols = [("miss_pct", "misses %", 2), ("late_p99_us", "late p99 us", 0), ("compute_p50_us", "compute p50", 0),
-                ("compute_p99_us", "compute p99", 0), ("skipped", "skipped", 0), ("servo_miss_pct", "servo misses %", 2),
-                ("engaged_s", "engaged s", 1)]
-        print(f"{'tree':24s} " + " ".join(f"{h:>18s}" for _, h, _ in cols) + "  trips / log")
-        for label, rs in results.items():
-            cells = []
-            for key, _h, d in cols:
-                v = [r[key] for r in rs]
-                cells.append(f"{min(v):.{d}f} / {statistics.median(v):.{d}f}")
-            trips = [len(r["trips"]) for r in rs]
-            print(f"{label:24s} " + " ".join(f"{c:>18s}" for c in cells)
-                  + f"  {trips} {sorted({t for r in rs for t in r['trips']})} / {rs[-1]['log_status']}")
-            print(f"{'':24s} routing: {rs[-1]['routing']}")
-    finally:
-        if tmp:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
+    with bench_trees(args.baseline) as trees:
+        _report(args, trees)
+
+
+def _report(args, trees: dict) -> None:
+    for tree in trees.values():  # a fresh checkout compiles its kernels first: not in a timed run
+        measure(tree, args.interface, 2.0)
+    results: dict[str, list[dict]] = {}
+    for _ in range(args.repeat):
+        for label, tree in trees.items():
+            results.setdefault(label, []).append(measure(tree, args.interface, args.duration))
+    print(f"HIL preset over {args.interface}, {args.duration:g} s, {args.repeat} repeats (min / median); "
+          f"load {os.getloadavg()[0]:.1f}")
+    cols = [("miss_pct", "misses %", 2), ("late_p99_us", "late p99 us", 0), ("compute_p50_us", "compute p50", 0),
+            ("compute_p99_us", "compute p99", 0), ("skipped", "skipped", 0), ("servo_miss_pct", "servo misses %", 2),
+            ("engaged_s", "engaged s", 1)]
+    print(f"{'tree':24s} " + " ".join(f"{h:>18s}" for _, h, _ in cols) + "  trips / log")
+    for label, rs in results.items():
+        cells = []
+        for key, _h, d in cols:
+            v = [r[key] for r in rs]
+            cells.append(f"{min(v):.{d}f} / {statistics.median(v):.{d}f}")
+        trips = [len(r["trips"]) for r in rs]
+        print(f"{label:24s} " + " ".join(f"{c:>18s}" for c in cells)
+              + f"  {trips} {sorted({t for r in rs for t in r['trips']})} / {rs[-1]['log_status']}")
+        print(f"{'':24s} routing: {rs[-1]['routing']}")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ and the median compute by tick % 20 (where the 10 and 20 ms messages and the dia
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -104,15 +105,33 @@ print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "compute_
 """
 
 
-def measure(tree: Path, mode: str, duration: float, nodes: bool = False) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    if nodes:
-        env["BENCH_TICK_NODES"] = "1"
-    out = subprocess.run([sys.executable, "-c", SNIPPET, mode, str(duration)], cwd=tree, env=env,
-                         capture_output=True, text=True)
+def run_snippet(tree: Path, snippet: str, argv: list[str], env_extra: dict | None = None) -> dict:
+    """Run ``snippet`` with ``argv`` in a fresh interpreter on ``tree``'s code; its last output line
+    is JSON (the benchmarks under tools/ share this and :func:`trees`)."""
+    env = dict(os.environ, PYTHONPATH=str(tree), **(env_extra or {}))
+    out = subprocess.run([sys.executable, "-c", snippet, *argv], cwd=tree, env=env, capture_output=True, text=True)
     if out.returncode != 0:
-        raise SystemExit(f"{tree} {mode}: failed\n{out.stderr[-2000:]}")
+        raise SystemExit(f"{tree} {' '.join(argv)}: failed\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@contextlib.contextmanager
+def trees(baseline: str | None):
+    """``{label: tree}``: the current tree, and with ``baseline`` that revision checked out into a
+    temporary worktree first (removed afterwards)."""
+    if not baseline:
+        yield {"current": ROOT}
+        return
+    tmp = tempfile.mkdtemp(prefix="vsis-baseline-")
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", tmp, baseline], check=True)
+    try:
+        yield {f"baseline {baseline}": Path(tmp), "current": ROOT}
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
+
+
+def measure(tree: Path, mode: str, duration: float, nodes: bool = False) -> dict:
+    return run_snippet(tree, SNIPPET, [mode, str(duration)], {"BENCH_TICK_NODES": "1"} if nodes else None)
 
 
 def main() -> None:
@@ -126,67 +145,62 @@ def main() -> None:
                          "its wrapper ~0.3 us included)")
     args = ap.parse_args()
     modes = args.only.split(",")
-    trees = {"current": ROOT}
-    tmp = None
-    if args.baseline:
-        tmp = tempfile.mkdtemp(prefix="vsis-baseline-")
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", tmp, args.baseline], check=True)
-        trees = {f"baseline {args.baseline}": Path(tmp), "current": ROOT}
-    try:
-        # a fresh checkout (the baseline's worktree) compiles the numeric kernels on its first run,
-        # partly inside the tick loop: one short run per tree fills its cache before anything counts
-        for tree in trees.values():
-            measure(tree, "offline", 0.5)
-        results: dict[tuple[str, str], list[dict]] = {}
-        for _ in range(args.repeat):
+    with trees(args.baseline) as run_trees:
+        _report(args, modes, run_trees)
+
+
+def _report(args, modes, by_label: dict) -> None:
+    # a fresh checkout (the baseline's worktree) compiles the numeric kernels on its first run,
+    # partly inside the tick loop: one short run per tree fills its cache before anything counts
+    for tree in by_label.values():
+        measure(tree, "offline", 0.5)
+    results: dict[tuple[str, str], list[dict]] = {}
+    for _ in range(args.repeat):
+        for mode in modes:
+            for label, tree in by_label.items():
+                results.setdefault((label, mode), []).append(
+                    measure(tree, mode, args.duration, nodes=args.nodes and mode == "offline"))
+    print(f"{args.duration:g} s of the default scenario, {args.repeat} repeats (min / median)")
+    rt = [(k, rs) for k, rs in results.items() if k[1] == "realtime"]
+    results = {k: rs for k, rs in results.items() if k[1] != "realtime"}
+    if rt:
+        print(f"{'tree':24s} {'mode':9s} {'misses %':>16s} {'compute p50 us':>16s} {'compute p99 us':>16s}")
+        for (label, mode), rs in rt:
+            def mr(key):
+                v = [r[key] for r in rs]
+                return f"{min(v):7.2f} / {statistics.median(v):6.2f}"
+            print(f"{label:24s} {mode:9s} {mr('miss_pct'):>16s} {mr('compute_p50_us'):>16s} "
+                  f"{mr('compute_p99_us'):>16s}")
+        for (label, mode), rs in rt:
+            phases = [statistics.median(r["compute_by_phase_us"][i] for r in rs) for i in range(20)]
+            print(f"{label:24s} compute p50 us by tick % 20: " + " ".join(f"{v:.0f}" for v in phases))
+        if args.baseline:
+            b = statistics.median(r["compute_p50_us"] for r in rt[0][1])
+            c = statistics.median(r["compute_p50_us"] for r in rt[1][1])
+            print(f"realtime: compute p50 current / baseline = {c / b:.3f}")
+        modes = [m for m in modes if m != "realtime"]
+    if results:
+        print(f"{'tree':24s} {'mode':9s} {'tick CPU us':>16s} {'writer CPU us':>16s} {'run x real time':>18s}  log")
+        for (label, mode), rs in results.items():
+            def mm(key):
+                v = [r[key] for r in rs]
+                return f"{min(v):7.1f} / {statistics.median(v):6.1f}"
+            best = max(r["speed_x"] for r in rs)
+            print(f"{label:24s} {mode:9s} {mm('tick_cpu_us'):>16s} {mm('child_cpu_us'):>16s} "
+                  f"{best:8.2f} / {statistics.median(r['speed_x'] for r in rs):5.2f}  {rs[-1]['log_status']}")
+        for (label, mode), rs in results.items():
+            names = sorted({n for r in rs for n in r.get("node_step_us", {})})
+            if names:
+                cells = []
+                for n in names:
+                    v = [r["node_step_us"].get(n, 0.0) for r in rs]
+                    cells.append(f"{n} {min(v):.1f} / {statistics.median(v):.1f}")
+                print(f"{label:24s} node step us (min / median): " + ", ".join(cells))
+        if args.baseline:
             for mode in modes:
-                for label, tree in trees.items():
-                    results.setdefault((label, mode), []).append(
-                        measure(tree, mode, args.duration, nodes=args.nodes and mode == "offline"))
-        print(f"{args.duration:g} s of the default scenario, {args.repeat} repeats (min / median)")
-        rt = [(k, rs) for k, rs in results.items() if k[1] == "realtime"]
-        results = {k: rs for k, rs in results.items() if k[1] != "realtime"}
-        if rt:
-            print(f"{'tree':24s} {'mode':9s} {'misses %':>16s} {'compute p50 us':>16s} {'compute p99 us':>16s}")
-            for (label, mode), rs in rt:
-                def mr(key):
-                    v = [r[key] for r in rs]
-                    return f"{min(v):7.2f} / {statistics.median(v):6.2f}"
-                print(f"{label:24s} {mode:9s} {mr('miss_pct'):>16s} {mr('compute_p50_us'):>16s} "
-                      f"{mr('compute_p99_us'):>16s}")
-            for (label, mode), rs in rt:
-                phases = [statistics.median(r["compute_by_phase_us"][i] for r in rs) for i in range(20)]
-                print(f"{label:24s} compute p50 us by tick % 20: " + " ".join(f"{v:.0f}" for v in phases))
-            if args.baseline:
-                b = statistics.median(r["compute_p50_us"] for r in rt[0][1])
-                c = statistics.median(r["compute_p50_us"] for r in rt[1][1])
-                print(f"realtime: compute p50 current / baseline = {c / b:.3f}")
-            modes = [m for m in modes if m != "realtime"]
-        if results:
-            print(f"{'tree':24s} {'mode':9s} {'tick CPU us':>16s} {'writer CPU us':>16s} {'run x real time':>18s}  log")
-            for (label, mode), rs in results.items():
-                def mm(key):
-                    v = [r[key] for r in rs]
-                    return f"{min(v):7.1f} / {statistics.median(v):6.1f}"
-                best = max(r["speed_x"] for r in rs)
-                print(f"{label:24s} {mode:9s} {mm('tick_cpu_us'):>16s} {mm('child_cpu_us'):>16s} "
-                      f"{best:8.2f} / {statistics.median(r['speed_x'] for r in rs):5.2f}  {rs[-1]['log_status']}")
-            for (label, mode), rs in results.items():
-                names = sorted({n for r in rs for n in r.get("node_step_us", {})})
-                if names:
-                    cells = []
-                    for n in names:
-                        v = [r["node_step_us"].get(n, 0.0) for r in rs]
-                        cells.append(f"{n} {min(v):.1f} / {statistics.median(v):.1f}")
-                    print(f"{label:24s} node step us (min / median): " + ", ".join(cells))
-            if args.baseline:
-                for mode in modes:
-                    base = statistics.median(r["tick_cpu_us"] for r in results[(f"baseline {args.baseline}", mode)])
-                    cur = statistics.median(r["tick_cpu_us"] for r in results[("current", mode)])
-                    print(f"{mode}: tick CPU current / baseline = {cur / base:.3f} ({base / cur:.1f}x less)")
-    finally:
-        if tmp:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
+                base = statistics.median(r["tick_cpu_us"] for r in results[(f"baseline {args.baseline}", mode)])
+                cur = statistics.median(r["tick_cpu_us"] for r in results[("current", mode)])
+                print(f"{mode}: tick CPU current / baseline = {cur / base:.3f} ({base / cur:.1f}x less)")
 
 
 if __name__ == "__main__":

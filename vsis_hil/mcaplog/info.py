@@ -81,14 +81,7 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
             kind = watch.get(record.channel_id)
             if kind is None:
                 continue
-            data = _json(record.data)
-            if kind == "event":
-                name = str(data.get("name", ""))
-                if name.startswith("e2e"):
-                    event_faults[(summary.topic, name, str(data.get("message", "")),
-                                  str(data.get("outcome", "")))] += 1
-            elif E2E_STATUS_FIELD in data and not _status_ok(data[E2E_STATUS_FIELD]):
-                status_faults[(summary.topic, str(data[E2E_STATUS_FIELD]))] += 1
+            _count_fault(kind, summary.topic, record.data, event_faults, status_faults)
         elif isinstance(record, Channel):
             schema = schemas.get(record.schema_id)
             schema_doc = _schema_dict(schema)
@@ -216,17 +209,20 @@ def _from_summary(log: McapLog) -> dict[str, Any] | None:
         wanted = [summary.channels[cid].topic for cid in watch if counts.get(cid)]
         if wanted:
             for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
-                kind = watch.get(channel.id)
-                data = _json(message.data)
-                if kind == "event":
-                    name = str(data.get("name", ""))
-                    if name.startswith("e2e"):
-                        event_faults[(channel.topic, name, str(data.get("message", "")),
-                                      str(data.get("outcome", "")))] += 1
-                elif kind == "status" and E2E_STATUS_FIELD in data and not _status_ok(data[E2E_STATUS_FIELD]):
-                    status_faults[(channel.topic, str(data[E2E_STATUS_FIELD]))] += 1
+                _count_fault(watch[channel.id], channel.topic, message.data, event_faults, status_faults)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     return _result(log, topics, total, start, end, event_faults, status_faults, metadata)
+
+
+def _count_fault(kind: str, topic: str, payload: bytes, event_faults: Counter, status_faults: Counter) -> None:
+    """An E2E fault in a watched record (``kind`` "event" or "status", see the module docstring)."""
+    data = _json(payload)
+    if kind == "event":
+        name = str(data.get("name", ""))
+        if name.startswith("e2e"):
+            event_faults[(topic, name, str(data.get("message", "")), str(data.get("outcome", "")))] += 1
+    elif E2E_STATUS_FIELD in data and not _status_ok(data[E2E_STATUS_FIELD]):
+        status_faults[(topic, str(data[E2E_STATUS_FIELD]))] += 1
 
 
 def _json(payload: bytes) -> dict[str, Any]:

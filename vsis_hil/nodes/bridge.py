@@ -29,7 +29,7 @@ from typing import Callable, Mapping
 
 from vsis_hil.errors import NodeError
 from vsis_hil.mcaplog.recorder import FLAG_BRS, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, FLAG_RX
-from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
+from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import NODE_IDS
 from vsis_hil.protocol.plane import wire_fields
@@ -192,18 +192,7 @@ class BusBridge:
 
     def _bus_error(self, name: str, fid: int, data: bytes) -> None:
         info = decode_error_frame(fid, data)
-        st = self.bus_errors.setdefault(name, {"error_frames": 0, "classes": {}, "state": None, "worst_state": None})
-        st["error_frames"] += 1
-        new_class = False
-        for c in info.classes:
-            new_class |= c not in st["classes"]
-            st["classes"][c] = st["classes"].get(c, 0) + 1
-        changed = info.state is not None and info.state != st["state"]
-        if changed:
-            st["state"] = info.state
-            if st["worst_state"] is None or BUS_STATES.index(info.state) > BUS_STATES.index(st["worst_state"]):
-                st["worst_state"] = info.state
-        if changed or new_class:
+        if note_error_frame(self.bus_errors, name, info):
             self._emit("bus_error", {"bus": name, **info.as_dict()})
 
     def _emit(self, name: str, data: dict) -> None:
@@ -285,7 +274,7 @@ class _MessageLink:
         return msg.arbitration_id, bytes(msg.data), _kind(msg)
 
     def close(self) -> None:
-        pass
+        """Nothing of its own to release: the bus belongs to whoever opened it."""
 
 
 class _LocalLink(_MessageLink):

@@ -31,7 +31,7 @@ from vsis_hil.errors import NodeError
 from vsis_hil.nodes.bridge import ECHO, raw_link
 from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger, send_schedule
 from vsis_hil.nodes.offline import heartbeat_outputs
-from vsis_hil.protocol.buses import BUS_STATES, decode_error_frame, send_frame
+from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
 from vsis_hil.protocol.codec import TxChannel
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
@@ -457,21 +457,7 @@ class BusRunner:
         """Count an error frame; an event when the bus's state or its error classes change."""
         self.error_frames += 1
         info = decode_error_frame(msg.arbitration_id, msg.data)
-        st = self.bus_errors.setdefault(bus, {"error_frames": 0, "classes": {}, "state": None,
-                                              "worst_state": None})
-        st["error_frames"] += 1
-        new_class = False
-        for c in info.classes:
-            new_class |= c not in st["classes"]
-            st["classes"][c] = st["classes"].get(c, 0) + 1
-        if info.tx_errors is not None:
-            st["tx_errors"], st["rx_errors"] = info.tx_errors, info.rx_errors
-        changed = info.state is not None and info.state != st["state"]
-        if changed:
-            st["state"] = info.state
-            if st["worst_state"] is None or BUS_STATES.index(info.state) > BUS_STATES.index(st["worst_state"]):
-                st["worst_state"] = info.state
-        if changed or new_class:
+        if note_error_frame(self.bus_errors, bus, info):
             self._event("bus_error", {"bus": bus, **info.as_dict()})
 
     def _wrong_format(self, bus: str, msg) -> bool:

@@ -230,6 +230,26 @@ def decode_error_frame(can_id: int, data: bytes | bytearray) -> ErrorFrameInfo:
     return ErrorFrameInfo(classes, ctrl, state, tx, rx)
 
 
+def note_error_frame(bus_errors: dict[str, dict], bus: str, info: ErrorFrameInfo) -> bool:
+    """Count a decoded error frame in ``bus_errors[bus]`` (frames, their classes, the last error
+    counters, the last and the worst fault confinement state); True when the bus's state or its
+    set of error classes changed (what deserves an event)."""
+    st = bus_errors.setdefault(bus, {"error_frames": 0, "classes": {}, "state": None, "worst_state": None})
+    st["error_frames"] += 1
+    new_class = False
+    for c in info.classes:
+        new_class |= c not in st["classes"]
+        st["classes"][c] = st["classes"].get(c, 0) + 1
+    if info.tx_errors is not None:
+        st["tx_errors"], st["rx_errors"] = info.tx_errors, info.rx_errors
+    changed = info.state is not None and info.state != st["state"]
+    if changed:
+        st["state"] = info.state
+        if st["worst_state"] is None or BUS_STATES.index(info.state) > BUS_STATES.index(st["worst_state"]):
+            st["worst_state"] = info.state
+    return changed or new_class
+
+
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """python-can's bus flags, applying to every bus of the deployment.
 
