@@ -211,9 +211,10 @@ def _watch_parent(pid: int, stop: threading.Event, period_s: float = 0.2) -> thr
 
 
 def cmd_node(args) -> CommandResult:
-    from vsis_hil.bench.run import NODE_BUSES, log_record, make_decoder
+    from vsis_hil.bench.run import NODE_BUSES, make_decoder
     from vsis_hil.bench.world import build_world, make_logics
-    from vsis_hil.nodes.runner import BusRunner
+    from vsis_hil.config import effective_config
+    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings
     from vsis_hil.protocol.buses import open_bus
 
     extra = {}
@@ -242,10 +243,21 @@ def cmd_node(args) -> CommandResult:
     opened = []
     summary: dict = {}
     logger = None
+    writer = None
     try:
-        if args.log:
+        if args.log and args.name == "logger":
             from vsis_hil.mcaplog import McapLogger
             logger = McapLogger(args.log, config=None, chunk_seconds=cfg.logging.chunk_seconds)
+        elif args.log:
+            # the node's diagnostics and events are recorded in its loop and written by a child
+            # process, as the bench's own log: no file, lock or JSON on the node's tick
+            from vsis_hil.mcaplog.recorder import LogWriterProcess
+
+            writer = LogWriterProcess(args.log, list(NODE_BUSES[args.name]), {},
+                                      logger_kwargs={"config": effective_config(cfg),
+                                                     "chunk_seconds": cfg.logging.chunk_seconds,
+                                                     "metadata": {"node": {"name": args.name, "mode": mode}}},
+                                      max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None)
         if args.name == "logger":
             import can
 
@@ -270,18 +282,23 @@ def cmd_node(args) -> CommandResult:
                 buses[b] = open_bus(b, cfg.buses[b])
                 opened.append(buses[b])
 
-            def diag(topic, data, t_ns):
-                if logger is not None:
-                    log_record(logger, topic, data, t_ns)
-            runner = BusRunner(logic, world.protocol, buses, mode=mode, log=diag, t0_ns=args.t0_ns, stop=stop,
+            rec = writer.recorder() if writer is not None else None
+            # the node has its process to itself: its loop runs as the executive's does (SCHED_FIFO
+            # when permitted, deployment.rt_*, the collector off)
+            runner = BusRunner(logic, world.protocol, buses, mode=mode, log=rec.record if rec is not None else None,
+                               t0_ns=args.t0_ns, stop=stop,
                                startup_timeout_s=cfg.deployment.startup_timeout_s,
                                tick_timeout_s=cfg.deployment.tick_timeout_s,
                                duration_s=cfg.scenario.duration_s if mode == "realtime" else None,
-                               spin_s=0.0002 if mode == "realtime" else 0.0, dt_s=cfg.control.dt_s)
+                               dt_s=cfg.control.dt_s, poll=rec.poll if rec is not None else None,
+                               realtime=RealtimeSettings.from_config(cfg.deployment) if mode == "realtime" else None)
             summary = runner.run()
     finally:
         if logger is not None:
             logger.close()
+        if writer is not None:
+            res = writer.close("ok" if summary else "interrupted: the node stopped before its summary")
+            summary["log"] = {"status": res.get("status", "n/a"), "dropped_records": writer.dropped()}
         for b in opened:
             b.shutdown()
         if args.summary:

@@ -224,19 +224,31 @@ class RealtimeThread:
     garbage collector frozen and off; everything restored on exit.
 
     ``scheduler`` says what was obtained, in one line (also when SCHED_FIFO was refused).
+    ``process_wide=False`` leaves the garbage collector, the interpreter's switch interval and the
+    process's other threads alone (a loop that shares its process with other loop threads, each on
+    its own thread).
+
+    With SCHED_FIFO the process's other threads (the log's sender, a parent watch) run under
+    SCHED_FIFO one priority below the loop while it runs. Each of them takes the interpreter lock
+    now and then; one that normal-priority work (another process's log writer) preempted while it
+    held the lock would stall the loop until it ran again, for milliseconds, and a servo box would
+    see its commands stop. Below the loop they never delay it otherwise.
     """
 
-    def __init__(self, settings: RealtimeSettings) -> None:
+    def __init__(self, settings: RealtimeSettings, *, process_wide: bool = True) -> None:
         import gc
         import os
 
         self.settings = settings
+        self.process_wide = process_wide
         self._gc = gc
         self._os = os
         self._old_policy = None
         self._old_affinity = None
         self._gc_was = None
         self._switch = 0.005
+        #: (native thread id, old policy, old parameters) of the other threads raised to SCHED_FIFO
+        self._raised: list[tuple[int, int, object]] = []
         self.scheduler = "normal scheduler"
 
     def __enter__(self) -> "RealtimeThread":
@@ -258,6 +270,10 @@ class RealtimeThread:
             except OSError as err:
                 self._old_affinity = None
                 self.scheduler += f", CPU affinity {st.cpus} refused: {err.strerror or err}"
+        if not self.process_wide:
+            return self
+        if self._old_policy is not None:
+            self._raise_others(max(1, st.priority - 1))
         import sys
 
         # other threads of this process (the log's sender, bus taps) must hand the interpreter lock
@@ -271,14 +287,39 @@ class RealtimeThread:
         gc.disable()  # no collection pause inside the loop; reference counting still frees
         return self
 
+    def _raise_others(self, priority: int) -> None:
+        import threading
+
+        os = self._os
+        me = threading.get_ident()
+        for t in threading.enumerate():
+            tid = t.native_id
+            if t.ident == me or tid is None:
+                continue
+            try:
+                old = (os.sched_getscheduler(tid), os.sched_getparam(tid))
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except OSError:  # the thread ended meanwhile
+                continue
+            self._raised.append((tid, *old))
+        if self._raised:
+            self.scheduler += f"; {len(self._raised)} other thread(s) at priority {priority}"
+
     def __exit__(self, *exc) -> None:
         import sys
 
-        sys.setswitchinterval(self._switch)
         os, gc = self._os, self._gc
-        if self._gc_was:
-            gc.enable()
-        gc.unfreeze()
+        for tid, policy, param in self._raised:
+            try:
+                os.sched_setscheduler(tid, policy, param)
+            except OSError:
+                pass
+        self._raised = []
+        if self.process_wide:
+            sys.setswitchinterval(self._switch)
+            if self._gc_was:
+                gc.enable()
+            gc.unfreeze()
         if self._old_affinity is not None:
             try:
                 os.sched_setaffinity(0, self._old_affinity)
@@ -305,13 +346,20 @@ class BusRunner:
     stop : set it to end a real-time run (lock-step runs end on the clock's stop frame).
     recorder : a :class:`~vsis_hil.mcaplog.recorder.FrameRecorder`: every frame this node sends
         is recorded with the tick it is sent in and that tick's log time.
+    poll : called once per tick after the sends (a recorder's hand-off; by default the
+        ``recorder``'s own).
+    realtime : real time: the loop under :class:`RealtimeThread` with these settings (SCHED_FIFO,
+        CPU affinity, spin, the garbage collector frozen and off) and its figures on
+        ``/diag/<node>/loop``, as the executives' loop; for a node in a process of its own
+        (``vsis-hil node``). None: the normal scheduler and ``spin_s``.
     """
 
     def __init__(self, logic: NodeLogic, protocol: Protocol, buses: Mapping[str, object], *,
                  mode: str = "lockstep", log: LogFn | None = None, t0_ns: int | None = None,
                  stop: threading.Event | None = None, startup_timeout_s: float = 20.0,
                  tick_timeout_s: float = 10.0, duration_s: float | None = None, spin_s: float = 0.0,
-                 dt_s: float = TICK_S, recorder=None) -> None:
+                 dt_s: float = TICK_S, recorder=None, realtime: RealtimeSettings | None = None,
+                 poll: Callable[[], None] | None = None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode: expected 'lockstep' or 'realtime', got {mode!r}")
         self.logic = logic
@@ -324,11 +372,18 @@ class BusRunner:
         self.tick_timeout_s = tick_timeout_s
         self.duration_s = duration_s
         self.spin_s = spin_s
+        #: the real-time loop's settings (:class:`RealtimeSettings`, for a node that has its process
+        #: to itself); None: the normal scheduler, ``spin_s``, and the process's collector untouched
+        self.realtime = realtime
+        self.scheduler = ""
         self.t0_ns = time.time_ns() if t0_ns is None else t0_ns
         self.loop_t0_ns = self.t0_ns
         self._log = log
         self._rec = recorder
         self._rec_bus = {b: recorder.bus_index[b] for b in self.buses} if recorder is not None else {}
+        self._poll = poll if poll is not None else (recorder.poll if recorder is not None else None)
+        #: frames a catch-up tick held over for the next (see :meth:`_drain_catching_up`)
+        self._held: list[tuple] = []
         #: frames sent, per bus and message name (the log is checked against these)
         self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in self.buses}
         #: frames sent per bus, all messages (a lock-step acknowledgement announces a tick's share)
@@ -353,7 +408,6 @@ class BusRunner:
         self._tx = TxBank(protocol)
         #: message -> (its channel's encode_frame, bus, frame id, vsis_local send_data or None)
         self._tx_of: dict[str, tuple] = {}
-        self._wall0 = time.monotonic()
         clock = self._sim_time if mode == "lockstep" else time.monotonic
         self.inbox = Inbox(protocol, logic.consumes, clock=clock)
         self.inbox.on_fault = fault_logger(self._event)
@@ -649,8 +703,8 @@ class BusRunner:
                                     f"an acknowledgement announces at most 255")
                 payload = payloads[n] = encode((self._node_id, k, n))
             self._send_raw(b, ACK_ID, payload, "ClockAck")
-        if self._rec is not None:
-            self._rec.poll()
+        if self._poll is not None:
+            self._poll()
         return True
 
     # -- real time -------------------------------------------------------------------------------------
@@ -686,6 +740,71 @@ class BusRunner:
                     break
                 self._handle(b, msg)
 
+    def _drain_catching_up(self) -> None:
+        """:meth:`_drain` for a tick that started more than a period late, after a stall of this
+        loop: the frames that queued up meanwhile are spread over the ticks that catch up, at most
+        one frame of each message per tick in arrival order, the rest held for the next tick.
+
+        The senders kept time while this loop did not; taken all in the first late tick, the
+        catch-up ticks that follow it back to back would see no frame at all, and the servo
+        interlock's command watchdog (counting ticks) would report the controller's commands
+        stale although none was missing."""
+        held, self._held = self._held, []
+        taken: set = set()
+        for entry in held:
+            self._take_one(entry, taken)
+        for b, bus in self.buses.items():
+            link = self._links[b]
+            if link is not None:
+                while (frame := link.recv()) is not None:
+                    if frame is not ECHO:
+                        self._take_one((b, *frame), taken)
+                continue
+            raw = self._recv_raw[b]
+            while True:
+                if raw is not None:
+                    entry = raw()
+                    if entry is None:
+                        break
+                    if type(entry) is tuple:
+                        self._take_one((b, entry[1], entry[2], 0), taken)
+                        continue
+                    msg = entry
+                else:
+                    msg = bus.recv(timeout=0.0)
+                    if msg is None:
+                        break
+                    if not (msg.is_error_frame or msg.is_extended_id or msg.is_fd or msg.is_remote_frame):
+                        self._take_one((b, msg.arbitration_id, bytes(msg.data), 0), taken)
+                        continue
+                self._take_one((b, msg), taken)
+
+    def _take_one(self, entry: tuple, taken: set) -> None:
+        if len(entry) == 2:  # (bus, can.Message): error frames and odd formats, never held
+            self._handle(*entry)
+            return
+        b, fid, data, kind = entry
+        if kind:
+            self._handle(b, _as_message(fid, data, kind))
+        elif (b, fid) in taken:
+            self._held.append(entry)
+        else:
+            taken.add((b, fid))
+            self._handle_data(b, fid, data)
+
+    def _release_held(self) -> None:
+        """Frames held over by catch-up ticks, all at once (the loop is on time again)."""
+        held, self._held = self._held, []
+        for entry in held:
+            if len(entry) == 2:
+                self._handle(*entry)
+            else:
+                b, fid, data, kind = entry
+                if kind:
+                    self._handle(b, _as_message(fid, data, kind))
+                else:
+                    self._handle_data(b, fid, data)
+
     def wait_for_peers(self) -> None:
         peers = set(self.logic.peers)
         seen: set[str] = set()
@@ -711,46 +830,27 @@ class BusRunner:
 
     def _run_realtime(self) -> None:
         self.wait_for_peers()
-        period = self.dt_ns
-        spin = round(self.spin_s * 1e9)
-        now_ns = time.monotonic_ns
-        start = now_ns()
-        self.loop_t0_ns = time.time_ns()
-        self._wall0 = start / 1e9
-        end = None if self.duration_s is None else start + round(self.duration_s * 1e9)
-        k = 0
-        timing = self.timing
-        while not self.stop.is_set():
-            scheduled = start + k * period
-            if end is not None and scheduled >= end:
-                break
-            wait = scheduled - now_ns() - spin
-            if wait > 0:
-                time.sleep(wait / 1e9)
-            while now_ns() < scheduled:
-                pass
-            t_start = now_ns()
-            self.realtime_tick(k)
-            t_end = now_ns()
-            timing.add(t_start - scheduled, t_end - t_start, k)
-            if t_end > scheduled + period:
-                timing.misses += 1
-            k += 1
-            # a loop that fell more than 10 periods behind skips ahead instead of bursting
-            behind = (now_ns() - start) // period - k
-            if behind > 10:
-                timing.skipped += behind
-                k += behind
+        loop = _RunnerLoop(self)
+        try:
+            loop._loop()
+        finally:
+            self.scheduler = loop.scheduler
 
-    def realtime_tick(self, k: int) -> None:
-        """One real-time tick: take what arrived, step the logic, send."""
+    def realtime_tick(self, k: int, late: bool = False) -> None:
+        """One real-time tick: take what arrived, step the logic, send. ``late``: the tick started
+        more than a period after its scheduled time (see :meth:`_drain_catching_up`)."""
         self.tick = k
         self.inbox.begin_tick()
-        self._drain()
+        if late:
+            self._drain_catching_up()
+        else:
+            if self._held:
+                self._release_held()
+            self._drain()
         self.inbox.poll_timeouts()
         self._send_outputs(self._step_logic(k))
-        if self._rec is not None:
-            self._rec.poll()
+        if self._poll is not None:
+            self._poll()
 
     def _step_logic(self, k: int) -> dict:
         try:
@@ -771,6 +871,8 @@ class BusRunner:
                 self.summary[key] = getattr(self, key)
         if self.mode == "realtime":
             self.summary["timing"] = self.timing.summary()
+            if self.scheduler:
+                self.summary["scheduler"] = self.scheduler
         return self.summary
 
     def run(self) -> dict:
@@ -839,8 +941,13 @@ class _PacedLoop:
     counted) instead of bursting. Subclasses step the tick (:meth:`_tick`).
     """
 
-    def _init_loop(self, *, duration_s: float, dt_s: float, stop: threading.Event | None, spin_s: float | None,
-                   settings: RealtimeSettings | None, diag_every_ticks: int) -> None:
+    #: topic of the loop's figures every ``diag_every_ticks``
+    loop_topic = "/diag/executive"
+    #: the loop has its process to itself (see :class:`RealtimeThread`)
+    process_wide = True
+
+    def _init_loop(self, *, duration_s: float | None, dt_s: float, stop: threading.Event | None,
+                   spin_s: float | None, settings: RealtimeSettings | None, diag_every_ticks: int) -> None:
         self.duration_s = duration_s
         self.dt_s = dt_s
         self.stop = stop or threading.Event()
@@ -849,7 +956,7 @@ class _PacedLoop:
             settings = RealtimeSettings(priority=settings.priority, cpus=settings.cpus, spin_s=spin_s)
         self.settings = settings
         self.diag_every = diag_every_ticks
-        n = round(duration_s / dt_s) + 1
+        n = round((duration_s or 0.0) / dt_s) + 1
         self.timing = TimingStats(period_s=dt_s, expected_loops=n)
         self.scheduler = ""
         self.misses = 0
@@ -876,16 +983,16 @@ class _PacedLoop:
         sleep = time.sleep
         timing = self.timing
         every = self.diag_every
-        with RealtimeThread(self.settings) as rt:
+        with RealtimeThread(self.settings, process_wide=self.process_wide) as rt:
             self.scheduler = rt.scheduler
             start = now_ns()
             self._started(time.time_ns())
-            end = start + round(self.duration_s * 1e9)
+            end = None if self.duration_s is None else start + round(self.duration_s * 1e9)
             k = 0
             tick = self._tick
             while not self.stop.is_set():
                 scheduled = start + k * period
-                if scheduled >= end:
+                if end is not None and scheduled >= end:
                     break
                 wait = scheduled - now_ns() - spin
                 if wait > 0:
@@ -915,10 +1022,35 @@ class _PacedLoop:
         lo = max(0, t.loops - n)
         late = t._late[lo: t.loops]
         comp = t._comp[lo: t.loops]
-        self._diag("/diag/executive", {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
+        self._diag(self.loop_topic, {"tick": k, "misses": t.misses, "ticks_skipped": t.skipped,
                                        "lateness_max_us": float(late.max()) / 1e3,
                                        "compute_max_us": float(comp.max()) / 1e3,
                                        "compute_mean_us": float(comp.mean()) / 1e3})
+
+
+class _RunnerLoop(_PacedLoop):
+    """A :class:`BusRunner`'s real-time loop: each tick is the runner's :meth:`BusRunner.realtime_tick`."""
+
+    def __init__(self, runner: BusRunner) -> None:
+        self.runner = runner
+        rt = runner.realtime
+        self.process_wide = rt is not None
+        if rt is None:
+            rt = RealtimeSettings(priority=0, cpus=(), spin_s=runner.spin_s)
+        self.loop_topic = f"/diag/{runner.logic.name}/loop"
+        self._init_loop(duration_s=runner.duration_s, dt_s=runner.dt_s, stop=runner.stop, spin_s=None,
+                        settings=rt, diag_every_ticks=1000 if runner.realtime is not None else 0)
+        self.timing = runner.timing
+
+    def _started(self, t0_ns: int) -> None:
+        self.runner.loop_t0_ns = t0_ns
+
+    def _tick(self, k: int, scheduled: int, deadline: int, t_tick: int) -> int:
+        self.runner.realtime_tick(k, t_tick > deadline)
+        return time.monotonic_ns()
+
+    def _diag(self, topic: str, data: dict) -> None:
+        self.runner._diag(topic, data)
 
 
 class RoutedExecutive(_PacedLoop):
