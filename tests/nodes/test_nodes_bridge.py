@@ -164,6 +164,36 @@ def test_what_the_bridge_cannot_deliver_is_counted_and_recorded():
                 b.shutdown()
 
 
+def test_catch_up_ticks_spread_what_queued_up_during_a_stall():
+    """The executive stalled while the servo box kept sending: each late tick that catches up
+    takes one frame of each message, in arrival order; an on-time tick takes what is held."""
+    world = _world()
+    tag = uuid.uuid4().hex[:8]
+    cap = Capture(["fbw", "sim"])
+    router = _router(world, cap)
+    buses, box = _buses(tag), _buses(tag)
+    bridge = BusBridge(router, buses, recorder=cap.rec, log_ns=lambda k: 1_000_000 * k, event=lambda n, d: None)
+    p = world.protocol
+    elev, ail = p.message("ElevatorServoStatus"), p.message("AileronServoStatus")
+
+    def send(codec, n):
+        for _ in range(n):
+            box["fbw"].send(can.Message(arbitration_id=codec.frame_id, data=bytes(codec.dlc), is_extended_id=False))
+    try:
+        send(elev, 3)
+        send(ail, 3)
+        # two periods behind, then one, then on time: one of each message per tick
+        assert [bridge.take(k, behind) for k, behind in zip(range(3), (2, 1, 0))] == [2, 2, 2]
+        send(elev, 4)
+        assert bridge.take(3, 3) == 1
+        assert bridge.take(4) == 3  # on time again: the three held, at once
+        assert bridge.summary()["rx"]["fbw"]["delivered"] == 10
+    finally:
+        for group in (buses, box):
+            for b in group.values():
+                b.shutdown()
+
+
 def test_a_missing_external_node_is_named_and_a_refused_send_is_counted():
     world = _world()
     cap = Capture(["fbw", "sim"])

@@ -14,6 +14,7 @@ import pytest
 
 from vsis_hil.bench.world import build_world, make_logics
 from vsis_hil.config import load_config
+from vsis_hil.nodes.bridge import catch_up_split
 from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RealtimeThread
 
 SHORT = {"scenario": {"duration_s": 1.0}, "deployment": {"mode": "realtime"}}
@@ -43,9 +44,9 @@ def _close(*groups) -> None:
 
 
 def test_catch_up_ticks_take_one_frame_of_a_message_each():
-    """Four commands queued while the loop stalled: each of the four late ticks that catch up
-    takes one, in order (the E2E checker sees no gap), instead of the first taking all four and
-    the next three none; an on-time tick then takes whatever is still held, at once."""
+    """Four commands queued while the loop stalled: the first late tick (three periods behind)
+    takes one and holds three, and each of the three ticks that catch up takes one, in order (the
+    E2E checker sees no gap), instead of the first taking all four and the next three none."""
     world, runner, buses, sender = _servo_runner(uuid.uuid4().hex[:8])
     try:
         _commands(world, sender, 1)
@@ -53,22 +54,44 @@ def test_catch_up_ticks_take_one_frame_of_a_message_each():
         assert runner.inbox.fresh.get("SurfaceCmd", 0) == 1
         _commands(world, sender, 4, first_counter=1)
         fresh = []
-        for k in range(1, 5):
-            runner.realtime_tick(k, late=True)
+        for k, behind in zip(range(1, 5), (3, 2, 1, 0)):
+            runner.realtime_tick(k, behind)
             fresh.append(runner.inbox.fresh.get("SurfaceCmd", 0))
         assert fresh == [1, 1, 1, 1]
         chk = runner.inbox.checker("SurfaceCmd")
-        assert chk.counts.get("WRONG_SEQUENCE", 0) == 0 and chk.counts.get("REPEATED", 0) == 0, chk.counts
-        # three more queue up during one late tick: it takes one and holds two; the next, on time,
-        # takes both
-        _commands(world, sender, 3, first_counter=5)
-        runner.realtime_tick(5, late=True)
-        assert runner.inbox.fresh.get("SurfaceCmd", 0) == 1
-        runner.realtime_tick(6)
-        assert runner.inbox.fresh.get("SurfaceCmd", 0) == 2
+        assert chk.counts["WRONG_SEQUENCE"] == chk.counts["REPEATED"] == 0, chk.counts
         assert runner._held == []
     finally:
         _close(buses, sender)
+
+
+def test_what_is_held_never_exceeds_the_ticks_still_to_catch_up():
+    """A loop that stays late while more arrives each tick than it takes does not build a
+    backlog: a tick ``behind`` periods late holds at most ``behind`` frames of a message, and an
+    on-time tick takes whatever is still held."""
+    world, runner, buses, sender = _servo_runner(uuid.uuid4().hex[:8])
+    try:
+        counter = 0
+        for k in range(20):
+            _commands(world, sender, 3, first_counter=counter)
+            counter += 3
+            runner.realtime_tick(k, 2)
+            assert len(runner._held) <= 2
+        runner.realtime_tick(20)
+        assert runner._held == []
+        assert runner.inbox.stats.frames == 60
+    finally:
+        _close(buses, sender)
+
+
+def test_catch_up_split():
+    a, b = ("fbw", 0x100), ("fbw", 0x200)
+    # three of a, one of b, an error frame (None), two periods behind: a's first frame now, its
+    # newest two for the next ticks; b's only frame and the error frame now
+    assert catch_up_split([a, b, a, None, a], 2) == [True, True, False, True, False]
+    # five of a, one behind: four now, the newest one later
+    assert catch_up_split([a] * 5, 1) == [True, True, True, True, False]
+    assert catch_up_split([a, a], 0) == [True, True]
 
 
 def test_an_on_time_tick_takes_everything_that_arrived():

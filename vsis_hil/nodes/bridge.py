@@ -25,7 +25,7 @@ in the log, which holds what the nodes sent.
 from __future__ import annotations
 
 import time
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 from vsis_hil.errors import NodeError
 from vsis_hil.mcaplog.recorder import FLAG_BRS, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, FLAG_RX
@@ -36,6 +36,31 @@ from vsis_hil.protocol.plane import wire_fields
 
 #: events per bus and kind (send errors, rejected formats) before they are only counted
 _EVENTS = 10
+
+
+def catch_up_split(keys: Sequence, behind: int) -> list[bool]:
+    """Which of the frames that queued up while a loop stalled a tick ``behind`` periods late takes
+    now (True) and which wait for the next tick (False).
+
+    ``keys``: each frame's message (bus and id) in arrival order; None for one that is never held
+    (an error frame, an odd format). Every ``behind`` ticks that follow catch up back to back, so
+    of ``q`` frames of one message this tick takes the first ``q - behind`` (at least one) and
+    leaves the newest ``behind`` for them, one each: a periodic stream reaches the node as it was
+    sent, and what is held never exceeds the ticks still to catch up.
+    """
+    total: dict = {}
+    for k in keys:
+        if k is not None:
+            total[k] = total.get(k, 0) + 1
+    seen: dict = {}
+    out = []
+    for k in keys:
+        if k is None:
+            out.append(True)
+            continue
+        n = seen[k] = seen.get(k, 0) + 1
+        out.append(n <= max(1, total[k] - behind))
+    return out
 
 
 class BusBridge:
@@ -65,6 +90,8 @@ class BusBridge:
         self.log_ns = log_ns
         self._event = event
         self.max_frames = max_frames
+        #: frames a catch-up tick held over for the next: (bus, bus index, ids, counters, frame)
+        self._held: list[tuple] = []
         mine = {n for lg in router.logics for n in lg.dbc_nodes}
         #: per bus: (name, its link, recorder bus index, frame id -> (message, from an in-process
         #: sender, an in-process consumer)); per recorder bus index its link's send
@@ -124,15 +151,29 @@ class BusBridge:
         return sent
 
     # -- receiving ---------------------------------------------------------------------------------
-    def take(self, tick: int) -> int:
+    def take(self, tick: int, behind: int = 0) -> int:
         """What arrived since the last call, into the router for its next step and into the log;
-        returns the frames delivered."""
+        returns the frames delivered.
+
+        ``behind``: whole periods the tick started after its scheduled time (the loop stalled and
+        is catching up). The frames that queued up meanwhile are then spread over the catch-up
+        ticks (:func:`catch_up_split`), the rest held for the next tick: the external node kept
+        time, and its stream should reach the nodes here as it was sent, not as one burst
+        followed by ticks without a frame."""
         router = self.router
         log_ns = self.log_ns(tick)
         delivered = 0
+        entries, self._held = self._held, []
+        if entries and not behind:
+            for i, (name, bi, ids, st, frame) in enumerate(entries):
+                if router.room() == 0:  # the rest waits for the next tick, in order
+                    self._held.extend(entries[i:])
+                    break
+                delivered += self._take(name, bi, ids, st, frame, tick, log_ns, True)
+            entries = []
         for name, link, bi, ids in self._buses:
             st = self.rx[name]
-            room = min(self.max_frames, router.room())
+            room = min(self.max_frames, router.room()) - len(entries)
             recv = link.recv
             taken = 0
             while taken < room:
@@ -143,10 +184,21 @@ class BusBridge:
                     st["echoes"] += 1
                     continue
                 taken += 1
-                delivered += self._take(name, bi, ids, st, frame, tick, log_ns, True)
-            if taken == room:
+                if behind:
+                    entries.append((name, bi, ids, st, frame))
+                else:
+                    delivered += self._take(name, bi, ids, st, frame, tick, log_ns, True)
+            if taken >= room:
                 st["held_over"] += 1
             st["malformed"] = link.malformed
+        if entries:
+            keys = [None if e[4][2] else (e[1], e[4][0]) for e in entries]
+            for entry, now in zip(entries, catch_up_split(keys, behind)):
+                if now:
+                    name, bi, ids, st, frame = entry
+                    delivered += self._take(name, bi, ids, st, frame, tick, log_ns, True)
+                else:
+                    self._held.append(entry)
         return delivered
 
     def _take(self, name: str, bi: int, ids: dict, st: dict, frame: tuple, tick: int, log_ns: int,

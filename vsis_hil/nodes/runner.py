@@ -28,7 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.bridge import ECHO, raw_link
+from vsis_hil.nodes.bridge import ECHO, catch_up_split, raw_link
 from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger, send_schedule
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
@@ -740,25 +740,22 @@ class BusRunner:
                     break
                 self._handle(b, msg)
 
-    def _drain_catching_up(self) -> None:
-        """:meth:`_drain` for a tick that started more than a period late, after a stall of this
-        loop: the frames that queued up meanwhile are spread over the ticks that catch up, at most
-        one frame of each message per tick in arrival order, the rest held for the next tick.
+    def _drain_catching_up(self, behind: int) -> None:
+        """:meth:`_drain` for a tick that started ``behind`` periods late, after a stall of this
+        loop: the frames that queued up meanwhile are spread over the ticks that catch up (see
+        :func:`catch_up_split`), the rest held for the next tick.
 
         The senders kept time while this loop did not; taken all in the first late tick, the
         catch-up ticks that follow it back to back would see no frame at all, and the servo
         interlock's command watchdog (counting ticks) would report the controller's commands
         stale although none was missing."""
-        held, self._held = self._held, []
-        taken: set = set()
-        for entry in held:
-            self._take_one(entry, taken)
+        entries, self._held = self._held, []
         for b, bus in self.buses.items():
             link = self._links[b]
             if link is not None:
                 while (frame := link.recv()) is not None:
                     if frame is not ECHO:
-                        self._take_one((b, *frame), taken)
+                        entries.append((b, *frame))
                 continue
             raw = self._recv_raw[b]
             while True:
@@ -767,7 +764,7 @@ class BusRunner:
                     if entry is None:
                         break
                     if type(entry) is tuple:
-                        self._take_one((b, entry[1], entry[2], 0), taken)
+                        entries.append((b, entry[1], entry[2], 0))
                         continue
                     msg = entry
                 else:
@@ -775,35 +772,31 @@ class BusRunner:
                     if msg is None:
                         break
                     if not (msg.is_error_frame or msg.is_extended_id or msg.is_fd or msg.is_remote_frame):
-                        self._take_one((b, msg.arbitration_id, bytes(msg.data), 0), taken)
+                        entries.append((b, msg.arbitration_id, bytes(msg.data), 0))
                         continue
-                self._take_one((b, msg), taken)
+                entries.append((b, msg))
+        keys = [(e[0], e[1]) if len(e) == 4 and not e[3] else None for e in entries]
+        for entry, take in zip(entries, catch_up_split(keys, behind)):
+            if take:
+                self._take_entry(entry)
+            else:
+                self._held.append(entry)
 
-    def _take_one(self, entry: tuple, taken: set) -> None:
-        if len(entry) == 2:  # (bus, can.Message): error frames and odd formats, never held
+    def _take_entry(self, entry: tuple) -> None:
+        if len(entry) == 2:  # (bus, can.Message): error frames and odd formats
             self._handle(*entry)
             return
         b, fid, data, kind = entry
         if kind:
             self._handle(b, _as_message(fid, data, kind))
-        elif (b, fid) in taken:
-            self._held.append(entry)
         else:
-            taken.add((b, fid))
             self._handle_data(b, fid, data)
 
     def _release_held(self) -> None:
         """Frames held over by catch-up ticks, all at once (the loop is on time again)."""
         held, self._held = self._held, []
         for entry in held:
-            if len(entry) == 2:
-                self._handle(*entry)
-            else:
-                b, fid, data, kind = entry
-                if kind:
-                    self._handle(b, _as_message(fid, data, kind))
-                else:
-                    self._handle_data(b, fid, data)
+            self._take_entry(entry)
 
     def wait_for_peers(self) -> None:
         peers = set(self.logic.peers)
@@ -836,13 +829,13 @@ class BusRunner:
         finally:
             self.scheduler = loop.scheduler
 
-    def realtime_tick(self, k: int, late: bool = False) -> None:
-        """One real-time tick: take what arrived, step the logic, send. ``late``: the tick started
-        more than a period after its scheduled time (see :meth:`_drain_catching_up`)."""
+    def realtime_tick(self, k: int, behind: int = 0) -> None:
+        """One real-time tick: take what arrived, step the logic, send. ``behind``: whole periods
+        the tick started after its scheduled time (see :meth:`_drain_catching_up`)."""
         self.tick = k
         self.inbox.begin_tick()
-        if late:
-            self._drain_catching_up()
+        if behind > 0:
+            self._drain_catching_up(behind)
         else:
             if self._held:
                 self._release_held()
@@ -957,6 +950,7 @@ class _PacedLoop:
         self.settings = settings
         self.diag_every = diag_every_ticks
         n = round((duration_s or 0.0) / dt_s) + 1
+        self.period_ns = round(dt_s * 1e9)
         self.timing = TimingStats(period_s=dt_s, expected_loops=n)
         self.scheduler = ""
         self.misses = 0
@@ -1046,7 +1040,7 @@ class _RunnerLoop(_PacedLoop):
         self.runner.loop_t0_ns = t0_ns
 
     def _tick(self, k: int, scheduled: int, deadline: int, t_tick: int) -> int:
-        self.runner.realtime_tick(k, t_tick > deadline)
+        self.runner.realtime_tick(k, (t_tick - scheduled) // self.period_ns)
         return time.monotonic_ns()
 
     def _diag(self, topic: str, data: dict) -> None:
@@ -1110,7 +1104,7 @@ class RoutedExecutive(_PacedLoop):
         bridge = self.bridge
         try:
             if bridge is not None:
-                bridge.take(k)
+                bridge.take(k, (t_tick - scheduled) // self.period_ns)
             router.step(marks, time.monotonic_ns)
             if bridge is not None:
                 bridge.send_wire()
