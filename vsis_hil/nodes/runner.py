@@ -352,6 +352,9 @@ class BusRunner:
         CPU affinity, spin, the garbage collector frozen and off) and its figures on
         ``/diag/<node>/loop``, as the executives' loop; for a node in a process of its own
         (``vsis-hil node``). None: the normal scheduler and ``spin_s``.
+    realtime_process_wide : False when the node's loop shares its process with other loops (a
+        thread beside a tester): the loop thread alone gets the settings (see
+        :class:`RealtimeThread`).
     """
 
     def __init__(self, logic: NodeLogic, protocol: Protocol, buses: Mapping[str, object], *,
@@ -359,7 +362,7 @@ class BusRunner:
                  stop: threading.Event | None = None, startup_timeout_s: float = 20.0,
                  tick_timeout_s: float = 10.0, duration_s: float | None = None, spin_s: float = 0.0,
                  dt_s: float = TICK_S, recorder=None, realtime: RealtimeSettings | None = None,
-                 poll: Callable[[], None] | None = None) -> None:
+                 realtime_process_wide: bool = True, poll: Callable[[], None] | None = None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode: expected 'lockstep' or 'realtime', got {mode!r}")
         self.logic = logic
@@ -375,6 +378,7 @@ class BusRunner:
         #: the real-time loop's settings (:class:`RealtimeSettings`, for a node that has its process
         #: to itself); None: the normal scheduler, ``spin_s``, and the process's collector untouched
         self.realtime = realtime
+        self.realtime_process_wide = realtime_process_wide
         self.scheduler = ""
         self.t0_ns = time.time_ns() if t0_ns is None else t0_ns
         self.loop_t0_ns = self.t0_ns
@@ -1028,7 +1032,7 @@ class _RunnerLoop(_PacedLoop):
     def __init__(self, runner: BusRunner) -> None:
         self.runner = runner
         rt = runner.realtime
-        self.process_wide = rt is not None
+        self.process_wide = rt is not None and runner.realtime_process_wide
         if rt is None:
             rt = RealtimeSettings(priority=0, cpus=(), spin_s=runner.spin_s)
         self.loop_topic = f"/diag/{runner.logic.name}/loop"

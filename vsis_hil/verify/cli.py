@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -132,6 +133,7 @@ def cmd_verify(args) -> CommandResult:
     from dataclasses import replace
 
     from vsis_hil.errors import ConfigError
+    from vsis_hil.nodes.runner import RealtimeSettings, RealtimeThread
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
     from vsis_hil.verify import report
@@ -159,10 +161,15 @@ def cmd_verify(args) -> CommandResult:
         for bus in buses.values():
             bus.shutdown()
         raise
-    tester = BusTester(protocol, buses, mode=args.mode, bus_kwargs=kwargs)
+    # real time: the tester's and the emulator's 1 kHz loops run as the bench's (SCHED_FIFO at
+    # deployment.rt_priority when permitted, sleep then spin), the scenarios' thread one priority
+    # below them with the collector off, so that work beside the suite (other CI tiers) cannot
+    # make the tester late or the emulator's command watchdog trip
+    rt = RealtimeSettings.from_config(cfg.deployment) if args.mode == "realtime" else None
+    tester = BusTester(protocol, buses, mode=args.mode, bus_kwargs=kwargs, realtime=rt)
     if args.target == "emulator":
         target = emulator_target(protocol, kwargs, mode=args.mode, placement=args.placement, servo=cfg.servo,
-                                 interlock=cfg.interlock, mutant=args.mutant)
+                                 interlock=cfg.interlock, mutant=args.mutant, realtime=rt)
     else:
         target = ExternalTarget()
     interface = ", ".join(sorted({str(kw.get("interface")) for kw in kwargs.values()}))
@@ -173,12 +180,16 @@ def cmd_verify(args) -> CommandResult:
             print(f"{r.id} {r.status.upper():4s} {r.title}" + (f" ({n} failed)" if n else "")
                   + (f" [{r.attempts} attempts]" if r.attempts > 1 else ""), file=sys.stderr)
 
+    main_rt = contextlib.nullcontext()
+    if rt is not None and rt.priority > 0:
+        main_rt = RealtimeThread(RealtimeSettings(priority=max(1, rt.priority - 1), cpus=(), spin_s=rt.spin_s))
     try:
-        tester.start()
-        target.start()
-        tester.wait_target_ready(vp.startup_timeout_s)
-        res = run_suite(tester, target, cfg.interlock, verify=vp, scenarios=scenarios, fail_fast=args.fail_fast,
-                        interface=interface, progress=progress)
+        with main_rt:
+            tester.start()
+            target.start()
+            tester.wait_target_ready(vp.startup_timeout_s)
+            res = run_suite(tester, target, cfg.interlock, verify=vp, scenarios=scenarios, fail_fast=args.fail_fast,
+                            interface=interface, progress=progress)
     finally:
         tester.stop()
         try:

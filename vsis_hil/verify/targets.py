@@ -136,8 +136,11 @@ class EmulatorThread(Target):
 
     def __init__(self, protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
                  servo: ServoParams | None = None, interlock: InterlockParams | None = None,
-                 interlock_logic: Interlock = INTERLOCK, startup_timeout_s: float = 20.0) -> None:
+                 interlock_logic: Interlock = INTERLOCK, startup_timeout_s: float = 20.0,
+                 realtime=None) -> None:
         self.protocol = protocol
+        #: real time: the emulator's loop thread under these RealtimeSettings (SCHED_FIFO, spin)
+        self.realtime = realtime
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
         self.mode = mode
         self.factory = FaultableServoNode(servo or ServoParams(), interlock or InterlockParams(),
@@ -173,7 +176,9 @@ class EmulatorThread(Target):
             self._close_buses()
             raise NodeError(f"emulator: cannot open its buses: {err}") from err
         self.runner = BusRunner(self.factory.build(), self.protocol, buses, mode=self.mode, stop=self._stop,
-                                startup_timeout_s=self.startup_timeout_s)
+                                startup_timeout_s=self.startup_timeout_s,
+                                realtime=self.realtime if self.mode == "realtime" else None,
+                                realtime_process_wide=False)
 
         def run():
             try:
@@ -309,8 +314,9 @@ class EmulatorProcess(Target):
 
 def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, placement: str | None = None,
                     servo: ServoParams | None = None, interlock: InterlockParams | None = None,
-                    mutant: str | None = None) -> Target:
-    """The emulator as a thread (in-process interfaces) or a process (cross-process ones)."""
+                    mutant: str | None = None, realtime=None) -> Target:
+    """The emulator as a thread (in-process interfaces) or a process (cross-process ones);
+    ``realtime``: the thread's loop settings (:class:`~vsis_hil.nodes.runner.RealtimeSettings`)."""
     from servo_emulator import mutants
 
     interfaces = {kw.get("interface") for kw in bus_kwargs.values()}
@@ -325,5 +331,6 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
                                              f"{', '.join(sorted(i for i in interfaces if i))}")
         return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant)
     logic = mutants.build(mutant) if mutant else INTERLOCK
-    return EmulatorThread(protocol, bus_kwargs, mode=mode, servo=servo, interlock=interlock, interlock_logic=logic)
+    return EmulatorThread(protocol, bus_kwargs, mode=mode, servo=servo, interlock=interlock, interlock_logic=logic,
+                          realtime=realtime)
 

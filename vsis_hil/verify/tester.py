@@ -187,7 +187,7 @@ class BusTester:
 
     def __init__(self, protocol: Protocol, buses: Mapping[str, object], *, mode: str = "realtime",
                  target_nodes: tuple[str, ...] = ("SERVO_ELEV",), tick_timeout_s: float = 5.0,
-                 bus_kwargs: Mapping[str, Mapping] | None = None) -> None:
+                 bus_kwargs: Mapping[str, Mapping] | None = None, realtime=None) -> None:
         if mode not in ("realtime", "lockstep"):
             raise ValueError(f"mode: expected 'realtime' or 'lockstep', got {mode!r}")
         import can  # noqa: F401  (fail early without python-can)
@@ -196,6 +196,9 @@ class BusTester:
         self.mode = mode
         self.tick_timeout_s = tick_timeout_s
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()} if bus_kwargs else None
+        #: real time: the 1 kHz loop thread under these RealtimeSettings (SCHED_FIFO when
+        #: permitted, sleep then spin); None: the normal scheduler, sleeping to each tick
+        self.realtime = realtime
         self._wall0 = time.time()
         self._k = 0
         #: tester time from which every stream switched back on is valid at the target again
@@ -427,15 +430,27 @@ class BusTester:
 
     # -- the real-time loop -----------------------------------------------------------------------
     def _loop(self) -> None:
+        import contextlib
+
+        from vsis_hil.nodes.runner import RealtimeThread
+
+        rt = self.realtime
+        spin = rt.spin_s if rt is not None else 0.0
+        with RealtimeThread(rt, process_wide=False) if rt is not None else contextlib.nullcontext():
+            self._run_loop(spin)
+
+    def _run_loop(self, spin: float) -> None:
         period = 0.001
         start = time.monotonic()
         k = 0
         try:
             while not self._stop.is_set():
                 scheduled = start + k * period
-                wait = scheduled - time.monotonic()
+                wait = scheduled - time.monotonic() - spin
                 if wait > 0:
                     time.sleep(wait)
+                while time.monotonic() < scheduled:
+                    pass
                 late = time.monotonic() - scheduled
                 with self._cond:
                     self.loop_lateness_ms.append(late * 1000.0)
