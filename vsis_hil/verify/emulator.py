@@ -33,7 +33,7 @@ def main(argv=None) -> int:
     from servo_emulator import mutants
     from servo_emulator.interlock import INTERLOCK
     from servo_emulator.params import InterlockParams, ServoParams
-    from vsis_hil.nodes.runner import BusRunner
+    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings
     from vsis_hil.protocol import load_protocol
     from vsis_hil.schema import from_dict
     from vsis_hil.verify.buswrap import ReadFilteredBus
@@ -47,8 +47,11 @@ def main(argv=None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     buses = {b: ReadFilteredBus(can.Bus(**kw)) for b, kw in json.loads(args.buses_json).items()}
+    rt = cfg.get("realtime")
+    realtime = RealtimeSettings(priority=int(rt["priority"]), cpus=tuple(rt["cpus"]), spin_s=float(rt["spin_s"])) \
+        if rt and args.mode == "realtime" else None
     runner = BusRunner(factory.build(), protocol, buses, mode=args.mode, stop=stop,
-                       startup_timeout_s=args.startup_timeout)
+                       startup_timeout_s=args.startup_timeout, realtime=realtime)
 
     def fault_port() -> None:
         for line in sys.stdin:

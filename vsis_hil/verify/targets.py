@@ -233,12 +233,15 @@ class EmulatorProcess(Target):
 
     def __init__(self, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
                  servo: ServoParams | None = None, interlock: InterlockParams | None = None,
-                 mutant: str | None = None, startup_timeout_s: float = 20.0) -> None:
+                 mutant: str | None = None, startup_timeout_s: float = 20.0, realtime=None) -> None:
         from vsis_hil.schema import to_dict
 
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
         self.mode = mode
         self.config = {"servo": to_dict(servo or ServoParams()), "interlock": to_dict(interlock or InterlockParams())}
+        if realtime is not None:  # the child's loop under RealtimeSettings (its process to itself)
+            self.config["realtime"] = {"priority": realtime.priority, "cpus": list(realtime.cpus),
+                                       "spin_s": realtime.spin_s}
         self.mutant = mutant
         self.startup_timeout_s = startup_timeout_s
         self.proc: subprocess.Popen | None = None
@@ -329,7 +332,8 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
             from vsis_hil.errors import ConfigError
             raise ConfigError("--placement", f"expected a cross-process interface for an emulator process, got "
                                              f"{', '.join(sorted(i for i in interfaces if i))}")
-        return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant)
+        return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant,
+                               realtime=realtime)
     logic = mutants.build(mutant) if mutant else INTERLOCK
     return EmulatorThread(protocol, bus_kwargs, mode=mode, servo=servo, interlock=interlock, interlock_logic=logic,
                           realtime=realtime)
