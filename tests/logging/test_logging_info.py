@@ -49,13 +49,14 @@ def test_info_json(log_path, capsys):
     assert info["duration_s"] == pytest.approx(10.0, abs=1e-9)
     topics = {t["topic"]: t for t in info["topics"]}
     assert list(topics) == ["/can/fbw/raw", "/can/fbw/SurfaceCmd", "/diag/controller",
-                            "/events/servo_elevator", "/events/controller"]
+                            "/events/servo_elevator", "/log", "/events/controller"]
+    assert topics["/log"]["count"] == 3 and topics["/log"]["schema"] == "foxglove.Log"
     assert topics["/can/fbw/raw"]["count"] == 1001
     assert topics["/can/fbw/raw"]["rate_hz"] == pytest.approx(100.0, rel=1e-12)
     assert topics["/diag/controller"]["count"] == 11
     assert topics["/diag/controller"]["rate_hz"] == pytest.approx(1.0, rel=1e-12)
     assert topics["/events/controller"]["rate_hz"] is None  # one record has no rate
-    assert info["messages"] == 1001 * 2 + 11 + 3
+    assert info["messages"] == 1001 * 2 + 11 + 3 + 3
     assert info["e2e_faults"] == {"total": 5, "faults": [
         {"topic": "/events/servo_elevator", "kind": "event", "name": "e2e_fault",
          "message": "SurfaceCmd", "outcome": "WRONG_CRC", "count": 2},
@@ -71,7 +72,7 @@ def test_info_text(log_path, capsys):
     out = capsys.readouterr().out
     assert "status:    complete" in out
     assert "duration:  10.000 s" in out
-    assert "messages:  2016" in out
+    assert "messages:  2019" in out
     assert "undecodable frames: 0" in out
     lines = out.splitlines()
     raw = next(line for line in lines if line.startswith("/can/fbw/raw "))

@@ -90,7 +90,7 @@ def _small_log(path) -> int:
                                                data=[i]))
             if i % 40 == 0:
                 lg.event("n", "tick", i=i)
-    return 120 * 2 + 3
+    return 120 * 2 + 3 * 2  # each event on /events/n and as foxglove.Log on /log
 
 
 def test_every_cut_of_a_file_reads_a_clean_prefix(tmp_path):

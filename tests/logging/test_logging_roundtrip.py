@@ -118,6 +118,14 @@ def test_plain_mcap_reader_reads_every_topic_with_json_schemas(written):
     # frame id says so
     assert len(by_topic["/events/logger"]) == 22
     assert {e["name"] for e in by_topic["/events/logger"]} == {"undecodable_frame"}
+    # every event once more as Foxglove's foxglove.Log (its Log panel reads nothing else), with
+    # the event's log time, its node, a level and the fields in the text
+    logs = by_topic["/log"]
+    assert len(logs) == 22 + 2 and {r["file"] for r in logs} == {""}
+    ours = [r for r in logs if r["name"] == "servo_elevator"]
+    assert [(r["level"], r["message"]) for r in ours] == [
+        (2, "engaged axis=pitch"), (3, "e2e_fault message=SurfaceCmd outcome=WRONG_CRC")]
+    assert {r["level"] for r in logs if r["name"] == "logger"} == {3}
     first = by_topic["/can/fbw/SensorRates"][5]
     assert first == pytest.approx({"q_rad_s": 15e-4, "p_rad_s": -5e-4, "alive": 5}, abs=1e-12)
 

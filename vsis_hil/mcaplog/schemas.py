@@ -12,6 +12,7 @@ topic                  schema                      content
                        record, :func:`infer_schema`)
 ``/diag/<node>``       given or inferred           node diagnostics (any JSON object)
 ``/events/<node>``     :data:`EVENT_SCHEMA`        ``{"name": ..., <fields>}``
+``/log``               :data:`FOXGLOVE_LOG_SCHEMA` each event again as Foxglove's ``foxglove.Log``
 =====================  ==========================  ============================================
 
 The frame encoder is on the logger's hot path (about 6000 frames/s on the bench), so it formats
@@ -30,6 +31,9 @@ __all__ = [
     "RAW_FRAME_SCHEMA_NAME",
     "EVENT_SCHEMA",
     "EVENT_SCHEMA_NAME",
+    "FOXGLOVE_LOG_SCHEMA",
+    "log_json",
+    "log_level",
     "raw_frame_json",
     "decoded_json",
     "record_json",
@@ -76,6 +80,52 @@ EVENT_SCHEMA: dict[str, Any] = {
     "required": ["name"],
     "additionalProperties": True,
 }
+
+#: Foxglove's log record: every event is also written as one on ``/log`` (Foxglove's Log panel
+#: reads this schema by its name); levels as Foxglove numbers them
+FOXGLOVE_LOG_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.Log",
+    "description": "A log message (Foxglove's schema): one per node event, its fields in the text",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "object", "title": "time",
+                      "properties": {"sec": {"type": "integer", "minimum": 0},
+                                     "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+                      "description": "Timestamp of log message (the event's log time)"},
+        "level": {"title": "foxglove.LogLevel", "description": "Log level",
+                  "oneOf": [{"title": t, "const": i} for i, t in
+                            enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))]},
+        "message": {"type": "string", "description": "the event's name and fields"},
+        "name": {"type": "string", "description": "the node that raised the event"},
+        "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+    },
+    "required": ["timestamp", "level", "message", "name", "file", "line"],
+}
+LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4
+#: events that report something wrong on the bus or in a node (the rest are the run's story)
+_WARNING_EVENTS = frozenset({"e2e_fault", "frame_rejected", "bus_error", "send_error", "undecodable_frame",
+                             "stream_lost"})
+
+
+def log_level(name: str, fields: Mapping[str, Any]) -> int:
+    """The Foxglove level of an event: ERROR for an interlock transition into its latched fault,
+    WARNING for one out of ACTIVE (a disengagement) and for the bus and E2E faults, INFO else."""
+    if name == "interlock":
+        if fields.get("to") == "FAULT_LATCHED":
+            return LOG_ERROR
+        if fields.get("from") == "ACTIVE":
+            return LOG_WARNING
+        return LOG_INFO
+    return LOG_WARNING if name in _WARNING_EVENTS or name.startswith("e2e") else LOG_INFO
+
+
+def log_json(node: str, name: str, fields: Mapping[str, Any], log_time_ns: int) -> bytes:
+    """The ``/log`` record (:data:`FOXGLOVE_LOG_SCHEMA`) of one event."""
+    text = name + "".join(f" {k}={v}" for k, v in fields.items())
+    return record_json({"timestamp": {"sec": log_time_ns // 1_000_000_000, "nsec": log_time_ns % 1_000_000_000},
+                        "level": log_level(name, fields), "message": text, "name": node, "file": "", "line": 0})
+
 
 _TRUE_FALSE = ("false", "true")
 _ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode

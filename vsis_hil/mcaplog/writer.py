@@ -380,7 +380,9 @@ class McapLogger(can.Listener):
             topic = "/events/logger"
             entry = self._topics.get(topic) or self._register(topic, S.EVENT_SCHEMA, {"node": "logger"})
             record = {"name": "undecodable_frame", "bus": bus, "id": frame_id, "reason": reason}
-            self._append(entry, S.record_json(record), log_time_ns)
+            t = self._clock() if log_time_ns is None else log_time_ns
+            self._append(entry, S.record_json(record), t)
+            self._mirror_to_log("logger", "undecodable_frame", {k: record[k] for k in ("bus", "id", "reason")}, t)
 
     def log(self, topic: str, data: Mapping[str, Any], log_time_ns: int | None = None, *,
             schema: Mapping[str, Any] | None = None) -> None:
@@ -425,7 +427,8 @@ class McapLogger(can.Listener):
 
     def event(self, node: str, name: str, *, log_time_ns: int | None = None,
               **fields: Any) -> None:
-        """Log an event of ``node`` on ``/events/<node>`` as ``{"name": name, **fields}``.
+        """Log an event of ``node`` on ``/events/<node>`` as ``{"name": name, **fields}``, and as a
+        ``foxglove.Log`` record on ``/log`` (level from :func:`~vsis_hil.mcaplog.schemas.log_level`).
 
         Convention: E2E faults are events named ``e2e_fault`` with fields ``message`` (the
         message name) and ``outcome`` (e.g. ``WRONG_CRC``, ``LOST``); ``vsis-hil log info``
@@ -441,7 +444,15 @@ class McapLogger(can.Listener):
             elif entry.schema_bytes != self._event_schema_bytes:
                 raise SchemaConflictError(f"topic {topic}: registered with schema "
                                           f"{entry.name!r}, not the event schema")
-            self._append(entry, payload, log_time_ns)
+            t = self._clock() if log_time_ns is None else log_time_ns
+            self._append(entry, payload, t)
+            self._mirror_to_log(node, str(name), fields, t)
+
+    def _mirror_to_log(self, node: str, name: str, fields: Mapping[str, Any], t: int) -> None:
+        """The event once more on ``/log`` as ``foxglove.Log``: Foxglove's Log panel knows that
+        schema and nothing else (lock held)."""
+        log = self._topics.get("/log") or self._register("/log", S.FOXGLOVE_LOG_SCHEMA, {})
+        self._append(log, S.log_json(node, name, fields, t), t)
 
     def add_metadata(self, name: str, record: Mapping[str, Any]) -> None:
         """Write a metadata record ``{key: value}`` now (values not ``str`` as JSON)."""
@@ -592,6 +603,7 @@ class McapLogger(can.Listener):
         record = {"name": "undecodable_frame", "bus": bus, "id": msg.arbitration_id,
                   "reason": reason}
         self._append(entry, S.record_json(record), t)
+        self._mirror_to_log("logger", "undecodable_frame", {k: record[k] for k in ("bus", "id", "reason")}, t)
 
     def _append(self, entry: _Topic, payload: bytes, log_time_ns: int | None) -> None:
         t = self._clock() if log_time_ns is None else log_time_ns
