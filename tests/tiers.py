@@ -33,5 +33,20 @@ def socketcan_available() -> tuple[bool, str]:
     return True, ""
 
 
+def browser_available() -> tuple[bool, str]:
+    """Headless Chromium from the system's packages, its driver, and Selenium (the browser tier)."""
+    import shutil
+
+    missing = [exe for exe in ("chromium", "chromedriver") if shutil.which(exe) is None]
+    if missing:
+        return False, f"no {' or '.join(missing)} on PATH (apt-get install chromium chromium-driver; .ci/run does)"
+    try:
+        import selenium  # noqa: F401
+    except ImportError:
+        return False, "no selenium (pip install -e '.[browser]'; .ci/run does)"
+    return True, ""
+
+
 MULTICAST_OK, MULTICAST_WHY = multicast_available()
 SOCKETCAN_OK, SOCKETCAN_WHY = socketcan_available()
+BROWSER_OK, BROWSER_WHY = browser_available()

@@ -29,6 +29,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.verify.cli",
     "vsis_hil.hq.cli",
     "vsis_hil.bench.cli",
+    "vsis_hil.console.cli",
 )
 
 EPILOG = """examples:

@@ -129,6 +129,9 @@ class DeploymentConfig:
         "gt": 0, "unit": "s", "doc": "how long the bench waits for every node's first heartbeat (node processes "
                                      "import, trim and load their compiled kernels first)"})
     tick_timeout_s: float = field(default=10.0, metadata={"gt": 0, "unit": "s"})
+    pace: float = field(default=0.0, metadata={
+        "ge": 0, "le": 100, "doc": "lock-step: simulated seconds per wall-clock second the clock keeps to at most "
+                                  "(1: wall-clock speed, for a person at the console; 0: as fast as the nodes go)"})
     rt_priority: int = field(default=50, metadata={
         "ge": 0, "le": 99, "doc": "real time: SCHED_FIFO priority of the loop thread when the system permits "
                                   "it (0: the normal scheduler)"})

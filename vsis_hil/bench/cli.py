@@ -22,6 +22,7 @@ BENCH_EPILOG = """examples:
   vsis-hil bench --set control.settings.cap=0.25 --set control.settings.zeta_q=0.15
   vsis-hil bench --mode realtime --duration 60
   vsis-hil bench -i socketcan -c vcan0,vcan1 --placement processes
+  vsis-hil bench --console --pace 1 -i socketcan -c vcan0,vcan1   fly it from the experimenter's console
 """
 
 
@@ -39,6 +40,13 @@ def register_cli(sub) -> None:
     p.add_argument("--out", default="vsis-run", metavar="DIR", help="output folder (default ./vsis-run)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one configuration value, e.g. control.settings.cap=0.45 (YAML value)")
+    p.add_argument("--pace", type=float, metavar="X",
+                   help="lock-step: at most X simulated seconds per wall-clock second (1: wall-clock speed; "
+                        "default: the configuration's deployment.pace, 0 = as fast as the nodes go)")
+    p.add_argument("--console", action="store_true",
+                   help="run the experimenter's console for this run (vsis-hil console, a web page on localhost) "
+                        "in place of the scripted experimenter; needs a cross-process bus (-i socketcan, udp_multicast)")
+    p.add_argument("--console-port", type=int, default=8080, metavar="PORT", help="the console's HTTP port")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_bus_arguments(p)
@@ -133,8 +141,26 @@ def cmd_bench(args) -> CommandResult:
         extra.setdefault("scenario", {})["duration_s"] = args.duration
     if args.model:
         extra.setdefault("scenario", {})["model"] = args.model
+    if args.pace is not None:
+        extra.setdefault("deployment", {})["pace"] = args.pace
     cfg = load_with_overrides(args, extra)
-    res = run_bench(cfg, args.out, progress=not (args.quiet or args.json), figures=not args.no_figures)
+    if cfg.deployment.pace > 0 and cfg.deployment.mode != "lockstep":
+        from vsis_hil.errors import ConfigError
+        raise ConfigError("--pace" if args.pace is not None else "deployment.pace",
+                          f"expected lock-step mode for a paced run (real time is paced by itself; offline "
+                          f"has no clock), got mode {cfg.deployment.mode!r}")
+    console = None
+    if args.console:
+        from vsis_hil.console.launch import start_console, with_console
+
+        cfg = with_console(cfg)
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        console = start_console(cfg, Path(args.out), port=args.console_port)
+    try:
+        res = run_bench(cfg, args.out, progress=not (args.quiet or args.json), figures=not args.no_figures)
+    finally:
+        if console is not None:
+            console.stop()
     s = res.summary
     m = s["metrics"]
     if "error" in m:

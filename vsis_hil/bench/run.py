@@ -59,14 +59,28 @@ def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
 def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: dict, bar, *, recorder=None,
                t0_ns: int = 0) -> ClockNode:
     """The lock-step clock on ``buses``, waiting for ``running`` and the external nodes; it reports
-    each tick to the log clock (``sim``) and the progress display."""
+    each tick to the log clock (``sim``) and the progress display, and with ``deployment.pace``
+    holds each tick back to that multiple of wall-clock speed."""
     cfg = world.cfg
     dt = cfg.control.dt_s
+    pace = cfg.deployment.pace
+    wall0: list[float] = []
 
     def progress(k: int) -> None:
         sim["tick"] = k
         if k % 500 == 0:
             bar(k * dt)
+        if pace > 0:
+            # paced: tick k ends no earlier than k dt / pace after tick 0 (the clock waits, the
+            # nodes wait for the clock); a slow tick is not made up by hurrying the next ones
+            now = time.perf_counter()
+            if not wall0:
+                wall0.append(now - dt / pace)
+            ahead = wall0[0] + k * dt / pace - now
+            if ahead > 0:
+                time.sleep(ahead)
+            elif ahead < -0.1:
+                wall0[0] -= ahead
 
     return ClockNode(world.protocol, buses, clock_expected(cfg, running), stop=stop, progress=progress,
                      startup_timeout_s=cfg.deployment.startup_timeout_s,

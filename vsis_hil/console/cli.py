@@ -1,0 +1,159 @@
+"""``vsis-hil console``: the experimenter station as a web page, a bus node in its own process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+
+from vsis_hil.cliutil import CommandResult
+from vsis_hil.protocol.buses import add_bus_arguments
+
+EPILOG = """examples:
+  vsis-hil console -i socketcan -c vcan0,vcan1             the station for a bench (or aircraft) on vcan0/vcan1
+  vsis-hil console --config hil --port 8081
+  vsis-hil bench --console --pace 1 -i socketcan -c vcan0,vcan1   a bench run with its console (lock-step at wall-clock speed)
+
+The page is served on http://127.0.0.1:PORT/ only. The station joins the bus once a page is open
+(so the run starts with the experimenter watching); a second console on the same bus, and every
+page but the first on one console, is read-only.
+"""
+
+
+def register_cli(sub) -> None:
+    p = sub.add_parser("console", help="the experimenter's console: a web page on the bus",
+                       description="Run the experimenter station (DBC node EXP_STATION) as a web page on "
+                                   "localhost: live strips, settings staged and committed, triggers per axis, "
+                                   "interlock events, the CAP-zeta chart. Speaks only the DBC's frames.",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="bench configuration YAML (the buses, the task, the settings at the start)")
+    p.add_argument("--port", type=int, default=8080, help="HTTP port on 127.0.0.1 (0: any free port)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), help="time mode of the run (default from the configuration)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one configuration value (YAML value; repeatable)")
+    p.add_argument("--category", choices=("A", "B", "C"), default="A",
+                   help="flight-phase category of the CAP-zeta chart's level boundaries")
+    p.add_argument("--update-hz", type=float, default=20.0, help="page updates per second")
+    p.add_argument("--no-wait", action="store_true",
+                   help="join the bus at once instead of when the first page is open")
+    p.add_argument("--read-only", action="store_true", help="only watch: send nothing on the bus")
+    p.add_argument("--summary", metavar="FILE", help="write the station's summary JSON to FILE at exit")
+    p.add_argument("--parent-pid", type=int, metavar="PID", help="stop when process PID is no longer the parent")
+    add_bus_arguments(p)
+    p.set_defaults(func=cmd_console)
+
+
+def build_meta(cfg, mode: str, category: str, specs) -> dict:
+    """What the page needs to draw itself (GET /api/meta)."""
+    from dataclasses import asdict
+
+    from vsis_hil.hq.levels import CAP_ZETA_LIMITS, LEVEL3_ZETA_MIN
+
+    return {"settings": [s.as_dict() for s in specs], "task": asdict(cfg.scenario.task),
+            "roc_offset_m_s": cfg.condition.roc_m_s, "mode": mode, "dt_s": cfg.control.dt_s,
+            "category": category,
+            "levels": {c: {str(k): [list(a), list(b)] for k, (a, b) in lim.items()} for c, lim in CAP_ZETA_LIMITS.items()},
+            "level3_zeta_min": LEVEL3_ZETA_MIN,
+            "buses": {b: f"{c.interface} {c.channel or ''}".strip() for b, c in cfg.buses.items()}}
+
+
+def other_station(model, seconds: float) -> bool:
+    """Whether another experimenter station is on the bus: its heartbeat or triggers within ``seconds``."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        with model.lock:
+            if "EXP_STATION" in model.heartbeats or "ExperimenterTriggers" in model.latest:
+                return True
+        time.sleep(0.02)
+    return False
+
+
+def cmd_console(args) -> CommandResult:
+    from vsis_hil.bench.cli import _watch_parent, load_with_overrides
+    from vsis_hil.console.monitor import BusMonitor, ConsoleModel
+    from vsis_hil.console.server import ConsoleApp, ConsoleServer
+    from vsis_hil.console.settings import initial_values, setting_specs
+    from vsis_hil.console.station import ConsoleStation, Transactions, Triggers
+    from vsis_hil.errors import ConfigError, NodeError
+    from vsis_hil.nodes.runner import BusRunner
+    from vsis_hil.protocol import load_protocol
+    from vsis_hil.protocol.buses import open_bus
+
+    extra = {"deployment": {"mode": args.mode}} if args.mode else None
+    cfg = load_with_overrides(args, extra)
+    mode = cfg.deployment.mode
+    if mode == "offline":
+        raise ConfigError("deployment.mode", "expected lockstep or realtime for the console on the bus, got 'offline'")
+    if not 0 <= args.port <= 65535:
+        raise ConfigError("--port", f"expected 0..65535, got {args.port}")
+    if not 1.0 <= args.update_hz <= 60.0:
+        raise ConfigError("--update-hz", f"expected 1..60 updates per second, got {args.update_hz:g}")
+    protocol = load_protocol()
+    model = ConsoleModel(protocol, initial_values(cfg.control.settings, cfg.servo.model), task=cfg.scenario.task,
+                         roc_offset_m_s=cfg.condition.roc_m_s, dt_s=cfg.control.dt_s)
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+        if signum == signal.SIGTERM:
+            signal.alarm(5)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    if args.parent_pid is not None:
+        _watch_parent(args.parent_pid, stop)
+    opened = []
+    server = None
+    summary: dict = {}
+    try:
+        listen = {b: open_bus(b, cfg.buses[b]) for b in cfg.buses}
+        opened.extend(listen.values())
+        monitor = BusMonitor(model, listen).start()
+        read_only = "started with --read-only" if args.read_only else None
+        if read_only is None and other_station(model, 0.5):
+            read_only = "another experimenter station (EXP_STATION) is already on the bus"
+        triggers, transactions = Triggers(), Transactions()
+        app = ConsoleApp(model, triggers, transactions, build_meta(cfg, mode, args.category, setting_specs()),
+                         read_only=read_only)
+        try:
+            server = ConsoleServer(app, port=args.port, update_hz=args.update_hz).start()
+        except OSError as err:
+            raise ConfigError("--port", f"cannot serve on 127.0.0.1:{args.port}: {err.strerror or err}") from None
+        print(f"console: {server.url}" + (f" (read-only: {read_only})" if read_only else ""), flush=True)
+        if read_only is None:
+            if not args.no_wait:
+                print("console: waiting for a page to open before joining the bus", file=sys.stderr, flush=True)
+                while not stop.is_set() and not app.controlled.wait(0.1):
+                    pass
+            if not stop.is_set():
+                station = ConsoleStation(triggers, transactions)
+                runner = BusRunner(station, protocol, {"fbw": open_bus("fbw", cfg.buses["fbw"])}, mode=mode,
+                                   stop=stop, startup_timeout_s=cfg.deployment.startup_timeout_s,
+                                   tick_timeout_s=cfg.deployment.tick_timeout_s, dt_s=cfg.control.dt_s)
+                opened.extend(runner.buses.values())
+                model.note("run", f"station on the bus ({mode})")
+                try:
+                    summary = runner.run()
+                except NodeError as err:
+                    model.note("run", f"station stopped: {err}")
+                    summary = {"error": str(err)}
+                    print(f"console: {err}", file=sys.stderr, flush=True)
+                triggers.release_all()
+                model.note("run", "station off the bus: the page stays until the console is stopped")
+        # keep the page up (the run's end, the last values) until told to stop
+        while not stop.wait(0.2):
+            pass
+        monitor.stop()
+    finally:
+        if server is not None:
+            server.close()
+        for b in opened:
+            b.shutdown()
+        summary["e2e_errors_heard"] = model.status()["e2e"]
+        if args.summary:
+            from pathlib import Path
+
+            Path(args.summary).write_text(json.dumps(summary, default=str))
+    return CommandResult(data=summary, text="console stopped")

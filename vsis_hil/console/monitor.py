@@ -1,0 +1,400 @@
+"""What the console knows of the run: every frame of the DBC it hears, checked and decoded.
+
+:class:`ConsoleModel` takes raw frames (``frame(bus, frame_id, data)``) from any source, checks
+each protected one with its own E2E checker (as any receiver would: the counts are the errors the
+console sees on the bus), decodes it with the protocol's codec and keeps the latest values, the
+node heartbeats, the interlock's transitions (the event list, the disengage reasons), every setting
+frame and acknowledgement on the bus (so the values in force follow any experimenter station's
+applied transactions, this console's or another's), and the frame timing. :meth:`sample` takes one
+row of the strips from the latest values; the page gets rows and status through :meth:`snapshot`.
+
+:class:`BusMonitor` feeds a model from open python-can buses, one receive thread each; it never
+sends.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import threading
+import time
+from typing import Any, Callable, Mapping
+
+from vsis_hil.console.settings import ACK_NAMES, COMMIT_ID, setting_specs
+from vsis_hil.protocol.dbc import Protocol
+from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
+from vsis_hil.protocol.names import NODE_IDS, NODE_STATES, SETTING_IDS
+
+__all__ = ["ConsoleModel", "BusMonitor", "INTERLOCK_STATES", "INTERLOCK_REASONS"]
+
+_RAD2DEG = 180.0 / math.pi
+_NODE_STATE_NAMES = {v: k for k, v in NODE_STATES.items()}
+_SETTING_NAMES = {v: k for k, v in SETTING_IDS.items()}
+_HB_NODES = {0x700 + i: n for n, i in NODE_IDS.items()}
+#: reasons that end an engagement (DBC InterlockStatus.Reason): what the page lists as disengages
+_DISENGAGE = {"SP_TRIGGER_RELEASED", "EXP_TRIGGER_RELEASED", "SP_DISCONNECT", "COMMAND_STALE",
+              "COMMAND_E2E_FAILED", "CONTROLLER_HEARTBEAT_LOST", "SERVO_FAULT", "OVERPOWERED",
+              "SP_PANEL_LOST", "EXP_STATION_LOST"}
+
+
+def _value_table(protocol: Protocol, message: str, signal: str) -> dict[int, str]:
+    """A DBC value table (``VAL_``) of ``message.signal`` as {value: name}."""
+    db = protocol.bus(protocol.bus_of(message)).db
+    choices = db.get_message_by_name(message).get_signal_by_name(signal).choices or {}
+    return {int(k): str(v) for k, v in choices.items()}
+
+
+INTERLOCK_STATES: dict[int, str] = {}
+INTERLOCK_REASONS: dict[int, str] = {}
+
+
+class _Rate:
+    """Arrivals of one message over the last ``window_s``: rate and the longest gap."""
+
+    __slots__ = ("times", "window_s")
+
+    def __init__(self, window_s: float = 1.0) -> None:
+        self.times: collections.deque = collections.deque()
+        self.window_s = window_s
+
+    def add(self, t: float) -> None:
+        self.times.append(t)
+        while self.times and self.times[0] < t - self.window_s:
+            self.times.popleft()
+
+    def summary(self, now: float) -> dict:
+        ts = [t for t in self.times if t >= now - self.window_s]
+        if len(ts) < 2:
+            return {"hz": len(ts) / self.window_s, "max_gap_ms": None, "p50_gap_ms": None}
+        gaps = sorted(b - a for a, b in zip(ts, ts[1:]))
+        return {"hz": len(ts) / self.window_s, "max_gap_ms": gaps[-1] * 1e3,
+                "p50_gap_ms": gaps[len(gaps) // 2] * 1e3}
+
+
+class ConsoleModel:
+    """The console's picture of the run, fed frame by frame; thread-safe.
+
+    Parameters
+    ----------
+    protocol : the compiled DBC.
+    initial : the settings in force at the start (DBC name -> value), from the configuration.
+    task : the rate-of-climb task (``command_m_s(t)``, ``active(t)``, ``band_frac``) or None.
+    roc_offset_m_s : the trim rate of climb the task's command is flown about.
+    dt_s : the bus's tick (lock-step: the clock frame's tick -> simulated time).
+    history_s : how much of the strips the model keeps.
+    sample_hz : rows of the strips per second (:meth:`sample`'s caller keeps the pace).
+    clock : the wall clock (monotonic, s).
+    """
+
+    def __init__(self, protocol: Protocol, initial: Mapping[str, float], *, task=None, roc_offset_m_s: float = 0.0,
+                 dt_s: float = 0.001, history_s: float = 60.0, sample_hz: float = 25.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.protocol = protocol
+        self.lock = threading.Lock()
+        self.clock = clock
+        self.task = task
+        self.roc_offset = roc_offset_m_s
+        self.dt_s = dt_s
+        self.sample_hz = sample_hz
+        if not INTERLOCK_STATES:
+            INTERLOCK_STATES.update(_value_table(protocol, "InterlockStatus", "State"))
+            INTERLOCK_REASONS.update(_value_table(protocol, "InterlockStatus", "Reason"))
+        self._codecs = {b: dict(protocol.bus(b).by_id) for b in protocol.buses}
+        self._checkers: dict[tuple[str, int], E2EChecker] = {}
+        #: message -> latest decoded values
+        self.latest: dict[str, dict] = {}
+        self.e2e: dict[str, dict[str, int]] = {}
+        self.frames: dict[str, int] = {b: 0 for b in protocol.buses}
+        self.unknown_frames = 0
+        self.heartbeats: dict[str, tuple[str, float]] = {}
+        self.events: collections.deque = collections.deque(maxlen=300)
+        self.disengages: collections.deque = collections.deque(maxlen=50)
+        self.acks: collections.deque = collections.deque(maxlen=100)
+        self.in_force: dict[str, float] = dict(initial)
+        self.in_force_since: dict[str, str] = {k: "configuration" for k in initial}
+        #: setting frames seen since the last COMMIT: sequence -> (setting id, value)
+        self._staged_seen: dict[int, tuple[int, float]] = {}
+        #: COMMIT frames waiting for their answer: sequence -> the transaction's (id, value) pairs
+        self._commits: dict[int, list[tuple[int, float]]] = {}
+        self._setting_frames: dict[int, tuple[int, float]] = {}
+        self._rows: collections.deque = collections.deque(maxlen=max(10, int(history_s * sample_hz)))
+        self._row_seq = 0
+        self._rates = {"SurfaceCmd": _Rate(), "Clock": _Rate(), "ElevatorServoStatus": _Rate()}
+        self.tick: int | None = None
+        self._t_run0: float | None = None
+        self._interlock_key = None
+        self._clock_stopped = False
+        self.created = clock()
+        #: listeners of each acknowledgement (the station's transaction bookkeeping)
+        self.on_ack: list[Callable[[dict], None]] = []
+        self._n_rx = 0
+
+    # -- frames ----------------------------------------------------------------------------------------
+    def frame(self, bus: str, frame_id: int, data: bytes, t: float | None = None) -> None:
+        """One frame heard on ``bus``; never raises."""
+        t = self.clock() if t is None else t
+        codec = self._codecs.get(bus, {}).get(frame_id)
+        with self.lock:
+            self.frames[bus] = self.frames.get(bus, 0) + 1
+            if codec is None or len(data) != codec.dlc:
+                self.unknown_frames += 1
+                return
+            name = codec.name
+            if codec.protected:
+                key = (bus, frame_id)
+                chk = self._checkers.get(key)
+                if chk is None:
+                    chk = self._checkers[key] = E2EChecker(codec.data_id, timeout_s=math.inf, clock=self.clock)
+                outcome = chk.check(data, t)
+                if outcome is not E2EOutcome.OK and outcome is not E2EOutcome.SYNC:
+                    counts = self.e2e.setdefault(name, {})
+                    counts[outcome.name] = counts.get(outcome.name, 0) + 1
+                    if outcome is not E2EOutcome.LOST:
+                        return
+            values = codec.decode(data)
+            self.latest[name] = values
+            rate = self._rates.get(name)
+            if rate is not None:
+                rate.add(t)
+            if name == "Clock":
+                self._clock_frame(values, t)
+            elif frame_id in _HB_NODES and name.startswith("Heartbeat_"):
+                node = _HB_NODES[frame_id]
+                state = _NODE_STATE_NAMES.get(int(values["node_state"]), str(values["node_state"]))
+                self.heartbeats[node] = (state, t)
+                if node == "CONTROLLER" and state == "RUNNING" and self._t_run0 is None:
+                    self._t_run0 = t
+            elif name == "InterlockStatus":
+                self._interlock(values)
+            elif name == "VssSetting":
+                self._setting(values)
+            elif name == "VssSettingAck":
+                ack = self._ack(values)
+        if name == "VssSettingAck" and ack is not None:
+            for cb in list(self.on_ack):
+                cb(ack)
+
+    def _clock_frame(self, values: dict, t: float) -> None:
+        tick = int(values["tick"])
+        if tick == 0xFFFFFFFF:
+            self._clock_stopped = True
+            self._event("run", "lock-step clock stopped: the run has ended")
+            return
+        self.tick = tick
+
+    def sim_time(self) -> float | None:
+        """Seconds into the run: lock-step, the clock's tick; real time, since the controller's
+        first RUNNING heartbeat the console heard (within a heartbeat period of the run's start)."""
+        if self.tick is not None:
+            return self.tick * self.dt_s
+        if self._t_run0 is not None:
+            return self.clock() - self._t_run0
+        return None
+
+    def _event(self, kind: str, text: str, **extra: Any) -> None:
+        t = self.sim_time()
+        self.events.append({"t": None if t is None else round(t, 3), "kind": kind, "text": text, **extra})
+
+    def _interlock(self, v: dict) -> None:
+        key = (int(v["state"]), int(v["reason"]), int(v["event_count"]))
+        if key == self._interlock_key:
+            return
+        old = self._interlock_key
+        self._interlock_key = key
+        state = INTERLOCK_STATES.get(key[0], str(key[0]))
+        reason = INTERLOCK_REASONS.get(key[1], str(key[1]))
+        arms = f"armed pitch {int(v['armed_pitch'])}, roll {int(v['armed_roll'])}"
+        self._event("interlock", f"{state}: {reason} ({arms})", state=state, reason=reason)
+        if old is not None and reason in _DISENGAGE:
+            t = self.sim_time()
+            self.disengages.append({"t": None if t is None else round(t, 3), "reason": reason, "state": state})
+
+    def _setting(self, v: dict) -> None:
+        sid, seq, value = int(v["setting_id"]), int(v["sequence"]), float(v["value"])
+        self._setting_frames[seq] = (sid, value)
+        if sid == COMMIT_ID:
+            self._commits[seq] = list(self._staged_seen.values())
+            self._staged_seen = {}
+        else:
+            self._staged_seen[seq] = (sid, value)
+
+    def _ack(self, v: dict) -> dict | None:
+        sid, seq, status = int(v["setting_id"]), int(v["sequence"]), int(v["status"])
+        sname = _SETTING_NAMES.get(sid, str(sid))
+        status_name = ACK_NAMES.get(status, str(status))
+        sent = self._setting_frames.get(seq)
+        value = sent[1] if sent is not None and sent[0] == sid else None
+        reason = _ACK_REASONS.get(status_name, "")
+        t = self.sim_time()
+        ack = {"t": None if t is None else round(t, 3), "sequence": seq, "setting": sname, "value": value,
+               "status": status_name, "reason": reason}
+        if sid == COMMIT_ID:
+            items = self._commits.pop(seq, [])
+            names = [_SETTING_NAMES.get(i, str(i)) for i, _ in items]
+            ack["items"] = names
+            if status_name == "APPLIED":
+                when = f"applied at t = {t:.2f} s" if t is not None else "applied"
+                for i, val in items:
+                    n = _SETTING_NAMES.get(i)
+                    if n is not None:
+                        self.in_force[n] = val
+                        self.in_force_since[n] = when
+                ack["reason"] = "applied: " + (", ".join(f"{n} = {val:g}" for n, (_, val) in zip(names, items))
+                                               or "nothing of the law's")
+            else:
+                ack["reason"] = "transaction not applied: " + (reason or status_name)
+        self.acks.append(ack)
+        self._event("setting", f"{sname} seq {seq}: {status_name}" + (f" ({ack['reason']})" if ack["reason"] else ""))
+        return ack
+
+    def note(self, kind: str, text: str, **extra: Any) -> None:
+        """An event from the console itself (a refused input, a trigger pressed)."""
+        with self.lock:
+            self._event(kind, text, **extra)
+
+    # -- the strips ------------------------------------------------------------------------------------
+    def sample(self) -> dict | None:
+        """Take one row of the strips from the latest values (None before the run has a time)."""
+        with self.lock:
+            t = self.sim_time()
+            if t is None:
+                return None
+            L = self.latest
+            air2 = L.get("SensorAirData2") or {}
+            rates = L.get("SensorRates") or {}
+            stick = L.get("Stick") or {}
+            cmd = L.get("SurfaceCmd") or {}
+            il = L.get("InterlockStatus") or {}
+            row: dict[str, Any] = {"i": self._row_seq, "t": round(t, 3)}
+            roc = air2.get("roc_m_s")
+            row["roc"] = _r(roc)
+            if self.task is not None:
+                active = bool(self.task.active(t))
+                row["roc_cmd"] = _r(self.task.command_m_s(t) + self.roc_offset) if active else None
+                row["band"] = _r(self.task.band_frac * abs(self.task.command_m_s(t))) if active else None
+            q = rates.get("q_rad_s")
+            p = rates.get("p_rad_s")
+            row["q"] = _r(q, _RAD2DEG)
+            row["p"] = _r(p, _RAD2DEG)
+            sp, sr = stick.get("pitch_deg"), stick.get("roll_deg")
+            row["sp"], row["sr"] = _r(sp), _r(sr)
+            for short, axis, cmd_key, rate, st in (("de", "Elevator", "de_cmd_rad", q, sp),
+                                                   ("da", "Aileron", "da_cmd_rad", p, sr)):
+                status = L.get(f"{axis}ServoStatus") or {}
+                aux = L.get(f"{axis}ServoAux") or {}
+                ach = status.get("surface_rad")
+                row[f"{short}_cmd"] = _r(cmd.get(cmd_key), _RAD2DEG)
+                row[f"{short}_srv"] = _r(status.get("servo_rad"), _RAD2DEG)
+                row[f"{short}_ach"] = _r(ach, _RAD2DEG)
+                up, dn = aux.get("headroom_up_rad"), aux.get("headroom_down_rad")
+                row[f"{short}_hi"] = _r(None if ach is None or up is None else ach + up, _RAD2DEG)
+                row[f"{short}_lo"] = _r(None if ach is None or dn is None else ach - dn, _RAD2DEG)
+                sat = bool(status.get("saturated", 0))
+                row[f"{short}_sat"] = int(sat)
+                # the combined flag (saturated while the pilot's input opposes the present rate)
+                row[f"{short}_comb"] = int(sat and st is not None and rate is not None and st * rate < 0)
+                row[f"{short}_act"] = int(status.get("active", 0))
+            row["il"] = INTERLOCK_STATES.get(int(il["state"]), "") if il else None
+            self._row_seq += 1
+            self._rows.append(row)
+            return row
+
+    def rows_since(self, index: int) -> list[dict]:
+        with self.lock:
+            if not self._rows or index >= self._row_seq:
+                return []
+            first = self._rows[0]["i"]
+            return list(self._rows)[max(0, index - first):]
+
+    def status(self) -> dict:
+        """Everything but the strips: interlock, heartbeats, settings in force, acks, events, timing."""
+        now = self.clock()
+        with self.lock:
+            il = self.latest.get("InterlockStatus")
+            interlock = None
+            if il:
+                interlock = {"state": INTERLOCK_STATES.get(int(il["state"]), str(il["state"])),
+                             "reason": INTERLOCK_REASONS.get(int(il["reason"]), str(il["reason"])),
+                             "armed_pitch": int(il["armed_pitch"]), "armed_roll": int(il["armed_roll"]),
+                             "fault_latched": int(il["fault_latched"]), "event_count": int(il["event_count"])}
+            axes = {}
+            for axis in ("Elevator", "Aileron"):
+                st = self.latest.get(f"{axis}ServoStatus") or {}
+                aux = self.latest.get(f"{axis}ServoAux") or {}
+                axes[axis.lower()] = {"engaged": int(st.get("engaged", 0)), "active": int(st.get("active", 0)),
+                                      "saturated": int(st.get("saturated", 0)), "fault": int(st.get("fault", 0)),
+                                      "actuator_model": aux.get("actuator_model")}
+            in_force = dict(self.in_force)
+            model = axes["elevator"]["actuator_model"]
+            if model is not None and "ACTUATOR_MODEL" in in_force:
+                # the servos report the model they run: that is the value in force
+                in_force["ACTUATOR_MODEL"] = float(model)
+            timing = {name: r.summary(now) for name, r in self._rates.items()}
+            t = self.sim_time()
+            return {
+                "t": None if t is None else round(t, 3),
+                "tick": self.tick,
+                "run_ended": self._clock_stopped,
+                "interlock": interlock,
+                "axes": axes,
+                "heartbeats": {n: {"state": s, "age_s": round(now - ts, 2)} for n, (s, ts) in self.heartbeats.items()},
+                "in_force": in_force,
+                "in_force_since": dict(self.in_force_since),
+                "acks": list(self.acks)[-20:],
+                "events": list(self.events)[-60:],
+                "disengages": list(self.disengages),
+                "e2e": {k: dict(v) for k, v in self.e2e.items()},
+                "e2e_total": sum(sum(v.values()) for v in self.e2e.values()),
+                "frames": dict(self.frames),
+                "timing": timing,
+                "rows": self._row_seq,
+            }
+
+
+#: what each acknowledgement status means for the page (the frame carries the code only)
+_ACK_REASONS = {
+    "STAGED": "", "APPLIED": "",
+    "REJECTED_RANGE": "a value outside the law's range, or a combination the law cannot realise",
+    "REJECTED_UNKNOWN": "a setting the controller does not know",
+    "REJECTED_STATE": "nothing staged to commit",
+    "REJECTED_E2E": "the controller received a corrupted or out-of-sequence setting frame",
+}
+
+
+def _r(v, scale: float = 1.0, nd: int = 4):
+    if v is None:
+        return None
+    x = float(v) * scale
+    return round(x, nd) if math.isfinite(x) else None
+
+
+class BusMonitor:
+    """Receive threads feeding ``model`` from open buses (name -> python-can bus); sends nothing."""
+
+    def __init__(self, model: ConsoleModel, buses: Mapping[str, Any]) -> None:
+        self.model = model
+        self.buses = dict(buses)
+        self._stop = threading.Event()
+        self._threads = [threading.Thread(target=self._run, args=(n, b), name=f"console-rx-{n}", daemon=True)
+                         for n, b in self.buses.items()]
+
+    def start(self) -> "BusMonitor":
+        for t in self._threads:
+            t.start()
+        return self
+
+    def _run(self, name: str, bus) -> None:
+        frame = self.model.frame
+        while not self._stop.is_set():
+            try:
+                msg = bus.recv(timeout=0.1)
+            except Exception:  # a bus that went away: nothing more to hear
+                return
+            if msg is None or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
+                continue
+            frame(name, msg.arbitration_id, bytes(msg.data))
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
