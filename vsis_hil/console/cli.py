@@ -23,6 +23,10 @@ page but the first on one console, is read-only.
 """
 
 
+#: the station's loop period in real time, s
+REALTIME_STATION_DT_S = 0.005
+
+
 def register_cli(sub) -> None:
     p = sub.add_parser("console", help="the experimenter's console: a web page on the bus",
                        description="Run the experimenter station (DBC node EXP_STATION) as a web page on "
@@ -64,9 +68,8 @@ def other_station(model, seconds: float) -> bool:
     """Whether another experimenter station is on the bus: its heartbeat or triggers within ``seconds``."""
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        with model.lock:
-            if "EXP_STATION" in model.heartbeats or "ExperimenterTriggers" in model.latest:
-                return True
+        if model.heard("Heartbeat_EXP_STATION") or model.heard("ExperimenterTriggers"):
+            return True
         time.sleep(0.02)
     return False
 
@@ -78,7 +81,7 @@ def cmd_console(args) -> CommandResult:
     from vsis_hil.console.settings import initial_values, setting_specs
     from vsis_hil.console.station import ConsoleStation, Transactions, Triggers
     from vsis_hil.errors import ConfigError, NodeError
-    from vsis_hil.nodes.runner import BusRunner
+    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RealtimeThread
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
 
@@ -129,13 +132,25 @@ def cmd_console(args) -> CommandResult:
                     pass
             if not stop.is_set():
                 station = ConsoleStation(triggers, transactions)
+                # lock-step: the clock's tick; real time: a 5 ms loop is enough for a station whose
+                # fastest message has a 20 ms cycle, and leaves the CPUs to the bench's 1 kHz loops
+                dt = cfg.control.dt_s if mode == "lockstep" else REALTIME_STATION_DT_S
                 runner = BusRunner(station, protocol, {"fbw": open_bus("fbw", cfg.buses["fbw"])}, mode=mode,
                                    stop=stop, startup_timeout_s=cfg.deployment.startup_timeout_s,
-                                   tick_timeout_s=cfg.deployment.tick_timeout_s, dt_s=cfg.control.dt_s)
+                                   tick_timeout_s=cfg.deployment.tick_timeout_s, dt_s=dt)
                 opened.extend(runner.buses.values())
                 model.note("run", f"station on the bus ({mode})")
                 try:
-                    summary = runner.run()
+                    if mode == "realtime":
+                        # the triggers' 20 ms cycle must hold on a loaded machine (the servos drop
+                        # the station after 60 ms): SCHED_FIFO where permitted, below the bench's loop
+                        prio = max(0, cfg.deployment.rt_priority - 10)
+                        with RealtimeThread(RealtimeSettings(priority=prio, spin_s=0.0)) as rt:
+                            model.note("run", f"station loop: {rt.scheduler}")
+                            summary = runner.run()
+                        summary["scheduler"] = rt.scheduler
+                    else:
+                        summary = runner.run()
                 except NodeError as err:
                     model.note("run", f"station stopped: {err}")
                     summary = {"error": str(err)}

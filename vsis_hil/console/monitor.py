@@ -44,6 +44,12 @@ def _value_table(protocol: Protocol, message: str, signal: str) -> dict[int, str
     return {int(k): str(v) for k, v in choices.items()}
 
 
+_OK, _SYNC, _LOST = E2EOutcome.OK, E2EOutcome.SYNC, E2EOutcome.LOST
+#: the lock-step clock's stop frame
+_STOP = (0xFFFFFFFF).to_bytes(4, "little")
+#: messages handled as they arrive (the others are kept raw until the page asks)
+_SPECIAL = {"Clock", "InterlockStatus", "VssSetting", "VssSettingAck"}
+
 INTERLOCK_STATES: dict[int, str] = {}
 INTERLOCK_REASONS: dict[int, str] = {}
 
@@ -100,9 +106,12 @@ class ConsoleModel:
             INTERLOCK_STATES.update(_value_table(protocol, "InterlockStatus", "State"))
             INTERLOCK_REASONS.update(_value_table(protocol, "InterlockStatus", "Reason"))
         self._codecs = {b: dict(protocol.bus(b).by_id) for b in protocol.buses}
-        self._checkers: dict[tuple[str, int], E2EChecker] = {}
-        #: message -> latest decoded values
-        self.latest: dict[str, dict] = {}
+        self._by_name = {c.name: c for b in protocol.buses for c in protocol.bus(b).by_id.values()}
+        self._lookup: dict[tuple[str, int], tuple] = {}
+        #: message -> the latest valid frame's bytes; its decoded values, once asked for
+        self._raw: dict[str, bytes] = {}
+        self._decoded: dict[str, tuple[bytes, dict]] = {}
+        self._last_tick: int | None = None
         self.e2e: dict[str, dict[str, int]] = {}
         self.frames: dict[str, int] = {b: 0 for b in protocol.buses}
         self.unknown_frames = 0
@@ -120,73 +129,116 @@ class ConsoleModel:
         self._rows: collections.deque = collections.deque(maxlen=max(10, int(history_s * sample_hz)))
         self._row_seq = 0
         self._rates = {"SurfaceCmd": _Rate(), "Clock": _Rate(), "ElevatorServoStatus": _Rate()}
-        self.tick: int | None = None
         self._t_run0: float | None = None
         self._interlock_key = None
         self._clock_stopped = False
         self.created = clock()
         #: listeners of each acknowledgement (the station's transaction bookkeeping)
         self.on_ack: list[Callable[[dict], None]] = []
-        self._n_rx = 0
 
     # -- frames ----------------------------------------------------------------------------------------
     def frame(self, bus: str, frame_id: int, data: bytes, t: float | None = None) -> None:
-        """One frame heard on ``bus``; never raises."""
-        t = self.clock() if t is None else t
-        codec = self._codecs.get(bus, {}).get(frame_id)
+        """One frame heard on ``bus``; never raises. The cyclic 1 kHz frames are checked and kept
+        raw (decoded when the page needs them); the event-like ones are handled at once."""
+        entry = self._lookup.get((bus, frame_id))
         with self.lock:
             self.frames[bus] = self.frames.get(bus, 0) + 1
-            if codec is None or len(data) != codec.dlc:
+            if entry is None:
+                entry = self._learn(bus, frame_id)
+                if entry is None:
+                    self.unknown_frames += 1
+                    return
+            codec, checker, rate, special = entry
+            if len(data) != codec.dlc:
                 self.unknown_frames += 1
                 return
             name = codec.name
-            if codec.protected:
-                key = (bus, frame_id)
-                chk = self._checkers.get(key)
-                if chk is None:
-                    chk = self._checkers[key] = E2EChecker(codec.data_id, timeout_s=math.inf, clock=self.clock)
-                outcome = chk.check(data, t)
-                if outcome is not E2EOutcome.OK and outcome is not E2EOutcome.SYNC:
+            if rate is not None or checker is not None:
+                t = self.clock() if t is None else t
+            if checker is not None:
+                outcome = checker.check(data, t)
+                if outcome is not _OK:
+                    if outcome is _SYNC:
+                        return
                     counts = self.e2e.setdefault(name, {})
                     counts[outcome.name] = counts.get(outcome.name, 0) + 1
-                    if outcome is not E2EOutcome.LOST:
+                    if outcome is not _LOST:
                         return
-            values = codec.decode(data)
-            self.latest[name] = values
-            rate = self._rates.get(name)
+            self._raw[name] = data
             if rate is not None:
                 rate.add(t)
+            if not special:
+                return
             if name == "Clock":
-                self._clock_frame(values, t)
-            elif frame_id in _HB_NODES and name.startswith("Heartbeat_"):
+                if data == _STOP:
+                    self._clock_stopped = True
+                    self._event("run", "lock-step clock stopped: the run has ended")
+                return
+            values = self._get(name)
+            ack = None
+            if name.startswith("Heartbeat_"):
                 node = _HB_NODES[frame_id]
                 state = _NODE_STATE_NAMES.get(int(values["node_state"]), str(values["node_state"]))
-                self.heartbeats[node] = (state, t)
+                self.heartbeats[node] = (state, self.clock() if t is None else t)
                 if node == "CONTROLLER" and state == "RUNNING" and self._t_run0 is None:
-                    self._t_run0 = t
+                    self._t_run0 = self.clock() if t is None else t
             elif name == "InterlockStatus":
                 self._interlock(values)
             elif name == "VssSetting":
                 self._setting(values)
             elif name == "VssSettingAck":
                 ack = self._ack(values)
-        if name == "VssSettingAck" and ack is not None:
+        if ack is not None:
             for cb in list(self.on_ack):
                 cb(ack)
 
-    def _clock_frame(self, values: dict, t: float) -> None:
-        tick = int(values["tick"])
-        if tick == 0xFFFFFFFF:
-            self._clock_stopped = True
-            self._event("run", "lock-step clock stopped: the run has ended")
-            return
-        self.tick = tick
+    def _learn(self, bus: str, frame_id: int):
+        """The lookup entry of a frame id first heard: (codec, E2E checker, rate, handled at once)."""
+        codec = self._codecs.get(bus, {}).get(frame_id)
+        if codec is None:
+            return None
+        checker = E2EChecker(codec.data_id, timeout_s=math.inf, clock=self.clock) if codec.protected else None
+        special = codec.name in _SPECIAL or codec.name.startswith("Heartbeat_")
+        entry = self._lookup[(bus, frame_id)] = (codec, checker, self._rates.get(codec.name), special)
+        return entry
+
+    def _get(self, name: str) -> dict | None:
+        """The latest valid values of ``name`` (decoded once per new frame)."""
+        data = self._raw.get(name)
+        if data is None:
+            return None
+        cached = self._decoded.get(name)
+        if cached is not None and cached[0] is data:
+            return cached[1]
+        codec = self._by_name[name]
+        values = codec.decode(data)
+        self._decoded[name] = (data, values)
+        return values
+
+    def heard(self, name: str) -> bool:
+        """Whether a valid frame of message ``name`` has come in."""
+        with self.lock:
+            return name in self._raw
+
+    @property
+    def latest(self) -> dict[str, dict]:
+        """Every message's latest valid values, decoded."""
+        with self.lock:
+            return {n: self._get(n) for n in self._raw}
+
+    def _tick(self) -> int | None:
+        data = self._raw.get("Clock")
+        if data is None or data == _STOP:
+            return self._last_tick
+        self._last_tick = int.from_bytes(data[:4], "little")
+        return self._last_tick
 
     def sim_time(self) -> float | None:
         """Seconds into the run: lock-step, the clock's tick; real time, since the controller's
         first RUNNING heartbeat the console heard (within a heartbeat period of the run's start)."""
-        if self.tick is not None:
-            return self.tick * self.dt_s
+        tick = self._tick()
+        if tick is not None:
+            return tick * self.dt_s
         if self._t_run0 is not None:
             return self.clock() - self._t_run0
         return None
@@ -259,12 +311,12 @@ class ConsoleModel:
             t = self.sim_time()
             if t is None:
                 return None
-            L = self.latest
-            air2 = L.get("SensorAirData2") or {}
-            rates = L.get("SensorRates") or {}
-            stick = L.get("Stick") or {}
-            cmd = L.get("SurfaceCmd") or {}
-            il = L.get("InterlockStatus") or {}
+            get = self._get
+            air2 = get("SensorAirData2") or {}
+            rates = get("SensorRates") or {}
+            stick = get("Stick") or {}
+            cmd = get("SurfaceCmd") or {}
+            il = get("InterlockStatus") or {}
             row: dict[str, Any] = {"i": self._row_seq, "t": round(t, 3)}
             roc = air2.get("roc_m_s")
             row["roc"] = _r(roc)
@@ -280,8 +332,8 @@ class ConsoleModel:
             row["sp"], row["sr"] = _r(sp), _r(sr)
             for short, axis, cmd_key, rate, st in (("de", "Elevator", "de_cmd_rad", q, sp),
                                                    ("da", "Aileron", "da_cmd_rad", p, sr)):
-                status = L.get(f"{axis}ServoStatus") or {}
-                aux = L.get(f"{axis}ServoAux") or {}
+                status = get(f"{axis}ServoStatus") or {}
+                aux = get(f"{axis}ServoAux") or {}
                 ach = status.get("surface_rad")
                 row[f"{short}_cmd"] = _r(cmd.get(cmd_key), _RAD2DEG)
                 row[f"{short}_srv"] = _r(status.get("servo_rad"), _RAD2DEG)
@@ -310,7 +362,7 @@ class ConsoleModel:
         """Everything but the strips: interlock, heartbeats, settings in force, acks, events, timing."""
         now = self.clock()
         with self.lock:
-            il = self.latest.get("InterlockStatus")
+            il = self._get("InterlockStatus")
             interlock = None
             if il:
                 interlock = {"state": INTERLOCK_STATES.get(int(il["state"]), str(il["state"])),
@@ -319,8 +371,8 @@ class ConsoleModel:
                              "fault_latched": int(il["fault_latched"]), "event_count": int(il["event_count"])}
             axes = {}
             for axis in ("Elevator", "Aileron"):
-                st = self.latest.get(f"{axis}ServoStatus") or {}
-                aux = self.latest.get(f"{axis}ServoAux") or {}
+                st = self._get(f"{axis}ServoStatus") or {}
+                aux = self._get(f"{axis}ServoAux") or {}
                 axes[axis.lower()] = {"engaged": int(st.get("engaged", 0)), "active": int(st.get("active", 0)),
                                       "saturated": int(st.get("saturated", 0)), "fault": int(st.get("fault", 0)),
                                       "actuator_model": aux.get("actuator_model")}
@@ -333,7 +385,7 @@ class ConsoleModel:
             t = self.sim_time()
             return {
                 "t": None if t is None else round(t, 3),
-                "tick": self.tick,
+                "tick": self._tick(),
                 "run_ended": self._clock_stopped,
                 "interlock": interlock,
                 "axes": axes,
@@ -369,32 +421,57 @@ def _r(v, scale: float = 1.0, nd: int = 4):
 
 
 class BusMonitor:
-    """Receive threads feeding ``model`` from open buses (name -> python-can bus); sends nothing."""
+    """A receive thread feeding ``model`` from open buses (name -> python-can bus); sends nothing.
+
+    On SocketCAN and udp_multicast it reads the frames straight from the buses' sockets (the bus
+    runner's links, no ``can.Message`` per frame), waiting on all of them at once; on other
+    interfaces it polls python-can's ``recv``."""
 
     def __init__(self, model: ConsoleModel, buses: Mapping[str, Any]) -> None:
+        from vsis_hil.nodes.bridge import raw_link
+
         self.model = model
         self.buses = dict(buses)
+        self._links = {n: raw_link(b) for n, b in self.buses.items()}
         self._stop = threading.Event()
-        self._threads = [threading.Thread(target=self._run, args=(n, b), name=f"console-rx-{n}", daemon=True)
-                         for n, b in self.buses.items()]
+        self._thread = threading.Thread(target=self._run, name="console-rx", daemon=True)
 
     def start(self) -> "BusMonitor":
-        for t in self._threads:
-            t.start()
+        self._thread.start()
         return self
 
-    def _run(self, name: str, bus) -> None:
+    def _run(self) -> None:
+        import select
+
+        from vsis_hil.mcaplog.recorder import FLAG_ERROR, FLAG_EXTENDED, FLAG_REMOTE
+        from vsis_hil.nodes.bridge import ECHO
+
+        skip = FLAG_ERROR | FLAG_EXTENDED | FLAG_REMOTE  # formats no DBC message has
         frame = self.model.frame
+        socks = {link.sock: (n, link) for n, link in self._links.items() if link is not None}
+        polled = [(n, b) for n, b in self.buses.items() if self._links[n] is None]
         while not self._stop.is_set():
             try:
-                msg = bus.recv(timeout=0.1)
-            except Exception:  # a bus that went away: nothing more to hear
+                if socks:
+                    ready, _, _ = select.select(list(socks), [], [], 0.02 if polled else 0.1)
+                    for sock in ready:
+                        name, link = socks[sock]
+                        while (f := link.recv()) is not None:
+                            if f is ECHO or f[2] & skip:
+                                continue
+                            frame(name, f[0], f[1])
+                for name, bus in polled:
+                    msg = bus.recv(timeout=0.0 if socks else 0.05)
+                    while msg is not None:
+                        if not (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id):
+                            frame(name, msg.arbitration_id, bytes(msg.data))
+                        msg = bus.recv(timeout=0.0)
+            except (OSError, ValueError):  # a bus that went away: nothing more to hear
                 return
-            if msg is None or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
-                continue
-            frame(name, msg.arbitration_id, bytes(msg.data))
 
     def stop(self) -> None:
         self._stop.set()
-        for t in self._threads:
-            t.join(timeout=2.0)
+        self._thread.join(timeout=2.0)
+        for link in self._links.values():
+            if link is not None:
+                link.close()

@@ -163,6 +163,7 @@ class ConsoleStation(NodeLogic):
         self.cycle, self.phase = send_schedule(ctx.protocol, "ExperimenterTriggers", ctx.dt_s)
         self.gap = max(1, round((ctx.protocol.message("VssSetting").min_interval_ms or 10) / (ctx.dt_s * 1000)))
         self._next_setting_tick = 0
+        self._next_triggers_tick = self.phase
 
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float]]:
         out: dict[str, dict] = {}
@@ -176,10 +177,13 @@ class ConsoleStation(NodeLogic):
                 self.transactions.sent(tr, sid, seq)
                 self._next_setting_tick = tick + self.gap
                 self.frames_sent += 1
-        if tick % self.cycle == self.phase:
+        if tick >= self._next_triggers_tick:
             t = self.triggers
             out["ExperimenterTriggers"] = {"trigger_pitch": int(t.held("pitch")), "trigger_roll": int(t.held("roll")),
                                            "fault_reset": int(t.resetting())}
+            # the next tick of the DBC's schedule: a real-time loop that skipped ticks (a loaded
+            # machine) sends at its first tick after one was due, not a cycle later
+            self._next_triggers_tick = tick + 1 + (self.phase - tick - 1) % self.cycle
         return out
 
     def finish(self) -> dict:
