@@ -2,6 +2,7 @@
 """The experimenter's console during a real-time run: its update rate, and what it costs the run.
 
     VSIS_LOOPBACK_NS=1 bash ../shared/tools/loopback-ns python tools/bench_console.py [--duration 20] [--repeat 2]
+        [--client browser|sse] [--screenshot docs/console.png]
     bash ../shared/tools/vcan-vm python tools/bench_console.py --interface socketcan --client sse
 
 Each repeat runs the same real-time bench (executive placement, CAP 0.9, over udp_multicast inside
@@ -125,12 +126,16 @@ def _client_sse(url: str, proc: subprocess.Popen) -> dict:
     return _rates(list(per_s.values())[1:-1], rows)
 
 
-def _client_browser(url: str, proc: subprocess.Popen) -> dict:
-    """Open the page in headless Chromium, hold both triggers, read the page's own update counter."""
+def _client_browser(url: str, proc: subprocess.Popen, duration: float = 0.0, screenshot: str | None = None) -> dict:
+    """Open the page in headless Chromium, hold both triggers, read the page's own update counter.
+
+    With ``screenshot``: change CAP to 0.45 half-way through the run (from the keyboard, the hand
+    on the triggers) and save the page 2 s before the end."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
 
     opts = webdriver.ChromeOptions()
     opts.binary_location = shutil.which("chromium")
@@ -138,6 +143,7 @@ def _client_browser(url: str, proc: subprocess.Popen) -> dict:
         opts.add_argument(a)
     driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=opts)
     hz, rows = [], []
+    changed = shot = False
     try:
         driver.get(url)
         end = time.monotonic() + 30
@@ -151,6 +157,14 @@ def _client_browser(url: str, proc: subprocess.Popen) -> dict:
             if state[1] is not None and not state[2]:
                 hz.append(int(state[0]))
                 rows.append((time.monotonic(), state[3]))
+                if screenshot and not changed and state[1] >= duration / 2:
+                    driver.find_element(By.ID, "set-CAP").send_keys("0.45", Keys.ENTER)
+                    time.sleep(0.3)
+                    driver.find_element(By.ID, "commit").send_keys(Keys.ENTER)
+                    changed = True
+                if screenshot and not shot and state[1] >= duration - 2.0:
+                    driver.save_screenshot(screenshot)
+                    shot = True
             time.sleep(1.0)
     finally:
         driver.quit()
@@ -164,7 +178,8 @@ def _rates(per_s: list[int], rows: list[tuple[float, int]]) -> dict:
     return {"updates_hz": statistics.median(per_s), "updates_min_hz": min(per_s), "rows_hz": rows_hz}
 
 
-def run_once(tmp: Path, cfg: Path, console: bool, client: str, k: int) -> dict:
+def run_once(tmp: Path, cfg: Path, console: bool, client: str, k: int, duration: float = 0.0,
+             screenshot: str | None = None) -> dict:
     out = tmp / f"{'console' if console else 'plain'}-{k}"
     proc = _bench(cfg, out, console)
     err = _Stderr(proc)
@@ -173,7 +188,8 @@ def run_once(tmp: Path, cfg: Path, console: bool, client: str, k: int) -> dict:
         if not err.found.wait(120):
             proc.kill()
             raise SystemExit("the bench announced no console:\n" + "\n".join(err.lines[-20:]))
-        page = (_client_browser if client == "browser" else _client_sse)(err.url, proc)
+        page = (_client_browser(err.url, proc, duration, screenshot) if client == "browser"
+                else _client_sse(err.url, proc))
     stdout, _ = proc.communicate(timeout=600)
     if proc.returncode != 0:
         raise SystemExit(f"bench failed ({proc.returncode}):\n" + "\n".join(err.lines[-20:]))
@@ -210,6 +226,8 @@ def main() -> None:
         have_browser = False
     ap.add_argument("--client", choices=("browser", "sse"), default="browser" if have_browser else "sse")
     ap.add_argument("--json", action="store_true", help="print the runs as JSON")
+    ap.add_argument("--screenshot", metavar="PNG", help="browser client: save the page near the end of the last "
+                                                       "console run (CAP changed to 0.45 half-way), e.g. docs/console.png")
     args = ap.parse_args()
     if args.interface == "udp_multicast" and os.environ.get("VSIS_LOOPBACK_NS") != "1":
         raise SystemExit("udp_multicast only inside a loopback-only network namespace: "
@@ -220,7 +238,8 @@ def main() -> None:
         cfg = _config(tmp, args.interface, args.duration)
         for k in range(args.repeat):
             for label, console in (("without console", False), ("with console", True)):
-                r = run_once(tmp, cfg, console, args.client, k)
+                shot = args.screenshot if console and k == args.repeat - 1 else None
+                r = run_once(tmp, cfg, console, args.client, k, args.duration, shot)
                 runs[label].append(r)
                 print(f"{label} #{k + 1}: {json.dumps(r)}", file=sys.stderr, flush=True)
     if args.json:

@@ -249,3 +249,35 @@ def test_the_http_api_serves_the_page_the_meta_and_the_stream(rig):
             assert first["stage"] == {"CAP": 0.45} and first["role"]["role"] == "control"
     finally:
         server.close()
+
+
+def test_the_pitch_reference_is_the_laws_cap_model_on_the_stick_frames():
+    from vsis_hil.console.reference import PitchReference
+    from vsis_hil.control.reference import cap_model
+
+    settings = {"CAP": 0.9, "ZETA_Q": 0.5, "STICK_GAIN_PITCH": 0.0125, "STICK_DELAY": 0.0}
+    ref = PitchReference(1.2, 1.4, pitch_full_travel=20.0, hands_required=True)
+    kw = dict(hands_on=True, tas_m_s=110.0, settings=settings)
+    # not engaged: it follows the aircraft
+    assert ref.step(0.0, stick_deg=0.0, q_rad_s=0.01, active=False, **kw) == 0.01
+    # engaged, a 10 deg aft stick held: rows 40 ms apart give the law's 1 ms model at the same instants
+    # (exact zero-order hold either way)
+    law = cap_model(0.9, 0.5, 1.2, 1.4, 110.0, 0.001)
+    state = (0.0, 0.01, 0.01 * law.d1)  # the tracked state (acceleration 0, input 0)
+    u = 0.0125 * 10.0 / 20.0
+    for k in range(1, 101):
+        got = ref.step(0.04 * k, stick_deg=10.0, q_rad_s=0.0, active=True, **kw)
+        held = 0.0 if k == 1 else u  # over each row's interval the input of the row before holds
+        for _ in range(40):
+            _, state = law.step(state, held, 0.0)
+        assert got == pytest.approx(state[1], abs=2e-4), k
+    for k in range(101, 500):  # and settles on the model's steady rate
+        got = ref.step(0.04 * k, stick_deg=10.0, q_rad_s=0.0, active=True, **kw)
+    assert got == pytest.approx(law.steady_rate_gain() * u, rel=1e-3)
+    # hands off: no request
+    ref2 = PitchReference(1.2, 1.4, pitch_full_travel=20.0, hands_required=True)
+    ref2.step(0.0, stick_deg=0.0, q_rad_s=0.0, active=False, **kw)
+    for k in range(1, 50):
+        r = ref2.step(0.04 * k, stick_deg=10.0, q_rad_s=0.0, active=True, hands_on=False, tas_m_s=110.0,
+                      settings=settings)
+    assert r == pytest.approx(0.0, abs=1e-9)

@@ -149,15 +149,17 @@ def cmd_bench(args) -> CommandResult:
         raise ConfigError("--pace" if args.pace is not None else "deployment.pace",
                           f"expected lock-step mode for a paced run (real time is paced by itself; offline "
                           f"has no clock), got mode {cfg.deployment.mode!r}")
-    console = None
+    console = world = None
     if args.console:
+        from vsis_hil.bench.world import build_world
         from vsis_hil.console.launch import start_console, with_console
 
-        cfg = with_console(cfg)
+        world = build_world(with_console(cfg))
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        console = start_console(cfg, Path(args.out), port=args.console_port)
+        console = start_console(world.cfg, Path(args.out), port=args.console_port, trim_info=world.trim_info)
     try:
-        res = run_bench(cfg, args.out, progress=not (args.quiet or args.json), figures=not args.no_figures)
+        res = run_bench(world.cfg if world is not None else cfg, args.out, progress=not (args.quiet or args.json),
+                        figures=not args.no_figures, world=world)
     finally:
         if console is not None:
             console.stop()

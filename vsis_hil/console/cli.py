@@ -23,10 +23,6 @@ page but the first on one console, is read-only.
 """
 
 
-#: the station's loop period in real time, s
-REALTIME_STATION_DT_S = 0.005
-
-
 def register_cli(sub) -> None:
     p = sub.add_parser("console", help="the experimenter's console: a web page on the bus",
                        description="Run the experimenter station (DBC node EXP_STATION) as a web page on "
@@ -64,6 +60,37 @@ def build_meta(cfg, mode: str, category: str, specs) -> dict:
             "buses": {b: f"{c.interface} {c.channel or ''}".strip() for b, c in cfg.buses.items()}}
 
 
+def start_pitch_reference(model, cfg) -> None:
+    """Give ``model`` the pitch-rate reference (:mod:`vsis_hil.console.reference`): K_theta and
+    T_theta2 from the configuration when it sets them (``vsis-hil bench --console`` passes the
+    run's), else from the trim's LOES fit, computed in a thread (the page shows q alone until then)."""
+    from vsis_hil.console.reference import PitchReference
+
+    stick = cfg.control.stick
+    ref = cfg.control.reference
+
+    def make(k_theta: float, t2: float) -> None:
+        model.pitch_reference = PitchReference(k_theta, t2, pitch_full_travel=stick.pitch_full_travel,
+                                               hands_required=stick.requires_hands_on, g_m_s2=ref.g_m_s2)
+
+    if ref.k_theta is not None and ref.t_theta2_s is not None:
+        make(ref.k_theta, ref.t_theta2_s)
+        return
+
+    def fit() -> None:
+        try:
+            from vsis_hil.bench.world import seeded, trim_for
+            from vsis_hil.control.design import trim_info_from_plant
+
+            c = seeded(cfg)
+            info, _ = trim_info_from_plant(c.plant, trim_for(c), c.control.reference)
+            make(ref.k_theta if ref.k_theta is not None else info.k_theta,
+                 ref.t_theta2_s if ref.t_theta2_s is not None else info.t_theta2_s)
+        except Exception as err:  # the strips go on without the reference
+            model.note("run", f"no pitch-rate reference: {type(err).__name__}: {err}")
+    threading.Thread(target=fit, name="console-loes", daemon=True).start()
+
+
 def other_station(model, seconds: float) -> bool:
     """Whether another experimenter station is on the bus: its heartbeat or triggers within ``seconds``."""
     end = time.monotonic() + seconds
@@ -79,9 +106,9 @@ def cmd_console(args) -> CommandResult:
     from vsis_hil.console.monitor import BusMonitor, ConsoleModel
     from vsis_hil.console.server import ConsoleApp, ConsoleServer
     from vsis_hil.console.settings import initial_values, setting_specs
-    from vsis_hil.console.station import ConsoleStation, Transactions, Triggers
-    from vsis_hil.errors import ConfigError, NodeError
-    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RealtimeThread
+    from vsis_hil.console.process import StationProcess
+    from vsis_hil.console.station import Transactions, Triggers
+    from vsis_hil.errors import ConfigError
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
 
@@ -97,6 +124,7 @@ def cmd_console(args) -> CommandResult:
     protocol = load_protocol()
     model = ConsoleModel(protocol, initial_values(cfg.control.settings, cfg.servo.model), task=cfg.scenario.task,
                          roc_offset_m_s=cfg.condition.roc_m_s, dt_s=cfg.control.dt_s)
+    start_pitch_reference(model, cfg)
     stop = threading.Event()
 
     def on_signal(signum, frame):
@@ -131,30 +159,14 @@ def cmd_console(args) -> CommandResult:
                 while not stop.is_set() and not app.controlled.wait(0.1):
                     pass
             if not stop.is_set():
-                station = ConsoleStation(triggers, transactions)
-                # lock-step: the clock's tick; real time: a 5 ms loop is enough for a station whose
-                # fastest message has a 20 ms cycle, and leaves the CPUs to the bench's 1 kHz loops
-                dt = cfg.control.dt_s if mode == "lockstep" else REALTIME_STATION_DT_S
-                runner = BusRunner(station, protocol, {"fbw": open_bus("fbw", cfg.buses["fbw"])}, mode=mode,
-                                   stop=stop, startup_timeout_s=cfg.deployment.startup_timeout_s,
-                                   tick_timeout_s=cfg.deployment.tick_timeout_s, dt_s=dt)
-                opened.extend(runner.buses.values())
+                station = StationProcess(cfg, mode, triggers, transactions).start()
                 model.note("run", f"station on the bus ({mode})")
-                try:
-                    if mode == "realtime":
-                        # the triggers' 20 ms cycle must hold on a loaded machine (the servos drop
-                        # the station after 60 ms): SCHED_FIFO where permitted, below the bench's loop
-                        prio = max(0, cfg.deployment.rt_priority - 10)
-                        with RealtimeThread(RealtimeSettings(priority=prio, spin_s=0.0)) as rt:
-                            model.note("run", f"station loop: {rt.scheduler}")
-                            summary = runner.run()
-                        summary["scheduler"] = rt.scheduler
-                    else:
-                        summary = runner.run()
-                except NodeError as err:
-                    model.note("run", f"station stopped: {err}")
-                    summary = {"error": str(err)}
-                    print(f"console: {err}", file=sys.stderr, flush=True)
+                summary = station.wait(stop)
+                if "error" in summary:
+                    model.note("run", f"station stopped: {summary['error']}")
+                    print(f"console: {summary['error']}", file=sys.stderr, flush=True)
+                elif "scheduler" in summary:
+                    model.note("run", f"station loop: {summary['scheduler']}")
                 triggers.release_all()
                 model.note("run", "station off the bus: the page stays until the console is stopped")
         # keep the page up (the run's end, the last values) until told to stop

@@ -53,10 +53,17 @@ class ConsoleProcess:
 
 
 def start_console(cfg, out: Path, *, port: int = 8080, ready_timeout_s: float = 60.0,
-                  announce=sys.stderr) -> ConsoleProcess:
+                  announce=sys.stderr, trim_info=None) -> ConsoleProcess:
     """Start ``vsis-hil console`` on ``cfg``'s buses for this run (its configuration, summary and
-    stderr go into ``out``); returns once it serves its page."""
+    stderr go into ``out``); returns once it serves its page. ``trim_info``: the run's (its K_theta
+    and T_theta2 give the console's pitch-rate reference the controller's)."""
     from vsis_hil.config import effective_config
+
+    ref = cfg.control.reference
+    if trim_info is not None and (ref.k_theta is None or ref.t_theta2_s is None):
+        ref = dataclasses.replace(ref, k_theta=ref.k_theta if ref.k_theta is not None else trim_info.k_theta,
+                                  t_theta2_s=ref.t_theta2_s if ref.t_theta2_s is not None else trim_info.t_theta2_s)
+        cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, reference=ref))
 
     cfg_path = out / "console-config.yaml"
     cfg_path.write_text(yaml.safe_dump(effective_config(cfg), sort_keys=False))

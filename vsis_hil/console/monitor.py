@@ -133,6 +133,8 @@ class ConsoleModel:
         self._interlock_key = None
         self._clock_stopped = False
         self.created = clock()
+        #: the pitch-rate reference replayed from the bus (:mod:`vsis_hil.console.reference`), once known
+        self.pitch_reference = None
         #: listeners of each acknowledgement (the station's transaction bookkeeping)
         self.on_ack: list[Callable[[dict], None]] = []
 
@@ -327,6 +329,12 @@ class ConsoleModel:
             q = rates.get("q_rad_s")
             p = rates.get("p_rad_s")
             row["q"] = _r(q, _RAD2DEG)
+            if self.pitch_reference is not None:
+                elev = get("ElevatorServoStatus") or {}
+                air = get("SensorAirData") or {}
+                row["qref"] = _r(self.pitch_reference.step(
+                    t, stick_deg=stick.get("pitch_deg"), hands_on=bool(stick.get("hands_on", 0)), q_rad_s=q,
+                    active=bool(elev.get("active", 0)), tas_m_s=air.get("tas_m_s"), settings=self.in_force), _RAD2DEG)
             row["p"] = _r(p, _RAD2DEG)
             sp, sr = stick.get("pitch_deg"), stick.get("roll_deg")
             row["sp"], row["sr"] = _r(sp), _r(sr)

@@ -15,6 +15,7 @@ the hand lets go (a page that closes, a browser that hangs, a lost connection al
 from __future__ import annotations
 
 import collections
+import queue
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,33 +30,36 @@ AXES = ("pitch", "roll")
 
 
 class Triggers:
-    """The experimenter's triggers per axis, held while renewed (a dead man's grip)."""
+    """The experimenter's triggers per axis, held while renewed (a dead man's grip).
 
-    def __init__(self, hold_s: float = 0.6, clock: Callable[[], float] = time.monotonic) -> None:
+    ``storage``: three floats (pitch and roll held until, fault reset until; monotonic seconds),
+    e.g. a ``multiprocessing`` array the console's page side and its station process share."""
+
+    def __init__(self, hold_s: float = 1.0, clock: Callable[[], float] = time.monotonic, storage=None) -> None:
         self.hold_s = hold_s
         self.clock = clock
-        self._until = {a: 0.0 for a in AXES}
-        self._reset_until = 0.0
+        self._until = storage if storage is not None else [0.0, 0.0, 0.0]
+        self._index = {a: i for i, a in enumerate(AXES)}
 
     def press(self, axis: str) -> None:
-        self._until[axis] = self.clock() + self.hold_s
+        self._until[self._index[axis]] = self.clock() + self.hold_s
 
     def release(self, axis: str) -> None:
-        self._until[axis] = 0.0
+        self._until[self._index[axis]] = 0.0
 
     def release_all(self) -> None:
         for a in AXES:
-            self._until[a] = 0.0
+            self.release(a)
 
     def held(self, axis: str) -> bool:
-        return self.clock() < self._until[axis]
+        return self.clock() < self._until[self._index[axis]]
 
     def fault_reset(self, hold_s: float = 0.1) -> None:
         """Pulse FaultReset for ``hold_s`` (a few of the message's cycles)."""
-        self._reset_until = self.clock() + hold_s
+        self._until[2] = self.clock() + hold_s
 
     def resetting(self) -> bool:
-        return self.clock() < self._reset_until
+        return self.clock() < self._until[2]
 
 
 @dataclass
@@ -93,6 +97,9 @@ class Transactions:
         self.clock = clock
         self.answer_timeout_s = answer_timeout_s
         self._queue: collections.deque = collections.deque()
+        #: where submitted frames go instead of the local queue (the station's own process), or None
+        self.feed = None
+        self._by_number: dict[int, Transaction] = {}
         self.current: Transaction | None = None
         self.history: collections.deque = collections.deque(maxlen=50)
         self._n = 0
@@ -112,13 +119,24 @@ class Transactions:
             tr = Transaction(self._n, list(pairs), list(names), self.clock())
             self.current = tr
             self.history.append(tr)
-            self._queue.extend((tr, sid, value) for sid, value in pairs)
+            self._by_number[tr.number] = tr
+            if self.feed is not None:
+                for sid, value in pairs:
+                    self.feed.put((tr.number, sid, value))
+            else:
+                self._queue.extend((tr, sid, value) for sid, value in pairs)
             return tr
 
     def next_frame(self):
         """``(transaction, setting id, value)`` of the next frame to send, or None."""
         with self.lock:
             return self._queue.popleft() if self._queue else None
+
+    def sent_number(self, number: int, setting_id: int, sequence: int) -> None:
+        """A frame of transaction ``number`` went out (reported by the station's process)."""
+        tr = self._by_number.get(number)
+        if tr is not None:
+            self.sent(tr, setting_id, sequence)
 
     def sent(self, tr: Transaction, setting_id: int, sequence: int) -> None:
         with self.lock:
@@ -143,6 +161,26 @@ class Transactions:
         if tr is not None and tr.status == "sent" and self.clock() - (tr.sent_at or 0.0) > self.answer_timeout_s:
             tr.status = "NO_ANSWER"
             tr.reason = f"no acknowledgement of the COMMIT within {self.answer_timeout_s:g} s (is the controller on the bus?)"
+
+
+class RemoteFeed:
+    """The station's side of :class:`Transactions` in its own process: frames to send come in on
+    ``frames`` as ``(transaction number, setting id, value)``, what went out goes back on ``sent``
+    as ``(number, setting id, sequence)``."""
+
+    def __init__(self, frames, sent) -> None:
+        self._frames = frames
+        self._sent = sent
+        self.history: list = []
+
+    def next_frame(self):
+        try:
+            return self._frames.get_nowait()
+        except queue.Empty:
+            return None
+
+    def sent(self, number, setting_id: int, sequence: int) -> None:
+        self._sent.put((number, setting_id, sequence))
 
 
 class ConsoleStation(NodeLogic):
@@ -187,5 +225,4 @@ class ConsoleStation(NodeLogic):
         return out
 
     def finish(self) -> dict:
-        return {"setting_frames": self.frames_sent,
-                "transactions": [tr.as_dict() for tr in self.transactions.history]}
+        return {"setting_frames": self.frames_sent}

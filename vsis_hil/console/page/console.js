@@ -210,6 +210,14 @@ function canvasCtx(id) {
   return {g, w, h};
 }
 
+function niceTicks(lo, hi) {  // 3 to 6 round values across [lo, hi]
+  const raw = (hi - lo) / 4, mag = Math.pow(10, Math.floor(Math.log10(raw)));
+  const step = [1, 2, 2.5, 5, 10].map((m) => m * mag).find((s) => (hi - lo) / s <= 5) || 10 * mag;
+  const out = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-9; v += step) out.push(Math.abs(v) < step * 1e-6 ? 0 : v);
+  return out;
+}
+
 function range(keys, extraPad) {
   let lo = Infinity, hi = -Infinity;
   for (const r of rows) for (const k of keys) {
@@ -261,8 +269,8 @@ function strip(id, spec) {
   }
   // axes
   g.strokeStyle = "#ccc"; g.lineWidth = 1; g.fillStyle = "#555"; g.font = "10px system-ui";
-  for (let k = 0; k <= 4; k++) {
-    const v = ylo + (yhi - ylo) * k / 4, y = Y(v);
+  for (const v of niceTicks(ylo, yhi)) {
+    const y = Y(v);
     g.beginPath(); g.moveTo(L, y); g.lineTo(w - R, y); g.stroke();
     g.fillText(fmt(v, 3), 2, y + 3);
   }
@@ -335,8 +343,9 @@ function drawAll() {
     band: {color: "#cfe3f5", get: (r) => (r.roc_cmd !== null && r.band !== null && r.roc_cmd !== undefined ? [r.roc_cmd - r.band, r.roc_cmd + r.band] : null)},
     lines: [{key: "roc_cmd", color: "#1f77b4", dash: [4, 3]}, {key: "roc", color: "#2ca02c", width: 2}],
   });
-  strip("strip-q", {rangeKeys: ["q", "sp"], minSpan: 0.5,
-                    lines: [{key: "sp", color: "#888", dash: [4, 3]}, {key: "q", color: "#d62728", width: 2}]});
+  strip("strip-q", {rangeKeys: ["q", "qref", "sp"], minSpan: 0.5,
+                    lines: [{key: "sp", color: "#888", dash: [4, 3]}, {key: "qref", color: "#1f77b4", width: 1.5},
+                            {key: "q", color: "#d62728", width: 2}]});
   axisStrip("strip-de", "de");
   axisStrip("strip-da", "da");
   drawCapZeta();
