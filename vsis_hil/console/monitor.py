@@ -169,6 +169,9 @@ class ConsoleModel:
             self._raw[name] = data
             if rate is not None:
                 rate.add(t)
+                if self._t_run0 is None and name == "SurfaceCmd":
+                    # real time: the controller commands from its loop's first tick on
+                    self._t_run0 = t
             if not special:
                 return
             if name == "Clock":
@@ -182,8 +185,6 @@ class ConsoleModel:
                 node = _HB_NODES[frame_id]
                 state = _NODE_STATE_NAMES.get(int(values["node_state"]), str(values["node_state"]))
                 self.heartbeats[node] = (state, self.clock() if t is None else t)
-                if node == "CONTROLLER" and state == "RUNNING" and self._t_run0 is None:
-                    self._t_run0 = self.clock() if t is None else t
             elif name == "InterlockStatus":
                 self._interlock(values)
             elif name == "VssSetting":
@@ -236,13 +237,19 @@ class ConsoleModel:
         return self._last_tick
 
     def sim_time(self) -> float | None:
-        """Seconds into the run: lock-step, the clock's tick; real time, since the controller's
-        first RUNNING heartbeat the console heard (within a heartbeat period of the run's start)."""
+        """Seconds into the run: lock-step, the clock's tick; real time, since the first
+        ``SurfaceCmd`` the console heard (the controller's loop sends one every tick from its
+        first), up to the last one (the time stops when the run does)."""
         tick = self._tick()
         if tick is not None:
             return tick * self.dt_s
         if self._t_run0 is not None:
-            return self.clock() - self._t_run0
+            # up to the last frame heard (plus a rate's gap): the time stops when the run does
+            last = self._rates["SurfaceCmd"].times
+            now = self.clock()
+            if last and now > last[-1] + 0.1:
+                now = last[-1]
+            return now - self._t_run0
         return None
 
     def _event(self, kind: str, text: str, **extra: Any) -> None:
@@ -428,6 +435,22 @@ def _r(v, scale: float = 1.0, nd: int = 4):
     return round(x, nd) if math.isfinite(x) else None
 
 
+def _deep_buffer(sock, nbytes: int = 8 << 20) -> None:
+    """Let the kernel queue seconds of the buses' traffic for the monitor, so a console starved
+    of CPU for a moment hears every frame late rather than loses some (root may exceed the
+    system's rmem_max; others get what it allows)."""
+    import socket
+
+    for opt in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if opt is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, nbytes)
+            return
+        except OSError:
+            continue
+
+
 class BusMonitor:
     """A receive thread feeding ``model`` from open buses (name -> python-can bus); sends nothing.
 
@@ -441,6 +464,9 @@ class BusMonitor:
         self.model = model
         self.buses = dict(buses)
         self._links = {n: raw_link(b) for n, b in self.buses.items()}
+        for link in self._links.values():
+            if link is not None:
+                _deep_buffer(link.sock)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="console-rx", daemon=True)
 

@@ -244,14 +244,17 @@ function strip(id, spec) {
     for (let i = 0; i <= rows.length; i++) {
       const on = i < rows.length && rows[i][sh.key];
       if (on && start === null) start = rows[i].t;
-      if (!on && start !== null) { const x0 = X(start), x1 = X(rows[i - 1].t); g.fillRect(x0, sh.top ? T : T, Math.max(1, x1 - x0), sh.band ? 6 : h - T - B); start = null; }
+      if (!on && start !== null) {  // a flag: a mark along the top; a state: the strip's height
+        const x0 = X(start), x1 = X(rows[i - 1].t);
+        g.fillRect(x0, T, Math.max(1, x1 - x0), sh.band ? 6 : h - T - B);
+        start = null;
+      }
     }
   }
   // band between two series
   if (spec.band) {
     g.fillStyle = spec.band.color;
-    g.beginPath();
-    let open = false, pts = [];
+    let pts = [];
     const flush = () => {
       if (pts.length > 1) {
         g.beginPath();
