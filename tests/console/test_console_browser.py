@@ -98,7 +98,8 @@ def test_fly_the_experiment_from_the_console(tmp_path):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.common.keys import Keys
 
-    duration_s = 4.0
+    # a screenshot for the docs wants the task under way (it starts at 5 s)
+    duration_s = 13.0 if SCREENSHOT else 4.0
     out = tmp_path / "run"
     bench = _Bench(_config(tmp_path, duration_s), out, duration_s)
     driver = None
@@ -147,7 +148,10 @@ def test_fly_the_experiment_from_the_console(tmp_path):
 
         assert text("interlock-state") == "ACTIVE"
         if SCREENSHOT:
-            time.sleep(1.0)
+            def run_time():
+                m = re.match(r"t = ([0-9.]+) s", text("run-time"))
+                return m and float(m.group(1)) >= duration_s - 1.0
+            _wait("the end of the run for the screenshot", run_time, 600, bench)
             driver.save_screenshot(SCREENSHOT)
 
         # letting go of the triggers disarms

@@ -2,13 +2,14 @@
 
 :class:`ConsoleModel` takes raw frames (``frame(bus, frame_id, data)``) from any source, checks
 each protected one with its own E2E checker (as any receiver would: the counts are the errors the
-console sees on the bus), decodes it with the protocol's codec and keeps the latest values, the
+console sees on the bus), keeps the latest valid frame of each message (decoded with the protocol's
+codec when the page asks for it), the
 node heartbeats, the interlock's transitions (the event list, the disengage reasons), every setting
 frame and acknowledgement on the bus (so the values in force follow any experimenter station's
 applied transactions, this console's or another's), and the frame timing. :meth:`sample` takes one
 row of the strips from the latest values; the page gets rows and status through :meth:`snapshot`.
 
-:class:`BusMonitor` feeds a model from open python-can buses, one receive thread each; it never
+:class:`BusMonitor` feeds a model from open python-can buses on one receive thread; it never
 sends.
 """
 
@@ -20,7 +21,7 @@ import threading
 import time
 from typing import Any, Callable, Mapping
 
-from vsis_hil.console.settings import ACK_NAMES, COMMIT_ID, setting_specs
+from vsis_hil.console.settings import ACK_NAMES, COMMIT_ID
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.protocol.names import NODE_IDS, NODE_STATES, SETTING_IDS

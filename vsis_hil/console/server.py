@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import threading
 import time
-from dataclasses import asdict
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from typing import Any, Callable
@@ -367,10 +366,3 @@ class ConsoleServer(ThreadingHTTPServer):
         for t in self._workers:
             t.join(timeout=2.0)
 
-
-def specs_meta(specs) -> list[dict]:
-    return [s.as_dict() for s in specs]
-
-
-def task_meta(task) -> dict | None:
-    return None if task is None else asdict(task)

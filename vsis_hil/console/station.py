@@ -35,7 +35,7 @@ class Triggers:
     ``storage``: three floats (pitch and roll held until, fault reset until; monotonic seconds),
     e.g. a ``multiprocessing`` array the console's page side and its station process share."""
 
-    def __init__(self, hold_s: float = 1.0, clock: Callable[[], float] = time.monotonic, storage=None) -> None:
+    def __init__(self, hold_s: float = 2.0, clock: Callable[[], float] = time.monotonic, storage=None) -> None:
         self.hold_s = hold_s
         self.clock = clock
         self._until = storage if storage is not None else [0.0, 0.0, 0.0]
