@@ -156,7 +156,8 @@ def cmd_bench(args) -> CommandResult:
 
         world = build_world(with_console(cfg))
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        console = start_console(world.cfg, Path(args.out), port=args.console_port, trim_info=world.trim_info)
+        console = start_console(world.cfg, Path(args.out), port=args.console_port, trim_info=world.trim_info,
+                                open_browser=not (args.quiet or args.json))
     try:
         res = run_bench(world.cfg if world is not None else cfg, args.out, progress=not (args.quiet or args.json),
                         figures=not args.no_figures, world=world)

@@ -56,6 +56,31 @@ def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
     return {b: {NODE_DBC[n] for n in nodes if b in NODE_BUSES[n]} for b in cfg.buses}
 
 
+class Pacer:
+    """Lock-step at a multiple of wall-clock speed: called with each tick done, it returns once
+    tick ``k`` may end, ``k dt / pace`` after the first tick's start (the clock waits, and the nodes
+    wait for the clock). A tick that came in late is not made up by hurrying the next ones: more
+    than ``slack_s`` behind, the schedule moves on from the late tick."""
+
+    def __init__(self, dt_s: float, pace: float, *, slack_s: float = 0.1, clock=time.perf_counter,
+                 sleep=time.sleep) -> None:
+        self.period_s = dt_s / pace
+        self.slack_s = slack_s
+        self.clock = clock
+        self.sleep = sleep
+        self.start: float | None = None
+
+    def __call__(self, k: int) -> None:
+        now = self.clock()
+        if self.start is None:
+            self.start = now - k * self.period_s
+        ahead = self.start + k * self.period_s - now
+        if ahead > 0:
+            self.sleep(ahead)
+        elif ahead < -self.slack_s:
+            self.start -= ahead
+
+
 def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: dict, bar, *, recorder=None,
                t0_ns: int = 0) -> ClockNode:
     """The lock-step clock on ``buses``, waiting for ``running`` and the external nodes; it reports
@@ -63,24 +88,14 @@ def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: d
     holds each tick back to that multiple of wall-clock speed."""
     cfg = world.cfg
     dt = cfg.control.dt_s
-    pace = cfg.deployment.pace
-    wall0: list[float] = []
+    pacer = Pacer(dt, cfg.deployment.pace) if cfg.deployment.pace > 0 else None
 
     def progress(k: int) -> None:
         sim["tick"] = k
         if k % 500 == 0:
             bar(k * dt)
-        if pace > 0:
-            # paced: tick k ends no earlier than k dt / pace after tick 0 (the clock waits, the
-            # nodes wait for the clock); a slow tick is not made up by hurrying the next ones
-            now = time.perf_counter()
-            if not wall0:
-                wall0.append(now - dt / pace)
-            ahead = wall0[0] + k * dt / pace - now
-            if ahead > 0:
-                time.sleep(ahead)
-            elif ahead < -0.1:
-                wall0[0] -= ahead
+        if pacer is not None:
+            pacer(k)
 
     return ClockNode(world.protocol, buses, clock_expected(cfg, running), stop=stop, progress=progress,
                      startup_timeout_s=cfg.deployment.startup_timeout_s,

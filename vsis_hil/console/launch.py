@@ -53,10 +53,11 @@ class ConsoleProcess:
 
 
 def start_console(cfg, out: Path, *, port: int = 8080, ready_timeout_s: float = 60.0,
-                  announce=sys.stderr, trim_info=None) -> ConsoleProcess:
+                  announce=sys.stderr, trim_info=None, open_browser: bool = True) -> ConsoleProcess:
     """Start ``vsis-hil console`` on ``cfg``'s buses for this run (its configuration, summary and
-    stderr go into ``out``); returns once it serves its page. ``trim_info``: the run's (its K_theta
-    and T_theta2 give the console's pitch-rate reference the controller's)."""
+    stderr go into ``out``); returns once it serves its page, opened in the desktop's browser when
+    there is a desktop and ``open_browser``. ``trim_info``: the run's (its K_theta and T_theta2 give
+    the console's pitch-rate reference the controller's)."""
     from vsis_hil.config import effective_config
 
     ref = cfg.control.reference
@@ -92,4 +93,8 @@ def start_console(cfg, out: Path, *, port: int = 8080, ready_timeout_s: float = 
         wait = cfg.deployment.startup_timeout_s
         print(f"experimenter's console: {url}  (open it: the run starts when a page is open, within {wait:g} s)",
               file=announce, flush=True)
+    if open_browser and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform == "darwin"):
+        import webbrowser
+
+        webbrowser.open(url)  # a desktop session: the page opens by itself
     return ConsoleProcess(proc, url, err_path)
