@@ -332,6 +332,17 @@ class RealtimeThread:
                 pass
 
 
+def _message_key(entry: tuple):
+    """An arrival's message for :func:`catch_up_split` (bus, id), None for one never held back:
+    error frames and frames in a format no DBC message has."""
+    if len(entry) == 4:
+        return None if entry[3] else (entry[0], entry[1])
+    msg = entry[1]
+    if msg.is_error_frame or msg.is_extended_id or msg.is_fd or msg.is_remote_frame:
+        return None
+    return entry[0], msg.arbitration_id
+
+
 class BusRunner:
     """Drive one node's logic on python-can buses.
 
@@ -712,37 +723,38 @@ class BusRunner:
         return True
 
     # -- real time -------------------------------------------------------------------------------------
-    def _drain(self) -> None:
+    def _arrivals(self):
+        """Every frame that arrived since the last call, bus by bus in arrival order: ``(bus, id,
+        data, kind)`` (``kind``: the recorder's format flags, 0 for a classic data frame), or
+        ``(bus, can.Message)`` where only python-can's message says what it is."""
         for b, bus in self.buses.items():
             link = self._links[b]
             if link is not None:
-                handle = self._handle_data
-                while (frame := link.recv()) is not None:
-                    if frame is ECHO:
-                        continue
-                    fid, data, kind = frame
-                    if kind:
-                        self._handle(b, _as_message(fid, data, kind))
-                    else:
-                        handle(b, fid, data)
+                recv = link.recv
+                while (frame := recv()) is not None:
+                    if frame is not ECHO:
+                        yield (b, *frame)
                 continue
             raw = self._recv_raw[b]
-            if raw is not None:
-                handle = self._handle_data
-                while True:
+            while True:
+                if raw is not None:
                     entry = raw()
                     if entry is None:
                         break
                     if type(entry) is tuple:
-                        handle(b, entry[1], entry[2])
-                    else:
-                        self._handle(b, entry)
-                continue
-            while True:
+                        yield b, entry[1], entry[2], 0
+                        continue
+                    yield b, entry
+                    continue
                 msg = bus.recv(timeout=0.0)
                 if msg is None:
                     break
-                self._handle(b, msg)
+                yield b, msg
+
+    def _drain(self) -> None:
+        take = self._take_entry
+        for entry in self._arrivals():
+            take(entry)
 
     def _drain_catching_up(self, behind: int) -> None:
         """:meth:`_drain` for a tick that started ``behind`` periods late, after a stall of this
@@ -753,33 +765,9 @@ class BusRunner:
         catch-up ticks that follow it back to back would see no frame at all, and the servo
         interlock's command watchdog (counting ticks) would report the controller's commands
         stale although none was missing."""
-        entries, self._held = self._held, []
-        for b, bus in self.buses.items():
-            link = self._links[b]
-            if link is not None:
-                while (frame := link.recv()) is not None:
-                    if frame is not ECHO:
-                        entries.append((b, *frame))
-                continue
-            raw = self._recv_raw[b]
-            while True:
-                if raw is not None:
-                    entry = raw()
-                    if entry is None:
-                        break
-                    if type(entry) is tuple:
-                        entries.append((b, entry[1], entry[2], 0))
-                        continue
-                    msg = entry
-                else:
-                    msg = bus.recv(timeout=0.0)
-                    if msg is None:
-                        break
-                    if not (msg.is_error_frame or msg.is_extended_id or msg.is_fd or msg.is_remote_frame):
-                        entries.append((b, msg.arbitration_id, bytes(msg.data), 0))
-                        continue
-                entries.append((b, msg))
-        keys = [(e[0], e[1]) if len(e) == 4 and not e[3] else None for e in entries]
+        entries = self._held + list(self._arrivals())
+        self._held = []
+        keys = [_message_key(e) for e in entries]
         for entry, take in zip(entries, catch_up_split(keys, behind)):
             if take:
                 self._take_entry(entry)
@@ -787,7 +775,7 @@ class BusRunner:
                 self._held.append(entry)
 
     def _take_entry(self, entry: tuple) -> None:
-        if len(entry) == 2:  # (bus, can.Message): error frames and odd formats
+        if len(entry) == 2:  # (bus, can.Message)
             self._handle(*entry)
             return
         b, fid, data, kind = entry
