@@ -156,3 +156,15 @@ def test_every_setting_frame_of_a_tick_is_handled():
     ctl.step(6, inbox)
     assert [a["status"] for a in ctl.setting_answers] == ["STAGED", "STAGED", "APPLIED"]
     assert (ctl.law.settings.cap, ctl.law.settings.zeta_q) == pytest.approx((0.45, 0.25), abs=1e-6)
+
+
+def test_servo_command_age_before_the_first_command_is_the_ticks_run():
+    """No controller on the bus: the servo's diagnostics report the command's age as the ticks it
+    has run without one (a plottable number), not the interlock's internal cap."""
+    w = world()
+    servo = make_logics(w, names=("servo",))["servo"]
+    diags = []
+    router = OfflineRouter(w.protocol, [servo], log=lambda topic, data, tick: diags.append((topic, tick, data)))
+    router.run(40)
+    ages = [(tick, d["cmd_age_ticks"]) for topic, tick, d in diags if topic == "/diag/servo"]
+    assert ages == [(5, 6), (15, 16), (25, 26), (35, 36)]

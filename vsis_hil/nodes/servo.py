@@ -126,6 +126,7 @@ class ServoNode(NodeLogic):
         self._il_out_layout = self._record_layout(proto, "InterlockStatus", _IL_FIELDS)
         self._sat = [0] * len(self.axes)
         self.active_ticks = 0
+        self._steps = 0
 
     @staticmethod
     def _record_layout(proto, name: str, fields: tuple[str, ...]) -> tuple:
@@ -262,6 +263,11 @@ class ServoNode(NodeLogic):
         self._il_stepped = True
         (il_state, active, armed_p, armed_r, event, latched, _fault_reason, last_reason, count, cmd_age,
          _hb_age, e2e_errors, hands_off) = row.tolist()
+        # before the first command the interlock's age is its cap (2**30, "never"): reported as the
+        # ticks this node has run without one, a number a plot can scale to
+        self._steps += 1
+        if cmd_age > self._steps:
+            cmd_age = self._steps
         if event != 0:
             ev = {"tick": tick, "reason": Reason(event).name, "from": State(prev_state).name,
                   "to": State(il_state).name, "cmd_age_ticks": cmd_age, "e2e_errors": e2e_errors}
