@@ -1,8 +1,9 @@
 """Servo authority at a flight condition: hold current, band, reachable deflection increments.
 
-The paper's central limit (Scholten et al. 2020, section VI; DESIGN 2.2): in flight at FL130 the
-elevator reached about 1.0 deg (1.76e-2 rad) of increment and the aileron about 5.6 deg
-(9.81e-2 rad) before the servo current reached the edge of its torque-limited band.
+The paper's central limit (Scholten et al. 2020, section VI; DESIGN 2.2): in flight at FL130 and
+175 or 190 kt *indicated* (90.0 / 97.7 m/s IAS) the elevator reached about 1.0 deg (1.76e-2 rad) of
+increment and the aileron about 5.6 deg (9.81e-2 rad) before the servo current reached the edge of
+its torque-limited band.
 
 Static derivation (surface at rest, so the non-linear model's (M1, M2) give ``G i = -(H + T_sp)``
 with ``G = kt_nm_a * gear_ratio``): the hold current at the trim deflection is
@@ -22,11 +23,13 @@ hinge moment growing with deflection (``Ch_delta``; the angle-of-attack loads of
 cancel in the circuit); for the elevator it is the same at trim, where the tab makes ``H = 0``.
 
 **Calibration**: the band edges ``i_max_a`` of :mod:`servo_emulator.params` are chosen so that
-at the calibration point (:data:`CALIBRATION`: FL130 = 3962 m, 115 m/s IAS, the middle of the
-flight test's 110-120 m/s) the increments are the flight-test values, i.e.
-``i_max = target * -(dH/d(delta)) / G`` (:func:`calibrate_i_max`). Because ``dH/d(delta)`` grows
-with dynamic pressure the increments fall with speed as ``1/qbar``: +9 % at 110 m/s and -8 % at
-120 m/s, inside the 15 % the flight-test figures are quoted to.
+at the calibration point (:data:`CALIBRATION`: the paper's simulator condition, 4000 m and
+110 m/s *true* airspeed, section IV.B, which is 90.4 m/s IAS: the flight tests' 175 kt IAS at
+FL130 within 1 % of dynamic pressure) the increments are the flight-test values, i.e.
+``i_max = target * -(dH/d(delta)) / G`` (:func:`calibrate_i_max`, ``vsis-hil servo calibrate``).
+Because ``dH/d(delta)`` grows with dynamic pressure the increments fall with speed as ``1/qbar``:
+at the flight tests' other speed, 190 kt IAS (97.7 m/s), they are 14 % smaller, inside the 15 % the
+flight-test figures are quoted to.
 
 **Mistrim**: with the tab trimmed at one IAS and the aircraft flown ``mistrim_ias_m_s`` faster,
 the elevator trims at another deflection and angle of attack, the hinge moment is no longer zero,
@@ -41,14 +44,18 @@ from typing import Any, Mapping
 
 from servo_emulator.params import ServoAxisParams, ServoParams
 
-__all__ = ["CALIBRATION", "AxisAuthority", "AuthorityResult", "authority", "calibrate_i_max",
-           "hinge_gradient_nm_rad"]
+__all__ = ["CALIBRATION", "AxisAuthority", "AuthorityResult", "Calibration", "authority", "calibrate",
+           "calibrate_i_max", "hinge_gradient_nm_rad"]
 
-#: the calibration point and the flight-test increments (paper section VI)
+#: the calibration point and the flight-test increments (paper section VI). The point is the
+#: simulator condition (section IV.B: 4000 m, 110 m/s TAS = 90.4 m/s IAS), where the flight tests'
+#: FL130 at 175 kt IAS (90.0 m/s) puts the same dynamic pressure on the surfaces within 1 %; the
+#: rudder's 3 deg is an assumption (the paper flew no rudder servo).
 CALIBRATION: Mapping[str, Any] = {
-    "alt_m": 3962.0,            # FL130
-    "ias_m_s": 115.0,           # middle of the flight test's 110-120 m/s
-    "increment_rad": {"elevator": math.radians(1.0), "aileron": math.radians(5.6)},
+    "alt_m": 4000.0,
+    "tas_m_s": 110.0,
+    "increment_rad": {"elevator": math.radians(1.0), "aileron": math.radians(5.6),
+                      "rudder": math.radians(3.0)},
 }
 
 _AXIS_INDEX = {"elevator": 0, "aileron": 1, "rudder": 2}
@@ -132,12 +139,15 @@ def _plant(plant):
     return plant
 
 
-def _condition(plant, alt_m: float, ias_m_s: float, mistrim_ias_m_s: float):
+def _condition(plant, alt_m: float, ias_m_s: float | None, mistrim_ias_m_s: float,
+               tas_m_s: float | None = None):
     from sim_plant.trim import trim
-    tr = trim(plant, alt_m, ias_m_s=ias_m_s)
+    if (ias_m_s is None) == (tas_m_s is None):
+        raise ValueError(f"expected exactly one of ias_m_s and tas_m_s, got {ias_m_s!r} and {tas_m_s!r}")
+    tr = trim(plant, alt_m, ias_m_s=ias_m_s, tas_m_s=tas_m_s)
     if mistrim_ias_m_s == 0.0:
         return tr
-    return trim(plant, alt_m, ias_m_s=ias_m_s + mistrim_ias_m_s, tab_rad=tr.tab_rad)
+    return trim(plant, alt_m, ias_m_s=tr.ias_m_s + mistrim_ias_m_s, tab_rad=tr.tab_rad)
 
 
 def _moments(plant, tr, de: float, da: float, dr: float) -> tuple[float, float, float]:
@@ -178,8 +188,9 @@ def _axis(name: str, p: ServoAxisParams, plant, tr, alt_m: float) -> AxisAuthori
         overpower_force_down_n=(g * i_max + h) / p.sp_gearing_m_rad)
 
 
-def authority(alt_m: float, ias_m_s: float, mistrim_ias_m_s: float = 0.0,
-              servo: ServoParams | None = None, plant=None) -> AuthorityResult:
+def authority(alt_m: float, ias_m_s: float | None = None, mistrim_ias_m_s: float = 0.0,
+              servo: ServoParams | None = None, plant=None, *,
+              tas_m_s: float | None = None) -> AuthorityResult:
     """Static servo authority of every fitted axis.
 
     Parameters
@@ -188,6 +199,8 @@ def authority(alt_m: float, ias_m_s: float, mistrim_ias_m_s: float = 0.0,
         Pressure altitude, m.
     ias_m_s : float
         Indicated airspeed at which the elevator tab is trimmed for zero hinge moment, m/s.
+    tas_m_s : float
+        The same speed given as true airspeed instead (exactly one of the two), m/s.
     mistrim_ias_m_s : float
         Fly this much faster (negative: slower) than the tab's trim speed, tab held, m/s.
     servo : ServoParams, optional
@@ -202,28 +215,82 @@ def authority(alt_m: float, ias_m_s: float, mistrim_ias_m_s: float = 0.0,
     """
     servo = servo or ServoParams()
     plant = _plant(plant)
-    tr = _condition(plant, alt_m, ias_m_s, mistrim_ias_m_s)
+    tr = _condition(plant, alt_m, ias_m_s, mistrim_ias_m_s, tas_m_s)
+    tab_ias = tr.ias_m_s - mistrim_ias_m_s if ias_m_s is None else ias_m_s
     axes = {name: _axis(name, p, plant, tr, alt_m) for name, p in servo.axes().items()}
-    return AuthorityResult(alt_m=float(alt_m), ias_m_s=float(ias_m_s + mistrim_ias_m_s),
-                           tab_trim_ias_m_s=float(ias_m_s), mistrim_ias_m_s=float(mistrim_ias_m_s),
+    return AuthorityResult(alt_m=float(alt_m), ias_m_s=float(tab_ias + mistrim_ias_m_s),
+                           tab_trim_ias_m_s=float(tab_ias), mistrim_ias_m_s=float(mistrim_ias_m_s),
                            tas_m_s=tr.tas_m_s,
                            qbar_pa=tr.qbar_pa, alpha_rad=tr.alpha_rad, tab_rad=tr.tab_rad,
                            axes=axes)
 
 
 def calibrate_i_max(axis: str, servo_axis: ServoAxisParams, increment_rad: float | None = None,
-                    alt_m: float | None = None, ias_m_s: float | None = None, plant=None) -> float:
+                    alt_m: float | None = None, ias_m_s: float | None = None, plant=None, *,
+                    tas_m_s: float | None = None) -> float:
     """Band edge ``i_max_a`` that gives ``increment_rad`` from trim at the calibration point.
 
     ``i_max = increment * -(dH/d(delta)) / G`` at zero hinge moment (tab trimmed); defaults are
-    :data:`CALIBRATION`. This is how the defaults of :mod:`servo_emulator.params` were set.
+    :data:`CALIBRATION` (a speed given as ``ias_m_s`` or ``tas_m_s`` replaces its speed). This is
+    how the defaults of :mod:`servo_emulator.params` were set (:func:`calibrate` for every axis).
     """
     plant = _plant(plant)
     alt = CALIBRATION["alt_m"] if alt_m is None else alt_m
-    ias = CALIBRATION["ias_m_s"] if ias_m_s is None else ias_m_s
+    if ias_m_s is None and tas_m_s is None:
+        tas_m_s = CALIBRATION["tas_m_s"]
     target = CALIBRATION["increment_rad"][axis] if increment_rad is None else increment_rad
-    tr = _condition(plant, alt, ias, 0.0)
+    tr = _condition(plant, alt, ias_m_s, 0.0, tas_m_s)
     grad = hinge_gradient_nm_rad(plant, tr, axis)
     if not grad < 0.0:
         raise ValueError(f"{axis}: the hinge moment does not restore (dH/d(delta) = {grad!r} N m/rad)")
     return target * -grad / servo_axis.torque_per_amp_nm_a
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The band edges and hinge gradients the calibration gives, beside the configured ones."""
+
+    alt_m: float
+    tas_m_s: float
+    ias_m_s: float
+    qbar_pa: float
+    axes: dict[str, dict[str, float]]
+    """per axis: ``target_increment_deg``, ``i_max_a`` and ``hinge_gradient_nm_rad`` (calibrated),
+    ``configured_i_max_a``, ``configured_hinge_gradient_nm_rad`` and their ratios to the calibrated"""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def worst_ratio_error(self) -> float:
+        """Largest relative difference between a configured and a calibrated value."""
+        return max(abs(a[k] - 1.0) for a in self.axes.values() for k in ("i_max_ratio", "hinge_gradient_ratio"))
+
+
+def calibrate(servo: ServoParams | None = None, plant=None, *, alt_m: float | None = None,
+              tas_m_s: float | None = None, ias_m_s: float | None = None) -> Calibration:
+    """Calibrate every axis (rudder included, fitted or not) at the calibration point.
+
+    Returns the ``i_max_a`` and ``hinge_gradient_nm_rad`` each axis of :mod:`servo_emulator.params`
+    should carry, beside what ``servo`` (default: the defaults) carries. ``vsis-hil servo
+    calibrate`` prints it; a test keeps the defaults within 1 % of it.
+    """
+    from servo_emulator.params import RudderServoParams
+
+    servo = servo or ServoParams()
+    plant = _plant(plant)
+    alt = CALIBRATION["alt_m"] if alt_m is None else alt_m
+    if ias_m_s is None and tas_m_s is None:
+        tas_m_s = CALIBRATION["tas_m_s"]
+    tr = _condition(plant, alt, ias_m_s, 0.0, tas_m_s)
+    axes = {}
+    for name in ("elevator", "aileron", "rudder"):
+        p = getattr(servo, name) or RudderServoParams()
+        i_max = calibrate_i_max(name, p, alt_m=alt, ias_m_s=ias_m_s, tas_m_s=tas_m_s, plant=plant)
+        grad = hinge_gradient_nm_rad(plant, tr, name)
+        axes[name] = {"target_increment_deg": math.degrees(CALIBRATION["increment_rad"][name]),
+                      "i_max_a": i_max, "hinge_gradient_nm_rad": grad,
+                      "configured_i_max_a": p.i_max_a,
+                      "configured_hinge_gradient_nm_rad": p.hinge_gradient_nm_rad,
+                      "i_max_ratio": p.i_max_a / i_max,
+                      "hinge_gradient_ratio": p.hinge_gradient_nm_rad / grad}
+    return Calibration(alt_m=float(alt), tas_m_s=tr.tas_m_s, ias_m_s=tr.ias_m_s, qbar_pa=tr.qbar_pa, axes=axes)

@@ -10,8 +10,9 @@ Paper (Scholten et al. 2020, section VI) and DESIGN 2.2 give the behaviour, not 
 servo hardware data (Lubbers 2009) are not public, so every number below is a documented
 assumption except the mechanical stops, the rate limits and the 13 rad/s first-order placeholder,
 which are the public Citation model values, and the calibration targets of ``i_max_a`` (elevator
-about 1.0 deg and aileron about 5.6 deg of increment at FL130, 110-120 m/s IAS), which
-``servo_emulator.authority`` derives. ``docs/servo.md`` lists them.
+about 1.0 deg and aileron about 5.6 deg of increment, flown at FL130 and 175/190 kt IAS; the
+calibration point is the simulator condition 4000 m / 110 m/s TAS = 90.4 m/s IAS), which
+``servo_emulator.authority`` derives (``vsis-hil servo calibrate``). ``docs/servo.md`` lists them.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ class ServoAxisParams:
     """
 
     # --- torque-limited current band (DESIGN 2.2)
-    i_max_a: float = field(default=2.99, metadata={
+    i_max_a: float = field(default=1.86, metadata={
         "gt": 0, "unit": "A",
         "doc": "edge of the torque-limited current band [-i_max_a, +i_max_a] below the reduction "
                "altitude; calibrated (servo_emulator.authority) to the flight-test increments"})
@@ -123,7 +124,7 @@ class ServoAxisParams:
         "doc": "overpowered needs the safety pilot's torque to be at least this fraction of the "
                "band's torque (a resting hand does not count) and the load at the band edge"})
     # --- headroom in angle
-    hinge_gradient_nm_rad: float = field(default=-8560.0, metadata={
+    hinge_gradient_nm_rad: float = field(default=-5330.0, metadata={
         "lt": 0, "unit": "N m/rad",
         "doc": "dH/d(delta) used for the headroom in rad when the plant does not send it "
                "(the calibration condition's value)"})
@@ -181,24 +182,24 @@ ElevatorServoParams = _axis_class(
 AileronServoParams = _axis_class(
     "AileronServoParams",
     "Aileron autopilot servo driving both ailerons through one cable loop.",
-    i_max_a=3.24,
+    i_max_a=2.02,
     rate_limit_rad_s=_deg(40.0),
     stop_min_rad=_deg(-37.0), stop_max_rad=_deg(37.0),
     servo_inertia_kgm2=1.2, surface_inertia_kgm2=0.8,
     cable_stiffness_nm_rad=25000.0, cable_damping_nms_rad=100.0,
     sp_gearing_m_rad=0.46,
-    hinge_gradient_nm_rad=-1660.0,
+    hinge_gradient_nm_rad=-1032.0,
 )
 
 #: the rudder (yaw-damper) servo, optional
 RudderServoParams = _axis_class(
     "RudderServoParams",
     "Rudder (yaw-damper) autopilot servo; fitted only when configured.",
-    i_max_a=3.25,
+    i_max_a=2.02,
     stop_min_rad=_deg(-22.0), stop_max_rad=_deg(22.0),
     servo_inertia_kgm2=1.5, surface_inertia_kgm2=1.2,
     sp_gearing_m_rad=0.50,
-    hinge_gradient_nm_rad=-3100.0,
+    hinge_gradient_nm_rad=-1933.0,
 )
 
 

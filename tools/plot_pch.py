@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Plot pseudo-control hedging on vs off with the emulated servos: the same saturating stick doublet
-at CAP 0.25, zeta_q 0.15, FL130 / 115 m/s IAS. Writes pch_on_off.png (pitch attitude and reference,
+at CAP 0.25, zeta_q 0.15, FL130 / 90 m/s (175 kt) IAS. Writes pch_on_off.png (pitch attitude and reference,
 reference pitch rate, elevator requested vs achieved, servo current with the band).
 
     python tools/plot_pch.py [--out pch_on_off.png]
@@ -47,7 +47,7 @@ def main() -> None:
         a_.grid(True, alpha=0.3)
         a_.legend(fontsize=8, loc="upper right")
     ax[-1].set_xlabel("time [s]")
-    fig.suptitle("Pseudo-control hedging with torque-limited servos: CAP 0.25, ζq 0.15, FL130 115 m/s IAS")
+    fig.suptitle("Pseudo-control hedging with torque-limited servos: CAP 0.25, ζq 0.15, FL130 90 m/s IAS")
     fig.tight_layout()
     fig.savefig(args.out, dpi=90)
     print(f"wrote {args.out}; elevator saturated {m_on['saturation']['elevator']['total_s']:.2f} s (PCH on), "

@@ -36,7 +36,7 @@ EPILOG = """examples:
   vsis-hil busload                        bus-load table of the default deployment
   vsis-hil dbc check                      validate the DBC contract
   vsis-hil plant trim --alt-m 4000 --tas 110
-  vsis-hil servo authority --alt-m 3962 --ias 115
+  vsis-hil servo authority --alt-m 4000 --tas 110
   vsis-hil log info run.mcap
   vsis-hil verify-interlocks --report interlocks.md
   vsis-hil hq verify
@@ -54,8 +54,9 @@ GROUP_EXAMPLES: dict[str, str] = {
   vsis-hil plant modes --alt-m 2000 --tas 90 --mass-kg 6000 short period, phugoid, Dutch roll, ...
 """,
     "servo": """examples:
-  vsis-hil servo authority --alt-m 3962 --ias 115           hold current and reachable deflection
-  vsis-hil servo authority --alt-m 3962 --ias 115 --mistrim-ias 10
+  vsis-hil servo authority --alt-m 4000 --tas 110           hold current and reachable deflection
+  vsis-hil servo authority --alt-m 4000 --tas 110 --mistrim-ias 10
+  vsis-hil servo calibrate                                  band edges calibrated to the flight test
 """,
     "control": """examples:
   vsis-hil control design                                   design at the default bench condition

@@ -25,7 +25,8 @@ CASES = {
     "capr": {"scenario": {"model": "CAPR"}},
     "cap090": {"control": {"settings": {"cap": 0.9, "zeta_q": 0.15}}},
     "cap025": {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}},
-    "fl130": {"condition": {"alt_m": 3962.0, "tas_m_s": None, "ias_m_s": 115.0},
+    # the flight tests' condition: FL130 at 175 kt IAS
+    "fl130": {"condition": {"alt_m": 3962.0, "tas_m_s": None, "ias_m_s": 90.0},
               "control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}},
 }
 

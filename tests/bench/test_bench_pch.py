@@ -13,7 +13,7 @@ from vsis_hil.config import load_config
 from vsis_hil.schema import merge
 
 BASE = {
-    "condition": {"alt_m": 3962.0, "tas_m_s": None, "ias_m_s": 115.0},
+    "condition": {"alt_m": 3962.0, "tas_m_s": None, "ias_m_s": 90.0},
     "control": {"settings": {"cap": 0.25, "zeta_q": 0.15}},
     "scenario": {"duration_s": 9.0, "task": {"kind": "none"},
                  "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7},

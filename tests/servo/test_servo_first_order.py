@@ -17,7 +17,7 @@ from vsis_hil.errors import ConfigError
 
 ELEV = ElevatorServoParams()
 DEG = math.radians(1.0)
-K_ELEV = -8560.0
+K_ELEV = -5330.0           # N m/rad at the calibration condition
 
 
 def _run(axis: ServoAxis, cmd, n: int, hinge=None, **kw):

@@ -1,7 +1,7 @@
 """The non-linear servo model: steps inside and beyond the current band, flags, limits, engage.
 
-Loads are an aero spring of the calibration condition's stiffness (FL130, 115 m/s IAS:
-dH/d(delta) from the plant's hinge model, about -8560 N m/rad for the elevator), computed from the
+Loads are an aero spring of the calibration condition's stiffness (4000 m, 110 m/s TAS = 90.4 m/s
+IAS: dH/d(delta) from the plant's hinge model, about -5330 N m/rad for the elevator), computed from the
 previous sample's surface position as the plant does over the bus.
 """
 
@@ -24,8 +24,8 @@ from vsis_hil.schema import from_dict
 
 ELEV = ElevatorServoParams()
 AIL = AileronServoParams()
-K_ELEV = -8560.0           # N m/rad at the calibration condition
-K_AIL = -1660.0
+K_ELEV = -5330.0           # N m/rad at the calibration condition
+K_AIL = -1032.0
 DEG = math.radians(1.0)
 
 
