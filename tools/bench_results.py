@@ -32,7 +32,7 @@ LABELS = {
     "capr": "CAPR, same settings",
     "cap090": "FULL, CAP 0.9, zeta 0.15",
     "cap025": "FULL, CAP 0.25, zeta 0.15",
-    "fl130": "FULL, CAP 0.25, zeta 0.15, FL130, 175 kt (90.0 m/s) IAS",
+    "fl130": "FULL, CAP 0.9, zeta 0.5, FL130, 175 kt (90.0 m/s) IAS",
 }
 HEADER = ("| run | performance ratio | elevator saturation, longest | elevator increment achieved / requested |\n"
           "|---|---|---|---|\n")

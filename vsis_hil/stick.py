@@ -5,24 +5,28 @@ All sources are pure and seeded: ``step(t_s, observation) -> (pitch_deg, roll_de
 
 Pilot model (McRuer's crossover model, DESIGN 3 / paper section IV): for each axis
 
-    Y_p(s) = K_p (1 + T_L s) e^(-tau s) / ((1 + T_N s) (1 + T_P s))
+    Y_p(s) = K_p (1 + T_L s) e^(-tau s) / ((1 + T_N s) (1 + T_I s) (1 + T_P s))
 
 acting on the tracking error as displayed (``T_P``: the instrument's and the eye's lag, which also
 keeps sensor noise out of the stick) (rate of climb error for pitch, bank angle error for roll), plus an
-optional remnant (seeded band-limited noise, a fraction of the control signal's scale). The gain is
-set automatically so that the open loop ``Y_p(jw) G(jw)`` crosses 0 dB at the requested crossover
-frequency, with ``G`` the controlled element the pilot sees (stick to rate of climb through the
-VSS reference model: :func:`roc_controlled_element`). Stick unit: degrees of sidestick deflection,
-positive aft (nose up) and right (right wing down), as in the DBC ``Stick`` frame.
+optional remnant (seeded band-limited noise). The gain is set automatically so that the open loop
+``Y_p(jw) G(jw)`` crosses 0 dB at the requested crossover frequency, with ``G`` the controlled
+element the pilot sees (stick to rate of climb through the VSS reference model:
+:func:`roc_controlled_element`). The pilot's output is a **stick force** (N) on a force stick
+(:class:`StickFeel`: breakout, gradient, stop), which sets the deflection the ``Stick`` frame
+carries (degrees, positive aft / nose up and right / right wing down); with the law's
+``stick.feel: travel`` the output is the deflection itself. :class:`CrossoverPilot` is the one
+implementation of the pilot, vectorised over runs, that the stick node and the batch path share.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Callable, Literal, Sequence
 
 import numpy as np
 
@@ -34,17 +38,43 @@ STICK_LIMIT_DEG = 30.0
 
 @dataclass(frozen=True)
 class PilotAxisParams:
-    """One axis of the crossover pilot model."""
+    """One axis of the crossover pilot model.
+
+    ``equalisation: adapt`` (the default) is McRuer's adaptive pilot: per condition it chooses its
+    lead ``T_L`` (or, where the controlled element has phase to spare, its lag ``T_I``) so that the
+    open loop has ``phase_margin_deg`` at the crossover frequency, and its gain so that it crosses
+    over there (:func:`design_axis`); ``fixed`` flies ``lead_s`` and ``lag_s`` as given.
+    """
 
     crossover_rad_s: float = field(default=2.0, metadata={"gt": 0, "le": 10, "unit": "rad/s",
                                                            "doc": "open-loop crossover frequency the gain is set for"})
-    lead_s: float = field(default=0.5, metadata={"ge": 0, "unit": "s", "doc": "lead time constant T_L"})
+    equalisation: Literal["adapt", "fixed"] = field(default="adapt", metadata={
+        "doc": "adapt: lead or lag chosen per condition for phase_margin_deg at the crossover (McRuer); "
+               "fixed: lead_s and lag_s as given"})
+    phase_margin_deg: float | None = field(default=None, metadata={
+        "gt": 0, "lt": 90, "unit": "deg",
+        "doc": "phase margin the adapting pilot equalises for; null: McRuer's crossover law, "
+               "90 deg - crossover * tau_e with tau_e = delay_s + neuromuscular_s + perception_s"})
+    max_lead_s: float = field(default=5.0, metadata={
+        "gt": 0, "le": 20, "unit": "s", "doc": "longest lead the adapting pilot generates (assumption)"})
+    max_lag_s: float = field(default=5.0, metadata={
+        "gt": 0, "le": 20, "unit": "s", "doc": "longest lag the adapting pilot generates (assumption)"})
+    lead_s: float = field(default=0.5, metadata={"ge": 0, "unit": "s", "doc": "lead time constant T_L (fixed equalisation)"})
+    lag_s: float = field(default=0.0, metadata={"ge": 0, "unit": "s", "doc": "lag time constant T_I (fixed equalisation)"})
     delay_s: float = field(default=0.2, metadata={"ge": 0, "le": 1, "unit": "s", "doc": "effective time delay tau"})
     neuromuscular_s: float = field(default=0.1, metadata={"gt": 0, "unit": "s", "doc": "neuromuscular lag T_N"})
-    perception_s: float = field(default=0.3, metadata={"ge": 0, "unit": "s",
-                                                       "doc": "first-order lag of the displayed error (instrument and eye: the pilot does not see sensor noise)"})
-    gain: float | None = field(default=None, metadata={"doc": "fixed gain K_p (deg per unit error); null = from the crossover"})
-    remnant: float = field(default=0.0, metadata={"ge": 0, "doc": "remnant noise, standard deviation in deg"})
+    perception_s: float = field(default=0.05, metadata={"ge": 0, "unit": "s",
+                                                        "doc": "first-order lag of the displayed error (instrument and eye: the pilot does not see sensor noise)"})
+    command_lag_s: float = field(default=0.0, metadata={
+        "ge": 0, "le": 10, "unit": "s",
+        "doc": "precognitive shaping of a commanded change: the pilot flies towards the new command "
+               "along a first-order transition of this time constant instead of answering the whole "
+               "step of the error at once (0: pure compensatory tracking)"})
+    gain: float | None = field(default=None, metadata={
+        "doc": "fixed gain K_p (pilot output per unit error: N of stick force, or the stick unit with "
+               "control.stick.feel travel); null = from the crossover"})
+    remnant: float = field(default=0.0, metadata={
+        "ge": 0, "doc": "remnant noise, standard deviation in the pilot's output unit (N of stick force)"})
 
 
 @dataclass(frozen=True)
@@ -67,7 +97,9 @@ class StickParams:
 
     source: Literal["pilot", "script", "replay", "none"] = field(default="pilot", metadata={
         "doc": "pilot: crossover pilot model flying the task; script: scripted manoeuvres; replay: a recorded stick file"})
-    pitch: PilotAxisParams = field(default_factory=PilotAxisParams)
+    pitch: PilotAxisParams = field(default_factory=lambda: PilotAxisParams(command_lag_s=1.7), metadata={
+        "doc": "rate-of-climb tracking; command_lag_s 1.7 s calibrated so the paper's trimmed CAP 0.9 run "
+               "requests about 2.2 deg of elevator increment (docs/bench.md)"})
     roll: PilotAxisParams = field(default_factory=lambda: PilotAxisParams(crossover_rad_s=0.5, lead_s=1.0),
                                   metadata={"doc": "wings-level regulation: a low crossover keeps the bank loop well damped"})
     script: tuple[ScriptedInput, ...] = ()
@@ -106,65 +138,284 @@ def bank_controlled_element(omega_rad_s: np.ndarray, *, stick_gain: float, c1: f
     return stick_gain * c1 / (s * s + d1 * s + d2) / s * np.exp(-delay_s * s)
 
 
-def pilot_shape(omega_rad_s, p: PilotAxisParams) -> np.ndarray:
+def pilot_shape(omega_rad_s, p) -> np.ndarray:
+    """Frequency response of the pilot without its gain: ``p`` a :class:`PilotAxisParams` or a
+    :class:`PilotAxisDesign` (lead, lag, delay, neuromuscular and perception lags)."""
     s = 1j * np.asarray(omega_rad_s, dtype=float)
-    return (1 + p.lead_s * s) * np.exp(-p.delay_s * s) / ((1 + p.neuromuscular_s * s) * (1 + p.perception_s * s))
+    return ((1 + p.lead_s * s) * np.exp(-p.delay_s * s)
+            / ((1 + p.neuromuscular_s * s) * (1 + p.lag_s * s) * (1 + p.perception_s * s)))
 
 
-def crossover_gain(p: PilotAxisParams, element: Callable[[np.ndarray], np.ndarray]) -> float:
-    """K_p that makes |Y_p G| = 1 at the requested crossover frequency."""
-    w = np.array([p.crossover_rad_s])
-    mag = float(np.abs(pilot_shape(w, p) * element(w))[0])
-    if not math.isfinite(mag) or mag <= 0:
-        raise ConfigError("stick.crossover_rad_s", f"controlled element has no gain at {p.crossover_rad_s} rad/s")
-    return 1.0 / mag
+# -- the adapting pilot: McRuer's crossover law ------------------------------------------------------------
+
+#: frequencies on which the designed loop's margins are evaluated, rad/s
+_MARGIN_GRID = np.logspace(-2, 2, 4001)
+
+
+@dataclass(frozen=True)
+class PilotLoop:
+    """A pilot axis as designed for its controlled element, and the open loop it achieves."""
+
+    design: "PilotAxisDesign"
+    equalisation: str
+    """one of lead, lag, none (adapt) or fixed"""
+    crossover_rad_s: float
+    """the configured crossover frequency (where the gain puts |Y_p Y_c| = 1)"""
+    target_phase_margin_deg: float | None
+    """the margin the adapting pilot equalises for (None: fixed equalisation)"""
+    phase_margin_deg: float
+    """achieved phase margin at the configured crossover"""
+    limited: bool
+    """the lead or lag it needed was longer than max_lead_s / max_lag_s (margin below target)"""
+    crossovers_rad_s: tuple
+    """every frequency where |Y_p Y_c| crosses 1 (0.01-100 rad/s)"""
+    min_phase_margin_deg: float
+    """smallest phase margin over those crossings"""
+    gain_margin_db: float | None
+    """smallest gain margin over the -180 deg phase crossings (None: none in 0.01-100 rad/s)"""
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["crossovers_rad_s"] = list(self.crossovers_rad_s)
+        return d
+
+
+def mcruer_phase_margin_deg(p: PilotAxisParams) -> float:
+    """McRuer's crossover law: Y_p Y_c ~ w_c e^(-tau_e s) / s near crossover, so the phase margin is
+    90 deg - w_c tau_e, with the pilot's effective delay tau_e = delay + neuromuscular + perception lag
+    (each lag counted as the delay it costs at low frequency)."""
+    tau_e = p.delay_s + p.neuromuscular_s + p.perception_s
+    return 90.0 - math.degrees(p.crossover_rad_s * tau_e)
+
+
+def design_axis(p: PilotAxisParams, element: Callable[[np.ndarray], np.ndarray]) -> PilotLoop:
+    """The pilot of one axis for the controlled element ``element`` (frequency response of the
+    displayed error's variable to the pilot's output).
+
+    ``adapt``: the phase the loop needs at the crossover, ``-180 + margin``, less what the element
+    and the pilot's fixed dynamics (delay, neuromuscular and perception lags) give, is made up by a
+    lead ``T_L = tan(phi)/w_c`` (at most ``max_lead_s``) or, when negative, a lag ``T_I`` (at most
+    ``max_lag_s``); then the gain puts the crossover at ``w_c``. ``fixed``: ``lead_s``, ``lag_s``.
+    The achieved margins are evaluated on 0.01-100 rad/s.
+    """
+    wc = p.crossover_rad_s
+    w = np.unique(np.append(_MARGIN_GRID, wc))
+    ic = int(np.searchsorted(w, wc))
+    el = np.asarray(element(w), dtype=complex)
+    if not np.all(np.isfinite(el)) or abs(el[ic]) <= 0:
+        raise ConfigError("stick.crossover_rad_s", f"controlled element has no gain at {wc} rad/s")
+    target = None
+    limited = False
+    if p.equalisation == "fixed":
+        lead, lag, kind = p.lead_s, p.lag_s, "fixed"
+    else:
+        target = p.phase_margin_deg if p.phase_margin_deg is not None else mcruer_phase_margin_deg(p)
+        bare = PilotAxisDesign(gain=1.0, lead_s=0.0, lag_s=0.0, delay_s=p.delay_s, neuromuscular_s=p.neuromuscular_s,
+                               perception_s=p.perception_s, remnant=p.remnant, command_lag_s=p.command_lag_s)
+        phase = np.degrees(np.unwrap(np.angle(el * pilot_shape(w, bare))))
+        need = (-180.0 + target) - phase[ic]
+        lead = lag = 0.0
+        kind = "none"
+        if need > 0:
+            phi = min(need, math.degrees(math.atan(p.max_lead_s * wc)))
+            limited = need > phi + 1e-9
+            lead, kind = math.tan(math.radians(phi)) / wc, "lead"
+        elif need < 0:
+            phi = min(-need, math.degrees(math.atan(p.max_lag_s * wc)))
+            limited = -need > phi + 1e-9
+            lag, kind = math.tan(math.radians(phi)) / wc, "lag"
+    shape = PilotAxisDesign(gain=1.0, lead_s=lead, lag_s=lag, delay_s=p.delay_s, neuromuscular_s=p.neuromuscular_s,
+                            perception_s=p.perception_s, remnant=p.remnant, command_lag_s=p.command_lag_s)
+    loop = el * pilot_shape(w, shape)
+    gain = p.gain if p.gain is not None else 1.0 / abs(loop[ic])
+    loop = gain * loop
+    mag = np.abs(loop)
+    phase = np.degrees(np.unwrap(np.angle(loop)))
+    # the unwrapped phase starts near the element's low-frequency phase (-90 for an integrator)
+    pm_at = lambda i: 180.0 + phase[i]  # noqa: E731
+    above = mag >= 1.0
+    cross = np.flatnonzero(above[1:] != above[:-1])
+    crossings = [(float(w[i]), pm_at(i + int(abs(mag[i + 1] - 1) < abs(mag[i] - 1)))) for i in cross]
+    pms = [pm for _, pm in crossings] or [pm_at(ic)]
+    below = phase <= -180.0
+    pc = np.flatnonzero(below[1:] != below[:-1])
+    gms = [-20.0 * math.log10(max(mag[i], 1e-300)) for i in pc]
+    return PilotLoop(design=dataclasses.replace(shape, gain=float(gain)), equalisation=kind, crossover_rad_s=wc,
+                     target_phase_margin_deg=target, phase_margin_deg=float(pm_at(ic)), limited=limited,
+                     crossovers_rad_s=tuple(round(x, 4) for x, _ in crossings),
+                     min_phase_margin_deg=float(min(pms)),
+                     gain_margin_db=float(min(gms)) if gms else None)
+
+
+# -- the stick's force feel, as the pilot pushes it -----------------------------------------------------
+
+@dataclass(frozen=True)
+class StickFeel:
+    """One stick axis as the pilot model moves it: a breakout force holds it centred, then the
+    force gradient, up to the stop at ``travel``.
+
+    The pilot model's output is the force the pilot puts in beyond the breakout (it feels the
+    breakout and pushes through it, as the law's command also starts only where the stick moves):
+    the deflection for an output ``u`` is ``clip(u / gradient, +-travel)``, the force on the stick
+    ``sign(u) (breakout + |u|)`` below the stop, and the pilot is at the stop when
+    ``|u| >= gradient * travel``. ``breakout`` and ``gradient`` are N and N per stick unit for a
+    force stick; breakout 0 and gradient 1 when the law reads the deflection (the output is then
+    the deflection). Fields may be arrays (one entry per run of a batch).
+    """
+
+    travel: float
+    breakout: float = 0.0
+    gradient: float = 1.0
+
+    @classmethod
+    def of(cls, stick, axis: str, limit: float = STICK_LIMIT_DEG) -> "StickFeel":
+        """The feel of ``axis`` ("pitch", "roll") of the law's :class:`~vsis_hil.control.params.StickParams`
+        ``stick``; the travel at most ``limit`` (the DBC range of the stick frame)."""
+        travel = getattr(stick, f"{axis}_full_travel")
+        travel = min(travel, limit) if stick.unit == "deg" else limit
+        if stick.feel == "travel":
+            return cls(travel=travel)
+        return cls(travel=travel, breakout=getattr(stick, f"{axis}_breakout_n"),
+                   gradient=getattr(stick, f"{axis}_gradient_n"))
+
+    @property
+    def stop_output(self) -> float:
+        """Pilot output (force beyond the breakout) that reaches the stop."""
+        return self.gradient * self.travel
+
+    def deflection(self, u):
+        """Stick deflection for pilot output ``u`` (scalar or array)."""
+        return np.clip(np.asarray(u, dtype=float) / self.gradient, -self.travel, self.travel)
+
+    def force(self, u):
+        """Force on the stick for pilot output ``u``: the breakout added in the direction pushed."""
+        u = np.asarray(u, dtype=float)
+        return np.sign(u) * (self.breakout + np.minimum(np.abs(u), self.stop_output))
 
 
 # -- the discrete pilot ----------------------------------------------------------------------------------
 
-class PilotAxis:
-    """Discrete crossover pilot for one axis at a fixed step (Tustin lead-lag, delay line)."""
+@dataclass(frozen=True)
+class PilotAxisDesign:
+    """The pilot of one axis as it flies: the shape of :class:`PilotAxisParams` with its gain (and,
+    for an adapting pilot, the lead and lag it chose), in the pilot's output unit per unit error."""
 
-    def __init__(self, p: PilotAxisParams, gain: float, dt_s: float, rng: np.random.Generator) -> None:
-        self.p = p
-        self.gain = gain
+    gain: float
+    lead_s: float
+    lag_s: float
+    delay_s: float
+    neuromuscular_s: float
+    perception_s: float
+    remnant: float
+    command_lag_s: float = 0.0
+
+    @classmethod
+    def fixed(cls, p: "PilotAxisParams", gain: float) -> "PilotAxisDesign":
+        return cls(gain=gain, lead_s=p.lead_s, lag_s=p.lag_s, delay_s=p.delay_s,
+                   neuromuscular_s=p.neuromuscular_s, perception_s=p.perception_s, remnant=p.remnant,
+                   command_lag_s=p.command_lag_s)
+
+
+def _tustin_first_order(num_s: np.ndarray, den_s: np.ndarray, dt_s: float):
+    """Tustin coefficients ``(b0, b1, a1)`` of (1 + num_s s)/(1 + den_s s), per run."""
+    k = 2.0 / dt_s
+    a0 = 1.0 + den_s * k
+    return (1.0 + num_s * k) / a0, (1.0 - num_s * k) / a0, (1.0 - den_s * k) / a0
+
+
+#: remnant noise drawn per run in blocks of this many ticks (one generator call per block)
+_REMNANT_BLOCK = 1024
+
+
+class CrossoverPilot:
+    """The crossover pilot of N runs, both axes, at a fixed step: the one implementation the
+    stick node (N = 1) and the batch path use.
+
+    Per axis and run: the displayed error through the perception lag, the delay line, the lead
+    over the neuromuscular lag ``(1 + T_L s)/(1 + T_N s)`` and the equalising lag ``1/(1 + T_I s)``
+    (Tustin), times the gain, plus the remnant (white noise through a 10 rad/s first-order filter,
+    scaled to the axis's standard deviation). Each run draws its remnant from its own generator,
+    seeded with the run's stick seed, two numbers a tick (pitch, roll) whether an axis has remnant
+    or not, so a run's noise does not depend on the batch it is in.
+    """
+
+    def __init__(self, pitch: Sequence[PilotAxisDesign], roll: Sequence[PilotAxisDesign], seeds: Sequence[int],
+                 dt_s: float) -> None:
+        self.n = len(seeds)
+        if len(pitch) != self.n or len(roll) != self.n:
+            raise ValueError(f"expected {self.n} designs per axis, got {len(pitch)} and {len(roll)}")
         self.dt = dt_s
-        # lead-lag (1 + T_L s)/(1 + T_N s), Tustin
-        k = 2.0 / dt_s
-        a0 = 1 + p.neuromuscular_s * k
-        self.b0 = (1 + p.lead_s * k) / a0
-        self.b1 = (1 - p.lead_s * k) / a0
-        self.a1 = (1 - p.neuromuscular_s * k) / a0
-        self.n_delay = max(0, int(round(p.delay_s / dt_s)))
-        self.buf = [0.0] * (self.n_delay + 1)
-        self.idx = 0
-        self.x_prev = 0.0
-        self.y_prev = 0.0
-        self.rng = rng
-        self.perc_a = math.exp(-dt_s / p.perception_s) if p.perception_s > 0 else 0.0
-        self.perceived = 0.0
-        self.remnant = 0.0
-        # remnant: white noise through a 10 rad/s first-order filter, scaled to the requested sd
+        self.axes = []
+        for designs in (pitch, roll):
+            arr = {f: np.array([getattr(d, f) for d in designs], dtype=float)
+                   for f in ("gain", "lead_s", "lag_s", "delay_s", "neuromuscular_s", "perception_s", "remnant",
+                             "command_lag_s")}
+            b0, b1, a1 = _tustin_first_order(arr["lead_s"], arr["neuromuscular_s"], dt_s)
+            l0, l1, la1 = _tustin_first_order(np.zeros(self.n), arr["lag_s"], dt_s)
+            nd = np.array([max(0, int(round(d / dt_s))) for d in arr["delay_s"]])
+            perc = np.where(arr["perception_s"] > 0, np.exp(-dt_s / np.where(arr["perception_s"] > 0,
+                                                                             arr["perception_s"], 1.0)), 0.0)
+            self.axes.append({"gain": arr["gain"], "b0": b0, "b1": b1, "a1": a1, "l0": l0, "l1": l1, "la1": la1,
+                              "nd": nd, "perc": perc, "len": int(nd.max()) + 1 if self.n else 1,
+                              "rem_sd": arr["remnant"],
+                              "cmd_a": np.where(arr["command_lag_s"] > 0,
+                                                np.exp(-dt_s / np.where(arr["command_lag_s"] > 0, arr["command_lag_s"], 1.0)),
+                                                0.0)})
+        self.any_remnant = any(bool((ax["rem_sd"] > 0).any()) for ax in self.axes)
         self.rem_a = math.exp(-10.0 * dt_s)
-        self.rem_b = math.sqrt(1 - self.rem_a ** 2)
+        self.rem_b = math.sqrt(1.0 - self.rem_a ** 2)
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.noise = np.zeros((0, 2, self.n))
+        self.noise_row = 0
+        self.remnant_state = np.zeros((2, self.n))
+        self.cols = np.arange(self.n)
+        self.idx = 0
+        self.reset()
 
     def reset(self) -> None:
-        self.buf = [0.0] * (self.n_delay + 1)
-        self.x_prev = self.y_prev = 0.0
-        self.perceived = 0.0
+        """Forget what was seen (the task is off or the hands are off the stick); the remnant runs on."""
+        for ax in self.axes:
+            ax["buf"] = np.zeros((ax["len"], self.n))
+            ax["x"] = np.zeros(self.n)
+            ax["y"] = np.zeros(self.n)
+            ax["z"] = np.zeros(self.n)
+            ax["p"] = np.zeros(self.n)
+            ax["c"] = None
 
-    def step(self, error: float) -> float:
-        # perceive (lag), delay, then the lead-lag shaping
-        self.perceived = self.perc_a * self.perceived + (1.0 - self.perc_a) * error
-        self.buf[self.idx] = self.perceived
-        self.idx = (self.idx + 1) % len(self.buf)
-        delayed = self.buf[self.idx]
-        y = self.b0 * delayed + self.b1 * self.x_prev - self.a1 * self.y_prev
-        self.x_prev, self.y_prev = delayed, y
-        out = self.gain * y
-        if self.p.remnant > 0:
-            self.remnant = self.rem_a * self.remnant + self.rem_b * self.p.remnant * float(self.rng.standard_normal())
-            out += self.remnant
+    def _noise(self) -> np.ndarray:
+        if self.noise_row >= self.noise.shape[0]:
+            self.noise = np.stack([g.standard_normal((_REMNANT_BLOCK, 2)) for g in self.rngs], axis=2)
+            self.noise_row = 0
+        row = self.noise[self.noise_row]
+        self.noise_row += 1
+        return row
+
+    def step(self, err_pitch, err_roll, cmd_pitch=None, cmd_roll=None) -> np.ndarray:
+        """Pilot output (pitch, roll) of every run, shape (2, N), for the displayed errors and, for
+        the command shaping (``command_lag_s``), the commands they are errors from (default 0)."""
+        out = np.empty((2, self.n))
+        noise = self._noise() if self.any_remnant else None
+        for i, (ax, err, cmd) in enumerate(zip(self.axes, (err_pitch, err_roll), (cmd_pitch, cmd_roll))):
+            err = np.asarray(err, dtype=float)
+            cmd = np.zeros(self.n) if cmd is None else np.asarray(cmd, dtype=float)
+            if ax["c"] is None:     # (re)started: the planned transition begins where the aircraft is
+                ax["c"] = cmd - err
+            # the shaped command and the error from it (cmd_a 0: the command itself)
+            ax["c"] = ax["cmd_a"] * ax["c"] + (1.0 - ax["cmd_a"]) * cmd
+            err = err - (cmd - ax["c"])
+            ax["p"] = ax["perc"] * ax["p"] + (1.0 - ax["perc"]) * err
+            L = ax["len"]
+            w = self.idx % L
+            ax["buf"][w] = ax["p"]
+            delayed = ax["buf"][(w - ax["nd"]) % L, self.cols]
+            y = ax["b0"] * delayed + ax["b1"] * ax["x"] - ax["a1"] * ax["y"]
+            z = ax["l0"] * y + ax["l1"] * ax["y"] - ax["la1"] * ax["z"]
+            ax["x"], ax["y"], ax["z"] = delayed, y, z
+            out[i] = ax["gain"] * z
+            if noise is not None:
+                self.remnant_state[i] = self.rem_a * self.remnant_state[i] + self.rem_b * ax["rem_sd"] * noise[i]
+                out[i] += self.remnant_state[i]
+        self.idx += 1
         return out
 
 
@@ -245,27 +496,40 @@ class StickObservation:
     """What the pilot perceives at a tick."""
 
     roc_error_m_s: float = 0.0
+    roc_command_m_s: float = 0.0
     phi_error_rad: float = 0.0
     task_active: bool = False
 
 
 class StickSource:
-    """Stick value per tick from the configured source."""
+    """Stick value per tick from the configured source.
+
+    The pilot model pushes the stick through its force feel (``feel``, per axis: the law's stick
+    parameters, :meth:`StickFeel.of`); scripted and replayed sticks are deflections, clipped to
+    the travel.
+    """
 
     def __init__(self, params: StickParams, dt_s: float, *, pitch_gain: float | None = None,
-                 roll_gain: float | None = None, limit_deg: float = STICK_LIMIT_DEG) -> None:
+                 roll_gain: float | None = None, limit_deg: float = STICK_LIMIT_DEG,
+                 feel: tuple[StickFeel, StickFeel] | None = None,
+                 design: tuple[PilotAxisDesign, PilotAxisDesign] | None = None) -> None:
         self.params = params
         self.dt = dt_s
         self.limit = min(limit_deg, STICK_LIMIT_DEG)
-        rng = np.random.default_rng(params.seed)
+        self.feel = feel or (StickFeel(self.limit), StickFeel(self.limit))
+        self.feel = tuple(dataclasses.replace(f, travel=min(f.travel, self.limit)) for f in self.feel)
         self.pitch_gain = params.pitch.gain if params.pitch.gain is not None else pitch_gain
         self.roll_gain = params.roll.gain if params.roll.gain is not None else roll_gain
-        self.pitch = self.roll = None
+        self.pilot = None
+        self.pilot_output = (0.0, 0.0)
         if params.source == "pilot":
-            if self.pitch_gain is None or self.roll_gain is None:
-                raise ConfigError("stick", "expected pilot gains (fixed, or set from the crossover), got none")
-            self.pitch = PilotAxis(params.pitch, self.pitch_gain, dt_s, rng)
-            self.roll = PilotAxis(params.roll, self.roll_gain, dt_s, rng)
+            if design is None:
+                if self.pitch_gain is None or self.roll_gain is None:
+                    raise ConfigError("stick", "expected pilot gains (fixed, or set from the crossover), got none")
+                design = (PilotAxisDesign.fixed(params.pitch, self.pitch_gain),
+                          PilotAxisDesign.fixed(params.roll, self.roll_gain))
+            self.design = design
+            self.pilot = CrossoverPilot([design[0]], [design[1]], [params.seed], dt_s)
         self.recording = RecordedStick.from_csv(params.replay_file) if params.source == "replay" else None
 
     def hands_on(self, t_s: float) -> bool:
@@ -279,19 +543,23 @@ class StickSource:
         hands = self.hands_on(t_s)
         if p.source == "none":
             return 0.0, 0.0, hands
-        lim = self.limit
+        lim_q, lim_r = self.feel[0].travel, self.feel[1].travel
         if p.source == "replay":
             pq, pr, ho = self.recording.at(t_s)
-            return _clip(pq, lim), _clip(pr, lim), ho
+            return _clip(pq, lim_q), _clip(pr, lim_r), ho
         if p.source == "script":
             pq = sum(scripted_value(s, t_s) for s in p.script if s.axis == "pitch")
             pr = sum(scripted_value(s, t_s) for s in p.script if s.axis == "roll")
-            return _clip(pq, lim), _clip(pr, lim), hands
+            return _clip(pq, lim_q), _clip(pr, lim_r), hands
         if not (obs.task_active and hands):
-            self.pitch.reset()
-            self.roll.reset()
+            self.pilot.reset()
+            self.pilot_output = (0.0, 0.0)
             return 0.0, 0.0, hands
-        return _clip(self.pitch.step(obs.roc_error_m_s), lim), _clip(self.roll.step(obs.phi_error_rad), lim), hands
+        out = self.pilot.step(np.array([obs.roc_error_m_s]), np.array([obs.phi_error_rad]),
+                              np.array([obs.roc_command_m_s]))
+        fq, fr = float(out[0, 0]), float(out[1, 0])
+        self.pilot_output = (fq, fr)
+        return float(self.feel[0].deflection(fq)), float(self.feel[1].deflection(fr)), hands
 
 
 def _clip(v: float, limit: float) -> float:

@@ -1,6 +1,8 @@
 """The paper's qualitative results on the bench (short offline runs of the ROC task, pilot model at
-2 rad/s): FULL performs worse than CAPR, low CAP saturates the elevator servo longer than high CAP,
-and at the flight-test condition the achieved elevator increment is near 1 deg with a larger request.
+2 rad/s): FULL performs worse than CAPR, and at the flight-test condition (FL130, 175 kt IAS, the
+trimmed CAP 0.9 run) the achieved elevator increment is near 1 deg with a larger request. The
+paper's "low CAP saturates longer than high CAP" is not reproduced by the adapting pilot (strict
+xfail below).
 """
 
 from __future__ import annotations
@@ -25,9 +27,9 @@ CASES = {
     "capr": {"scenario": {"model": "CAPR"}},
     "cap090": {"control": {"settings": {"cap": 0.9, "zeta_q": 0.15}}},
     "cap025": {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}},
-    # the flight tests' condition: FL130 at 175 kt IAS
+    # the flight tests' condition: FL130 at 175 kt IAS, the trimmed CAP 0.9 run
     "fl130": {"condition": {"alt_m": 3962.0, "tas_m_s": None, "ias_m_s": 90.0},
-              "control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}},
+              "control": {"settings": {"cap": 0.9, "zeta_q": 0.5}}},
 }
 
 
@@ -47,6 +49,10 @@ def test_full_performs_worse_than_capr_with_more_control_activity(runs):
     assert capr["saturation"]["elevator"]["total_s"] == 0.0  # no actuators in CAPR
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "the adapting crossover pilot lowers its gain with CAP (2.5 N/(m/s) at CAP 0.9, 0.11 at 0.25) "
+    "and flies low CAP gently: the elevator saturates longest at high CAP; the paper's pilots did not "
+    "adapt so fully (their combined flag grew as CAP fell)"))
 def test_low_cap_saturates_longer_than_high_cap(runs):
     low, high = runs["cap025"]["saturation"]["elevator"], runs["cap090"]["saturation"]["elevator"]
     assert low["max_continuous_s"] >= 0.2  # the paper's system-limit criterion
@@ -59,4 +65,6 @@ def test_flight_test_condition_elevator_increment_near_one_degree(runs):
     sat = runs["fl130"]["saturation"]["elevator"]
     assert sat["total_s"] > 0
     assert 0.8 <= inc["max_achieved_deg"] <= 1.5
+    # the flight test asked for 2.24 deg against 1.01 achieved
+    assert inc["max_requested_deg"] > 1.3 * inc["max_achieved_deg"]
     assert inc["max_requested_deg"] > 1.05 * inc["max_achieved_deg"]

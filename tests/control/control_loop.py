@@ -150,7 +150,10 @@ IDEAL_ACTUATOR_MODEL = {"pch_actuator_tau_s": 0.0, "pch_delay_s": 0.0}
 
 def law_for(cond: Condition, params: ControlParams | None = None, **settings) -> ControlLaw:
     params = params or ControlParams()
-    params = replace(params, indi=replace(params.indi, **IDEAL_ACTUATOR_MODEL))
+    # the scenarios give the stick as fractions of full travel (feel: travel); the force stick's
+    # reading of a deflection has its own tests (test_control_law)
+    params = replace(params, indi=replace(params.indi, **IDEAL_ACTUATOR_MODEL),
+                     stick=replace(params.stick, feel="travel"))
     if settings:
         params = replace(params, settings=replace(params.settings, **settings))
     return ControlLaw(params, cond.trim_info)

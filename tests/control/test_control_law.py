@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 from vsis_hil.control.capr import CaprModel
 from vsis_hil.control.law import ControlLaw, LawInputs
 from vsis_hil.control.model import AircraftModel, isa_density, model_params_from_coefficient_file
-from vsis_hil.control.params import (AircraftModelParams, ControlParams, IndiParams, ModelMismatch,
+from vsis_hil.control.params import (STICK_DEVICES, AircraftModelParams, ControlParams, IndiParams, ModelMismatch,
                                      StickParams, TrimInfo, VssSettings)
 from vsis_hil.errors import ConfigError
 from vsis_hil.schema import from_dict
@@ -152,7 +152,7 @@ def test_integrators_freeze_while_the_actuator_saturates():
 
 
 def test_stick_is_normalised_gated_by_hands_on_and_delayed():
-    params = ControlParams(settings=VssSettings(stick_delay_s=0.05))
+    params = ControlParams(settings=VssSettings(stick_delay_s=0.05), stick=StickParams(feel="travel"))
     law, x = law_at(params)
     seen = []
     for k in range(100):
@@ -163,6 +163,35 @@ def test_stick_is_normalised_gated_by_hands_on_and_delayed():
     assert u_q[59] == 0.0 and u_q[60] == pytest.approx(0.0125)    # 50 samples of delay
     assert u_p[49] == 0.0 and u_p[50] == pytest.approx(0.65 * -0.25)
     assert norm[80] == 0.0                    # hands off: no request
+
+
+def test_force_stick_reads_the_feel_systems_force():
+    """feel: force (the default sidestick: breakout 1 N, 1 N/deg pitch and 0.75 N/deg roll, 20 deg
+    to the stops; Kq per 2.5 N, Kp per the 15 N beyond the breakout at the roll stop): the law reads
+    a deflection as the stick force beyond the breakout, per force unit, and the stop caps it."""
+    sp = StickParams()
+    assert (sp.feel, sp.pitch_breakout_n, sp.pitch_gradient_n, sp.pitch_full_travel) == ("force", 1.0, 1.0, 20.0)
+    assert sp.stop_force_n("pitch") == 21.0 and sp.force_unit_n("roll") == 15.0
+    law, x = law_at(ControlParams())
+    cases = [(0.0, 0.0, 0.0, 0.0), (4.0, 4.0, 4.0 / 2.5, 0.75 * 4 / 15),
+             (-4.0, -4.0, -4.0 / 2.5, -0.75 * 4 / 15),
+             (40.0, 25.0, 20 / 2.5, 1.0)]          # beyond the stops: the stop force
+    for pitch, roll, want_q, want_p in cases:
+        _, d = law.step(replace(x, stick_pitch=pitch, stick_roll=roll, hands_on=True), DT)
+        assert d["stick_pitch_norm"] == pytest.approx(want_q, rel=1e-12, abs=1e-15)
+        assert d["u_req_q_rad"] == pytest.approx(0.0125 * want_q, rel=1e-12, abs=1e-15)
+        assert d["u_req_p_rad_s"] == pytest.approx(0.65 * want_p, rel=1e-12, abs=1e-15)
+
+
+def test_column_and_wheel_preset_values():
+    """The aircraft's column and wheel (assumptions) beside the simulator's sidestick."""
+    col = StickParams(**STICK_DEVICES["column_wheel"])
+    assert col.stop_force_n("pitch") == pytest.approx(9.0 + 9.0 * 15.0)
+    assert col.stop_force_n("roll") == pytest.approx(4.5 + 1.5 * 30.0)
+    assert StickParams(**STICK_DEVICES["sidestick"]) == StickParams()
+    assert col.shaping("pitch") == pytest.approx((9.0 / 2.5, 15.0))
+    assert col.shaping("roll") == pytest.approx((1.5 / 45.0, 30.0))
+    assert StickParams(feel="travel").shaping("pitch") == pytest.approx((1 / 20.0, 20.0))
 
 
 def test_capr_mode_runs_the_reference_alone():

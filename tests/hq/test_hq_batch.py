@@ -22,10 +22,13 @@ from vsis_hil.hq.vservo import BatchServoAxis
 
 SHORT = {"scenario": {"duration_s": 3.0, "task": {"start_s": 1.0},
                       "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}}}
-#: three runs: two settings at the paper's authority, one with a weak elevator servo that saturates
+#: three runs: two settings at the paper's authority (one with the pilot's seeded remnant), one
+#: with a weak elevator servo that saturates under a purely compensatory pilot (no command shaping)
 RUNS = [{"control": {"settings": {"cap": 0.9, "zeta_q": 0.5}}},
-        {"control": {"settings": {"cap": 0.45, "zeta_q": 0.25, "stick_delay_s": 0.05}}},
-        {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}, "servo": {"elevator": {"i_max_a": 0.5}}}]
+        {"control": {"settings": {"cap": 0.45, "zeta_q": 0.25, "stick_delay_s": 0.05}},
+         "scenario": {"stick": {"seed": 7, "pitch": {"remnant": 0.5}, "roll": {"remnant": 0.2}}}},
+        {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}, "servo": {"elevator": {"i_max_a": 0.5}},
+         "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}}]
 
 
 def _cfg(extra, **more):
@@ -129,6 +132,10 @@ def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
             metrics["saturation"]["elevator"]["total_s"], abs=0.02)
         assert bm["increment"]["elevator"]["max_requested_deg"] == pytest.approx(
             metrics["increment"]["elevator"]["max_requested_deg"], rel=0.01)
+        # the same pilot (remnant included) and force stick: the stick frames' values agree
+        for axis in ("pitch", "roll"):
+            assert bm["stick"][axis]["max_abs_deg"] == pytest.approx(metrics["stick"][axis]["max_abs_deg"],
+                                                                     rel=1e-6, abs=1e-9)
     assert bench[2][0]["saturation"]["elevator"]["total_s"] > 0.1
     assert batch.metrics[2]["saturation"]["elevator"]["max_continuous_s"] > 0.1
     assert batch.metrics[0]["saturation"]["elevator"]["total_s"] == 0.0
@@ -138,7 +145,6 @@ def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
     ({"plant": {"turbulence": {"intensity": "light"}}}, "plant.turbulence"),
     ({"servo": {"model": "first_order"}}, "servo.model"),
     ({"scenario": {"model": "CAPR"}}, "scenario.model"),
-    ({"scenario": {"stick": {"pitch": {"remnant": 0.5}}}}, "scenario.stick.pitch.remnant"),
 ])
 def test_batch_refuses_what_it_does_not_model(extra, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):

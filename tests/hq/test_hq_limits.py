@@ -1,4 +1,4 @@
-"""The system-limit map: lower CAP saturates sooner; the cache; the condition map; Dask."""
+"""The system-limit map: where along CAP the elevator saturates; the cache; the condition map; Dask."""
 
 from __future__ import annotations
 
@@ -28,14 +28,17 @@ def coarse(tmp_path_factory):
 
 
 @pytest.mark.slow  # a coarse limits map (about 11 s)
-def test_lower_cap_saturates_sooner(coarse):
-    """Crossover 2 rad/s, zeta 0.5: CAP 0.1 saturates past the 0.2 s criterion, CAP 1.0 does not."""
+def test_both_ends_of_the_cap_range_saturate(coarse):
+    """Crossover 2 rad/s, zeta 0.5, the climb and one switch: with the servos calibrated at the
+    experiment's condition (about 1 deg of elevator) and the adapting pilot, CAP 1.0 (the stiff
+    reference asks for the most elevator at the switch) and CAP 0.1 (the sluggish one needs it
+    longest: the most saturated time) both pass the 0.2 s criterion; CAP 0.3 between them does not."""
     _, _, m, _ = coarse
-    longest = m.longest_s[0, :, 0]
-    assert longest[0] >= LIMIT_S > longest[2]
-    assert longest[0] > longest[1] >= longest[2]
-    assert m.max_requested_deg[0, 0, 0] > m.max_requested_deg[0, 2, 0]
-    assert m.bands[0, 0, 0] >= 2 and m.bands[0, 2, 0] <= 1
+    longest, total = m.longest_s[0, :, 0], m.total_s[0, :, 0]
+    assert longest[0] >= LIMIT_S and longest[2] >= LIMIT_S > longest[1]
+    assert total[0] > total[2] > total[1]
+    assert m.max_requested_deg[0, 2, 0] > m.max_requested_deg[0, 0, 0] > m.max_requested_deg[0, 1, 0]
+    assert m.bands[0, 0, 0] >= 2 and m.bands[0, 2, 0] >= 2 and m.bands[0, 1, 0] <= 1
 
 
 @pytest.mark.slow  # a coarse limits map (about 11 s)

@@ -153,6 +153,7 @@ def cmd_bench(args) -> CommandResult:
             ["aileron increment achieved / requested [deg]",
              f"{m['increment']['aileron']['max_achieved_deg']:.2f} / {m['increment']['aileron']['max_requested_deg']:.2f}"],
             ["pitch tracking NRMS", m["tracking"]["pitch"]["nrms"]],
+            *_pilot_rows(s.get("pilot"), m.get("stick")),
             ["engaged [s]", m.get("engaged_s")],
             ["interlock events", len(m.get("interlock_events", []))],
             ["speed [x real time]", s.get("speed_x_realtime")],
@@ -176,6 +177,22 @@ def cmd_bench(args) -> CommandResult:
     files = [f"  {res.mcap_path}", f"  {res.out_dir / 'summary.json'}"] + [f"  {f}" for f in res.figures]
     text = head + "\n" + table(["measure", "value"], rows) + "\noutputs:\n" + "\n".join(files)
     return CommandResult(data=s, text=text)
+
+
+def _pilot_rows(pilot, stick) -> list:
+    """The pilot model's pitch loop as designed and its time at the stick's stops."""
+    rows = []
+    if pilot:
+        q = pilot["pitch"]
+        rows.append(["pilot pitch: lead / lag [s], gain", f"{q['design']['lead_s']:.2f} / {q['design']['lag_s']:.2f}, "
+                                                        f"{q['design']['gain']:.3g} {pilot['output_unit']} per m/s"])
+        rows.append(["pilot pitch: crossover [rad/s], phase margin [deg]",
+                     f"{q['crossover_rad_s']:g}, {q['phase_margin_deg']:.1f}"])
+    if stick:
+        pct = [("-" if stick[a]["at_stop_frac"] is None else f"{100 * stick[a]['at_stop_frac']:.1f}")
+               for a in ("pitch", "roll")]
+        rows.append(["stick at a stop, pitch / roll [% of task]", " / ".join(pct)])
+    return rows
 
 
 def _log_row(log: dict) -> str:

@@ -11,6 +11,8 @@ computed on the 100 Hz diagnostic grid the nodes log on (``logging.diag_every_ti
   same for the ``combined`` flag (saturated while the pilot's requested input opposes the present
   motion: ``u_req * rate < 0``);
 - ``increment``: per axis the largest achieved and requested surface increment from trim, deg;
+- ``stick``: per axis ``at_stop_frac``, the fraction of task time with the stick at a stop, and
+  ``max_abs_deg``, its largest deflection;
 - ``tracking``: normalised RMS of (Euler rate - reference rate) per axis while engaged;
 - ``interlock_events``, ``e2e``: counts and the events themselves;
 - ``realtime``: per node loop jitter, compute time and deadline misses (real-time mode only).
@@ -139,10 +141,24 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
     return out
 
 
+#: a deflection within this of the travel is at the stop: the stick frame's resolution, deg
+STOP_TOLERANCE_DEG = 1e-3
+
+
+def stick_stop_measures(deflection_deg: np.ndarray, travel_deg: float) -> dict[str, float]:
+    """Fraction of the samples with the stick at a stop, and the largest deflection, deg."""
+    d = np.abs(np.asarray(deflection_deg, dtype=float))
+    if not d.size:
+        return {"at_stop_frac": math.nan, "max_abs_deg": math.nan}
+    return {"at_stop_frac": float(np.mean(d >= travel_deg - STOP_TOLERANCE_DEG)), "max_abs_deg": float(np.nanmax(d))}
+
+
 def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list[dict], *, task: RocTaskParams,
-                    trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0) -> dict[str, Any]:
+                    trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0,
+                    stick_travel: tuple[float, float] | None = None) -> dict[str, Any]:
     """The measures; the task's command is flown on top of the trimmed rate of climb ``roc_offset_m_s``
-    (as the pilot model flies it)."""
+    (as the pilot model flies it); ``stick_travel`` (pitch, roll), in the stick frame's deg, gives
+    the time at the stick's stops."""
     a = aligned(series)
     if not a or len(a["t_s"]) < 2:
         return {"error": "no plant data in the log"}
@@ -155,6 +171,9 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
     m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)
     stick = a["stick_pitch_deg"][active_task]
     m["pitch_control_activity_deg2"] = float(np.nanvar(stick)) if stick.size else math.nan
+    if stick_travel is not None:
+        m["stick"] = {axis: stick_stop_measures(a[f"stick_{axis}_deg"][active_task], travel)
+                      for axis, travel in zip(("pitch", "roll"), stick_travel)}
     sat: dict[str, Any] = {}
     for axis, short, req, rate in (("elevator", "de", "u_req_q_rad", "q_rad_s"), ("aileron", "da", "u_req_p_rad_s", "p_rad_s")):
         flag = np.nan_to_num(a[f"{short}_saturated"]) > 0.5

@@ -30,7 +30,7 @@ from typing import Any
 import yaml
 
 from vsis_hil.bench.metrics import aligned, compute_metrics, series_from_mcap
-from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics
+from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics, stick_feels
 from vsis_hil.config import BenchConfig, effective_config
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.offline import OfflineRouter
@@ -227,8 +227,9 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
     u = world.trim.inputs
     roc0 = cfg.condition.roc_m_s
+    feel = stick_feels(cfg)
     metrics = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad,
-                              roc_offset_m_s=roc0)
+                              roc_offset_m_s=roc0, stick_travel=(feel[0].travel, feel[1].travel))
     summary = {
         "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
                      "duration_s": cfg.scenario.duration_s, "alt_m": cfg.condition.alt_m,
@@ -237,6 +238,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
                      "pch": cfg.control.settings.pch, "actuator_model": cfg.servo.model,
                      "crossover_rad_s": cfg.scenario.stick.pitch.crossover_rad_s, "seed": cfg.scenario.seed},
         "trim": world.summary(),
+        "pilot": world.pilot_summary(),
         "metrics": metrics,
         "nodes": node_summaries,
         "bus_load_pct": {r.bus: round(r.total_pct, 2) for r in loads},

@@ -25,7 +25,8 @@ from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.names import SETTING_IDS
-from vsis_hil.stick import StickSource, bank_controlled_element, crossover_gain, roc_controlled_element
+from vsis_hil.stick import (PilotAxisDesign, PilotLoop, StickFeel, StickSource, bank_controlled_element,
+                             design_axis, roc_controlled_element)
 
 
 
@@ -38,6 +39,26 @@ class World:
     loes: Any
     pitch_gain: float
     roll_gain: float
+    #: the pilot model designed for this world's controlled elements (pitch, roll)
+    pilot_loops: tuple[PilotLoop, PilotLoop] | None = None
+
+    def pilot_designs(self) -> tuple[PilotAxisDesign, PilotAxisDesign]:
+        """The pilot model as it flies this world (pitch, roll)."""
+        if self.pilot_loops is not None:
+            return self.pilot_loops[0].design, self.pilot_loops[1].design
+        sp = self.cfg.scenario.stick
+        return (PilotAxisDesign.fixed(sp.pitch, sp.pitch.gain if sp.pitch.gain is not None else self.pitch_gain),
+                PilotAxisDesign.fixed(sp.roll, sp.roll.gain if sp.roll.gain is not None else self.roll_gain))
+
+    def pilot_summary(self) -> dict | None:
+        """The pilot's parameters and the margins it achieves, per axis (``bench --json``)."""
+        if self.pilot_loops is None or self.cfg.scenario.stick.source != "pilot":
+            return None
+        st = self.cfg.control.stick
+        out = {"output_unit": "N" if st.feel == "force" else st.unit}
+        for axis, loop in zip(("pitch", "roll"), self.pilot_loops):
+            out[axis] = loop.to_dict()
+        return out
 
     @property
     def n_ticks(self) -> int:
@@ -63,15 +84,20 @@ def trim_for(cfg: BenchConfig) -> TrimResult:
     return trim(cfg.plant, c.alt_m, tas_m_s=c.tas_m_s, ias_m_s=c.ias_m_s, roc_m_s=c.roc_m_s)
 
 
-def pilot_gains(cfg: BenchConfig, trim_info: TrimInfo) -> tuple[float, float]:
-    """Pilot gains that put the open-loop crossover where the scenario asks (pitch: rate of climb)."""
+def pilot_loops(cfg: BenchConfig, trim_info: TrimInfo) -> tuple[PilotLoop, PilotLoop]:
+    """The pilot model of each axis designed for what it controls (pitch: rate of climb through the
+    pitch reference model, roll: bank angle through the roll model): equalisation and gain for the
+    scenario's crossover frequencies (:func:`vsis_hil.stick.design_axis`)."""
     coeffs = design_coefficients(cfg.control, trim_info)
     st = coeffs.settings
     sp = cfg.scenario.stick
     pm, rm = coeffs.pitch, coeffs.roll
-    # the law scales the stick (pitch_scale, roll_scale) before the settings' stick gains
-    kq = st.stick_gain_pitch * coeffs.pitch_scale
-    kp = st.stick_gain_roll * coeffs.roll_scale
+    # the pilot's output moves the stick along its feel (gradient per stick unit), the law reads
+    # it back as the paper's stick input (pitch_scale, roll_scale per stick unit) before the
+    # settings' stick gains: beyond the breakout the pilot sees this gain per unit of output
+    feel_q, feel_p = stick_feels(cfg)
+    kq = st.stick_gain_pitch * coeffs.pitch_scale / feel_q.gradient
+    kp = st.stick_gain_roll * coeffs.roll_scale / feel_p.gradient
 
     def roc(w):
         return roc_controlled_element(w, stick_gain=kq, n1=pm.n1, n0=pm.n0, d1=pm.d1, d0=pm.d0,
@@ -81,7 +107,12 @@ def pilot_gains(cfg: BenchConfig, trim_info: TrimInfo) -> tuple[float, float]:
     def bank(w):
         return bank_controlled_element(w, stick_gain=kp, c1=rm.n0, d1=rm.d1, d2=rm.d0, delay_s=st.stick_delay_s)
 
-    return crossover_gain(sp.pitch, roc), crossover_gain(sp.roll, bank)
+    return design_axis(sp.pitch, roc), design_axis(sp.roll, bank)
+
+
+def stick_feels(cfg: BenchConfig) -> tuple[StickFeel, StickFeel]:
+    """The stick's force feel (pitch, roll) the pilot model pushes: the law's stick parameters."""
+    return StickFeel.of(cfg.control.stick, "pitch"), StickFeel.of(cfg.control.stick, "roll")
 
 
 def seeded(cfg: BenchConfig) -> BenchConfig:
@@ -100,8 +131,9 @@ def build_world(cfg: BenchConfig, protocol: Protocol | None = None) -> World:
     cfg = seeded(cfg)
     tr = trim_for(cfg)
     info, fit = trim_info_from_plant(cfg.plant, tr, cfg.control.reference)
-    kq, kp = pilot_gains(cfg, info)
-    return World(cfg=cfg, protocol=protocol, trim=tr, trim_info=info, loes=fit, pitch_gain=kq, roll_gain=kp)
+    loops = pilot_loops(cfg, info)
+    return World(cfg=cfg, protocol=protocol, trim=tr, trim_info=info, loes=fit, pitch_gain=loops[0].design.gain,
+                 roll_gain=loops[1].design.gain, pilot_loops=loops)
 
 
 class CaprPlantNode(NodeLogic):
@@ -195,11 +227,8 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
             out[name] = ExperimenterNode(eng.exp_triggers_s, [(c.t_s, c.setting, c.value) for c in sc.settings_changes])
         elif name == "stick":
             sp = dataclasses.replace(sc.stick, hands_off_window=(eng.hands_off_s, eng.hands_on_s))
-            travel = min(cfg.control.stick.pitch_full_travel, cfg.control.stick.roll_full_travel)
-            if cfg.control.stick.unit != "deg":
-                travel = 30.0
-            src = StickSource(sp, cfg.control.dt_s, pitch_gain=world.pitch_gain, roll_gain=world.roll_gain,
-                              limit_deg=travel)
+            feel = stick_feels(cfg)
+            src = StickSource(sp, cfg.control.dt_s, feel=feel, design=world.pilot_designs())
             out[name] = StickNode(src, sc.task, roc_offset_m_s=cfg.condition.roc_m_s)
         elif name == "controller":
             # the law allocates to a rudder only when a rudder servo is fitted (2-axis otherwise)

@@ -139,6 +139,10 @@ class LawCoefficients:
     pitch_scale: float
     roll_scale: float
     mc_per_qbar: tuple
+    #: stick shaping (:meth:`StickParams.shaping`): the paper's stick input is ``scale * x`` of the
+    #: deflection ``x`` clipped to +-travel
+    pitch_travel: float = 1.0
+    roll_travel: float = 1.0
     #: everything :func:`law_tick` reads, packed once (:func:`pack_coefficients`)
     packed: np.ndarray = field(init=False, repr=False)
 
@@ -214,12 +218,14 @@ def design_coefficients(params: ControlParams, trim: TrimInfo, settings: VssSett
                                            f"got {settings.stick_delay_s}")
     model = AircraftModel.from_params(params.model)
     m = model.mc_per_qbar
+    ps, pt = sp.shaping("pitch")
+    rs, rt = sp.shaping("roll")
     return LawCoefficients(
         params=params, settings=settings, trim=trim, model=model, lp1=lp1, lp2=lp2, pitch=pitch,
         roll=roll, k_theta=k_theta, t_theta2_s=t2,
         delay_samples=int(round(settings.stick_delay_s / dt)),
         buffer_len=int(round(sp.max_delay_s / dt)) + 1,
-        pitch_scale=1.0 / sp.pitch_full_travel, roll_scale=1.0 / sp.roll_full_travel,
+        pitch_scale=ps, roll_scale=rs, pitch_travel=pt, roll_travel=rt,
         mc_per_qbar=(float(m[0, 0]), float(m[0, 2]), float(m[1, 1]), float(m[2, 0]), float(m[2, 2])))
 
 
@@ -341,7 +347,9 @@ C_COS_MIN = C_K_R + 1
 C_FADE_S = C_COS_MIN + 1
 C_PCH_TAU = C_FADE_S + 1          # s
 C_PCH_DELAY = C_PCH_TAU + 1       # samples
-N_COEFFS = C_PCH_DELAY + 1
+C_PITCH_TRAVEL = C_PCH_DELAY + 1  # stick travel to the stop, stick unit
+C_ROLL_TRAVEL = C_PITCH_TRAVEL + 1
+N_COEFFS = C_ROLL_TRAVEL + 1
 
 #: the law's state as one float64 array (:func:`law_tick`'s ``s``), beside the stick delay buffer
 #: ``buf`` (buffer_len, 2) and the actuator model's delay line ``hist`` (max(pch delay, 1), 3)
@@ -413,6 +421,8 @@ def pack_coefficients(c: "LawCoefficients") -> np.ndarray:
     out[C_FADE_S] = prm.indi.engage_fade_s
     out[C_PCH_TAU] = prm.indi.pch_actuator_tau_s
     out[C_PCH_DELAY] = pch_delay_samples(prm)
+    out[C_PITCH_TRAVEL] = c.pitch_travel
+    out[C_ROLL_TRAVEL] = c.roll_travel
     return out
 
 
@@ -495,16 +505,18 @@ def diagnostics_dict(d: np.ndarray) -> dict[str, Any]:
 @njit(cache=True)
 def stick_shape(c, buf, idx: int, stick_pitch: float, stick_roll: float, hands_on: bool
                 ) -> tuple[float, float, float, float]:
-    """Stick shaping: normalise to full travel (clipped to +-1), gate by hands-on, delay.
+    """Stick shaping: the deflection clipped to the stops, read as the paper's stick input (the
+    feel system's force beyond the breakout per force unit, or the deflection per full travel),
+    gated by hands-on, delayed.
 
-    Writes the normalised stick into ``buf[idx]`` and returns ``(pitch, roll)`` delayed by the
+    Writes the shaped stick into ``buf[idx]`` and returns ``(pitch, roll)`` delayed by the
     setting's stick delay and ``(pitch, roll)`` undelayed; ``c`` the packed coefficients.
     """
     if hands_on or c[C_HANDS_REQUIRED] == 0.0:
-        sp = stick_pitch * c[C_PITCH_SCALE]
-        sr = stick_roll * c[C_ROLL_SCALE]
-        sp = 1.0 if sp > 1.0 else (-1.0 if sp < -1.0 else sp)
-        sr = 1.0 if sr > 1.0 else (-1.0 if sr < -1.0 else sr)
+        tq = c[C_PITCH_TRAVEL]
+        tp = c[C_ROLL_TRAVEL]
+        sp = c[C_PITCH_SCALE] * (tq if stick_pitch > tq else (-tq if stick_pitch < -tq else stick_pitch))
+        sr = c[C_ROLL_SCALE] * (tp if stick_roll > tp else (-tp if stick_roll < -tp else stick_roll))
     else:
         sp = 0.0
         sr = 0.0

@@ -5,14 +5,16 @@ filter, the sidestick gains, the sideslip gains, the roll-model defaults); every
 not give is a named assumption with its unit and reason in the field's ``doc``. Build from plain data
 with :func:`vsis_hil.schema.from_dict` (``from_dict(ControlParams, yaml_mapping, "control")``).
 
-The **stick unit**: the bench's stick frames carry the sidestick deflection in degrees (DBC
-``Stick.PitchStick`` / ``RollStick``, positive aft / right). The law divides by the full travel
-(:class:`StickParams`) and works with the *normalised* deflection, -1 ... +1 of full travel. The
-paper's gains Kq = 0.0125 and Kp = 0.65 are read per unit of normalised deflection: full aft stick
-requests 0.0125 rad (0.72 deg) of equivalent nose-up elevator, full right stick 0.65 rad/s
-(37 deg/s) of roll rate. That reading reproduces the paper's saturation figures (the ~1 deg elevator
-authority is reached near full stick at low CAP, the aileron authority well before full stick); a
-per-degree reading would ask for 20 rad/s of roll rate at full stick.
+The **stick**: the bench's stick frames carry the stick deflection in degrees (DBC
+``Stick.PitchStick`` / ``RollStick``, positive aft / right). The paper keeps its gains Kq = 0.0125
+and Kp = 0.65 "in command input per stick force" (section VI.A.2) without a unit. The law reads the
+stick as a **force stick** (:class:`StickParams`, ``feel: force``): the deflection gives the force of
+the stick's feel system beyond its breakout (the gradient times the deflection, up to the stop at
+full travel: the breakout only holds the stick centred, the command starts where the stick moves),
+and the gains are per ``force_unit_n`` of that force. The pitch unit is calibrated so that the paper's trimmed CAP 0.9
+run requests about 2.2 deg of elevator increment (the flight test's 2.24 deg); the roll unit is the
+force at the stop (full stick asks for Kp = 0.65 rad/s, 37 deg/s). ``feel: travel`` reads the gains
+per unit of deflection normalised to full travel instead (full aft stick: 0.0125 rad, 0.72 deg).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from vsis_hil.errors import ConfigError
 __all__ = [
     "FilterParams", "ModelMismatch", "AircraftModelParams", "IndiParams", "ReferenceParams",
     "VssSettings", "LinearGains", "SideslipGains", "StickParams", "ControlParams", "TrimInfo",
+    "STICK_DEVICES",
 ]
 
 
@@ -182,10 +185,12 @@ class VssSettings:
     zeta_p: float = field(default=1.0, metadata={"ge": 0.1, "le": 2.0, "doc": "its damping"})
     stick_gain_pitch: float = field(default=0.0125, metadata={
         "ge": 0.0, "le": 0.1, "unit": "rad/stick",
-        "doc": "Kq: equivalent nose-up elevator per unit normalised pitch stick (paper)"})
+        "doc": "Kq: equivalent nose-up elevator per force unit of pitch stick force (per unit "
+               "normalised stick with stick.feel travel) (paper)"})
     stick_gain_roll: float = field(default=0.65, metadata={
         "ge": 0.0, "le": 3.0, "unit": "rad/s/stick",
-        "doc": "Kp: roll-rate request per unit normalised roll stick (paper)"})
+        "doc": "Kp: roll-rate request per force unit of roll stick force (per unit normalised "
+               "stick with stick.feel travel) (paper)"})
     stick_delay_s: float = field(default=0.0, metadata={
         "ge": 0.0, "le": 1.0, "unit": "s", "doc": "pure delay on the stick (rounded to samples)"})
     pch: bool = field(default=True, metadata={"doc": "pseudo-control hedging on (paper: always on)"})
@@ -217,17 +222,58 @@ class SideslipGains:
     k_beta_i: float = field(default=0.977, metadata={"ge": 0, "unit": "1/s^2"})
 
 
+#: force-feel presets (assumptions; docs/control.md): the simulator's sidestick and the aircraft's
+#: column and wheel, each per axis (travel in deg, breakout N, gradient N/deg)
+STICK_DEVICES = {
+    "sidestick": {"pitch_full_travel": 20.0, "pitch_breakout_n": 1.0, "pitch_gradient_n": 1.0,
+                  "roll_full_travel": 20.0, "roll_breakout_n": 1.0, "roll_gradient_n": 0.75},
+    "column_wheel": {"pitch_full_travel": 15.0, "pitch_breakout_n": 9.0, "pitch_gradient_n": 9.0,
+                     "roll_full_travel": 30.0, "roll_breakout_n": 4.5, "roll_gradient_n": 1.5},
+}
+
+
 @dataclass(frozen=True)
 class StickParams:
-    """Sidestick input: unit, travel, hands-on gating, delay buffer."""
+    """The evaluation pilot's stick: unit, travel, force feel, hands-on gating, delay buffer.
+
+    Force feel per axis (``feel: force``): no deflection below the breakout force, then the
+    gradient, up to the stop at full travel; the stick force at a deflection ``x`` is
+    ``sign(x) (breakout + gradient |x|)``, and the paper's gains act on the force beyond the
+    breakout, ``gradient * x``, per ``force_unit_n`` (the command starts where the stick leaves
+    centre). Defaults are the simulator's sidestick (:data:`STICK_DEVICES`, assumptions).
+    """
 
     unit: str = field(default="deg", metadata={
         "choices": ("deg", "rad", "normalised"),
         "doc": "unit of the stick deflection the law receives (the DBC Stick frame carries deg)"})
+    feel: str = field(default="force", metadata={
+        "choices": ("force", "travel"),
+        "doc": "force: the gains are per force_unit_n of stick force (the paper: command input per "
+               "stick force); travel: per unit of deflection normalised to full travel"})
     pitch_full_travel: float = field(default=20.0, metadata={
-        "gt": 0, "doc": "full aft (= full forward) pitch stick travel in `unit` (assumption: 20 deg)"})
+        "gt": 0, "doc": "full aft (= full forward) pitch stick travel to the stop in `unit` "
+                        "(assumption: 20 deg, sidestick)"})
     roll_full_travel: float = field(default=20.0, metadata={
-        "gt": 0, "doc": "full right (= full left) roll stick travel in `unit` (assumption: 20 deg)"})
+        "gt": 0, "doc": "full right (= full left) roll stick travel to the stop in `unit` "
+                        "(assumption: 20 deg, sidestick)"})
+    pitch_breakout_n: float = field(default=1.0, metadata={
+        "ge": 0, "unit": "N", "doc": "pitch breakout force (assumption: sidestick 1 N)"})
+    pitch_gradient_n: float = field(default=1.0, metadata={
+        "gt": 0, "unit": "N per `unit`", "doc": "pitch force gradient beyond the breakout (assumption: "
+                                                 "sidestick 1 N/deg, 21 N at the stop)"})
+    pitch_force_unit_n: float = field(default=2.5, metadata={
+        "gt": 0, "unit": "N",
+        "doc": "pitch stick force of one unit of Kq (calibrated: the paper's trimmed CAP 0.9 run "
+               "requests about 2.2 deg of elevator increment; docs/control.md)"})
+    roll_breakout_n: float = field(default=1.0, metadata={
+        "ge": 0, "unit": "N", "doc": "roll breakout force (assumption: sidestick 1 N)"})
+    roll_gradient_n: float = field(default=0.75, metadata={
+        "gt": 0, "unit": "N per `unit`", "doc": "roll force gradient beyond the breakout (assumption: "
+                                                 "sidestick 0.75 N/deg, 16 N at the stop)"})
+    roll_force_unit_n: Optional[float] = field(default=None, metadata={
+        "gt": 0, "unit": "N",
+        "doc": "roll stick force of one unit of Kp; null: the force beyond the breakout at the stop "
+               "(full stick asks for Kp, 0.65 rad/s by default)"})
     requires_hands_on: bool = field(default=True, metadata={
         "doc": "ignore the stick while the hands-on sensor reads false (a released stick resting "
                "off centre commands nothing)"})
@@ -238,6 +284,27 @@ class StickParams:
         if self.unit == "normalised" and (self.pitch_full_travel != 1.0 or self.roll_full_travel != 1.0):
             raise ConfigError("pitch_full_travel", "expected 1.0 for a normalised stick, got "
                                                    f"{self.pitch_full_travel}/{self.roll_full_travel}")
+
+    def stop_force_n(self, axis: str) -> float:
+        """Stick force at the stop (full travel), N."""
+        return (getattr(self, f"{axis}_breakout_n")
+                + getattr(self, f"{axis}_gradient_n") * getattr(self, f"{axis}_full_travel"))
+
+    def force_unit_n(self, axis: str) -> float:
+        """Stick force (beyond the breakout) of one unit of the paper's gain on ``axis``, N."""
+        unit = getattr(self, f"{axis}_force_unit_n")
+        if unit is None:
+            return getattr(self, f"{axis}_gradient_n") * getattr(self, f"{axis}_full_travel")
+        return unit
+
+    def shaping(self, axis: str) -> tuple[float, float]:
+        """``(scale, travel)`` of the law's stick shaping on ``axis``: the paper's stick input is
+        ``scale * x`` for a deflection ``x`` (in ``unit``) clipped to +-travel; ``feel: force``:
+        gradient / force unit, ``feel: travel``: 1 / travel."""
+        travel = getattr(self, f"{axis}_full_travel")
+        if self.feel == "travel":
+            return 1.0 / travel, travel
+        return getattr(self, f"{axis}_gradient_n") / self.force_unit_n(axis), travel
 
 
 @dataclass(frozen=True)

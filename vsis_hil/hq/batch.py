@@ -18,7 +18,8 @@ whose servo reports a fault latches out as the interlock would latch it.
 
 Scope (checked, :class:`~vsis_hil.errors.ConfigError` otherwise): FULL model, non-linear servo
 model, no rudder servo, no turbulence or wind, no sensor delay, no settings changes during the run,
-a pilot without remnant (or an open-loop stick: script, replay, none, or a stick program), and one
+the pilot model (remnant included: each run's own seeded generator, as its stick node draws it) or
+an open-loop stick (script, replay, none, or a stick program), and one
 time line (duration, engage schedule, task) for the whole batch. ``tests/hq`` holds a batch against
 :func:`~vsis_hil.bench.run.run_bench` (offline, unquantised): docs/hq.md gives the figures.
 """
@@ -37,7 +38,8 @@ from servo_emulator.interlock import initial_state as interlock_initial_state
 from sim_plant import kernels as pk
 from sim_plant.batch import batch_from_trims
 from sim_plant.params import SENSOR_NAMES
-from vsis_hil.bench.world import World
+from vsis_hil.bench.metrics import STOP_TOLERANCE_DEG
+from vsis_hil.bench.world import World, seeded, stick_feels
 from vsis_hil.config import BenchConfig
 from vsis_hil.control.law import LawInputs, design_coefficients
 from vsis_hil.errors import ConfigError
@@ -46,7 +48,7 @@ from vsis_hil.hq.vservo import BatchServoAxis
 from vsis_hil.nodes.plant import SENSOR_FRAMES
 from vsis_hil.nodes.base import diag_due, send_schedule
 from vsis_hil.protocol import load_protocol
-from vsis_hil.stick import STICK_LIMIT_DEG, StickObservation, StickSource
+from vsis_hil.stick import STICK_LIMIT_DEG, CrossoverPilot, StickFeel, StickObservation, StickSource
 
 __all__ = ["BatchBench", "BatchResult", "RECORDABLE", "run_batch", "world_key", "build_worlds"]
 
@@ -81,7 +83,7 @@ def build_worlds(cfgs: Sequence[BenchConfig], cache: dict | None = None) -> list
     The trim and the bare aircraft's LOES depend on the condition, the plant and the LOES band
     only; the pilot gains also on the law's settings and the pilot model.
     """
-    from vsis_hil.bench.world import pilot_gains, trim_for
+    from vsis_hil.bench.world import pilot_loops, trim_for
     from vsis_hil.control.design import trim_info_from_plant
 
     cache = {} if cache is None else cache
@@ -98,9 +100,10 @@ def build_worlds(cfgs: Sequence[BenchConfig], cache: dict | None = None) -> list
                 info, fit = trim_info_from_plant(cfg.plant, tr, cfg.control.reference)
                 base = cache[tkey] = (tr, info, fit)
             tr, info, fit = base
-            kq, kp = pilot_gains(cfg, info)
+            loops = pilot_loops(cfg, info)
             w = cache[key] = World(cfg=cfg, protocol=protocol, trim=tr, trim_info=info, loes=fit,
-                                   pitch_gain=kq, roll_gain=kp)
+                                   pitch_gain=loops[0].design.gain, roll_gain=loops[1].design.gain,
+                                   pilot_loops=loops)
         out.append(w if w.cfg is cfg else dataclasses.replace(w, cfg=cfg))
     return out
 
@@ -145,12 +148,6 @@ def _check_batch(cfgs: Sequence[BenchConfig], have_program: bool) -> None:
         if c.scenario.settings_changes:
             raise ConfigError("scenario.settings_changes", f"{where}expected none in the batch path (settings are "
                                                            f"fixed per run), got {len(c.scenario.settings_changes)}")
-        if not have_program and c.scenario.stick.source == "pilot":
-            for axis in ("pitch", "roll"):
-                if getattr(c.scenario.stick, axis).remnant > 0:
-                    raise ConfigError(f"scenario.stick.{axis}.remnant", f"{where}expected 0 in the batch path (a "
-                                                                        f"seeded remnant per run is not vectorised), got "
-                                                                        f"{getattr(c.scenario.stick, axis).remnant}")
         for key, a, b in (("control.dt_s", c.control.dt_s, c0.control.dt_s),
                           ("scenario.duration_s", c.scenario.duration_s, c0.scenario.duration_s),
                           ("scenario.engage", c.scenario.engage, c0.scenario.engage),
@@ -336,6 +333,8 @@ class BatchBench:
         self.task_cmd = np.array([task.command_m_s(x) for x in t])
         self.roc_offset = np.array([c.condition.roc_m_s for c in cfgs])
         self.pilot = None
+        feels = [stick_feels(c) for c in cfgs]
+        self.travel = tuple(np.array([f[i].travel for f in feels]) for i in (0, 1))
         if self.program is not None:
             prog = self.program.copy()
             prog[~self.hands] = 0.0
@@ -343,8 +342,13 @@ class BatchBench:
             return
         src = c0.scenario.stick.source
         if src == "pilot":
-            self.pilot = _BatchPilot([c.scenario.stick for c in cfgs], [w.pitch_gain for w in self.worlds],
-                                     [w.roll_gain for w in self.worlds], self.dt)
+            # the stick node's pilot and force feel, one run per column (vsis_hil.stick)
+            designs = [w.pilot_designs() for w in self.worlds]
+            self.pilot = CrossoverPilot([d[0] for d in designs], [d[1] for d in designs],
+                                        [seeded(c).scenario.stick.seed for c in cfgs], self.dt)
+            self.feel = tuple(StickFeel(travel=np.array([f[i].travel for f in feels]),
+                                        breakout=np.array([f[i].breakout for f in feels]),
+                                        gradient=np.array([f[i].gradient for f in feels])) for i in (0, 1))
             return
         # open-loop sources do not look at the aircraft: their stick is known before the run
         prog = np.zeros((self.n_ticks, n, 2))
@@ -408,7 +412,9 @@ class BatchBench:
         run_ce = np.zeros(n)
         run_ca = np.zeros(n)
         stat = {k: np.zeros(n) for k in ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca",
-                                         "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "req_e", "req_a")}
+                                         "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "req_e", "req_a",
+                                         "stop_q", "stop_p", "stick_max_q", "stick_max_p")}
+        stop_q, stop_p = self.travel[0] - STOP_TOLERANCE_DEG, self.travel[1] - STOP_TOLERANCE_DEG
         n_task = 0
         rec = {r: [] for r in self.record}
         band = self.cfgs[0].scenario.task.band_frac
@@ -419,8 +425,9 @@ class BatchBench:
             # -- stick node: what the pilot sees, the stick this tick
             if self.pilot is not None:
                 if self.task_active[k] and self.hands[k]:
-                    err_roc = self.task_cmd[k] + self.roc_offset - roc_seen
-                    stick_now = self.pilot.step(err_roc, -phi_seen)
+                    cmd_roc = self.task_cmd[k] + self.roc_offset
+                    force = self.pilot.step(cmd_roc - roc_seen, -phi_seen, cmd_roc)
+                    stick_now = np.stack((self.feel[0].deflection(force[0]), self.feel[1].deflection(force[1])))
                 else:
                     self.pilot.reset()
                     stick_now = np.zeros((2, n))
@@ -476,6 +483,11 @@ class BatchBench:
                 stat["inside"] += np.abs(truth[14] - cmd_roc) <= band * abs(cmd_roc)
                 stat["stick_s1"] += stick_seen[0]
                 stat["stick_s2"] += stick_seen[0] * stick_seen[0]
+                aq, ap = np.abs(stick_seen[0]), np.abs(stick_seen[1])
+                stat["stop_q"] += aq >= stop_q
+                stat["stop_p"] += ap >= stop_p
+                np.maximum(stat["stick_max_q"], aq, out=stat["stick_max_q"])
+                np.maximum(stat["stick_max_p"], ap, out=stat["stick_max_p"])
             eng_now = out["engaged"]
             if eng_now.any():
                 np.maximum(stat["inc_e"], np.where(eng_now, np.abs(surf_de - self.trim_de), 0.0), out=stat["inc_e"])
@@ -525,6 +537,10 @@ class BatchBench:
                                            "max_requested_deg": math.degrees(stat["req_e"][i])},
                               "aileron": {"max_achieved_deg": math.degrees(stat["inc_a"][i]),
                                           "max_requested_deg": math.degrees(stat["req_a"][i])}},
+                "stick": {"pitch": {"at_stop_frac": float(stat["stop_q"][i] / n_task) if n_task else None,
+                                    "max_abs_deg": float(stat["stick_max_q"][i])},
+                          "roll": {"at_stop_frac": float(stat["stop_p"][i] / n_task) if n_task else None,
+                                   "max_abs_deg": float(stat["stick_max_p"][i])}},
                 "servo_fault": bool(latched[i]),
                 "task_s": n_task * dt,
             })
@@ -546,50 +562,6 @@ class BatchBench:
                   "de_current_a": lambda: eo.current_a, "engaged": lambda: out["engaged"].astype(float)}
         for r in self.record:
             rec[r].append(np.array(values[r](), dtype=float))
-
-
-class _BatchPilot:
-    """:class:`vsis_hil.stick.PilotAxis` for both axes of N runs (per-run gains and shapes)."""
-
-    def __init__(self, sticks, pitch_gains, roll_gains, dt_s: float) -> None:
-        self.axes = []
-        for axis, gains in (("pitch", pitch_gains), ("roll", roll_gains)):
-            ps = [getattr(s, axis) for s in sticks]
-            gain = np.array([p.gain if p.gain is not None else g for p, g in zip(ps, gains)], dtype=float)
-            k = 2.0 / dt_s
-            a0 = np.array([1 + p.neuromuscular_s * k for p in ps])
-            b0 = np.array([1 + p.lead_s * k for p in ps]) / a0
-            b1 = np.array([1 - p.lead_s * k for p in ps]) / a0
-            a1 = np.array([1 - p.neuromuscular_s * k for p in ps]) / a0
-            nd = np.array([max(0, int(round(p.delay_s / dt_s))) for p in ps])
-            perc = np.array([math.exp(-dt_s / p.perception_s) if p.perception_s > 0 else 0.0 for p in ps])
-            self.axes.append({"gain": gain, "b0": b0, "b1": b1, "a1": a1, "nd": nd, "perc": perc,
-                              "len": int(nd.max()) + 1})
-        self.n = len(sticks)
-        self.cols = np.arange(self.n)
-        self.idx = 0
-        self.reset()
-
-    def reset(self) -> None:
-        for ax in self.axes:
-            ax["buf"] = np.zeros((ax["len"], self.n))
-            ax["x"] = np.zeros(self.n)
-            ax["y"] = np.zeros(self.n)
-            ax["p"] = np.zeros(self.n)
-
-    def step(self, err_pitch: np.ndarray, err_roll: np.ndarray) -> np.ndarray:
-        out = np.empty((2, self.n))
-        for i, (ax, err) in enumerate(zip(self.axes, (err_pitch, err_roll))):
-            ax["p"] = ax["perc"] * ax["p"] + (1.0 - ax["perc"]) * err
-            L = ax["len"]
-            w = self.idx % L
-            ax["buf"][w] = ax["p"]
-            delayed = ax["buf"][(w - ax["nd"]) % L, self.cols]
-            y = ax["b0"] * delayed + ax["b1"] * ax["x"] - ax["a1"] * ax["y"]
-            ax["x"], ax["y"] = delayed, y
-            out[i] = np.clip(ax["gain"] * y, -STICK_LIMIT_DEG, STICK_LIMIT_DEG)
-        self.idx += 1
-        return out
 
 
 def run_batch(cfgs: Sequence[BenchConfig], *, worlds: Sequence[World] | None = None,

@@ -108,7 +108,11 @@ def verify_config(base: BenchConfig, sweep: SweepParams) -> BenchConfig:
                          "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5,
                                     "hands_on_s": 0.7, "release_s": None, "disconnect_s": None},
                          "task": {"kind": "none"}, "stick": {"source": "none", "hands_on_from_s": 0.0},
-                         "settings_changes": []}}
+                         "settings_changes": []},
+            # the identification is of the response to the requested input; a linear stick (the
+            # deflection per full travel, no breakout) keeps the sweep small and free of the force
+            # stick's breakout step
+            "control": {"stick": {"feel": "travel"}}}
     return from_dict(BenchConfig, merge(to_dict(base), over))
 
 

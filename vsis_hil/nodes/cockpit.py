@@ -43,8 +43,9 @@ class StickNode(NodeLogic):
         att = inbox.record("SensorAttitude")
         roc = air[self._i_roc] if air else 0.0
         phi = att[self._i_phi] if att else 0.0
-        obs = StickObservation(roc_error_m_s=self.task.command_m_s(t) + self.roc_offset - roc,
-                               phi_error_rad=-phi, task_active=self.task.active(t))
+        cmd = self.task.command_m_s(t) + self.roc_offset
+        obs = StickObservation(roc_error_m_s=cmd - roc, roc_command_m_s=cmd, phi_error_rad=-phi,
+                               task_active=self.task.active(t))
         self.value = self.source.step(t, obs)
         if tick % self.cycle != self.phase:
             return {}
