@@ -87,3 +87,25 @@ def test_cli_reports_config_error_as_one_line(tmp_path, capsys):
     assert main(["busload", "--config", str(f)]) == 1
     err = capsys.readouterr().err
     assert err == "error: buses.fbw.bitrate: expected > 0, got -5\n"
+
+
+def test_exact_following_preset_beside_the_papers():
+    """The exact-following preset is the default scenario with K_theta_ddot 1.0 and PCH off; the
+    default keeps the paper's Table 1 (K_theta_ddot 0.70, PCH on, the actuator-model form)."""
+    from vsis_hil.config import preset_names
+    from vsis_hil.schema import to_dict
+
+    assert {"default", "exact"} <= set(preset_names())
+    paper, exact = load_config(), load_config("exact")
+    assert paper.control.gains.k_theta_ddot == 0.70 and paper.control.settings.pch
+    assert paper.control.indi.pch_form == "actuator_model"
+    assert exact.control.gains.k_theta_ddot == 1.0 and not exact.control.settings.pch
+    a, b = to_dict(paper), to_dict(exact)
+    b["control"]["gains"]["k_theta_ddot"] = a["control"]["gains"]["k_theta_ddot"]
+    b["control"]["settings"]["pch"] = a["control"]["settings"]["pch"]
+    assert a == b
+
+
+def test_pch_form_is_checked():
+    with pytest.raises(ConfigError, match=r"control\.indi\.pch_form: expected one of 'actuator_model', 'eq13', got 'eq12'"):
+        load_config(overrides={"control": {"indi": {"pch_form": "eq12"}}})

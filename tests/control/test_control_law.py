@@ -260,6 +260,29 @@ def _lagging_servo_run(params: ControlParams, n: int = 1500) -> np.ndarray:
     return np.array(out)
 
 
+def test_eq13_hedge_compares_the_command_with_the_filtered_deflection():
+    """pch_form eq13 (the paper's eq. 13): nu_h = J^-1 Mc (u_k-1 - delta_0), delta_0 the deflection
+    through the synchronisation filter. With the servo achieving every command at once the
+    actuator-model form (instantaneous model) hedges nothing, eq. 13 hedges the filter's lag."""
+    p = ControlParams()
+    forms = {}
+    for form in ("actuator_model", "eq13"):
+        law, x = law_at(replace(p, indi=replace(p.indi, pch_form=form, **IDEAL)))
+        active = replace(x, servo_active=True, hands_on=True, stick_pitch=10.0)
+        cmd, _ = law.step(active, DT)
+        for _ in range(20):
+            prev = cmd
+            cmd, d = law.step(replace(active, de_rad=cmd.de_cmd_rad, da_rad=cmd.da_cmd_rad, dr_rad=cmd.dr_cmd_rad), DT)
+        forms[form] = (prev, d)
+    _, d = forms["actuator_model"]
+    assert max(abs(d["nu_h_p"]), abs(d["nu_h_q"]), abs(d["nu_h_r"])) < 1e-15
+    prev, d = forms["eq13"]
+    mc, j = mc_and_j(ControlParams(), d["qbar_alloc_pa"])
+    want = np.linalg.solve(j, mc) @ [prev.da_cmd_rad - d["da0_rad"], prev.de_cmd_rad - d["de0_rad"], 0.0]
+    assert_allclose([d["nu_h_p"], d["nu_h_q"]], want[:2], rtol=1e-9, atol=1e-15)
+    assert abs(d["nu_h_q"]) > 1e-4            # the filter lags the moving elevator
+
+
 def test_pch_with_a_lagging_servo_does_not_oscillate():
     """PCH compares with the actuator model: no tick-to-tick oscillation against a lagging servo.
 

@@ -349,7 +349,8 @@ C_PCH_TAU = C_FADE_S + 1          # s
 C_PCH_DELAY = C_PCH_TAU + 1       # samples
 C_PITCH_TRAVEL = C_PCH_DELAY + 1  # stick travel to the stop, stick unit
 C_ROLL_TRAVEL = C_PITCH_TRAVEL + 1
-N_COEFFS = C_ROLL_TRAVEL + 1
+C_PCH_EQ13 = C_ROLL_TRAVEL + 1    # 1.0: PCH per eq. 13, u_k-1 - delta_0 (filtered)
+N_COEFFS = C_PCH_EQ13 + 1
 
 #: the law's state as one float64 array (:func:`law_tick`'s ``s``), beside the stick delay buffer
 #: ``buf`` (buffer_len, 2) and the actuator model's delay line ``hist`` (max(pch delay, 1), 3)
@@ -423,6 +424,7 @@ def pack_coefficients(c: "LawCoefficients") -> np.ndarray:
     out[C_PCH_DELAY] = pch_delay_samples(prm)
     out[C_PITCH_TRAVEL] = c.pitch_travel
     out[C_ROLL_TRAVEL] = c.roll_travel
+    out[C_PCH_EQ13] = float(prm.indi.pch_form == "eq13")
     return out
 
 
@@ -619,7 +621,13 @@ def law_tick(c, s, buf, hist, x, dt: float, out, diag) -> None:
     #    the command then oscillates at the Nyquist frequency and diverges. Computed whenever the
     #    previous command went to active servos, applied only with PCH on (a switch of PCH is then
     #    rebased with the hedge it removes or adds)
-    if engaged and was_engaged:
+    #    With pch_form eq13 the paper's form instead: the previous command against delta_0, the
+    #    deflection through the synchronisation filter, so the filter's lag is hedged too
+    if engaged and was_engaged and c[C_PCH_EQ13] != 0.0:
+        ph, qh, rh = hedge_at(c[C_B1:C_B1 + 9], aq, three_axis, s[S_U_PREV] - da0, s[S_U_PREV + 1] - de0,
+                              s[S_U_PREV + 2] - dr0)
+        phi_hc, theta_hc = hedge_to_euler(ph, qh, rh, sphi, cphi, ttheta)
+    elif engaged and was_engaged:
         ph, qh, rh = hedge_at(c[C_B1:C_B1 + 9], aq, three_axis, s[S_U_MODEL] - x_da, s[S_U_MODEL + 1] - x_de,
                               s[S_U_MODEL + 2] - x_dr)
         phi_hc, theta_hc = hedge_to_euler(ph, qh, rh, sphi, cphi, ttheta)

@@ -135,6 +135,12 @@ class IndiParams:
         "ge": 0, "le": 1.0, "unit": "s",
         "doc": "time constant of the actuator model PCH compares the achieved deflection with (the "
                "servo's nominal response, 1/13 s); 0: compare with the previous command itself"})
+    pch_form: str = field(default="actuator_model", metadata={
+        "choices": ("actuator_model", "eq13"),
+        "doc": "what PCH compares the achieved deflection with: actuator_model, the previous commands "
+               "through the actuator model (pch_actuator_tau_s, pch_delay_s) against the raw reported "
+               "deflection; eq13, the paper's eq. 13, the previous command against delta_0, the "
+               "deflection as the INDI sees it (through the synchronisation filter)"})
     pch_delay_s: float = field(default=0.004, metadata={
         "ge": 0, "le": 0.1, "unit": "s",
         "doc": "transport delay of the actuator model: command frame to the servo, the servo's "
