@@ -12,7 +12,7 @@ from numpy.testing import assert_allclose
 from vsis_hil.control.capr import CaprModel
 from vsis_hil.control.law import ControlLaw, LawInputs
 from vsis_hil.control.model import AircraftModel, isa_density, model_params_from_coefficient_file
-from vsis_hil.control.params import (AircraftModelParams, ControlParams, IndiParams, ModelMismatch,
+from vsis_hil.control.params import (STICK_DEVICES, AircraftModelParams, ControlParams, IndiParams, ModelMismatch,
                                      StickParams, TrimInfo, VssSettings)
 from vsis_hil.errors import ConfigError
 from vsis_hil.schema import from_dict
@@ -152,7 +152,7 @@ def test_integrators_freeze_while_the_actuator_saturates():
 
 
 def test_stick_is_normalised_gated_by_hands_on_and_delayed():
-    params = ControlParams(settings=VssSettings(stick_delay_s=0.05))
+    params = ControlParams(settings=VssSettings(stick_delay_s=0.05), stick=StickParams(feel="travel"))
     law, x = law_at(params)
     seen = []
     for k in range(100):
@@ -163,6 +163,35 @@ def test_stick_is_normalised_gated_by_hands_on_and_delayed():
     assert u_q[59] == 0.0 and u_q[60] == pytest.approx(0.0125)    # 50 samples of delay
     assert u_p[49] == 0.0 and u_p[50] == pytest.approx(0.65 * -0.25)
     assert norm[80] == 0.0                    # hands off: no request
+
+
+def test_force_stick_reads_the_feel_systems_force():
+    """feel: force (the default sidestick: breakout 1 N, 1 N/deg pitch and 0.75 N/deg roll, 20 deg
+    to the stops; Kq per 2.5 N, Kp per the 15 N beyond the breakout at the roll stop): the law reads
+    a deflection as the stick force beyond the breakout, per force unit, and the stop caps it."""
+    sp = StickParams()
+    assert (sp.feel, sp.pitch_breakout_n, sp.pitch_gradient_n, sp.pitch_full_travel) == ("force", 1.0, 1.0, 20.0)
+    assert sp.stop_force_n("pitch") == 21.0 and sp.force_unit_n("roll") == 15.0
+    law, x = law_at(ControlParams())
+    cases = [(0.0, 0.0, 0.0, 0.0), (4.0, 4.0, 4.0 / 2.5, 0.75 * 4 / 15),
+             (-4.0, -4.0, -4.0 / 2.5, -0.75 * 4 / 15),
+             (40.0, 25.0, 20 / 2.5, 1.0)]          # beyond the stops: the stop force
+    for pitch, roll, want_q, want_p in cases:
+        _, d = law.step(replace(x, stick_pitch=pitch, stick_roll=roll, hands_on=True), DT)
+        assert d["stick_pitch_norm"] == pytest.approx(want_q, rel=1e-12, abs=1e-15)
+        assert d["u_req_q_rad"] == pytest.approx(0.0125 * want_q, rel=1e-12, abs=1e-15)
+        assert d["u_req_p_rad_s"] == pytest.approx(0.65 * want_p, rel=1e-12, abs=1e-15)
+
+
+def test_column_and_wheel_preset_values():
+    """The aircraft's column and wheel (assumptions) beside the simulator's sidestick."""
+    col = StickParams(**STICK_DEVICES["column_wheel"])
+    assert col.stop_force_n("pitch") == pytest.approx(9.0 + 9.0 * 15.0)
+    assert col.stop_force_n("roll") == pytest.approx(4.5 + 1.5 * 30.0)
+    assert StickParams(**STICK_DEVICES["sidestick"]) == StickParams()
+    assert col.shaping("pitch") == pytest.approx((9.0 / 2.5, 15.0))
+    assert col.shaping("roll") == pytest.approx((1.5 / 45.0, 30.0))
+    assert StickParams(feel="travel").shaping("pitch") == pytest.approx((1 / 20.0, 20.0))
 
 
 def test_capr_mode_runs_the_reference_alone():
@@ -229,6 +258,29 @@ def _lagging_servo_run(params: ControlParams, n: int = 1500) -> np.ndarray:
         da, de = a * da + (1 - a) * ca, a * de + (1 - a) * ce
         out.append((cmd.da_cmd_rad, cmd.de_cmd_rad))
     return np.array(out)
+
+
+def test_eq13_hedge_compares_the_command_with_the_filtered_deflection():
+    """pch_form eq13 (the paper's eq. 13): nu_h = J^-1 Mc (u_k-1 - delta_0), delta_0 the deflection
+    through the synchronisation filter. With the servo achieving every command at once the
+    actuator-model form (instantaneous model) hedges nothing, eq. 13 hedges the filter's lag."""
+    p = ControlParams()
+    forms = {}
+    for form in ("actuator_model", "eq13"):
+        law, x = law_at(replace(p, indi=replace(p.indi, pch_form=form, **IDEAL)))
+        active = replace(x, servo_active=True, hands_on=True, stick_pitch=10.0)
+        cmd, _ = law.step(active, DT)
+        for _ in range(20):
+            prev = cmd
+            cmd, d = law.step(replace(active, de_rad=cmd.de_cmd_rad, da_rad=cmd.da_cmd_rad, dr_rad=cmd.dr_cmd_rad), DT)
+        forms[form] = (prev, d)
+    _, d = forms["actuator_model"]
+    assert max(abs(d["nu_h_p"]), abs(d["nu_h_q"]), abs(d["nu_h_r"])) < 1e-15
+    prev, d = forms["eq13"]
+    mc, j = mc_and_j(ControlParams(), d["qbar_alloc_pa"])
+    want = np.linalg.solve(j, mc) @ [prev.da_cmd_rad - d["da0_rad"], prev.de_cmd_rad - d["de0_rad"], 0.0]
+    assert_allclose([d["nu_h_p"], d["nu_h_q"]], want[:2], rtol=1e-9, atol=1e-15)
+    assert abs(d["nu_h_q"]) > 1e-4            # the filter lags the moving elevator
 
 
 def test_pch_with_a_lagging_servo_does_not_oscillate():
