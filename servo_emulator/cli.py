@@ -82,16 +82,23 @@ def _r(x: float, digits: int) -> float:
     return round(x, digits) + 0.0  # no "-0" in the table
 
 
+def _servo_and_plant(args):
+    """The servo and plant parameters of ``--config`` (defaults without one; plant None: the
+    default aircraft)."""
+    from servo_emulator.params import ServoParams
+
+    if not args.config:
+        return ServoParams(), None
+    from vsis_hil.config import load_config
+    cfg = load_config(args.config)
+    return cfg.servo, cfg.plant
+
+
 def cmd_authority(args) -> CommandResult:
     from servo_emulator.authority import authority
-    from servo_emulator.params import RudderServoParams, ServoParams
+    from servo_emulator.params import RudderServoParams
 
-    plant = None
-    servo = ServoParams()
-    if args.config:
-        from vsis_hil.config import load_config
-        cfg = load_config(args.config)
-        servo, plant = cfg.servo, cfg.plant
+    servo, plant = _servo_and_plant(args)
     if args.rudder and servo.rudder is None:
         import dataclasses
         servo = dataclasses.replace(servo, rudder=RudderServoParams())
@@ -114,14 +121,8 @@ def cmd_authority(args) -> CommandResult:
 
 def cmd_calibrate(args) -> CommandResult:
     from servo_emulator.authority import calibrate
-    from servo_emulator.params import ServoParams
 
-    plant = None
-    servo = ServoParams()
-    if args.config:
-        from vsis_hil.config import load_config
-        cfg = load_config(args.config)
-        servo, plant = cfg.servo, cfg.plant
+    servo, plant = _servo_and_plant(args)
     cal = calibrate(servo, plant, alt_m=args.alt_m, tas_m_s=args.tas, ias_m_s=args.ias)
     rows = []
     for name, a in cal.axes.items():

@@ -256,6 +256,24 @@ def _watch_parent(pid: int, stop: threading.Event, period_s: float = 0.2) -> thr
     return t
 
 
+def stop_on_signals(parent_pid: int | None) -> threading.Event:
+    """The stop event of a process the bench may start (a node, the console): set on SIGINT and
+    SIGTERM, and once ``parent_pid`` (if given) is no longer this process's parent."""
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+        if signum == signal.SIGTERM:
+            # told to stop (by the bench, or by the kernel when the bench died): finish the log,
+            # but end within seconds whatever blocks
+            signal.alarm(5)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    if parent_pid is not None:
+        _watch_parent(parent_pid, stop)
+    return stop
+
+
 def cmd_node(args) -> CommandResult:
     from vsis_hil.bench.run import NODE_BUSES, make_decoder
     from vsis_hil.bench.world import build_world, make_logics
@@ -274,18 +292,7 @@ def cmd_node(args) -> CommandResult:
         from vsis_hil.errors import ConfigError
         raise ConfigError("deployment.mode", "expected lockstep or realtime for a node on the bus, got 'offline'")
     world = build_world(cfg)
-    stop = threading.Event()
-
-    def on_signal(signum, frame):
-        stop.set()
-        if signum == signal.SIGTERM:
-            # told to stop (by the bench, or by the kernel when the bench died): finish the log,
-            # but end within seconds whatever blocks
-            signal.alarm(5)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    if args.parent_pid is not None:
-        _watch_parent(args.parent_pid, stop)
+    stop = stop_on_signals(args.parent_pid)
     opened = []
     summary: dict = {}
     logger = None

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import threading
 import time
@@ -102,7 +101,7 @@ def other_station(model, seconds: float) -> bool:
 
 
 def cmd_console(args) -> CommandResult:
-    from vsis_hil.bench.cli import _watch_parent, load_with_overrides
+    from vsis_hil.bench.cli import load_with_overrides, stop_on_signals
     from vsis_hil.console.monitor import BusMonitor, ConsoleModel
     from vsis_hil.console.server import ConsoleApp, ConsoleServer
     from vsis_hil.console.settings import initial_values, setting_specs
@@ -125,16 +124,7 @@ def cmd_console(args) -> CommandResult:
     model = ConsoleModel(protocol, initial_values(cfg.control.settings, cfg.servo.model), task=cfg.scenario.task,
                          roc_offset_m_s=cfg.condition.roc_m_s, dt_s=cfg.control.dt_s)
     start_pitch_reference(model, cfg)
-    stop = threading.Event()
-
-    def on_signal(signum, frame):
-        stop.set()
-        if signum == signal.SIGTERM:
-            signal.alarm(5)
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    if args.parent_pid is not None:
-        _watch_parent(args.parent_pid, stop)
+    stop = stop_on_signals(args.parent_pid)
     opened = []
     server = None
     summary: dict = {}
