@@ -86,9 +86,13 @@ def test_can_logger_writes_our_mcap(tmp_path, synth_frames):
     write_frames(fbw, frames_file, "candump")
     channel = f"logger_{uuid.uuid4().hex[:8]}"
     script = textwrap.dedent(f"""
-        import _thread, runpy, sys, threading, time
+        import _thread, runpy, signal, sys, threading, time
         import can
         from can.interfaces import virtual
+
+        # the interrupt below is Ctrl-C's: it needs Python's SIGINT handler, which a process
+        # started with SIGINT ignored (a background job of a non-interactive shell) lacks
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
         def feed():
             bus = can.Bus(interface="virtual", channel={channel!r})
