@@ -619,10 +619,16 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
                          dt_ns=round(cfg.control.dt_s * 1e9))
             taps.append(tap)
             notifiers.append(can.Notifier(lb, [tap.listener], timeout=0.05))
+        # more real-time loops than CPUs cannot all keep time, and SCHED_FIFO loops that cannot
+        # would starve everything else, the bench watching them included: then the nodes run
+        # under the normal scheduler (their summaries' `scheduler` says so)
+        normal = mode == "realtime" and len(names) > (os.cpu_count() or 1)
         for name in names:
             cmd = [sys.executable, "-m", "vsis_hil", "node", name, "--config", str(cfg_path),
                    "--mode", mode, "--t0-ns", str(t0_ns), "--log", str(nodes_dir / f"{name}.mcap"),
                    "--summary", str(nodes_dir / f"{name}.json"), "--parent-pid", str(os.getpid())]
+            if normal:
+                cmd += ["--set", "deployment.rt_priority=0"]
             err_files.append(open(nodes_dir / f"{name}.err", "wb"))
             procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err_files[-1])
         stop = threading.Event()
