@@ -50,8 +50,11 @@ def test_realtime_run_measures_its_loops(tmp_path, placement):
 @pytest.mark.slow  # a 60 s bench in a fresh interpreter, interrupted once it has logged frames
 def test_interrupt_finishes_the_log(tmp_path):
     out = tmp_path / "run"
+    # Ctrl-C's default action in the bench, also when this test runs with SIGINT ignored (a
+    # background job of a non-interactive shell passes that on, and Python then installs no handler)
     proc = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--duration", "60", "--out", str(out),
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         # no wall-clock deadline: on a loaded machine the run only gets slower; it interrupts a
         # run that has logged frames, and a run that ended first (60 s simulated) fails the test
