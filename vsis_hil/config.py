@@ -137,6 +137,12 @@ class DeploymentConfig:
                                   "it (0: the normal scheduler)"})
     rt_cpus: tuple[int, ...] = field(default=(), metadata={
         "doc": "real time: CPUs the loop thread is pinned to (empty: no pinning)"})
+    bus_publish: Literal["all", "receivers"] = field(default="all", metadata={
+        "choices": ("all", "receivers"),
+        "doc": "real-time executive with external nodes: which of its frames go on the buses. all: every frame, "
+               "as the real buses carry them; receivers: heartbeats and the messages a DBC receiver outside "
+               "the bench process reads (the rest is logged, not sent; each udp_multicast datagram costs the "
+               "sender 20-30 us)"})
     rt_spin_us: float = field(default=200.0, metadata={
         "ge": 0, "le": 1000, "unit": "us", "doc": "real time: the loop sleeps until this long before a tick's "
                                                   "start and spins for the rest"})

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Callable, Literal, Sequence
 
 import numpy as np
+from numba import njit
 
 from vsis_hil.errors import ConfigError, InputFileError
 
@@ -327,9 +328,57 @@ def _tustin_first_order(num_s: np.ndarray, den_s: np.ndarray, dt_s: float):
 _REMNANT_BLOCK = 1024
 
 
+#: rows of :class:`CrossoverPilot`'s parameter array, per axis and run
+_PILOT_ROWS = ("gain", "b0", "b1", "a1", "l0", "l1", "la1", "perc", "rem_sd", "cmd_a")
+
+
+@njit(cache=True)
+def pilot_tick(err, cmd, prm, nd, lens, buf, st, started, idx, noise, use_noise, rem, rem_a, rem_b, out):
+    """One tick of the crossover pilot of every run, in place (:class:`CrossoverPilot`).
+
+    ``err``, ``cmd``: (2, N) displayed errors and the commands they are errors from; ``prm``:
+    (2, 10, N) rows of ``_PILOT_ROWS``; ``nd``: (2, N) delays in ticks; ``lens``: the delay line's
+    length per axis; ``buf``: (2, max len, N) delay lines; ``st``: (2, 5, N) shaped command,
+    perceived error, delayed input, lead output, lag output; ``started``: per axis, 0 after a reset
+    (the shaped command then starts where the aircraft is); ``rem``: (2, N) remnant filter states,
+    advanced with ``noise`` (2, N) when ``use_noise``; ``out``: (2, N) pilot outputs.
+    """
+    n = err.shape[1]
+    for i in range(2):
+        L = lens[i]
+        w = idx % L
+        first = started[i] == 0
+        started[i] = 1
+        for j in range(n):
+            e = err[i, j]
+            c_in = cmd[i, j]
+            ca = prm[i, 9, j]
+            c = c_in - e if first else st[i, 0, j]
+            c = ca * c + (1.0 - ca) * c_in
+            e = e - (c_in - c)
+            pf = prm[i, 7, j]
+            p = pf * st[i, 1, j] + (1.0 - pf) * e
+            buf[i, w, j] = p
+            delayed = buf[i, (w - nd[i, j]) % L, j]
+            y_old = st[i, 3, j]
+            y = prm[i, 1, j] * delayed + prm[i, 2, j] * st[i, 2, j] - prm[i, 3, j] * y_old
+            z = prm[i, 4, j] * y + prm[i, 5, j] * y_old - prm[i, 6, j] * st[i, 4, j]
+            st[i, 0, j] = c
+            st[i, 1, j] = p
+            st[i, 2, j] = delayed
+            st[i, 3, j] = y
+            st[i, 4, j] = z
+            o = prm[i, 0, j] * z
+            if use_noise:
+                r = rem_a * rem[i, j] + rem_b * prm[i, 8, j] * noise[i, j]
+                rem[i, j] = r
+                o += r
+            out[i, j] = o
+
+
 class CrossoverPilot:
     """The crossover pilot of N runs, both axes, at a fixed step: the one implementation the
-    stick node (N = 1) and the batch path use.
+    stick node (N = 1) and the batch path use, on one compiled kernel (:func:`pilot_tick`).
 
     Per axis and run: the displayed error through the perception lag, the delay line, the lead
     over the neuromuscular lag ``(1 + T_L s)/(1 + T_N s)`` and the equalising lag ``1/(1 + T_I s)``
@@ -341,46 +390,55 @@ class CrossoverPilot:
 
     def __init__(self, pitch: Sequence[PilotAxisDesign], roll: Sequence[PilotAxisDesign], seeds: Sequence[int],
                  dt_s: float) -> None:
-        self.n = len(seeds)
-        if len(pitch) != self.n or len(roll) != self.n:
-            raise ValueError(f"expected {self.n} designs per axis, got {len(pitch)} and {len(roll)}")
+        self.n = n = len(seeds)
+        if len(pitch) != n or len(roll) != n:
+            raise ValueError(f"expected {n} designs per axis, got {len(pitch)} and {len(roll)}")
         self.dt = dt_s
-        self.axes = []
-        for designs in (pitch, roll):
+        self.prm = np.zeros((2, len(_PILOT_ROWS), n))
+        self.nd = np.zeros((2, n), dtype=np.int64)
+        self.lens = np.ones(2, dtype=np.int64)
+        for i, designs in enumerate((pitch, roll)):
             arr = {f: np.array([getattr(d, f) for d in designs], dtype=float)
                    for f in ("gain", "lead_s", "lag_s", "delay_s", "neuromuscular_s", "perception_s", "remnant",
                              "command_lag_s")}
             b0, b1, a1 = _tustin_first_order(arr["lead_s"], arr["neuromuscular_s"], dt_s)
-            l0, l1, la1 = _tustin_first_order(np.zeros(self.n), arr["lag_s"], dt_s)
-            nd = np.array([max(0, int(round(d / dt_s))) for d in arr["delay_s"]])
-            perc = np.where(arr["perception_s"] > 0, np.exp(-dt_s / np.where(arr["perception_s"] > 0,
-                                                                             arr["perception_s"], 1.0)), 0.0)
-            self.axes.append({"gain": arr["gain"], "b0": b0, "b1": b1, "a1": a1, "l0": l0, "l1": l1, "la1": la1,
-                              "nd": nd, "perc": perc, "len": int(nd.max()) + 1 if self.n else 1,
-                              "rem_sd": arr["remnant"],
-                              "cmd_a": np.where(arr["command_lag_s"] > 0,
-                                                np.exp(-dt_s / np.where(arr["command_lag_s"] > 0, arr["command_lag_s"], 1.0)),
-                                                0.0)})
-        self.any_remnant = any(bool((ax["rem_sd"] > 0).any()) for ax in self.axes)
+            l0, l1, la1 = _tustin_first_order(np.zeros(n), arr["lag_s"], dt_s)
+            self.nd[i] = [max(0, int(round(d / dt_s))) for d in arr["delay_s"]]
+            if n:
+                self.lens[i] = int(self.nd[i].max()) + 1
+            rows = {"gain": arr["gain"], "b0": b0, "b1": b1, "a1": a1, "l0": l0, "l1": l1, "la1": la1,
+                    "perc": _lag_factor(arr["perception_s"], dt_s), "rem_sd": arr["remnant"],
+                    "cmd_a": _lag_factor(arr["command_lag_s"], dt_s)}
+            for r, name in enumerate(_PILOT_ROWS):
+                self.prm[i, r] = rows[name]
+        self.any_remnant = bool((self.prm[:, _PILOT_ROWS.index("rem_sd")] > 0).any())
         self.rem_a = math.exp(-10.0 * dt_s)
         self.rem_b = math.sqrt(1.0 - self.rem_a ** 2)
         self.rngs = [np.random.default_rng(s) for s in seeds]
-        self.noise = np.zeros((0, 2, self.n))
+        self.noise = np.zeros((0, 2, n))
         self.noise_row = 0
-        self.remnant_state = np.zeros((2, self.n))
-        self.cols = np.arange(self.n)
+        self.remnant_state = np.zeros((2, n))
         self.idx = 0
-        self.reset()
+        self.buf = np.zeros((2, int(self.lens.max()), n))
+        self.state = np.zeros((2, 5, n))
+        self.started = np.zeros(2, dtype=np.int64)
+        self._err = np.zeros((2, n))
+        self._cmd = np.zeros((2, n))
+        self._no_noise = np.zeros((2, n))
+        self._stepped = False
+        # load the kernel now, not at the task's start inside a real-time loop (~10 ms from the cache)
+        pilot_tick(self._err, self._cmd, self.prm, self.nd, self.lens, self.buf.copy(), self.state.copy(),
+                   self.started.copy(), 0, self._no_noise, False, self.remnant_state.copy(), self.rem_a, self.rem_b,
+                   np.empty((2, n)))
 
     def reset(self) -> None:
         """Forget what was seen (the task is off or the hands are off the stick); the remnant runs on."""
-        for ax in self.axes:
-            ax["buf"] = np.zeros((ax["len"], self.n))
-            ax["x"] = np.zeros(self.n)
-            ax["y"] = np.zeros(self.n)
-            ax["z"] = np.zeros(self.n)
-            ax["p"] = np.zeros(self.n)
-            ax["c"] = None
+        if not self._stepped:       # nothing seen since the last reset
+            return
+        self.buf[:] = 0.0
+        self.state[:] = 0.0
+        self.started[:] = 0
+        self._stepped = False
 
     def _noise(self) -> np.ndarray:
         if self.noise_row >= self.noise.shape[0]:
@@ -393,30 +451,23 @@ class CrossoverPilot:
     def step(self, err_pitch, err_roll, cmd_pitch=None, cmd_roll=None) -> np.ndarray:
         """Pilot output (pitch, roll) of every run, shape (2, N), for the displayed errors and, for
         the command shaping (``command_lag_s``), the commands they are errors from (default 0)."""
+        e, c = self._err, self._cmd
+        e[0] = err_pitch
+        e[1] = err_roll
+        c[0] = 0.0 if cmd_pitch is None else cmd_pitch
+        c[1] = 0.0 if cmd_roll is None else cmd_roll
+        noise = self._noise() if self.any_remnant else self._no_noise
         out = np.empty((2, self.n))
-        noise = self._noise() if self.any_remnant else None
-        for i, (ax, err, cmd) in enumerate(zip(self.axes, (err_pitch, err_roll), (cmd_pitch, cmd_roll))):
-            err = np.asarray(err, dtype=float)
-            cmd = np.zeros(self.n) if cmd is None else np.asarray(cmd, dtype=float)
-            if ax["c"] is None:     # (re)started: the planned transition begins where the aircraft is
-                ax["c"] = cmd - err
-            # the shaped command and the error from it (cmd_a 0: the command itself)
-            ax["c"] = ax["cmd_a"] * ax["c"] + (1.0 - ax["cmd_a"]) * cmd
-            err = err - (cmd - ax["c"])
-            ax["p"] = ax["perc"] * ax["p"] + (1.0 - ax["perc"]) * err
-            L = ax["len"]
-            w = self.idx % L
-            ax["buf"][w] = ax["p"]
-            delayed = ax["buf"][(w - ax["nd"]) % L, self.cols]
-            y = ax["b0"] * delayed + ax["b1"] * ax["x"] - ax["a1"] * ax["y"]
-            z = ax["l0"] * y + ax["l1"] * ax["y"] - ax["la1"] * ax["z"]
-            ax["x"], ax["y"], ax["z"] = delayed, y, z
-            out[i] = ax["gain"] * z
-            if noise is not None:
-                self.remnant_state[i] = self.rem_a * self.remnant_state[i] + self.rem_b * ax["rem_sd"] * noise[i]
-                out[i] += self.remnant_state[i]
+        pilot_tick(e, c, self.prm, self.nd, self.lens, self.buf, self.state, self.started, self.idx, noise,
+                   self.any_remnant, self.remnant_state, self.rem_a, self.rem_b, out)
         self.idx += 1
+        self._stepped = True
         return out
+
+
+def _lag_factor(tau_s: np.ndarray, dt_s: float) -> np.ndarray:
+    """Discrete first-order lag factor ``exp(-dt/tau)`` per run; 0 (no lag) where ``tau`` is 0."""
+    return np.where(tau_s > 0, np.exp(-dt_s / np.where(tau_s > 0, tau_s, 1.0)), 0.0)
 
 
 def scripted_value(inp: ScriptedInput, t_s: float) -> float:
@@ -555,11 +606,11 @@ class StickSource:
             self.pilot.reset()
             self.pilot_output = (0.0, 0.0)
             return 0.0, 0.0, hands
-        out = self.pilot.step(np.array([obs.roc_error_m_s]), np.array([obs.phi_error_rad]),
-                              np.array([obs.roc_command_m_s]))
+        out = self.pilot.step(obs.roc_error_m_s, obs.phi_error_rad, obs.roc_command_m_s)
         fq, fr = float(out[0, 0]), float(out[1, 0])
         self.pilot_output = (fq, fr)
-        return float(self.feel[0].deflection(fq)), float(self.feel[1].deflection(fr)), hands
+        feel_q, feel_r = self.feel
+        return _clip(fq / feel_q.gradient, feel_q.travel), _clip(fr / feel_r.gradient, feel_r.travel), hands
 
 
 def _clip(v: float, limit: float) -> float:

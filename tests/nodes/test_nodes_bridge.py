@@ -222,3 +222,51 @@ def test_a_missing_external_node_is_named_and_a_refused_send_is_counted():
     # the heartbeats it announced are in the log, on the nodes' own counters, as sent
     recs = cap.records()
     assert len(recs) > 0 and (recs["flags"] & FLAG_RX == 0).all()
+
+
+def test_publish_receivers_keeps_frames_only_this_process_reads_off_the_buses():
+    """publish="receivers" (the HIL preset): the sensor frames only the controller reads stay in
+    the process, while what the servo box reads (commands, loads, controls, air data 2) and every
+    heartbeat go on the bus; the log still holds every frame the nodes sent. "all" sends every
+    frame; anything else is refused with the choices named."""
+    world = _world()
+    p = world.protocol
+    private = {p.message(n).frame_id for n in ("SensorRates", "SensorAngAccel", "SensorAttitude", "SensorAirData",
+                                                 "SensorLoadFactor")}
+    public = {p.message(n).frame_id for n in ("SurfaceCmd", "SurfaceLoads", "MechControls", "SensorAirData2",
+                                                "Stick", "Heartbeat_PLANT", "Heartbeat_CONTROLLER")}
+    seen = {}
+    logged = {}
+    for publish in ("receivers", "all"):
+        tag = uuid.uuid4().hex[:8]
+        cap = Capture(["fbw", "sim"])
+        router = _router(world if publish == "receivers" else _world(), cap)
+        buses, watch = _buses(tag), _buses(tag)
+        bridge = BusBridge(router, buses, recorder=cap.rec, log_ns=lambda k: 1_000_000 * k, publish=publish)
+        try:
+            for k in range(300):
+                router.tick = k
+                router.step()
+                bridge.send_wire()
+            ids = set()
+            for b in watch.values():
+                while (msg := b.recv(timeout=0.0)) is not None:
+                    ids.add(msg.arbitration_id)
+            seen[publish] = ids
+            recs = cap.records()
+            logged[publish] = {int(i) for i in recs["id"]}
+        finally:
+            for group in (buses, watch):
+                for b in group.values():
+                    b.shutdown()
+    assert public <= seen["receivers"] and not (private & seen["receivers"])
+    assert (public | private) <= seen["all"]
+    assert logged["receivers"] == logged["all"] >= public | private
+    buses = _buses(uuid.uuid4().hex[:8])
+    try:
+        with pytest.raises(ValueError, match="publish expected one of all, receivers, got 'some'"):
+            BusBridge(_router(_world(), Capture(["fbw", "sim"])), buses, recorder=None, log_ns=lambda k: 0,
+                      publish="some")
+    finally:
+        for b in buses.values():
+            b.shutdown()

@@ -12,7 +12,7 @@ import pytest
 
 from tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY
 from vsis_hil.mcaplog.recorder import FLAG_EXTENDED
-from vsis_hil.nodes.bridge import ECHO, raw_link
+from vsis_hil.nodes.bridge import ECHO, DatagramPacker, raw_link
 
 
 def _recv(link, timeout=2.0):
@@ -23,6 +23,24 @@ def _recv(link, timeout=2.0):
             return frame
         time.sleep(0.001)
     return None
+
+
+def test_datagram_packer_writes_what_python_can_packs_and_unpacks():
+    """The udp_multicast link's datagrams from templates are python-can's map, field for field,
+    for short and long ids and every length; two frames of a message differ only where they should."""
+    from can.interfaces.udp_multicast.utils import pack_message, unpack_message
+
+    pack = DatagramPacker()
+    for fid in (0x010, 0x07F, 0x080, 0x0FF, 0x100, 0x7FF):
+        for dlc in range(9):
+            data = bytes(range(7, 7 + dlc))
+            ts = 1797503906.390527 + fid + dlc
+            raw = pack(fid, data, ts)
+            msg = unpack_message(raw)
+            want = can.Message(timestamp=ts, arbitration_id=fid, is_extended_id=False, data=data)
+            assert msg.equals(want, timestamp_delta=0.0) and msg.timestamp == ts
+            assert unpack_message(pack_message(want)).equals(msg, timestamp_delta=0.0)
+    assert pack(0x40, bytes(8), 1.0) != pack(0x40, bytes(8), 2.0) != pack(0x40, b"\x01" + bytes(7), 2.0)
 
 
 @pytest.mark.multicast

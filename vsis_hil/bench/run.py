@@ -454,7 +454,8 @@ def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             def event(name: str, data: dict) -> None:
                 diag("/events/executive", {"event": name, **data}, router.tick)
 
-            bridge = BusBridge(router, buses, recorder=rec, log_ns=log_ns, event=event)
+            bridge = BusBridge(router, buses, recorder=rec, log_ns=log_ns, event=event,
+                               publish=cfg.deployment.bus_publish)
             stack.callback(bridge.close)
         ex = RoutedExecutive(router, duration_s=cfg.scenario.duration_s, dt_s=dt,
                              settings=RealtimeSettings.from_config(cfg.deployment), poll=rec.poll,

@@ -28,3 +28,6 @@ deployment:
   mode: realtime
   placement: executive
   external: [servo]
+  # only what the servo box (or a monitor of its messages) reads goes on the wire; the sensor
+  # frames the controller alone reads stay in the bench process and its log
+  bus_publish: receivers

@@ -24,6 +24,7 @@ in the log, which holds what the nodes sent.
 
 from __future__ import annotations
 
+import struct
 import time
 from typing import Callable, Mapping, Sequence
 
@@ -75,14 +76,27 @@ class BusBridge:
     log_ns : the log time of a tick.
     event : ``(name, data)`` of an event record (bus errors, send errors, rejected frames).
     max_frames : frames taken from one bus in one tick.
+    publish : which of the router's frames go on the buses. ``"all"``: every frame, as the real
+        buses carry them (a bus monitor sees everything). ``"receivers"``: the heartbeats and the
+        messages a DBC receiver outside this process reads; frames only the nodes here read stay
+        in the process (they are recorded and delivered all the same). A udp_multicast datagram
+        costs its sender about 20-30 us (the loopback delivers it to every member socket inside
+        the send), so on that interface this halves the executive's bus time in the HIL
+        placement.
     """
 
+    PUBLISH = ("all", "receivers")
+
     def __init__(self, router, buses: Mapping[str, object], *, recorder, log_ns: Callable[[int], int],
-                 event: Callable[[str, dict], None] | None = None, max_frames: int = 64) -> None:
+                 event: Callable[[str, dict], None] | None = None, max_frames: int = 64,
+                 publish: str = "all") -> None:
         from vsis_hil.protocol.localbus import LocalBus
 
         if router.wire is None:
             raise ValueError("BusBridge: the router needs wire=True (the compiled send side's wire copy)")
+        if publish not in self.PUBLISH:
+            raise ValueError(f"BusBridge: publish expected one of {', '.join(self.PUBLISH)}, got {publish!r}")
+        self.publish = publish
         self.router = router
         protocol: Protocol = router.protocol
         self.protocol = protocol
@@ -98,13 +112,20 @@ class BusBridge:
         self._buses = []
         self._links: list = []
         self._send: dict[int, Callable[[int, bytes], int]] = {}
+        #: per recorder bus index: the frame ids kept off that bus (publish="receivers")
+        self._private: dict[int, frozenset[int]] = {}
         consumed = {n for lg in router.logics for n in lg.consumes}
         for name, bus in buses.items():
             bi = recorder.bus_index[name]
             ids = {}
+            private = set()
             for codec in protocol.bus(name).messages.values():
                 own = bool(codec.senders) and set(codec.senders) <= mine
                 ids[codec.frame_id] = (codec.name, own, codec.name in consumed)
+                if (publish == "receivers" and own and codec.receivers and set(codec.receivers) <= mine
+                        and not codec.name.startswith("Heartbeat_")):
+                    private.add(codec.frame_id)
+            self._private[bi] = frozenset(private)
             link = link_for(bus, LocalBus)
             self._links.append(link)
             self._buses.append((name, link, bi, ids))
@@ -131,10 +152,11 @@ class BusBridge:
             return 0
         raw = router.wire[:8 * n].tobytes()
         sent = 0
+        private = self._private
         for j, code in enumerate(router.wire_codes[:n].tolist()):
             fid, dlc, bi = wire_fields(code)
             send = self._send.get(bi)
-            if send is None:  # a bus this bridge does not join
+            if send is None or fid in private[bi]:  # a bus this bridge does not join, a frame kept here
                 continue
             tx = self.tx[self._bus_names[bi]]
             try:
@@ -409,6 +431,35 @@ class _SocketcanLink:
         self.sock.close()
 
 
+class DatagramPacker:
+    """python-can's ``udp_multicast`` datagram of a classic data frame (a msgpack map with the keys
+    of :func:`can.interfaces.udp_multicast.utils.pack_message`), from a template per frame id and
+    length: only the send time (a float64) and the data change between two frames of a message,
+    and packing the map for every frame cost ~5 us of a send's ~12 here."""
+
+    def __init__(self) -> None:
+        import msgpack
+
+        self._pack = msgpack.packb
+        self._time = struct.Struct(">d").pack
+        self._templates: dict[tuple[int, int], tuple[bytes, bytes]] = {}
+
+    def _template(self, frame_id: int, dlc: int) -> tuple[bytes, bytes]:
+        whole = self._pack({"timestamp": 0.0, "arbitration_id": frame_id, "is_extended_id": False,
+                            "is_remote_frame": False, "is_error_frame": False, "channel": None, "dlc": dlc,
+                            "is_fd": False, "bitrate_switch": False, "error_state_indicator": False,
+                            "data": bytes(dlc)}, use_bin_type=True)
+        at = whole.index(b"\xa9timestamp\xcb") + 11  # the float64 after the key and its type byte
+        t = self._templates[(frame_id, dlc)] = (whole[:at], whole[at + 8:len(whole) - dlc])
+        return t
+
+    def __call__(self, frame_id: int, data: bytes, timestamp: float) -> bytes:
+        t = self._templates.get((frame_id, len(data)))
+        if t is None:
+            t = self._template(frame_id, len(data))
+        return t[0] + self._time(timestamp) + t[1] + data
+
+
 class _UdpMulticastLink:
     """python-can's ``udp_multicast``: its socket (a duplicate of the descriptor) and its wire
     format (one msgpack map per frame, :func:`can.interfaces.udp_multicast.utils.pack_message`'s
@@ -428,7 +479,7 @@ class _UdpMulticastLink:
         self._dest = bus._multicast._send_destination
         self._max = bus._multicast.max_buffer
         self._dontwait = socket.MSG_DONTWAIT
-        self._pack = msgpack.packb
+        self._datagram = DatagramPacker()
         self._unpack = msgpack.unpackb
         self._sent: dict[bytes, int] = {}
         self._order: collections.deque = collections.deque()
@@ -436,15 +487,12 @@ class _UdpMulticastLink:
         self.malformed = 0
 
     def send(self, frame_id: int, data: bytes) -> int:
-        import can
-
-        raw = self._pack({"timestamp": time.time(), "arbitration_id": frame_id, "is_extended_id": False,
-                          "is_remote_frame": False, "is_error_frame": False, "channel": None, "dlc": len(data),
-                          "data": data, "is_fd": False, "bitrate_switch": False, "error_state_indicator": False},
-                         use_bin_type=True)
+        raw = self._datagram(frame_id, data, time.time())
         try:
             self.sock.sendto(raw, self._dest)
         except OSError as err:
+            import can
+
             raise can.CanOperationError(f"failed to send via socket: {err}") from err
         sent = self._sent
         sent[raw] = sent.get(raw, 0) + 1

@@ -155,6 +155,7 @@ class OfflineRouter:
             from vsis_hil.protocol.plane import FramePlane
 
             plane = self._plane = FramePlane(protocol, [lg.consumes for lg in self.logics])
+            self._frames_mv = memoryview(plane.frames)  # inject's byte copy without an array per frame
             self._plane_msg = dict(plane.msg_index)
             # slot -> (inbox, message, record builder, codec)
             self._slot_py = []
@@ -289,9 +290,9 @@ class OfflineRouter:
                 plane, k = self._plane, self._waiting
                 if k == plane.max_frames:
                     raise ValueError(f"router: more than {k} frames for one tick")
-                d = bytes(data)
-                plane.frames[8 * k:8 * k + 8] = np.frombuffer(d[:8].ljust(8, b"\0"), dtype=np.uint8)
-                plane.codes[k] = m << 4 | min(len(d), 15)
+                n = len(data)
+                self._frames_mv[8 * k:8 * k + 8] = data if n == 8 else bytes(data[:8]).ljust(8, b"\0")
+                plane.codes[k] = m << 4 | min(n, 15)
                 self._waiting = k + 1
         elif self._plane is not None:
             m = self._plane_msg.get(name, -1)
