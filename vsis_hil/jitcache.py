@@ -1,6 +1,6 @@
 """Whether the bench's compiled tick kernels are already in numba's on-disk cache.
 
-The plant, servo, interlock and law kernels and the frame plane's are compiled by numba on their first call and cached next to
+The plant, servo, interlock, law and pilot kernels and the frame plane's are compiled by numba on their first call and cached next to
 their modules (``cache=True``); the first run on a machine pays the compilation (tens of seconds on
 the 2-core reference machine), every later run loads the cache. The bench says so in one line
 rather than seeming to hang.
@@ -20,8 +20,9 @@ def bench_kernels() -> list:
     from sim_plant.kernels import plant_sim_tick
     from vsis_hil.control.law import law_tick
     from vsis_hil.protocol.plane import deliver_tick, encode_tick
+    from vsis_hil.stick import pilot_tick
 
-    return [plant_sim_tick, servo_step, law_tick, interlock_tick, deliver_tick, encode_tick]
+    return [plant_sim_tick, servo_step, law_tick, interlock_tick, deliver_tick, encode_tick, pilot_tick]
 
 
 def kernels_cached() -> bool | None:

@@ -41,6 +41,20 @@ def test_datagram_packer_writes_what_python_can_packs_and_unpacks():
             assert msg.equals(want, timestamp_delta=0.0) and msg.timestamp == ts
             assert unpack_message(pack_message(want)).equals(msg, timestamp_delta=0.0)
     assert pack(0x40, bytes(8), 1.0) != pack(0x40, bytes(8), 2.0) != pack(0x40, b"\x01" + bytes(7), 2.0)
+    # reading them back: only a learnt message, only in the template's own layout
+    reader = DatagramPacker()
+    raw = pack(0x51, b"\x01\x02\xc4\x01", 5.0)
+    assert reader.parse(raw) is None
+    for fid in (0x051, 0x7FF):
+        for dlc in range(9):
+            reader.learn(fid, dlc)
+            data = bytes([0xC4, dlc] * 4)[:dlc]   # data that looks like the map's own bytes
+            assert reader.parse(pack(fid, data, 7.5)) == (fid, data)
+            theirs = pack_message(can.Message(timestamp=7.5, arbitration_id=fid, is_extended_id=False, data=data))
+            assert reader.parse(theirs) is None
+    assert reader.parse(raw) == (0x51, b"\x01\x02\xc4\x01")
+    assert reader.parse(raw.replace(b"\xa3dlc\x04", b"\xa3dlc\x05")) is None
+    assert reader.parse(pack(0x52, b"\x01", 1.0)) is None and reader.parse(b"\xc1") is None
 
 
 @pytest.mark.multicast

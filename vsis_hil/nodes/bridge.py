@@ -39,6 +39,13 @@ from vsis_hil.protocol.plane import wire_fields
 _EVENTS = 10
 
 
+def _can_error() -> type:
+    """python-can's send error, imported where a send failed (the send loop stays import-free)."""
+    import can
+
+    return can.CanError
+
+
 def catch_up_split(keys: Sequence, behind: int) -> list[bool]:
     """Which of the frames that queued up while a loop stalled a tick ``behind`` periods late takes
     now (True) and which wait for the next tick (False).
@@ -144,8 +151,6 @@ class BusBridge:
     def send_wire(self) -> int:
         """Put the router's last send (its :attr:`~vsis_hil.nodes.offline.OfflineRouter.wire`) on
         the buses; returns the frames sent."""
-        import can
-
         router = self.router
         n = router.wire_n
         if not n:
@@ -161,7 +166,7 @@ class BusBridge:
             tx = self.tx[self._bus_names[bi]]
             try:
                 tx["send_retries"] += send(fid, raw[8 * j:8 * j + dlc])
-            except can.CanError as err:
+            except _can_error() as err:
                 tx["send_retries"] += getattr(err, "retries", 0)
                 tx["send_errors"] += 1
                 if tx["send_errors"] <= _EVENTS:
@@ -435,7 +440,12 @@ class DatagramPacker:
     """python-can's ``udp_multicast`` datagram of a classic data frame (a msgpack map with the keys
     of :func:`can.interfaces.udp_multicast.utils.pack_message`), from a template per frame id and
     length: only the send time (a float64) and the data change between two frames of a message,
-    and packing the map for every frame cost ~5 us of a send's ~12 here."""
+    and packing the map for every frame cost ~5 us of a send's ~12 here.
+
+    :meth:`parse` reads a datagram laid out by such a template (any sender using this class, the
+    bench's own nodes) without unpacking the map, once :meth:`learn` has seen its message: a
+    datagram byte for byte a template around its send time and data can mean nothing else.
+    """
 
     def __init__(self) -> None:
         import msgpack
@@ -443,6 +453,9 @@ class DatagramPacker:
         self._pack = msgpack.packb
         self._time = struct.Struct(">d").pack
         self._templates: dict[tuple[int, int], tuple[bytes, bytes]] = {}
+        #: the bytes between a learnt template's send time and data -> its frame id
+        self._known: dict[bytes, int] = {}
+        self._head = self._template(0, 0)[0]  # the same for every frame: the map, the key, the type
 
     def _template(self, frame_id: int, dlc: int) -> tuple[bytes, bytes]:
         whole = self._pack({"timestamp": 0.0, "arbitration_id": frame_id, "is_extended_id": False,
@@ -458,6 +471,26 @@ class DatagramPacker:
         if t is None:
             t = self._template(frame_id, len(data))
         return t[0] + self._time(timestamp) + t[1] + data
+
+    def learn(self, frame_id: int, dlc: int) -> None:
+        """Let :meth:`parse` read classic frames ``frame_id`` of ``dlc`` bytes laid out by a template."""
+        t = self._templates.get((frame_id, dlc)) or self._template(frame_id, dlc)
+        self._known[t[1]] = frame_id
+
+    def parse(self, raw: bytes) -> tuple[int, bytes] | None:
+        """``(frame id, data)`` of a datagram laid out by a learnt template, else None."""
+        head = self._head
+        h = len(head)
+        if raw[:h] != head:
+            return None
+        n = len(raw)
+        # the map's last entry is the data: bin 8 (0xc4), its length, its bytes
+        for dlc in range(min(8, n - h - 10), -1, -1):
+            if raw[n - dlc - 1] == dlc and raw[n - dlc - 2] == 0xC4:
+                fid = self._known.get(raw[h + 8:n - dlc])
+                if fid is not None:
+                    return fid, raw[n - dlc:]
+        return None
 
 
 class _UdpMulticastLink:
@@ -521,6 +554,9 @@ class _UdpMulticastLink:
                 else:
                     del sent[raw]
                 return ECHO
+            known = self._datagram.parse(raw)
+            if known is not None:
+                return known[0], known[1], 0
             try:
                 d = self._unpack(raw, raw=False)
                 fid = int(d["arbitration_id"])
@@ -531,6 +567,9 @@ class _UdpMulticastLink:
             except Exception:
                 self.malformed += 1
                 continue
+            if not kind and 0 <= fid <= 0x7FF and len(data) <= 8:
+                # the next frame of this message from a sender using the same layout: no unpacking
+                self._datagram.learn(fid, len(data))
             return fid, data, kind
 
     def close(self) -> None:
