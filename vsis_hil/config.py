@@ -120,7 +120,8 @@ class DeploymentConfig:
     placement: Literal["threads", "executive", "processes"] = field(default="executive", metadata={
         "choices": ("threads", "executive", "processes"),
         "doc": "threads: every node in this process, a thread each; executive: every node in this process on "
-               "one thread (one real-time loop, or clock and nodes taking turns in lock-step); processes: one "
+               "one thread (one real-time loop; in lock-step routed tick by tick, or clock and nodes taking turns "
+               "when a node or a bus is outside the process); processes: one "
                "process per node over a cross-process interface"})
     quantise_offline: bool = field(default=True, metadata={"doc": "offline mode passes values through the frame codec, as on the bus"})
     external: tuple[str, ...] = field(default=(), metadata={

@@ -252,11 +252,16 @@ def test_lockstep_heartbeats_run_on_from_start_up_and_the_clock_beats(tmp_path, 
         codec = protocol.bus(bus).by_id.get(m.data["id"])
         if codec is not None and codec.name.startswith("Heartbeat_"):
             frames.setdefault(codec.name, []).append(bytes.fromhex(m.data["data"]))
-    assert {"Heartbeat_CONTROLLER", "Heartbeat_PLANT", "Heartbeat_CLOCK"} <= set(frames), sorted(frames)
+    if placement == "executive":  # every node stepped in this process: no clock, no start-up wait
+        assert {"Heartbeat_CONTROLLER", "Heartbeat_PLANT"} <= set(frames) and "Heartbeat_CLOCK" not in frames
+    else:
+        assert {"Heartbeat_CONTROLLER", "Heartbeat_PLANT", "Heartbeat_CLOCK"} <= set(frames), sorted(frames)
     for name, datas in frames.items():
         chk = E2EChecker(protocol.message(name).data_id, timeout_s=float("inf"), clock=lambda: 0.0)
         outcomes = [chk.check(d).name for d in datas]
         assert set(outcomes) == {"OK"}, (name, outcomes)
+    if placement == "executive":
+        return
     states = [protocol.message("Heartbeat_CLOCK").decode(d)["node_state"] for d in frames["Heartbeat_CLOCK"]]
     running = [s for s in states if s == NODE_STATES["RUNNING"]]
     assert len(running) == 10 and states[0] == NODE_STATES["WAITING"], states  # 1 s at 100 ms

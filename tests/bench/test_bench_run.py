@@ -82,3 +82,35 @@ def test_bench_cli_json_and_error(tmp_path, capsys):
     assert doc["scenario"]["mode"] == "offline" and doc["files"]["mcap"].endswith("run.mcap")
     assert main(["bench", "--out", str(out), "--set", "scenario.duration_s=-1"]) == 1
     assert capsys.readouterr().err == "error: scenario.duration_s: expected >= 0.05, got -1.0\n"
+
+
+def test_in_process_lockstep_is_routed_and_measures_from_memory(tmp_path):
+    """The default bench (lock-step, every node in this process on private buses) steps the nodes
+    through the router: no Clock or ClockAck frame (nothing outside the process needs them), the
+    same frames as offline; its measures come from the diagnostics kept in memory, equal to the
+    ones read back from its log."""
+    from vsis_hil.bench.metrics import series_from_mcap
+
+    off = run_bench(cfg_with(mode="offline"), tmp_path / "off", figures=False)
+    ls = run_bench(cfg_with(mode="lockstep"), tmp_path / "ls", figures=False)
+    assert ls.summary["executive"]["routing"] == "in-process" and ls.summary["scenario"]["mode"] == "lockstep"
+    a, b = surface_commands(off.mcap_path), surface_commands(ls.mcap_path)
+    assert len(b) == 3000 and [v for _, v in a] == [v for _, v in b]
+    topics = {m.topic for m in iter_decoded(ls.mcap_path, "/can/")}
+    assert not {"/can/fbw/Clock", "/can/sim/Clock", "/can/fbw/ClockAck", "/can/sim/ClockAck"} & topics
+    assert ls.summary["log"]["status"] == "ok"
+    # the measures from memory are the ones computed from the log read back
+    from vsis_hil.bench.metrics import compute_metrics
+    from vsis_hil.bench.world import build_world, stick_feels
+    from vsis_hil.mcaplog.reader import McapLog
+
+    cfg = cfg_with(mode="lockstep")
+    t0 = int(McapLog(ls.mcap_path).metadata()["run"]["t0_ns"])
+    series, events, _ = series_from_mcap([ls.mcap_path], t0_ns=t0)
+    feel = stick_feels(cfg)
+    u = build_world(cfg).trim.inputs
+    again = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad,
+                            trim_da_rad=u.da_rad, roc_offset_m_s=cfg.condition.roc_m_s,
+                            stick_travel=(feel[0].travel, feel[1].travel))
+    assert json.loads(json.dumps(again, default=float)) == json.loads(json.dumps(ls.summary["metrics"], default=float))
+    assert [e["reason"] for e in ls.summary["metrics"]["interlock_events"]] == ["ARMED", "ENGAGED"]

@@ -62,18 +62,24 @@ def test_every_sent_frame_is_in_the_log(tmp_path, mode, placement):
     # the 1 kHz messages: once per tick, every tick
     assert sent["fbw"]["SurfaceCmd"] == n_ticks
     assert sent["sim"]["SensorRates"] == n_ticks
-    if mode == "lockstep":
+    if mode == "lockstep" and placement == "threads":
         assert sent["fbw"]["Clock"] == n_ticks + 1  # and the stop frame
         assert sent["fbw"]["ClockAck"] == 6 * n_ticks
+    else:  # every node stepped in this process: no clock protocol on its private buses
+        assert "Clock" not in sent["fbw"] and "ClockAck" not in sent["fbw"]
 
 
-def test_lockstep_frames_carry_their_send_tick(tmp_path):
-    cfg = load_config(overrides=merge(SHORT, {"deployment": {"mode": "lockstep"}}))
+@pytest.mark.parametrize("placement", ["executive", "threads"])
+def test_lockstep_frames_carry_their_send_tick(tmp_path, placement):
+    cfg = load_config(overrides=merge(SHORT, {"deployment": {"mode": "lockstep", "placement": placement}}))
     res = run_bench(cfg, tmp_path, figures=False)
     t0 = int(read_metadata(res.mcap_path)["run"]["t0_ns"])
     log = McapLog(res.mcap_path)
     cmd = np.array([m.log_time_ns for m in log.messages(topics=["/can/fbw/SurfaceCmd"])])
-    assert np.all(np.diff(cmd) == 1_000_000)  # exactly one per 1 ms tick, none bunched
+    assert len(cmd) == round(cfg.scenario.duration_s / cfg.control.dt_s) and cmd[0] == t0
+    assert np.all(np.diff(cmd) == 1_000_000)  # one per 1 ms tick, none bunched
+    if placement == "executive":
+        return
     clocks = [(m.log_time_ns, m.data["tick"]) for m in log.messages(topics=["/can/sim/Clock"])]
     for t, tick in clocks[:-1]:
         assert t == t0 + tick * 1_000_000

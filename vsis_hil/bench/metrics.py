@@ -36,38 +36,63 @@ def series_from_mcap(paths: Iterable[str], t0_ns: int | None = None) -> tuple[di
     from vsis_hil.mcaplog.reader import McapLog
 
     paths = list(paths)
-    rows: dict[str, list[tuple[int, dict]]] = defaultdict(list)
-    events: list[dict] = []
+    tee = SeriesTee()
     for p in paths:
         log = McapLog(p)
-        for m in log.messages(topic_prefix="/"):
-            if m.topic in DIAG_TOPICS:
-                rows[m.topic].append((m.log_time_ns, m.data))
-            elif m.topic.startswith("/events/"):
-                rec = dict(m.data)
-                rec.setdefault("event", rec.get("name"))
-                events.append({"topic": m.topic, "log_time_ns": m.log_time_ns, **rec})
-    if not rows.get("/diag/servo"):
+        # only the diagnostics and events are read: the chunks' indexes skip every frame record
+        for m in log.messages(where=lambda t: t in DIAG_TOPICS or t.startswith("/events/")):
+            tee(m.topic, m.data, m.log_time_ns)
+    if not tee.rows.get("/diag/servo"):
         # the servos ran outside the bench (a servo box, deployment.external): what they report on
         # the bus stands in for their diagnostics
         bus_rows = _servo_rows_from_bus(paths)
         if bus_rows:
-            rows["/diag/servo"] = bus_rows
-    if t0_ns is None:
-        firsts = [r[0][0] for r in rows.values() if r]
-        t0_ns = min(firsts) if firsts else 0
-    series = {}
-    for topic, recs in rows.items():
-        recs.sort(key=lambda r: r[0])
-        keys = recs[0][1].keys()
-        s = {"t_s": np.array([(t - t0_ns) / 1e9 for t, _ in recs])}
-        for k in keys:
-            s[k] = np.array([float(d.get(k, math.nan)) if d.get(k) is not None else math.nan for _, d in recs])
-        series[topic] = s
-    events.sort(key=lambda e: e["log_time_ns"])
-    for e in events:
-        e["t_s"] = (e["log_time_ns"] - t0_ns) / 1e9
-    return series, events, t0_ns
+            tee.rows["/diag/servo"] = bus_rows
+    return tee.series(t0_ns)
+
+
+class SeriesTee:
+    """The diagnostic rows and events of a run as they are logged (``tee(topic, data, log_time_ns)``,
+    beside the log's own record), so a run in this process can compute its measures without
+    reading them back from its log; :func:`series_from_mcap` fills one from the log."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[tuple[int, dict]]] = defaultdict(list)
+        self.events: list[dict] = []
+
+    def __call__(self, topic: str, data: dict, log_time_ns: int) -> None:
+        if topic in DIAG_TOPICS:
+            self.rows[topic].append((log_time_ns, data))
+        elif topic.startswith("/events/"):
+            rec = dict(data)
+            rec.setdefault("event", rec.get("name"))
+            self.events.append({"topic": topic, "log_time_ns": log_time_ns, **rec})
+
+    def series(self, t0_ns: int | None = None) -> tuple[dict, list, int]:
+        """``(series, events, t0_ns)``: per topic its fields as float arrays (a missing or None
+        value NaN) and ``t_s`` from ``t0_ns`` (default: the first row's time); the events in log
+        time order, each with its ``t_s``."""
+        rows = self.rows
+        if t0_ns is None:
+            firsts = [min(t for t, _ in r) for r in rows.values() if r]
+            t0_ns = min(firsts) if firsts else 0
+        series = {}
+        for topic, recs in rows.items():
+            if not recs:
+                continue
+            recs.sort(key=lambda r: r[0])
+            keys = list(recs[0][1].keys())
+            t = np.array([r[0] for r in recs], dtype=np.int64)
+            s = {"t_s": (t - t0_ns) / 1e9}
+            # one table per topic: None (and a field a row lacks) reads as NaN
+            table = np.array([[d.get(k) for k in keys] for _, d in recs], dtype=float).reshape(len(recs), len(keys))
+            for j, k in enumerate(keys):
+                s[k] = table[:, j].copy()
+            series[topic] = s
+        events = sorted((dict(e) for e in self.events), key=lambda e: e["log_time_ns"])
+        for e in events:
+            e["t_s"] = (e["log_time_ns"] - t0_ns) / 1e9
+        return series, events, t0_ns
 
 
 #: servo diagnostics and the bus signals that carry them: (topic, signal) per diagnostics field

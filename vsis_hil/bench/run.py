@@ -3,7 +3,9 @@
 Three time modes (DESIGN 4) over one code path for the node logic:
 
 - ``offline``: every node in this process, messages routed directly at a fixed 1 ms step;
-- ``lockstep``: every node on the buses, advanced tick by tick by the clock frame;
+- ``lockstep``: every node on the buses, advanced tick by tick by the clock frame (on the
+  executive with only the run's private buses, routed in this process tick by tick instead: the
+  same frames without the clock's);
 - ``realtime``: every node on the buses, each on its own 1 ms loop of the wall clock.
 
 Node placement: ``executive`` (the embedded default: every node on one thread of this process, on
@@ -29,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from vsis_hil.bench.metrics import aligned, compute_metrics, series_from_mcap
+from vsis_hil.bench.metrics import SeriesTee, aligned, compute_metrics, series_from_mcap
 from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics, stick_feels
 from vsis_hil.config import BenchConfig, effective_config
 from vsis_hil.errors import NodeError
@@ -214,7 +216,10 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     t0_ns = time.time_ns()
     mcap_path = out / "run.mcap"
     n_ticks = world.n_ticks
-    sim = {"tick": 0}
+    # a run whose every node steps in this process keeps its diagnostics in memory for the
+    # measures as well (reading them back from a 60 s log took ~5 s)
+    tee = SeriesTee() if mode == "offline" or (mode == "lockstep" and _in_process_only(cfg)) else None
+    sim = {"tick": 0, "tee": tee}
     bar = _Progress(cfg.scenario.duration_s, progress, f"{mode} {cfg.scenario.model}")
     wall0 = time.perf_counter()
     node_summaries: dict[str, Any] = {}
@@ -253,7 +258,10 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     if log_summary["status"] != "ok":
         print(f"warning: the log is incomplete: {log_summary['status']}", file=sys.stderr)
     # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
-    series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
+    if tee is not None and tee.rows.get("/diag/servo"):
+        series, events, _ = tee.series(t0_ns)
+    else:
+        series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
     u = world.trim.inputs
     roc0 = cfg.condition.roc_m_s
     feel = stick_feels(cfg)
@@ -312,41 +320,56 @@ def _json_default(o):
 
 # -- offline -------------------------------------------------------------------------------------------
 
-def _run_offline(world, log, sim, n_ticks, bar, t0_ns) -> dict:
+def _run_offline(world, log, sim, n_ticks, bar, t0_ns, mode: str = "offline") -> dict:
+    """Every node stepped and routed in this process (:class:`OfflineRouter`). Also lock-step when
+    no bus is reachable from outside the process (``mode="lockstep"``): the nodes see the same
+    frames tick by tick as over the clock protocol, without the Clock and ClockAck frames that
+    exist to keep other processes in step, optionally held to ``deployment.pace``."""
     cfg = world.cfg
     dt = cfg.control.dt_s
     dt_ns = round(dt * 1e9)
     logics = list(make_logics(world).values())
     rec = log.recorder()
+    pacer = Pacer(dt, cfg.deployment.pace) if mode == "lockstep" and cfg.deployment.pace > 0 else None
 
     def log_ns(tick: int) -> int:
         return t0_ns + tick * dt_ns
 
+    tee = sim.get("tee")
+
     def diag(topic: str, data: dict, tick: int) -> None:
         rec.record(topic, data, t0_ns + tick * dt_ns)
+        if tee is not None:
+            tee(topic, data, t0_ns + tick * dt_ns)
 
-    quantise = cfg.deployment.quantise_offline
+    quantise = cfg.deployment.quantise_offline or mode == "lockstep"
     if cfg.logging.raw_frames and not quantise:  # unquantised values, each frame also encoded for the log
         bus_i = rec.bus_index
 
         def frame_sink(bus: str, frame_id: int, data: bytes, tick: int) -> None:
             rec.frame(bus_i[bus], frame_id, data, tick, t0_ns + tick * dt_ns)
 
-        router = OfflineRouter(world.protocol, logics, quantise=False, frame_sink=frame_sink, log=diag, dt_s=dt)
+        router = OfflineRouter(world.protocol, logics, quantise=False, frame_sink=frame_sink, log=diag, dt_s=dt,
+                               mode=mode)
     elif cfg.logging.raw_frames:
-        router = OfflineRouter(world.protocol, logics, recorder=rec, log_ns=log_ns, log=diag, dt_s=dt)
+        router = OfflineRouter(world.protocol, logics, recorder=rec, log_ns=log_ns, log=diag, dt_s=dt, mode=mode)
     else:
-        router = OfflineRouter(world.protocol, logics, quantise=quantise, log=diag, dt_s=dt)
+        router = OfflineRouter(world.protocol, logics, quantise=quantise, log=diag, dt_s=dt, mode=mode)
 
     def step_progress(tick: int) -> None:
         sim["tick"] = tick
         rec.poll()
         if tick % 500 == 0:
             bar(tick * dt)
+        if pacer is not None:
+            pacer(tick)
 
     router.run(n_ticks, progress=step_progress)
     # offline the router is the bus: each node's "tx" is what it handed on
-    return router.finish()
+    out = router.finish()
+    if mode == "lockstep":
+        out["executive"] = {"routing": "in-process"}
+    return out
 
 
 def _external_ids(cfg: BenchConfig, protocol) -> dict[str, set[int]]:
@@ -475,6 +498,8 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     mode = cfg.deployment.mode
     if mode == "realtime" and cfg.deployment.placement == "executive":
         return _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns)
+    if mode == "lockstep" and _in_process_only(cfg):
+        return _run_offline(world, log, sim, n_ticks, bar, t0_ns, mode="lockstep")
     buses_cfg = _private_buses(cfg.buses, uuid.uuid4().hex[:8])
     external = set(cfg.deployment.external)
     logics = {n: lg for n, lg in make_logics(world).items() if n not in external}

@@ -19,7 +19,7 @@ import io
 import struct
 import zlib
 from dataclasses import dataclass, field
-from typing import IO, Any, Iterable, Iterator
+from typing import IO, Any, Callable, Iterable, Iterator
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
@@ -269,10 +269,10 @@ class McapLog:
                 except (McapError, struct.error, ValueError) as err:
                     raise InputFileError(f"{self.path}: corrupt record: {err}") from err
 
-    def messages(self, topic_prefix: str = "", topics: Iterable[str] | None = None
-                 ) -> Iterator[LogMessage]:
+    def messages(self, topic_prefix: str = "", topics: Iterable[str] | None = None,
+                 where: Callable[[str], bool] | None = None) -> Iterator[LogMessage]:
         """Messages in file order whose topic starts with ``topic_prefix`` (and, if given, is
-        one of ``topics``).
+        one of ``topics`` and passes ``where``).
 
         Chunks are opened here rather than by the stream reader, and only the messages of the
         wanted channels are unpacked: a bench log is mostly frame records, and a reader after
@@ -285,7 +285,8 @@ class McapLog:
 
         def channel(record: Channel) -> None:
             channels[record.id] = (record.topic, schema_names.get(record.schema_id, ""))
-            keep[record.id] = record.topic.startswith(topic_prefix) and (wanted is None or record.topic in wanted)
+            keep[record.id] = (record.topic.startswith(topic_prefix) and (wanted is None or record.topic in wanted)
+                               and (where is None or bool(where(record.topic))))
 
         # a summary that repeats every schema and channel (mcap's default) makes them known up
         # front: a chunk whose indexes name no wanted channel is then skipped without being opened
