@@ -188,4 +188,4 @@ def test_short_lockstep_bench_run_equals_offline(bus_interface, bus_channels, pl
     assert [e["reason"] for e in events] == ["ARMED", "ENGAGED"]
     for name, node in bus.summary["nodes"].items():
         assert node["rx"]["e2e_errors"] == 0, name
-        assert node["send_errors"] == 0, name
+        assert node.get("send_errors", 0) == 0, name  # (none sent on a bus when routed in-process)

@@ -84,7 +84,8 @@ def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, 
     for axrow in axes:
         for ax in axrow:
             ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    # fixed margins: tight_layout measured every tick label of the ten axes (~1.5 s of a 60 s run's 3.6 s figure)
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.045, top=0.95, hspace=0.22, wspace=0.2)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
