@@ -52,12 +52,16 @@ def test_hil_preset_servo_box_in_its_own_process(tmp_path):
     assert reasons and reasons[0] == "ARMED", reasons
     assert s["executive"]["timing"]["loops"] > 0 and s["executive"]["scheduler"]
     # the executive routes its own nodes' frames and bridges them to the buses: everything it sent
-    # went out, its own datagrams looped back by the group were recognised, the servo's came in
+    # that a node outside reads went out (the preset's bus_publish: receivers keeps the sensor
+    # frames only the controller reads in the process), the servo's came in
     ex = s["executive"]
     assert ex["routing"] == "in-process, bridged to the buses"
     br = ex["bridge"]
-    sent = sum(n for b in log["sent_frames"].values() for n in b.values())
-    assert br["tx"]["fbw"]["frames"] + br["tx"]["sim"]["frames"] == sent
+    private = ("SensorRates", "SensorAngAccel", "SensorAttitude", "SensorAirData", "SensorLoadFactor")
+    public = sum(n for b in log["sent_frames"].values() for m, n in b.items() if m not in private)
+    assert all(log["sent_frames"]["sim"][m] > 0 for m in private)
+    assert br["tx"]["fbw"]["frames"] + br["tx"]["sim"]["frames"] == public
     assert br["tx"]["fbw"]["send_errors"] == br["tx"]["sim"]["send_errors"] == 0
-    assert br["rx"]["fbw"]["echoes"] > 0 and br["rx"]["fbw"]["own_ids"] == 0 and br["rx"]["fbw"]["malformed"] == 0
+    # the bridge's own datagrams are filtered out at its socket: no echo, no own id read back
+    assert br["rx"]["fbw"]["echoes"] == 0 and br["rx"]["fbw"]["own_ids"] == 0 and br["rx"]["fbw"]["malformed"] == 0
     assert br["rx"]["fbw"]["delivered"] > 0.25 * n_ticks

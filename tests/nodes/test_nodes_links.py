@@ -70,8 +70,8 @@ def test_udp_multicast_link_speaks_python_cans_datagrams():
         got = other.recv(timeout=2.0)
         assert got is not None and (got.arbitration_id, bytes(got.data), got.is_extended_id) == \
             (0x040, bytes([1, 2, 3, 4, 5, 6, 7, 8]), False)
-        # the group loops the datagram back to the sender's socket: recognised, not a frame
-        assert _recv(link) is ECHO
+        # the link sends from a socket of its own, which the bus's socket filters out: no echo
+        assert _recv(link, timeout=0.3) is None
         other.send(can.Message(arbitration_id=0x123, data=b"\x09\x08", is_extended_id=False))
         assert _recv(link) == (0x123, b"\x09\x08", 0)
         other.send(can.Message(arbitration_id=0x40, data=bytes(8), is_extended_id=True))
@@ -86,6 +86,32 @@ def test_udp_multicast_link_speaks_python_cans_datagrams():
         assert link.malformed == 1
     finally:
         link.close()
+        mine.shutdown()
+        other.shutdown()
+
+
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_udp_multicast_link_without_its_own_sender_recognises_its_echoes():
+    """Sending on the bus's own socket (IPv6 groups, no socket filters): the group loops each
+    datagram back, recognised as the link's echo and not taken for a frame."""
+    from vsis_hil.nodes.bridge import _UdpMulticastLink
+
+    group, port = "239.74.163.32", 43532
+    mine = can.Bus(interface="udp_multicast", channel=group, port=port)
+    other = can.Bus(interface="udp_multicast", channel=group, port=port)
+    try:
+        link = _UdpMulticastLink(mine, own_sender=False)
+        link.send(0x041, b"\x01\x02")
+        assert _recv(link) is ECHO
+        assert other.recv(timeout=2.0).arbitration_id == 0x041
+        link.close()
+        # a link with its own sender: python-can's sends on the bus's socket still come back
+        theirs = raw_link(mine)
+        mine.send(can.Message(arbitration_id=0x042, data=b"\x03", is_extended_id=False))
+        assert _recv(theirs) == (0x042, b"\x03", 0)
+        theirs.close()
+    finally:
         mine.shutdown()
         other.shutdown()
 

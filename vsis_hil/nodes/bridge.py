@@ -493,14 +493,53 @@ class DatagramPacker:
         return None
 
 
+#: classic BPF: a socket filter dropping UDP datagrams from one source port (``k`` of the second
+#: instruction); a UDP socket's filter sees the datagram from its UDP header on
+_DROP_PORT = ((0x28, 0, 0, 0),            # ldh [0]: the source port
+              (0x15, 0, 1, 0),            # jeq #port: next, else skip one
+              (0x06, 0, 0, 0),            # ret #0: drop
+              (0x06, 0, 0, 0xFFFF))       # ret #65535: keep the whole datagram
+_SO_ATTACH_FILTER, _SO_DETACH_FILTER = 26, 27
+
+
+def _own_sender(rx, dest):
+    """A socket of its own for a link's sends, and the receive socket ``rx`` told by a filter to
+    drop what it sends: the group then no longer loops the link's own datagrams back to it (they
+    cost a receive call and a lookup each), while every other member still gets them. None where
+    that cannot be set up (IPv6 groups, a kernel without socket filters): the link then sends on
+    ``rx`` and recognises its echoes instead."""
+    import ctypes
+    import socket
+
+    if rx.family != socket.AF_INET:
+        return None
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL,
+                      rx.getsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL))
+        tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+        tx.bind(("", 0))
+        tx.connect(dest[:2])
+        port = tx.getsockname()[1]
+        prog = [(c, jt, jf, port if i == 1 else k) for i, (c, jt, jf, k) in enumerate(_DROP_PORT)]
+        code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *ins) for ins in prog))
+        rx.setsockopt(socket.SOL_SOCKET, _SO_ATTACH_FILTER, struct.pack("HL", len(prog), ctypes.addressof(code)))
+    except OSError:
+        tx.close()
+        return None
+    return tx
+
+
 class _UdpMulticastLink:
     """python-can's ``udp_multicast``: its socket (a duplicate of the descriptor) and its wire
     format (one msgpack map per frame, :func:`can.interfaces.udp_multicast.utils.pack_message`'s
     keys), non-blocking reads. The group loops every datagram back to its sender's socket too:
-    a datagram byte for byte one this link sent (each carries its send time) is reported as
-    :data:`ECHO` and not parsed; one that is not a frame is counted in ``malformed``."""
+    the link sends from a socket of its own whose datagrams a filter on the bus's socket drops
+    (:func:`_own_sender`; ``own_sender=False``, or where no filter can be set, it sends on the
+    bus's socket and reports a datagram byte for byte one it sent, each carrying its send time,
+    as :data:`ECHO`, unparsed). A datagram that is not a frame is counted in ``malformed``."""
 
-    def __init__(self, bus) -> None:
+    def __init__(self, bus, *, own_sender: bool = True) -> None:
         import collections
         import socket
 
@@ -513,11 +552,24 @@ class _UdpMulticastLink:
         self._max = bus._multicast.max_buffer
         self._dontwait = socket.MSG_DONTWAIT
         self._datagram = DatagramPacker()
+        self._tx = _own_sender(self.sock, self._dest) if own_sender else None
+        if self._tx is not None:
+            self.send = self._send_own
         self._unpack = msgpack.unpackb
         self._sent: dict[bytes, int] = {}
         self._order: collections.deque = collections.deque()
         self._keep = 4096
         self.malformed = 0
+
+    def _send_own(self, frame_id: int, data: bytes) -> int:
+        """:meth:`send` from the link's own socket (no echo to keep track of)."""
+        try:
+            self._tx.send(self._datagram(frame_id, data, time.time()))
+        except OSError as err:
+            import can
+
+            raise can.CanOperationError(f"failed to send via socket: {err}") from err
+        return 0
 
     def send(self, frame_id: int, data: bytes) -> int:
         raw = self._datagram(frame_id, data, time.time())
@@ -573,6 +625,14 @@ class _UdpMulticastLink:
             return fid, data, kind
 
     def close(self) -> None:
+        if self._tx is not None:
+            import socket
+
+            self._tx.close()
+            try:  # the bus's socket outlives the link: its filter must not drop a later owner of the port
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_DETACH_FILTER, 0)
+            except OSError:
+                pass
         self.sock.close()
 
 
