@@ -549,6 +549,8 @@ class StickObservation:
     roc_error_m_s: float = 0.0
     roc_command_m_s: float = 0.0
     phi_error_rad: float = 0.0
+    #: the bank angle the task commands (the roll axis's command shaping starts from it)
+    phi_command_rad: float = 0.0
     task_active: bool = False
 
 
@@ -606,7 +608,7 @@ class StickSource:
             self.pilot.reset()
             self.pilot_output = (0.0, 0.0)
             return 0.0, 0.0, hands
-        out = self.pilot.step(obs.roc_error_m_s, obs.phi_error_rad, obs.roc_command_m_s)
+        out = self.pilot.step(obs.roc_error_m_s, obs.phi_error_rad, obs.roc_command_m_s, obs.phi_command_rad)
         fq, fr = float(out[0, 0]), float(out[1, 0])
         self.pilot_output = (fq, fr)
         feel_q, feel_r = self.feel

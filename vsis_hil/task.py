@@ -1,13 +1,17 @@
-"""The paper's evaluation task and its dependent measures (DESIGN 3).
+"""The paper's evaluation tasks and their dependent measures (DESIGN 3).
 
-Task: rate of climb +/-1000 ft/min, switching between climb and descent every 10 s; performance
-band +/-10 % of the commanded rate. Measures: performance ratio (fraction of task time inside the
-band), control activity (variance of the pitch stick), saturation-flag and combined-flag durations
-(longest continuous and total), achieved vs requested surface increments, tracking error.
+Pitch task (``kind: roc``, the paper's): rate of climb +/-1000 ft/min, switching between climb and
+descent every 10 s; performance band +/-10 % of the commanded rate. Roll task (``kind: bank``, the
+flight tests' bank captures): bank angle +/-``bank_deg`` (first to the right), reversing every
+``switch_s``, performance band +/-``bank_band_deg``, the rate of climb held at the trim's meanwhile.
+Measures: performance ratio (fraction of task time inside the band), control activity (variance of
+the stick), saturation-flag and combined-flag durations (longest continuous and total), achieved vs
+requested surface increments, tracking error.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,20 +23,36 @@ FT_MIN_TO_M_S = 0.3048 / 60.0
 class RocTaskParams:
     """Rate-of-climb task."""
 
-    kind: str = field(default="roc", metadata={"choices": ("roc", "none"), "doc": "roc: the paper's task; none: no task"})
+    kind: str = field(default="roc", metadata={
+        "choices": ("roc", "bank", "none"),
+        "doc": "roc: the paper's rate-of-climb task; bank: bank-angle captures (the roll task, rate of climb "
+               "held); none: no task"})
     start_s: float = field(default=5.0, metadata={"ge": 0, "unit": "s", "doc": "task start (after the engage sequence)"})
     roc_ft_min: float = field(default=1000.0, metadata={"gt": 0, "unit": "ft/min"})
     switch_s: float = field(default=10.0, metadata={"gt": 0, "unit": "s", "doc": "climb/descent switch period"})
     band_frac: float = field(default=0.10, metadata={"gt": 0, "lt": 1, "doc": "performance band, fraction of the commanded rate"})
     first: str = field(default="climb", metadata={"choices": ("climb", "descent")})
+    bank_deg: float = field(default=30.0, metadata={
+        "gt": 0, "le": 60, "unit": "deg", "doc": "bank task: the bank angle captured, alternately right and left"})
+    bank_band_deg: float = field(default=5.0, metadata={
+        "gt": 0, "le": 30, "unit": "deg", "doc": "bank task: performance band about the commanded bank"})
+
+    def _sign(self, t_s: float) -> float:
+        n = int((t_s - self.start_s) // self.switch_s)
+        return 1.0 if (n % 2 == 0) == (self.first == "climb") else -1.0
 
     def command_m_s(self, t_s: float) -> float:
-        """Commanded rate of climb at ``t_s`` (0 before the task starts)."""
-        if self.kind == "none" or t_s < self.start_s:
+        """Commanded rate of climb at ``t_s`` (0 before the task starts and in the bank task)."""
+        if self.kind != "roc" or t_s < self.start_s:
             return 0.0
-        n = int((t_s - self.start_s) // self.switch_s)
-        sign = 1.0 if (n % 2 == 0) == (self.first == "climb") else -1.0
-        return sign * self.roc_ft_min * FT_MIN_TO_M_S
+        return self._sign(t_s) * self.roc_ft_min * FT_MIN_TO_M_S
+
+    def bank_command_rad(self, t_s: float) -> float:
+        """Commanded bank angle at ``t_s`` (0 before the task starts and in the rate-of-climb task);
+        ``first: climb`` banks right first."""
+        if self.kind != "bank" or t_s < self.start_s:
+            return 0.0
+        return self._sign(t_s) * math.radians(self.bank_deg)
 
     def active(self, t_s: float) -> bool:
         return self.kind != "none" and t_s >= self.start_s

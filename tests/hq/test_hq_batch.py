@@ -102,7 +102,8 @@ def test_batch_law_equals_the_scalar_law():
 @pytest.fixture(scope="module")
 def bench_vs_batch(tmp_path_factory):
     cfgs = [_cfg(r) for r in RUNS]
-    batch = run_batch(cfgs, record=("de_cmd_rad", "da_cmd_rad", "roc_m_s", "de_saturated"), record_every=10)
+    batch = run_batch(cfgs, record=("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad", "roc_m_s", "de_saturated"),
+                      record_every=10)
     bench = []
     for i, r in enumerate(RUNS):
         cfg = _cfg(r, deployment={"mode": "offline", "quantise_offline": False}, logging={"raw_frames": False})
@@ -114,15 +115,19 @@ def bench_vs_batch(tmp_path_factory):
 
 @pytest.mark.slow  # three offline benches beside the batch (about 6 s)
 def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
-    """Same scenario, N = 3: surface commands within 1e-9 rad, rate of climb within 1e-6 of its range,
-    the servo model's saturation flag sample for sample; the weak servo does saturate."""
+    """Same scenario (the default preset: three servo axes), N = 3: surface commands within 1e-9 rad,
+    rate of climb within 1e-6 of its range, the servo model's saturation flag sample for sample; the
+    weak servo does saturate; the rudder is commanded (the sideslip controller acts)."""
     batch, bench = bench_vs_batch
+    assert all(w.cfg.rudder_servo for w in batch.worlds)
     for i, (metrics, series) in enumerate(bench):
         ct, pt, sv = series["/diag/controller"], series["/plant/truth"], series["/diag/servo"]
         n = len(ct["de_cmd_rad"])
         assert n == batch.records["de_cmd_rad"].shape[0] == 300
         np.testing.assert_allclose(batch.records["de_cmd_rad"][:, i], ct["de_cmd_rad"], rtol=0, atol=1e-9)
         np.testing.assert_allclose(batch.records["da_cmd_rad"][:, i], ct["da_cmd_rad"], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.records["dr_cmd_rad"][:, i], ct["dr_cmd_rad"], rtol=0, atol=1e-9)
+        assert np.ptp(ct["dr_cmd_rad"]) > 1e-6
         roc_range = np.ptp(pt["roc_m_s"])
         np.testing.assert_allclose(batch.records["roc_m_s"][:, i], pt["roc_m_s"], rtol=0, atol=1e-6 * roc_range)
         np.testing.assert_array_equal(batch.records["de_saturated"][:, i], sv["de_saturated"])
@@ -149,6 +154,33 @@ def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
 def test_batch_refuses_what_it_does_not_model(extra, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         BatchBench([_cfg(extra)])
+
+
+@pytest.mark.slow  # one offline bench beside the batch (about 3 s)
+def test_two_axis_batch_agrees_with_the_offline_bench(tmp_path):
+    """The elevator + aileron preset (no rudder servo): the batch and the bench agree as with three
+    axes, and the rudder stays at its trim."""
+    from vsis_hil.schema import merge
+
+    over = merge(SHORT, RUNS[1])
+    cfg = load_config("two_axis", overrides=over)
+    assert not cfg.rudder_servo
+    batch = run_batch([cfg], record=("de_cmd_rad", "da_cmd_rad", "dr_rad"), record_every=10)
+    bcfg = load_config("two_axis", overrides=merge(over, {"deployment": {"mode": "offline", "quantise_offline": False},
+                                                           "logging": {"raw_frames": False}}))
+    res = run_bench(bcfg, tmp_path, figures=False)
+    series, _, _ = series_from_mcap([res.mcap_path], t0_ns=None)
+    ct = series["/diag/controller"]
+    np.testing.assert_allclose(batch.records["de_cmd_rad"][:, 0], ct["de_cmd_rad"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(batch.records["da_cmd_rad"][:, 0], ct["da_cmd_rad"], rtol=0, atol=1e-9)
+    assert np.ptp(batch.records["dr_rad"][:, 0]) == 0.0
+    assert "rudder" not in batch.metrics[0]["saturation"] and "/diag/servo" in series
+    assert "dr_surface_rad" not in series["/diag/servo"]
+
+
+def test_batch_refuses_mixed_servo_axes():
+    with pytest.raises(ConfigError, match=r"servo\.rudder: run 1: expected the same servo axes"):
+        BatchBench([_cfg({}), _cfg({"servo": {"rudder": None}})])
 
 
 def test_batch_refuses_mixed_time_lines():

@@ -169,8 +169,11 @@ def cmd_bench(args) -> CommandResult:
     if "error" in m:
         from vsis_hil.errors import NodeError
         raise NodeError(f"run gave no measures ({m['error']}); outputs in {res.out_dir}")
-    rows = [["performance ratio", m.get("performance_ratio")],
-            ["pitch control activity [deg^2]", m.get("pitch_control_activity_deg2")],
+    task = m.get("task", {})
+    band = {"roc": "rate of climb", "bank": "bank"}.get(task.get("kind"), "-")
+    rows = [[f"performance ratio ({band} in band, task time)", m.get("performance_ratio")],
+            ["pitch / roll control activity [deg^2] (task time)",
+             f"{_num(m.get('pitch_control_activity_deg2'))} / {_num(m.get('roll_control_activity_deg2'))}"],
             ["elevator saturation max / total [s]",
              f"{m['saturation']['elevator']['max_continuous_s']:.2f} / {m['saturation']['elevator']['total_s']:.2f}"],
             ["elevator combined flag max / total [s]",
@@ -182,6 +185,13 @@ def cmd_bench(args) -> CommandResult:
             ["aileron increment achieved / requested [deg]",
              f"{m['increment']['aileron']['max_achieved_deg']:.2f} / {m['increment']['aileron']['max_requested_deg']:.2f}"],
             ["pitch tracking NRMS", m["tracking"]["pitch"]["nrms"]],
+            ["pitch / roll attitude error RMS [deg]",
+             f"{_num(m['tracking']['pitch'].get('attitude_rms_deg'))} / {_num(m['tracking']['roll'].get('attitude_rms_deg'))}"],
+            *([["rudder saturation max / total [s]",
+                f"{m['saturation']['rudder']['max_continuous_s']:.2f} / {m['saturation']['rudder']['total_s']:.2f}"],
+               ["rudder increment achieved [deg], max sideslip [deg]",
+                f"{_num(m['increment'].get('rudder', {}).get('max_achieved_deg'))}, {_num(m.get('max_beta_deg'))}"]]
+              if "rudder" in m["saturation"] else []),
             *_pilot_rows(s.get("pilot"), m.get("stick")),
             ["engaged [s]", m.get("engaged_s")],
             ["interlock events", len(m.get("interlock_events", []))],
@@ -206,6 +216,10 @@ def cmd_bench(args) -> CommandResult:
     files = [f"  {res.mcap_path}", f"  {res.out_dir / 'summary.json'}"] + [f"  {f}" for f in res.figures]
     text = head + "\n" + table(["measure", "value"], rows) + "\noutputs:\n" + "\n".join(files)
     return CommandResult(data=s, text=text)
+
+
+def _num(v, fmt: str = ".3g") -> str:
+    return "-" if v is None else format(v, fmt)
 
 
 def _pilot_rows(pilot, stick) -> list:

@@ -5,15 +5,20 @@ computed on the 100 Hz diagnostic grid the nodes log on (``logging.diag_every_ti
 
 ``summary.json`` keys (units in the names):
 
-- ``performance_ratio``: fraction of task time with the rate of climb inside the band;
-- ``pitch_control_activity_deg2``: variance of the pitch stick during the task;
+- ``performance_ratio``: fraction of task time with the rate of climb (``task.kind: roc``) or the
+  bank angle (``bank``) inside the task's band;
+- ``pitch_control_activity_deg2``, ``roll_control_activity_deg2``: variance of the stick during the task;
 - ``saturation``: per axis ``max_continuous_s`` and ``total_s`` of the servo saturation flag, and the
   same for the ``combined`` flag (saturated while the pilot's requested input opposes the present
   motion: ``u_req * rate < 0``);
 - ``increment``: per axis the largest achieved and requested surface increment from trim, deg;
 - ``stick``: per axis ``at_stop_frac``, the fraction of task time with the stick at a stop, and
   ``max_abs_deg``, its largest deflection;
-- ``tracking``: normalised RMS of (Euler rate - reference rate) per axis while engaged;
+- ``tracking``: per axis while engaged during the task: RMS of (Euler rate - reference rate), its
+  normalised RMS (null while the axis's reference is idle: its RMS rate below
+  :data:`IDLE_REFERENCE_RAD_S`), and the RMS of (attitude - reference attitude) in deg, which keeps
+  its meaning when the reference is idle (a wings-level roll axis);
+- ``time_base``: which time each measure is taken over (task, engaged task, engaged, or the run);
 - ``interlock_events``, ``e2e``: counts and the events themselves;
 - ``realtime``: per node loop jitter, compute time and deadline misses (real-time mode only).
 """
@@ -128,7 +133,7 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
     t = pt["t_s"]
     out = {"t_s": t}
     for k in ("roc_m_s", "theta_rad", "phi_rad", "q_rad_s", "p_rad_s", "r_rad_s", "beta_rad", "alt_m",
-              "tas_m_s", "de_rad", "da_rad", "he_nm", "ha_nm"):
+              "tas_m_s", "de_rad", "da_rad", "dr_rad", "he_nm", "ha_nm"):
         out[k] = _on_grid(pt, k, t)
     for k in ("de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "theta_ref_rad", "phi_ref_rad",
               "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "u_req_q_rad", "u_req_p_rad_s", "stick_pitch_deg",
@@ -136,9 +141,20 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
         out[k] = _on_grid(ct, k, t)
     for k in ("de_current_a", "da_current_a", "de_i_max_a", "da_i_max_a", "de_saturated", "da_saturated",
               "de_headroom_up_rad", "de_headroom_down_rad", "da_headroom_up_rad", "da_headroom_down_rad",
-              "interlock_state"):
+              "interlock_state", "dr_saturated"):
         out[k] = _on_grid(sv, k, t)
     return out
+
+
+#: a reference whose RMS rate is below this is idle (rad/s, 0.5 deg/s): a normalised RMS against it
+#: would divide by the reference's own noise
+IDLE_REFERENCE_RAD_S = math.radians(0.5)
+
+#: the time each measure of the summary is taken over: the task (from ``task.start_s`` to the end),
+#: the engaged part of the task, the engaged time, or the whole run
+TIME_BASE = {"performance_ratio": "task", "pitch_control_activity_deg2": "task",
+             "roll_control_activity_deg2": "task", "stick": "task", "tracking": "engaged task",
+             "increment": "engaged", "saturation": "run", "max_beta_deg": "run"}
 
 
 #: a deflection within this of the travel is at the stop: the stick frame's resolution, deg
@@ -168,9 +184,16 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
     cmd = np.array([task.command_m_s(x) for x in t]) + np.where(active_task, roc_offset_m_s, 0.0)
     engaged = np.nan_to_num(a["servo_active"]) > 0.5
     m: dict[str, Any] = {"duration_s": float(t[-1] - t[0] + dt), "sample_s": dt}
-    m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)
-    stick = a["stick_pitch_deg"][active_task]
-    m["pitch_control_activity_deg2"] = float(np.nanvar(stick)) if stick.size else math.nan
+    if task.kind == "bank":
+        bank_cmd = np.array([task.bank_command_rad(x) for x in t])
+        inside = np.abs(a["phi_rad"] - bank_cmd) <= math.radians(task.bank_band_deg)
+        m["performance_ratio"] = float(inside[active_task].mean()) if active_task.any() else math.nan
+    else:
+        m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)
+    m["task"] = {"kind": task.kind, "time_s": float(active_task.sum() * dt)}
+    for axis in ("pitch", "roll"):
+        stick = a[f"stick_{axis}_deg"][active_task]
+        m[f"{axis}_control_activity_deg2"] = float(np.nanvar(stick)) if stick.size else math.nan
     if stick_travel is not None:
         m["stick"] = {axis: stick_stop_measures(a[f"stick_{axis}_deg"][active_task], travel)
                       for axis, travel in zip(("pitch", "roll"), stick_travel)}
@@ -181,6 +204,11 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
         sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt),
                      "combined_max_continuous_s": longest_run_s(combined, dt),
                      "combined_total_s": float(combined.sum() * dt)}
+    rudder = not np.all(np.isnan(a["dr_saturated"]))
+    if rudder:
+        # the yaw channel has no pilot input (the sideslip controller flies it): no combined flag
+        flag = np.nan_to_num(a["dr_saturated"]) > 0.5
+        sat["rudder"] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt)}
     m["saturation"] = sat
     inc = {}
     for axis, short, trim in (("elevator", "de", trim_de_rad), ("aileron", "da", trim_da_rad)):
@@ -190,21 +218,33 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
                      "max_requested_deg": float(np.degrees(np.nanmax(np.abs(req)))),
                      "achieved_up_deg": float(np.degrees(np.nanmax(ach))),
                      "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+    if rudder and engaged.any():
+        # the rudder's trim is where the run starts (the servo is declutched at the trim)
+        dr = a["dr_rad"]
+        ach = dr[engaged] - dr[0]
+        inc["rudder"] = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach))))}
     m["increment"] = inc
     track = {}
     sel = engaged & active_task
-    for axis, ref, meas in (("pitch", "theta_dot_ref_rad_s", "theta_dot"), ("roll", "phi_dot_ref_rad_s", "phi_dot")):
+    for axis, ref, meas, att, att_ref in (("pitch", "theta_dot_ref_rad_s", "theta_dot", "theta_rad", "theta_ref_rad"),
+                                          ("roll", "phi_dot_ref_rad_s", "phi_dot", "phi_rad", "phi_ref_rad")):
         if meas == "theta_dot":
             rate = a["q_rad_s"] * np.cos(a["phi_rad"]) - a["r_rad_s"] * np.sin(a["phi_rad"])
         else:
             rate = a["p_rad_s"] + np.tan(a["theta_rad"]) * (a["q_rad_s"] * np.sin(a["phi_rad"])
                                                           + a["r_rad_s"] * np.cos(a["phi_rad"]))
         if sel.sum() > 10:
-            track[axis] = {"nrms": normalised_rms(rate[sel] - a[ref][sel], a[ref][sel]),
-                           "rms_rad_s": float(np.sqrt(np.nanmean((rate[sel] - a[ref][sel]) ** 2)))}
+            ref_rms = float(np.sqrt(np.nanmean(a[ref][sel] ** 2)))
+            idle = not ref_rms >= IDLE_REFERENCE_RAD_S
+            track[axis] = {"nrms": math.nan if idle else normalised_rms(rate[sel] - a[ref][sel], a[ref][sel]),
+                           "rms_rad_s": float(np.sqrt(np.nanmean((rate[sel] - a[ref][sel]) ** 2))),
+                           "reference_rms_rad_s": ref_rms, "reference_idle": idle,
+                           "attitude_rms_deg": float(np.degrees(np.sqrt(np.nanmean((a[att][sel] - a[att_ref][sel]) ** 2))))}
         else:
-            track[axis] = {"nrms": math.nan, "rms_rad_s": math.nan}
+            track[axis] = {"nrms": math.nan, "rms_rad_s": math.nan, "reference_rms_rad_s": math.nan,
+                           "reference_idle": None, "attitude_rms_deg": math.nan}
     m["tracking"] = track
+    m["time_base"] = dict(TIME_BASE)
     m["engaged_s"] = float(engaged.sum() * dt)
     m["max_beta_deg"] = float(np.degrees(np.nanmax(np.abs(a["beta_rad"]))))
     il = [e for e in events if e.get("event") == "interlock"]

@@ -1,5 +1,5 @@
 # vsis-hil exact-following preset: the default scenario (4000 m, 110 m/s TAS, CAP 0.9, zeta_q 0.5,
-# FULL, 60 s) with the law tuned to give the pilot the requested CAP and damping rather than the
+# FULL, 60 s, rudder servo fitted) with the law tuned to give the pilot the requested CAP and damping rather than the
 # paper's Table 1 gains (the default preset). Table 1's K_theta_ddot = 0.70 feeds forward only 70 %
 # of the reference's acceleration (alone: CAP at 0.72-0.82 of the request), and pseudo-control
 # hedging against the actuator model hedges the cable stretch of the torque-limited servos (about 6
@@ -21,6 +21,8 @@ control:
     cap: 0.9
     zeta_q: 0.5
     pch: false
+servo:
+  rudder: {}
 scenario:
   duration_s: 60.0
   model: FULL

@@ -1,7 +1,8 @@
 """The bench's closed loop for N independent runs at once: the offline batch path (DESIGN 4).
 
 One run is what :func:`vsis_hil.bench.run.run_bench` flies offline without quantisation: the
-6-DOF plant with its sensors, the elevator and aileron servos, the control law, the pilot model
+6-DOF plant with its sensors, the elevator and aileron servos (and the rudder servo when one is
+fitted: the law's 3-axis allocation), the control law, the pilot model
 (or a stick program) and the engage sequence, stepped at 1 kHz. Here N runs share every numpy
 operation (a leading batch axis; the plant's kernels :func:`sim_plant.kernels.batch_full_step`, the servo of
 :mod:`vsis_hil.hq.vservo`, the law of :mod:`vsis_hil.hq.vlaw`), so a grid of settings or flight
@@ -17,7 +18,7 @@ runs once (:mod:`servo_emulator.interlock`) on the crew's schedule, which every 
 whose servo reports a fault latches out as the interlock would latch it.
 
 Scope (checked, :class:`~vsis_hil.errors.ConfigError` otherwise): FULL model, non-linear servo
-model, no rudder servo, no turbulence or wind, no sensor delay, no settings changes during the run,
+model, the same servo axes in every run, no turbulence or wind, no sensor delay, no settings changes during the run,
 the pilot model (remnant included: each run's own seeded generator, as its stick node draws it) or
 an open-loop stick (script, replay, none, or a stick program), and one
 time line (duration, engage schedule, task) for the whole batch. ``tests/hq`` holds a batch against
@@ -53,10 +54,11 @@ from vsis_hil.stick import STICK_LIMIT_DEG, CrossoverPilot, StickFeel, StickObse
 __all__ = ["BatchBench", "BatchResult", "RECORDABLE", "run_batch", "world_key", "build_worlds"]
 
 #: signals :class:`BatchBench` can record (``record=``), each shape (n_records, N)
-RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "theta_rad", "phi_rad", "alt_m", "tas_m_s", "de_rad",
-              "da_rad", "de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "u_req_q_rad", "u_req_p_rad_s",
-              "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "stick_pitch_deg", "stick_roll_deg",
-              "de_saturated", "da_saturated", "de_current_a", "engaged")
+RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "phi_rad", "beta_rad", "alt_m",
+              "tas_m_s", "de_rad", "da_rad", "dr_rad", "de_cmd_rad", "da_cmd_rad", "dr_cmd_rad", "de_req_rad",
+              "da_req_rad", "u_req_q_rad", "u_req_p_rad_s", "theta_dot_ref_rad_s", "phi_dot_ref_rad_s",
+              "stick_pitch_deg", "stick_roll_deg", "de_saturated", "da_saturated", "dr_saturated", "de_current_a",
+              "da_current_a", "de_i_max_a", "da_i_max_a", "engaged")
 
 _SI = {n: i for i, n in enumerate(SENSOR_NAMES)}
 _LP1_IDX = np.array([_SI[n] for n in LP1_CHANNELS])
@@ -138,8 +140,10 @@ def _check_batch(cfgs: Sequence[BenchConfig], have_program: bool) -> None:
                                                 f"model alone), got {c.scenario.model}")
         if c.servo.model != "nonlinear":
             raise ConfigError("servo.model", f"{where}expected 'nonlinear' in the batch path, got {c.servo.model!r}")
-        if c.servo.rudder is not None:
-            raise ConfigError("servo.rudder", f"{where}expected no rudder servo in the batch path, got one")
+        if c.rudder_servo != c0.rudder_servo:
+            raise ConfigError("servo.rudder", f"{where}expected the same servo axes in every run of a batch, got "
+                                              f"{'a' if c.rudder_servo else 'no'} rudder servo and "
+                                              f"{'a' if c0.rudder_servo else 'no'} in run 0")
         if c.plant.turbulence.intensity != "off" or any(c.plant.turbulence.wind_ned_m_s):
             raise ConfigError("plant.turbulence", f"{where}expected no turbulence and no wind in the batch path, got "
                                                   f"{c.plant.turbulence.intensity}, wind {list(c.plant.turbulence.wind_ned_m_s)}")
@@ -251,19 +255,28 @@ class BatchBench:
         for m, names in SENSOR_FRAMES.items():  # the plant node's frames
             lo, hi = _clip_ranges(proto, m, names)
             self.frames.append((*send_schedule(proto, m, dt), np.array([_SI[x] for x in names]), lo, hi))
-        self.loads_lo, self.loads_hi = _clip_ranges(proto, "SurfaceLoads", ("he_nm", "ha_nm"))
+        self.loads_lo, self.loads_hi = _clip_ranges(proto, "SurfaceLoads", ("he_nm", "ha_nm", "hr_nm"))
         self.cmd_lo, self.cmd_hi = _clip_ranges(proto, "SurfaceCmd", ("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad"))
         self.el_lo, self.el_hi = _clip_ranges(proto, "ElevatorServoStatus", ("surface_rad",))
         self.ai_lo, self.ai_hi = _clip_ranges(proto, "AileronServoStatus", ("surface_rad",))
+        self.ru_lo, self.ru_hi = _clip_ranges(proto, "RudderServoStatus", ("surface_rad",))
+        # the rudder servo's status goes out at its own (slower) DBC rate; the controller and the
+        # plant hold the last one they received
+        self.ru_cycle, self.ru_phase = send_schedule(proto, "RudderServoStatus", dt)
         self.stick_cycle, self.stick_phase = send_schedule(proto, "Stick", dt)
         # servos, declutched at the trim (the servo node starts its bank there, no hinge moment)
         self.el = BatchServoAxis([c.servo.elevator for c in cfgs], n, dt, surface_rad=self.trim_de)
         self.ai = BatchServoAxis([c.servo.aileron for c in cfgs], n, dt, surface_rad=self.trim_da)
+        self.rudder = cfgs[0].rudder_servo
+        self.ru = (BatchServoAxis([c.servo.rudder for c in cfgs], n, dt, surface_rad=self.trim_dr)
+                   if self.rudder else None)
         # the law, reset from the controller's first inputs (no frame received yet: the trim)
         coeffs = []
         first = []
         for c, w in zip(cfgs, worlds):
-            control = dataclasses.replace(c.control, indi=dataclasses.replace(c.control.indi, rudder_servo=False))
+            # the law allocates to a rudder only when a rudder servo is fitted (the bench's world does the same)
+            control = dataclasses.replace(c.control, indi=dataclasses.replace(c.control.indi,
+                                                                                rudder_servo=self.rudder))
             coeffs.append(design_coefficients(control, w.trim_info))
             ti = w.trim_info
             first.append(LawInputs(tas_m_s=ti.tas_m_s, ias_m_s=ti.tas_m_s, alt_m=ti.alt_m, theta_rad=ti.theta_rad,
@@ -331,6 +344,7 @@ class BatchBench:
         t = np.arange(self.n_ticks) * self.dt
         self.task_active = np.array([task.active(x) for x in t]) & (task.kind != "none")
         self.task_cmd = np.array([task.command_m_s(x) for x in t])
+        self.bank_cmd = np.array([task.bank_command_rad(x) for x in t])
         self.roc_offset = np.array([c.condition.roc_m_s for c in cfgs])
         self.pilot = None
         feels = [stick_feels(c) for c in cfgs]
@@ -398,9 +412,12 @@ class BatchBench:
         stick_seen = np.zeros((2, n))
         hands_seen = False
         cmd_prev = None
-        loads_prev = np.zeros((2, n))
+        loads_prev = np.zeros((3, n))
         surf_de = self.trim_de.copy()
         surf_da = self.trim_da.copy()
+        surf_dr = self.trim_dr.copy()
+        ru_seen = False
+        sat_dr_prev = np.zeros(n, dtype=bool)
         status_seen = False
         active_prev = np.zeros(n, dtype=bool)
         sat_de_prev = np.zeros(n, dtype=bool)
@@ -411,14 +428,17 @@ class BatchBench:
         run_a = np.zeros(n)
         run_ce = np.zeros(n)
         run_ca = np.zeros(n)
+        run_r = np.zeros(n)
         stat = {k: np.zeros(n) for k in ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca",
-                                         "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "req_e", "req_a",
-                                         "stop_q", "stop_p", "stick_max_q", "stick_max_p")}
+                                         "max_r", "tot_r", "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "inc_r",
+                                         "req_e", "req_a", "stop_q", "stop_p", "stick_max_q", "stick_max_p", "beta")}
         stop_q, stop_p = self.travel[0] - STOP_TOLERANCE_DEG, self.travel[1] - STOP_TOLERANCE_DEG
         n_task = 0
         rec = {r: [] for r in self.record}
-        band = self.cfgs[0].scenario.task.band_frac
-        dr_defl = self.trim_dr
+        task = self.cfgs[0].scenario.task
+        band = task.band_frac
+        bank_task = task.kind == "bank"
+        bank_band = math.radians(task.bank_band_deg)
         stick_now = np.zeros((2, n))
         for k in range(nt):
             t = k * dt
@@ -426,7 +446,8 @@ class BatchBench:
             if self.pilot is not None:
                 if self.task_active[k] and self.hands[k]:
                     cmd_roc = self.task_cmd[k] + self.roc_offset
-                    force = self.pilot.step(cmd_roc - roc_seen, -phi_seen, cmd_roc)
+                    cmd_phi = self.bank_cmd[k]
+                    force = self.pilot.step(cmd_roc - roc_seen, cmd_phi - phi_seen, cmd_roc, cmd_phi)
                     stick_now = np.stack((self.feel[0].deflection(force[0]), self.feel[1].deflection(force[1])))
                 else:
                     self.pilot.reset()
@@ -440,32 +461,36 @@ class BatchBench:
             else:
                 s1 = self.first_s1
                 s2 = np.zeros((3, n))
-            defl = np.stack((surf_da, surf_de, dr_defl))
+            defl = np.stack((surf_da, surf_de, surf_dr))
             servo_active = active_prev if status_seen else np.zeros(n, dtype=bool)
             out = law.step(s1, s2, stick_seen[0], stick_seen[1], np.full(n, hands_seen), defl, servo_active,
-                           sat_de_prev & status_seen, sat_da_prev & status_seen)
+                           sat_de_prev & status_seen, sat_da_prev & status_seen, sat_dr=sat_dr_prev & ru_seen)
             cmd = np.stack((out["de_cmd_rad"], out["da_cmd_rad"], out["dr_cmd_rad"]))
             np.minimum(np.maximum(cmd, self.cmd_lo, out=cmd), self.cmd_hi, out=cmd)
             # -- servo node: last tick's command, loads and altitude; clutch from the interlock
             engaged = active_prev
             if cmd_prev is None:
-                c_de, c_da = self.trim_de, self.trim_da
+                c_de, c_da, c_dr = self.trim_de, self.trim_da, self.trim_dr
             else:
-                c_de, c_da = cmd_prev[0], cmd_prev[1]
+                c_de, c_da, c_dr = cmd_prev[0], cmd_prev[1], cmd_prev[2]
             eo = self.el.step(c_de, loads_prev[0], alt_seen, engaged, self.trim_de)
             ao = self.ai.step(c_da, loads_prev[1], alt_seen, engaged, self.trim_da)
+            ro = self.ru.step(c_dr, loads_prev[2], alt_seen, engaged, self.trim_dr) if self.rudder else None
 
             latched |= eo.fault | ao.fault
+            if ro is not None:
+                latched |= ro.fault
             active = self.active_nominal[k] & ~latched
             # -- plant node: last tick's surfaces
             # (its state advances here: nothing below reads it before the next tick)
             self.U[:, 0] = surf_de
             self.U[:, 1] = surf_da
+            self.U[:, 2] = surf_dr
             self._plant_step()
             po = self.plant_out
             truth = po[:, pk.O_TRUTH:pk.O_TRUTH + len(SENSOR_NAMES)].T
             meas = po[:, pk.O_SENS:pk.O_SENS + len(SENSOR_NAMES)].T
-            he, ha = po[:, pk.O_LOAD], po[:, pk.O_LOAD + 1]
+            he, ha, hr = po[:, pk.O_LOAD], po[:, pk.O_LOAD + 1], po[:, pk.O_LOAD + 2]
             # -- measures of this tick
             sat_e, sat_a = eo.saturated, ao.saturated
             q_true, p_true = truth[1], truth[0]
@@ -477,10 +502,18 @@ class BatchBench:
                 r_arr *= flag
                 np.maximum(stat[mx], r_arr, out=stat[mx])
                 stat[tot] += flag
+            if ro is not None:
+                run_r += ro.saturated
+                run_r *= ro.saturated
+                np.maximum(stat["max_r"], run_r, out=stat["max_r"])
+                stat["tot_r"] += ro.saturated
             if self.task_active[k]:
                 n_task += 1
                 cmd_roc = self.task_cmd[k]
-                stat["inside"] += np.abs(truth[14] - cmd_roc) <= band * abs(cmd_roc)
+                if bank_task:
+                    stat["inside"] += np.abs(truth[6] - self.bank_cmd[k]) <= bank_band
+                else:
+                    stat["inside"] += np.abs(truth[14] - cmd_roc) <= band * abs(cmd_roc)
                 stat["stick_s1"] += stick_seen[0]
                 stat["stick_s2"] += stick_seen[0] * stick_seen[0]
                 aq, ap = np.abs(stick_seen[0]), np.abs(stick_seen[1])
@@ -494,8 +527,10 @@ class BatchBench:
                 np.maximum(stat["inc_a"], np.where(eng_now, np.abs(surf_da - self.trim_da), 0.0), out=stat["inc_a"])
                 np.maximum(stat["req_e"], np.where(eng_now, np.abs(out["de_req_rad"] - self.trim_de), 0.0), out=stat["req_e"])
                 np.maximum(stat["req_a"], np.where(eng_now, np.abs(out["da_req_rad"] - self.trim_da), 0.0), out=stat["req_a"])
+                np.maximum(stat["inc_r"], np.where(eng_now, np.abs(surf_dr - self.trim_dr), 0.0), out=stat["inc_r"])
+            np.maximum(stat["beta"], np.abs(truth[_SI["beta_rad"]]), out=stat["beta"])
             if self.record and diag_due(k, self.record_every):
-                self._record(rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a)
+                self._record(rec, t, truth, (surf_de, surf_da, surf_dr), cmd, out, stick_seen, (eo, ao, ro))
             # -- advance: the plant integrates, every message sent this tick becomes visible
             for cyc, ph, idx, lo, hi in self.frames:
                 if k % cyc == ph:
@@ -504,13 +539,17 @@ class BatchBench:
             roc_seen = sens[_SI["roc_m_s"]]
             phi_seen = sens[_SI["phi_rad"]]
             alt_seen = sens[_SI["alt_m"]].copy()
-            loads_prev = np.minimum(np.maximum(np.stack((he, ha)), self.loads_lo), self.loads_hi)
+            loads_prev = np.minimum(np.maximum(np.stack((he, ha, hr)), self.loads_lo), self.loads_hi)
             if k % self.stick_cycle == self.stick_phase:
                 stick_seen = stick_now.copy()
                 hands_seen = bool(self.hands[k])
             cmd_prev = cmd
             surf_de = np.minimum(np.maximum(eo.surface_rad, self.el_lo[0]), self.el_hi[0])
             surf_da = np.minimum(np.maximum(ao.surface_rad, self.ai_lo[0]), self.ai_hi[0])
+            if ro is not None and k % self.ru_cycle == self.ru_phase:
+                surf_dr = np.minimum(np.maximum(ro.surface_rad, self.ru_lo[0]), self.ru_hi[0])
+                sat_dr_prev = ro.saturated
+                ru_seen = True
             status_seen = True
             active_prev = active
             sat_de_prev, sat_da_prev = sat_e, sat_a
@@ -532,11 +571,16 @@ class BatchBench:
                                  "combined_total_s": float(stat["tot_ce"][i] * dt)},
                     "aileron": {"max_continuous_s": float(stat["max_a"][i] * dt), "total_s": float(stat["tot_a"][i] * dt),
                                 "combined_max_continuous_s": float(stat["max_ca"][i] * dt),
-                                "combined_total_s": float(stat["tot_ca"][i] * dt)}},
+                                "combined_total_s": float(stat["tot_ca"][i] * dt)},
+                    **({"rudder": {"max_continuous_s": float(stat["max_r"][i] * dt),
+                                   "total_s": float(stat["tot_r"][i] * dt)}} if self.rudder else {})},
                 "increment": {"elevator": {"max_achieved_deg": math.degrees(stat["inc_e"][i]),
                                            "max_requested_deg": math.degrees(stat["req_e"][i])},
                               "aileron": {"max_achieved_deg": math.degrees(stat["inc_a"][i]),
-                                          "max_requested_deg": math.degrees(stat["req_a"][i])}},
+                                          "max_requested_deg": math.degrees(stat["req_a"][i])},
+                              **({"rudder": {"max_achieved_deg": math.degrees(stat["inc_r"][i])}}
+                                 if self.rudder else {})},
+                "max_beta_deg": math.degrees(stat["beta"][i]),
                 "stick": {"pitch": {"at_stop_frac": float(stat["stop_q"][i] / n_task) if n_task else None,
                                     "max_abs_deg": float(stat["stick_max_q"][i])},
                           "roll": {"at_stop_frac": float(stat["stop_p"][i] / n_task) if n_task else None,
@@ -548,18 +592,25 @@ class BatchBench:
         return BatchResult(metrics=metrics, records=records, record_every=self.record_every, n_ticks=nt,
                            wall_s=time.perf_counter() - wall0, worlds=self.worlds)
 
-    def _record(self, rec, t, truth, surf_de, surf_da, cmd, out, stick_seen, eo, sat_e, sat_a) -> None:
+    def _record(self, rec, t, truth, surf, cmd, out, stick_seen, servo_out) -> None:
+        eo, ao, ro = servo_out
+        none = np.zeros(self.n)
         values = {"t_s": lambda: np.full(self.n, t), "roc_m_s": lambda: truth[14], "q_rad_s": lambda: truth[1],
-                  "p_rad_s": lambda: truth[0], "theta_rad": lambda: truth[7], "phi_rad": lambda: truth[6],
-                  "alt_m": lambda: truth[13], "tas_m_s": lambda: truth[9], "de_rad": lambda: surf_de,
-                  "da_rad": lambda: surf_da, "de_cmd_rad": lambda: cmd[0], "da_cmd_rad": lambda: cmd[1],
+                  "p_rad_s": lambda: truth[0], "r_rad_s": lambda: truth[_SI["r_rad_s"]], "theta_rad": lambda: truth[7],
+                  "phi_rad": lambda: truth[6], "beta_rad": lambda: truth[_SI["beta_rad"]],
+                  "alt_m": lambda: truth[13], "tas_m_s": lambda: truth[9], "de_rad": lambda: surf[0],
+                  "da_rad": lambda: surf[1], "dr_rad": lambda: surf[2], "de_cmd_rad": lambda: cmd[0],
+                  "da_cmd_rad": lambda: cmd[1], "dr_cmd_rad": lambda: cmd[2],
                   "de_req_rad": lambda: out["de_req_rad"], "da_req_rad": lambda: out["da_req_rad"],
                   "u_req_q_rad": lambda: out["u_req_q_rad"], "u_req_p_rad_s": lambda: out["u_req_p_rad_s"],
                   "theta_dot_ref_rad_s": lambda: out["theta_dot_ref_rad_s"],
                   "phi_dot_ref_rad_s": lambda: out["phi_dot_ref_rad_s"],
                   "stick_pitch_deg": lambda: stick_seen[0], "stick_roll_deg": lambda: stick_seen[1],
-                  "de_saturated": lambda: sat_e.astype(float), "da_saturated": lambda: sat_a.astype(float),
-                  "de_current_a": lambda: eo.current_a, "engaged": lambda: out["engaged"].astype(float)}
+                  "de_saturated": lambda: eo.saturated.astype(float), "da_saturated": lambda: ao.saturated.astype(float),
+                  "dr_saturated": lambda: ro.saturated.astype(float) if ro is not None else none,
+                  "de_current_a": lambda: eo.current_a, "da_current_a": lambda: ao.current_a,
+                  "de_i_max_a": lambda: eo.i_max_a, "da_i_max_a": lambda: ao.i_max_a,
+                  "engaged": lambda: out["engaged"].astype(float)}
         for r in self.record:
             rec[r].append(np.array(values[r](), dtype=float))
 

@@ -44,8 +44,9 @@ class StickNode(NodeLogic):
         roc = air[self._i_roc] if air else 0.0
         phi = att[self._i_phi] if att else 0.0
         cmd = self.task.command_m_s(t) + self.roc_offset
-        obs = StickObservation(roc_error_m_s=cmd - roc, roc_command_m_s=cmd, phi_error_rad=-phi,
-                               task_active=self.task.active(t))
+        phi_cmd = self.task.bank_command_rad(t)
+        obs = StickObservation(roc_error_m_s=cmd - roc, roc_command_m_s=cmd, phi_error_rad=phi_cmd - phi,
+                               phi_command_rad=phi_cmd, task_active=self.task.active(t))
         self.value = self.source.step(t, obs)
         if tick % self.cycle != self.phase:
             return {}
