@@ -109,3 +109,26 @@ def test_exact_following_preset_beside_the_papers():
 def test_pch_form_is_checked():
     with pytest.raises(ConfigError, match=r"control\.indi\.pch_form: expected one of 'actuator_model', 'eq13', got 'eq12'"):
         load_config(overrides={"control": {"indi": {"pch_form": "eq12"}}})
+
+
+def test_scenario_presets_differ_from_the_default_only_where_they_say():
+    """The paper preset fits three servo axes; two_axis drops the rudder, bank swaps the task (and
+    the roll pilot's command lag), mistrim flies 10 m/s IAS faster than trimmed; nothing else differs."""
+    from vsis_hil.config import preset_names
+    from vsis_hil.schema import to_dict
+
+    assert {"two_axis", "bank", "mistrim"} <= set(preset_names())
+    paper = load_config()
+    assert paper.rudder_servo and list(paper.servo.axes()) == ["elevator", "aileron", "rudder"]
+    assert "SERVO_RUD" in paper.present_nodes()
+    two, bank, mis = load_config("two_axis"), load_config("bank"), load_config("mistrim")
+    assert not two.rudder_servo and "SERVO_RUD" not in two.present_nodes()
+    assert bank.scenario.task.kind == "bank" and bank.scenario.stick.roll.command_lag_s == 1.0
+    assert mis.condition.mistrim_ias_m_s == 10.0
+    a = to_dict(paper)
+    for cfg, changed in ((two, ("servo",)), (bank, ("scenario",)), (mis, ("condition",))):
+        b = to_dict(cfg)
+        assert [k for k in a if a[k] != b[k]] == list(changed)
+    ta, tb = to_dict(paper)["scenario"], to_dict(bank)["scenario"]
+    assert [k for k in ta if ta[k] != tb[k]] == ["task", "stick"]
+    assert to_dict(paper)["scenario"]["stick"]["pitch"] == tb["stick"]["pitch"]

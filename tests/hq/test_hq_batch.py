@@ -186,3 +186,25 @@ def test_batch_refuses_mixed_servo_axes():
 def test_batch_refuses_mixed_time_lines():
     with pytest.raises(ConfigError, match=r"scenario\.duration_s: run 1: expected the same value"):
         BatchBench([_cfg({}), _cfg({"scenario": {"duration_s": 2.0}})])
+
+
+@pytest.mark.slow  # one offline bench beside the batch (about 3 s)
+def test_frame_rate_measures_match_the_batch_tick_for_tick(tmp_path):
+    """The weak elevator servo that saturates: with the frames in the log the bench measures its
+    servos at the status frames' 1 kHz, as the batch does every tick, so the saturation stretches
+    agree to the tick (not to the 10 ms of the diagnostics) and the requested increment to the
+    command frame's resolution (1e-5 rad)."""
+    batch = run_batch([_cfg(RUNS[2])])
+    cfg = _cfg(RUNS[2], deployment={"mode": "offline", "quantise_offline": False}, logging={"raw_frames": True})
+    m = run_bench(cfg, tmp_path, figures=False).summary["metrics"]
+    assert m["sample_rate_hz"]["servo"] == {"elevator": 1000.0, "aileron": 1000.0, "rudder": 100.0}
+    bm = batch.metrics[0]
+    sat, bsat = m["saturation"]["elevator"], bm["saturation"]["elevator"]
+    assert sat["total_s"] > 0.1
+    assert sat["total_s"] == pytest.approx(bsat["total_s"], abs=1e-9)
+    assert sat["max_continuous_s"] == pytest.approx(bsat["max_continuous_s"], abs=1e-9)
+    for axis in ("elevator", "aileron"):
+        assert m["increment"][axis]["max_requested_deg"] == pytest.approx(
+            bm["increment"][axis]["max_requested_deg"], abs=math.degrees(1e-5))
+        assert m["increment"][axis]["max_achieved_deg"] == pytest.approx(
+            bm["increment"][axis]["max_achieved_deg"], abs=math.degrees(1e-5))

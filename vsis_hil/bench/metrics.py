@@ -1,7 +1,11 @@
 """The run's dependent measures (DESIGN 3; keys documented in docs/bench.md), from its time series.
 
-Time series come from the log (:func:`series_from_mcap`) or straight from memory; every measure is
-computed on the 100 Hz diagnostic grid the nodes log on (``logging.diag_every_ticks``).
+Time series come from the log (:func:`series_from_mcap`) or straight from memory. The servo
+measures (saturation and combined-flag stretches, achieved and requested increments) are taken at
+the frames' rate when the log holds the bus frames (:func:`frame_series`: every servo status frame,
+1 kHz for the elevator and aileron, every ``SurfaceCmd`` and ``SensorRates`` frame); the others, and
+the servo measures of a log without frames, on the 100 Hz diagnostic grid the nodes log on
+(``logging.diag_every_ticks``). ``sample_rate_hz`` in the summary says which.
 
 ``summary.json`` keys (units in the names):
 
@@ -117,6 +121,87 @@ def _servo_rows_from_bus(paths: Iterable[str]) -> list[tuple[int, dict]]:
     return [(int(t), {k: float(v[i]) for k, v in cols.items()}) for i, t in enumerate(times.tolist())]
 
 
+#: the bus topics the frame-rate measures read: (topic, signals)
+FRAME_TOPICS = {
+    "elevator": ("/can/fbw/ElevatorServoStatus", ("surface_rad", "saturated", "active")),
+    "aileron": ("/can/fbw/AileronServoStatus", ("surface_rad", "saturated", "active")),
+    "rudder": ("/can/fbw/RudderServoStatus", ("surface_rad", "saturated", "active")),
+    "command": ("/can/fbw/SurfaceCmd", ("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad")),
+    "rates": ("/can/sim/SensorRates", ("p_rad_s", "q_rad_s")),
+}
+
+
+def frame_series(paths: Iterable[str], t0_ns: int) -> dict[str, dict[str, np.ndarray]]:
+    """The decoded frames of :data:`FRAME_TOPICS` in the logs, per key: ``t_s`` (from ``t0_ns``) and
+    each signal, in log order; keys without a frame are left out."""
+    from vsis_hil.mcaplog.reader import McapLog
+
+    by_topic = {topic: key for key, (topic, _) in FRAME_TOPICS.items()}
+    rows: dict[str, list] = defaultdict(list)
+    for p in paths:
+        for m in McapLog(p).messages(topics=list(by_topic)):
+            rows[by_topic[m.topic]].append((m.log_time_ns, m.data))
+    out = {}
+    for key, recs in rows.items():
+        recs.sort(key=lambda r: r[0])
+        s = {"t_s": (np.array([t for t, _ in recs], dtype=np.int64) - t0_ns) / 1e9}
+        for sig in FRAME_TOPICS[key][1]:
+            s[sig] = np.array([float(d.get(sig, math.nan)) if d.get(sig) is not None else math.nan for _, d in recs])
+        out[key] = s
+    return out
+
+
+def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``v_src`` sampled and held at the times ``t`` (the latest sample at or before each; NaN before the first)."""
+    if len(t_src) == 0:
+        return np.full(len(t), np.nan)
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    return np.where(idx >= 0, v_src[np.clip(idx, 0, None)], np.nan)
+
+
+def frame_servo_measures(frames: Mapping[str, Mapping[str, np.ndarray]], diag: Mapping[str, np.ndarray],
+                         trim_rad: Mapping[str, float], period_s: Mapping[str, float]) -> tuple[dict, dict] | None:
+    """Saturation and increment measures of every servo axis at its status frames' rate.
+
+    Stretches count frames times the frame's period (``period_s`` per axis: the DBC cycle); the
+    combined flag takes the measured rate of the ``SensorRates`` frame at or before each status
+    frame and the pilot's request from the controller's diagnostics (``diag``: ``/diag/controller``,
+    held); the requested increment is the ``SurfaceCmd`` frame's, which is the INDI's
+    ``delta_0 + du`` once the engage fade-in has ended. Returns ``(saturation, increment)``, or
+    None without status frames."""
+    if "elevator" not in frames or "aileron" not in frames:
+        return None
+    sat: dict[str, Any] = {}
+    inc: dict[str, Any] = {}
+    cmd = frames.get("command")
+    rates = frames.get("rates")
+    for axis, short, req, rate in (("elevator", "de", "u_req_q_rad", "q_rad_s"), ("aileron", "da", "u_req_p_rad_s", "p_rad_s"),
+                                   ("rudder", "dr", None, None)):
+        f = frames.get(axis)
+        if f is None or not len(f["t_s"]):
+            continue
+        dt = period_s[axis]
+        flag = np.nan_to_num(f["saturated"]) > 0.5
+        sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt)}
+        if req is not None:
+            u = _hold(diag.get("t_s", np.array([])), diag.get(req, np.array([])), f["t_s"])
+            w = _hold(rates["t_s"], rates[rate], f["t_s"]) if rates is not None else np.full(len(flag), np.nan)
+            combined = flag & (np.nan_to_num(u) * np.nan_to_num(w) < 0)
+            sat[axis].update({"combined_max_continuous_s": longest_run_s(combined, dt),
+                              "combined_total_s": float(combined.sum() * dt)})
+        active = np.nan_to_num(f["active"]) > 0.5
+        trim = trim_rad[axis]
+        ach = f["surface_rad"][active] - trim if active.any() else np.array([0.0])
+        d = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach)))),
+             "achieved_up_deg": float(np.degrees(np.nanmax(ach))), "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+        if cmd is not None and len(cmd["t_s"]):
+            on = _hold(f["t_s"], active.astype(float), cmd["t_s"]) > 0.5
+            rq = cmd[f"{short}_cmd_rad"][on] - trim if on.any() else np.array([0.0])
+            d["max_requested_deg"] = float(np.degrees(np.nanmax(np.abs(rq))))
+        inc[axis] = d
+    return sat, inc
+
+
 def _on_grid(s: Mapping[str, np.ndarray], key: str, t: np.ndarray) -> np.ndarray:
     if key not in s or len(s["t_s"]) == 0:
         return np.full_like(t, np.nan)
@@ -171,10 +256,13 @@ def stick_stop_measures(deflection_deg: np.ndarray, travel_deg: float) -> dict[s
 
 def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list[dict], *, task: RocTaskParams,
                     trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0,
-                    stick_travel: tuple[float, float] | None = None) -> dict[str, Any]:
+                    stick_travel: tuple[float, float] | None = None,
+                    frames: Mapping[str, Mapping[str, np.ndarray]] | None = None, trim_dr_rad: float = 0.0,
+                    frame_period_s: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The measures; the task's command is flown on top of the trimmed rate of climb ``roc_offset_m_s``
     (as the pilot model flies it); ``stick_travel`` (pitch, roll), in the stick frame's deg, gives
-    the time at the stick's stops."""
+    the time at the stick's stops; ``frames`` (:func:`frame_series`) with their periods per axis
+    (``frame_period_s``) give the servo measures at the frames' rate."""
     a = aligned(series)
     if not a or len(a["t_s"]) < 2:
         return {"error": "no plant data in the log"}
@@ -224,6 +312,15 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
         ach = dr[engaged] - dr[0]
         inc["rudder"] = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach))))}
     m["increment"] = inc
+    m["sample_rate_hz"] = {"servo": round(1.0 / dt, 3), "other": round(1.0 / dt, 3)}
+    fm = (frame_servo_measures(frames, series.get("/diag/controller", {}),
+                               {"elevator": trim_de_rad, "aileron": trim_da_rad, "rudder": trim_dr_rad},
+                               frame_period_s or {"elevator": 1e-3, "aileron": 1e-3, "rudder": 1e-2})
+          if frames else None)
+    if fm is not None:
+        m["saturation"], m["increment"] = fm
+        periods = frame_period_s or {"elevator": 1e-3, "aileron": 1e-3, "rudder": 1e-2}
+        m["sample_rate_hz"]["servo"] = {axis: 1.0 / periods[axis] for axis in fm[0]}
     track = {}
     sel = engaged & active_task
     for axis, ref, meas, att, att_ref in (("pitch", "theta_dot_ref_rad_s", "theta_dot", "theta_rad", "theta_ref_rad"),

@@ -29,10 +29,11 @@ from typing import Any
 
 import yaml
 
-from vsis_hil.bench.metrics import aligned, compute_metrics, series_from_mcap
+from vsis_hil.bench.metrics import aligned, compute_metrics, frame_series, series_from_mcap
 from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics, stick_feels
 from vsis_hil.config import BenchConfig, effective_config
 from vsis_hil.errors import NodeError
+from vsis_hil.nodes.base import send_schedule
 from vsis_hil.nodes.offline import OfflineRouter
 from vsis_hil.nodes.runner import BusRunner, ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
@@ -253,19 +254,29 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     if log_summary["status"] != "ok":
         print(f"warning: the log is incomplete: {log_summary['status']}", file=sys.stderr)
     # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
-    series, events, _ = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
+    series, events, series_t0 = series_from_mcap([mcap_path, *extra_logs], t0_ns=None if mode == "realtime" else t0_ns)
     u = world.trim.inputs
     roc0 = cfg.condition.roc_m_s
     feel = stick_feels(cfg)
+    frames_logged = mode != "offline" or cfg.logging.raw_frames
+    # the servo measures at the frames' rate when the log holds the frames (the 100 Hz diagnostics
+    # otherwise); t = 0 as the diagnostics' series
+    frames = frame_series([mcap_path, *extra_logs], t0_ns=series_t0) if frames_logged else None
+    periods = {axis: send_schedule(world.protocol, msg, cfg.control.dt_s)[0] * cfg.control.dt_s
+               for axis, msg in (("elevator", "ElevatorServoStatus"), ("aileron", "AileronServoStatus"),
+                                 ("rudder", "RudderServoStatus"))}
     metrics = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad,
-                              roc_offset_m_s=roc0, stick_travel=(feel[0].travel, feel[1].travel))
+                              roc_offset_m_s=roc0, stick_travel=(feel[0].travel, feel[1].travel),
+                              frames=frames, trim_dr_rad=u.dr_rad, frame_period_s=periods)
     summary = {
         "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
                      "duration_s": cfg.scenario.duration_s, "alt_m": cfg.condition.alt_m,
                      "tas_m_s": world.trim.tas_m_s, "ias_m_s": world.trim.ias_m_s,
                      "cap": cfg.control.settings.cap, "zeta_q": cfg.control.settings.zeta_q,
                      "pch": cfg.control.settings.pch, "actuator_model": cfg.servo.model,
-                     "crossover_rad_s": cfg.scenario.stick.pitch.crossover_rad_s, "seed": cfg.scenario.seed},
+                     "crossover_rad_s": cfg.scenario.stick.pitch.crossover_rad_s, "seed": cfg.scenario.seed,
+                     "task": cfg.scenario.task.kind, "mistrim_ias_m_s": cfg.condition.mistrim_ias_m_s,
+                     "servo_axes": list(cfg.servo.axes())},
         "trim": world.summary(),
         "pilot": world.pilot_summary(),
         "metrics": metrics,
