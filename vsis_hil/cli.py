@@ -30,6 +30,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.hq.cli",
     "vsis_hil.bench.cli",
     "vsis_hil.console.cli",
+    "vsis_hil.reproduce",
 )
 
 EPILOG = """examples:
