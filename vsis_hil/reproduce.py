@@ -9,7 +9,8 @@ motion with the same pilot and the same frame timing). Every row prints the pape
 ours and the band ours must fall in (:data:`ROWS`); the command exits non-zero when a row leaves
 its band. The report (``reproduce.md``) and its figures (``deflection.png``: requested, commanded
 and achieved elevator with the servo current and its band; ``cap_zeta.png``: the elevator
-saturation over CAP x zeta with the system limit) go to the output folder.
+saturation over CAP x zeta with the system limit, :func:`vsis_hil.hq.limits.settings_map` on a
+4 x 4 grid) go to the output folder.
 """
 
 from __future__ import annotations
@@ -378,9 +379,11 @@ def write_report(res: ReproduceResult, out: Path, *, base: BenchConfig, seeds: S
         figs.append(deflection_figure(records, out / "deflection.png"))
     if limit_map is not None:
         from vsis_hil.hq.charts import limits_chart
+        from vsis_hil.hq.limits import LIMIT_S
 
         figs.append(limits_chart(out / "cap_zeta.png", limit_map,
-                                 title="Elevator saturation over CAP x zeta (the system limit: 1 s longest stretch)"))
+                                 title=f"Elevator saturation over CAP x zeta, ROC task, pilot at 2 rad/s (the system "
+                                       f"limit: longest saturation {LIMIT_S:g} s)"))
     c = base.condition
     lines = [f"# Reproduction of Scholten et al. (2020): {'PASSED' if res.passed else 'FAILED'}", "",
              f"{c.alt_m:.0f} m, {c.tas_m_s} m/s TAS, servo axes {', '.join(base.servo.axes())}; pilot seeds "
