@@ -102,7 +102,8 @@ class StickParams:
         "doc": "rate-of-climb tracking; command_lag_s 1.7 s calibrated so the paper's trimmed CAP 0.9 run "
                "requests about 2.2 deg of elevator increment (docs/bench.md)"})
     roll: PilotAxisParams = field(default_factory=lambda: PilotAxisParams(crossover_rad_s=0.5, lead_s=1.0),
-                                  metadata={"doc": "wings-level regulation: a low crossover keeps the bank loop well damped"})
+                                  metadata={"doc": "bank tracking (wings level, or the bank task's captures): a low crossover keeps "
+                                                   "the bank loop well damped"})
     script: tuple[ScriptedInput, ...] = ()
     replay_file: str | None = field(default=None, metadata={"doc": "CSV with columns t_s, pitch_deg, roll_deg[, hands_on]"})
     hands_on_from_s: float = field(default=0.0, metadata={"ge": 0, "unit": "s",

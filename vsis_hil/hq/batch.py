@@ -117,8 +117,11 @@ class BatchResult:
     ``metrics`` has one dict per run with the keys of the bench's ``summary.json`` metrics that a
     batch computes (``performance_ratio``, ``pitch_control_activity_deg2``, ``saturation`` per axis
     with ``max_continuous_s``, ``total_s``, ``combined_max_continuous_s``, ``combined_total_s``,
-    ``increment`` per axis with ``max_achieved_deg`` and ``max_requested_deg``), measured at every
-    tick (the bench's summary uses its 100 Hz log). ``records`` maps each recorded signal to an array
+    and for a fitted rudder servo ``max_continuous_s``, ``total_s``; ``increment`` per axis with
+    ``max_achieved_deg`` and ``max_requested_deg``, the rudder's achieved only; ``max_beta_deg``;
+    the performance ratio of the bank task is the bank's time in its band), measured at every
+    tick (the bench's summary takes its servo measures from the logged frames, the others from its
+    100 Hz diagnostics). ``records`` maps each recorded signal to an array
     of shape (n_records, N), sampled every ``record_every`` ticks on the ticks the bench logs its
     diagnostics on (:func:`~vsis_hil.nodes.base.diag_due`: from tick ``record_every // 2``).
     """
