@@ -74,6 +74,11 @@ def run_figure(a: Mapping[str, np.ndarray], task: RocTaskParams, path: Path, *, 
     ax = axes[1, 1]
     ax.plot(t, np.degrees(a["phi_rad"]), label="φ")
     ax.plot(t, np.degrees(a["phi_ref_rad"]), "--", label="φ reference")
+    if task.kind == "bank":
+        bank = np.degrees([task.bank_command_rad(x) for x in t])
+        ax.plot(t, bank, "k--", lw=1, label="bank command")
+        ax.fill_between(t, bank - task.bank_band_deg, bank + task.bank_band_deg, color="tab:green", alpha=0.2,
+                        where=np.array([task.active(x) for x in t]), label=f"±{task.bank_band_deg:g} deg band")
     ax.set_ylabel("bank [deg]")
     ax.legend(loc="upper right", fontsize=8)
     _surface_panels(axes[2, 1], axes[3, 1], t, a, "da", "δa", "aileron", trim_da_rad)
