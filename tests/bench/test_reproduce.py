@@ -119,3 +119,14 @@ def test_full_matrix_rows_the_bench_reproduces(full_matrix):
                                         "and 1.04x in the roll task (paper 2.2x, 8.8x, 2.65x): docs/bench.md")
 def test_full_matrix_passes(full_matrix):
     assert full_matrix.passed, [r.name for r in full_matrix.rows if not r.ok]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "--duration", "5"], "--duration: expected 10..600 s"),
+    (["reproduce", "--config", "no-such-preset"], "configuration file not found"),
+    (["reproduce", "--set", "scenario.task.kind=loop"], "kind"),
+])
+def test_bad_input_is_one_error_line(argv, message, capsys):
+    assert cli.main(argv + ["--no-limits", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and err.count("\n") == 1
