@@ -115,8 +115,8 @@ def test_full_matrix_rows_the_bench_reproduces(full_matrix):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the combined flag never fires (the pilot's request and the rate agree in sign "
-                                        "while the servo saturates), requested/achieved is 1.5x trimmed, 2x mistrimmed "
-                                        "and 1.04x in the roll task (paper 2.2x, 8.8x, 2.65x): docs/bench.md")
+                                        "while the servo saturates), requested/achieved is 1.7x trimmed, 1.4-1.6x "
+                                        "mistrimmed and 1.04x in the roll task (paper 2.2x, 8.8x, 2.65x): docs/bench.md")
 def test_full_matrix_passes(full_matrix):
     assert full_matrix.passed, [r.name for r in full_matrix.rows if not r.ok]
 
