@@ -102,7 +102,8 @@ class StickParams:
         "doc": "rate-of-climb tracking; command_lag_s 1.7 s calibrated so the paper's trimmed CAP 0.9 run "
                "requests about 2.2 deg of elevator increment (docs/bench.md)"})
     roll: PilotAxisParams = field(default_factory=lambda: PilotAxisParams(crossover_rad_s=0.5, lead_s=1.0),
-                                  metadata={"doc": "wings-level regulation: a low crossover keeps the bank loop well damped"})
+                                  metadata={"doc": "bank tracking (wings level, or the bank task's captures): a low crossover keeps "
+                                                   "the bank loop well damped"})
     script: tuple[ScriptedInput, ...] = ()
     replay_file: str | None = field(default=None, metadata={"doc": "CSV with columns t_s, pitch_deg, roll_deg[, hands_on]"})
     hands_on_from_s: float = field(default=0.0, metadata={"ge": 0, "unit": "s",
@@ -549,6 +550,8 @@ class StickObservation:
     roc_error_m_s: float = 0.0
     roc_command_m_s: float = 0.0
     phi_error_rad: float = 0.0
+    #: the bank angle the task commands (the roll axis's command shaping starts from it)
+    phi_command_rad: float = 0.0
     task_active: bool = False
 
 
@@ -606,7 +609,7 @@ class StickSource:
             self.pilot.reset()
             self.pilot_output = (0.0, 0.0)
             return 0.0, 0.0, hands
-        out = self.pilot.step(obs.roc_error_m_s, obs.phi_error_rad, obs.roc_command_m_s)
+        out = self.pilot.step(obs.roc_error_m_s, obs.phi_error_rad, obs.roc_command_m_s, obs.phi_command_rad)
         fq, fr = float(out[0, 0]), float(out[1, 0])
         self.pilot_output = (fq, fr)
         feel_q, feel_r = self.feel

@@ -1,19 +1,28 @@
 """The run's dependent measures (DESIGN 3; keys documented in docs/bench.md), from its time series.
 
-Time series come from the log (:func:`series_from_mcap`) or straight from memory; every measure is
-computed on the 100 Hz diagnostic grid the nodes log on (``logging.diag_every_ticks``).
+Time series come from the log (:func:`series_from_mcap`) or straight from memory. The servo
+measures (saturation and combined-flag stretches, achieved and requested increments) are taken at
+the frames' rate when the log holds the bus frames (:func:`frame_series`: every servo status frame,
+1 kHz for the elevator and aileron, every ``SurfaceCmd`` and ``SensorRates`` frame); the others, and
+the servo measures of a log without frames, on the 100 Hz diagnostic grid the nodes log on
+(``logging.diag_every_ticks``). ``sample_rate_hz`` in the summary says which.
 
 ``summary.json`` keys (units in the names):
 
-- ``performance_ratio``: fraction of task time with the rate of climb inside the band;
-- ``pitch_control_activity_deg2``: variance of the pitch stick during the task;
+- ``performance_ratio``: fraction of task time with the rate of climb (``task.kind: roc``) or the
+  bank angle (``bank``) inside the task's band;
+- ``pitch_control_activity_deg2``, ``roll_control_activity_deg2``: variance of the stick during the task;
 - ``saturation``: per axis ``max_continuous_s`` and ``total_s`` of the servo saturation flag, and the
   same for the ``combined`` flag (saturated while the pilot's requested input opposes the present
   motion: ``u_req * rate < 0``);
 - ``increment``: per axis the largest achieved and requested surface increment from trim, deg;
 - ``stick``: per axis ``at_stop_frac``, the fraction of task time with the stick at a stop, and
   ``max_abs_deg``, its largest deflection;
-- ``tracking``: normalised RMS of (Euler rate - reference rate) per axis while engaged;
+- ``tracking``: per axis while engaged during the task: RMS of (Euler rate - reference rate), its
+  normalised RMS (null while the axis's reference is idle: its RMS rate below
+  :data:`IDLE_REFERENCE_RAD_S`), and the RMS of (attitude - reference attitude) in deg, which keeps
+  its meaning when the reference is idle (a wings-level roll axis);
+- ``time_base``: which time each measure is taken over (task, engaged task, engaged, or the run);
 - ``interlock_events``, ``e2e``: counts and the events themselves;
 - ``realtime``: per node loop jitter, compute time and deadline misses (real-time mode only).
 """
@@ -137,6 +146,87 @@ def _servo_rows_from_bus(paths: Iterable[str]) -> list[tuple[int, dict]]:
     return [(int(t), {k: float(v[i]) for k, v in cols.items()}) for i, t in enumerate(times.tolist())]
 
 
+#: the bus topics the frame-rate measures read: (topic, signals)
+FRAME_TOPICS = {
+    "elevator": ("/can/fbw/ElevatorServoStatus", ("surface_rad", "saturated", "active")),
+    "aileron": ("/can/fbw/AileronServoStatus", ("surface_rad", "saturated", "active")),
+    "rudder": ("/can/fbw/RudderServoStatus", ("surface_rad", "saturated", "active")),
+    "command": ("/can/fbw/SurfaceCmd", ("de_cmd_rad", "da_cmd_rad", "dr_cmd_rad")),
+    "rates": ("/can/sim/SensorRates", ("p_rad_s", "q_rad_s")),
+}
+
+
+def frame_series(paths: Iterable[str], t0_ns: int) -> dict[str, dict[str, np.ndarray]]:
+    """The decoded frames of :data:`FRAME_TOPICS` in the logs, per key: ``t_s`` (from ``t0_ns``) and
+    each signal, in log order; keys without a frame are left out."""
+    from vsis_hil.mcaplog.reader import McapLog
+
+    by_topic = {topic: key for key, (topic, _) in FRAME_TOPICS.items()}
+    rows: dict[str, list] = defaultdict(list)
+    for p in paths:
+        for m in McapLog(p).messages(topics=list(by_topic)):
+            rows[by_topic[m.topic]].append((m.log_time_ns, m.data))
+    out = {}
+    for key, recs in rows.items():
+        recs.sort(key=lambda r: r[0])
+        s = {"t_s": (np.array([t for t, _ in recs], dtype=np.int64) - t0_ns) / 1e9}
+        for sig in FRAME_TOPICS[key][1]:
+            s[sig] = np.array([float(d.get(sig, math.nan)) if d.get(sig) is not None else math.nan for _, d in recs])
+        out[key] = s
+    return out
+
+
+def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``v_src`` sampled and held at the times ``t`` (the latest sample at or before each; NaN before the first)."""
+    if len(t_src) == 0:
+        return np.full(len(t), np.nan)
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    return np.where(idx >= 0, v_src[np.clip(idx, 0, None)], np.nan)
+
+
+def frame_servo_measures(frames: Mapping[str, Mapping[str, np.ndarray]], diag: Mapping[str, np.ndarray],
+                         trim_rad: Mapping[str, float], period_s: Mapping[str, float]) -> tuple[dict, dict] | None:
+    """Saturation and increment measures of every servo axis at its status frames' rate.
+
+    Stretches count frames times the frame's period (``period_s`` per axis: the DBC cycle); the
+    combined flag takes the measured rate of the ``SensorRates`` frame at or before each status
+    frame and the pilot's request from the controller's diagnostics (``diag``: ``/diag/controller``,
+    held); the requested increment is the ``SurfaceCmd`` frame's, which is the INDI's
+    ``delta_0 + du`` once the engage fade-in has ended. Returns ``(saturation, increment)``, or
+    None without status frames."""
+    if "elevator" not in frames or "aileron" not in frames:
+        return None
+    sat: dict[str, Any] = {}
+    inc: dict[str, Any] = {}
+    cmd = frames.get("command")
+    rates = frames.get("rates")
+    for axis, short, req, rate in (("elevator", "de", "u_req_q_rad", "q_rad_s"), ("aileron", "da", "u_req_p_rad_s", "p_rad_s"),
+                                   ("rudder", "dr", None, None)):
+        f = frames.get(axis)
+        if f is None or not len(f["t_s"]):
+            continue
+        dt = period_s[axis]
+        flag = np.nan_to_num(f["saturated"]) > 0.5
+        sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt)}
+        if req is not None:
+            u = _hold(diag.get("t_s", np.array([])), diag.get(req, np.array([])), f["t_s"])
+            w = _hold(rates["t_s"], rates[rate], f["t_s"]) if rates is not None else np.full(len(flag), np.nan)
+            combined = flag & (np.nan_to_num(u) * np.nan_to_num(w) < 0)
+            sat[axis].update({"combined_max_continuous_s": longest_run_s(combined, dt),
+                              "combined_total_s": float(combined.sum() * dt)})
+        active = np.nan_to_num(f["active"]) > 0.5
+        trim = trim_rad[axis]
+        ach = f["surface_rad"][active] - trim if active.any() else np.array([0.0])
+        d = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach)))),
+             "achieved_up_deg": float(np.degrees(np.nanmax(ach))), "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+        if cmd is not None and len(cmd["t_s"]):
+            on = _hold(f["t_s"], active.astype(float), cmd["t_s"]) > 0.5
+            rq = cmd[f"{short}_cmd_rad"][on] - trim if on.any() else np.array([0.0])
+            d["max_requested_deg"] = float(np.degrees(np.nanmax(np.abs(rq))))
+        inc[axis] = d
+    return sat, inc
+
+
 def _on_grid(s: Mapping[str, np.ndarray], key: str, t: np.ndarray) -> np.ndarray:
     if key not in s or len(s["t_s"]) == 0:
         return np.full_like(t, np.nan)
@@ -153,7 +243,7 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
     t = pt["t_s"]
     out = {"t_s": t}
     for k in ("roc_m_s", "theta_rad", "phi_rad", "q_rad_s", "p_rad_s", "r_rad_s", "beta_rad", "alt_m",
-              "tas_m_s", "de_rad", "da_rad", "he_nm", "ha_nm"):
+              "tas_m_s", "de_rad", "da_rad", "dr_rad", "he_nm", "ha_nm"):
         out[k] = _on_grid(pt, k, t)
     for k in ("de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "theta_ref_rad", "phi_ref_rad",
               "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "u_req_q_rad", "u_req_p_rad_s", "stick_pitch_deg",
@@ -161,9 +251,20 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
         out[k] = _on_grid(ct, k, t)
     for k in ("de_current_a", "da_current_a", "de_i_max_a", "da_i_max_a", "de_saturated", "da_saturated",
               "de_headroom_up_rad", "de_headroom_down_rad", "da_headroom_up_rad", "da_headroom_down_rad",
-              "interlock_state"):
+              "interlock_state", "dr_saturated"):
         out[k] = _on_grid(sv, k, t)
     return out
+
+
+#: a reference whose RMS rate is below this is idle (rad/s, 0.5 deg/s): a normalised RMS against it
+#: would divide by the reference's own noise
+IDLE_REFERENCE_RAD_S = math.radians(0.5)
+
+#: the time each measure of the summary is taken over: the task (from ``task.start_s`` to the end),
+#: the engaged part of the task, the engaged time, or the whole run
+TIME_BASE = {"performance_ratio": "task", "pitch_control_activity_deg2": "task",
+             "roll_control_activity_deg2": "task", "stick": "task", "tracking": "engaged task",
+             "increment": "engaged", "saturation": "run", "max_beta_deg": "run"}
 
 
 #: a deflection within this of the travel is at the stop: the stick frame's resolution, deg
@@ -180,10 +281,13 @@ def stick_stop_measures(deflection_deg: np.ndarray, travel_deg: float) -> dict[s
 
 def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list[dict], *, task: RocTaskParams,
                     trim_de_rad: float, trim_da_rad: float, roc_offset_m_s: float = 0.0,
-                    stick_travel: tuple[float, float] | None = None) -> dict[str, Any]:
+                    stick_travel: tuple[float, float] | None = None,
+                    frames: Mapping[str, Mapping[str, np.ndarray]] | None = None, trim_dr_rad: float = 0.0,
+                    frame_period_s: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The measures; the task's command is flown on top of the trimmed rate of climb ``roc_offset_m_s``
     (as the pilot model flies it); ``stick_travel`` (pitch, roll), in the stick frame's deg, gives
-    the time at the stick's stops."""
+    the time at the stick's stops; ``frames`` (:func:`frame_series`) with their periods per axis
+    (``frame_period_s``) give the servo measures at the frames' rate."""
     a = aligned(series)
     if not a or len(a["t_s"]) < 2:
         return {"error": "no plant data in the log"}
@@ -193,9 +297,16 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
     cmd = np.array([task.command_m_s(x) for x in t]) + np.where(active_task, roc_offset_m_s, 0.0)
     engaged = np.nan_to_num(a["servo_active"]) > 0.5
     m: dict[str, Any] = {"duration_s": float(t[-1] - t[0] + dt), "sample_s": dt}
-    m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)
-    stick = a["stick_pitch_deg"][active_task]
-    m["pitch_control_activity_deg2"] = float(np.nanvar(stick)) if stick.size else math.nan
+    if task.kind == "bank":
+        bank_cmd = np.array([task.bank_command_rad(x) for x in t])
+        inside = np.abs(a["phi_rad"] - bank_cmd) <= math.radians(task.bank_band_deg)
+        m["performance_ratio"] = float(inside[active_task].mean()) if active_task.any() else math.nan
+    else:
+        m["performance_ratio"] = performance_ratio(a["roc_m_s"], cmd, task.band_frac, active_task)
+    m["task"] = {"kind": task.kind, "time_s": float(active_task.sum() * dt)}
+    for axis in ("pitch", "roll"):
+        stick = a[f"stick_{axis}_deg"][active_task]
+        m[f"{axis}_control_activity_deg2"] = float(np.nanvar(stick)) if stick.size else math.nan
     if stick_travel is not None:
         m["stick"] = {axis: stick_stop_measures(a[f"stick_{axis}_deg"][active_task], travel)
                       for axis, travel in zip(("pitch", "roll"), stick_travel)}
@@ -206,6 +317,11 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
         sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt),
                      "combined_max_continuous_s": longest_run_s(combined, dt),
                      "combined_total_s": float(combined.sum() * dt)}
+    rudder = not np.all(np.isnan(a["dr_saturated"]))
+    if rudder:
+        # the yaw channel has no pilot input (the sideslip controller flies it): no combined flag
+        flag = np.nan_to_num(a["dr_saturated"]) > 0.5
+        sat["rudder"] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt)}
     m["saturation"] = sat
     inc = {}
     for axis, short, trim in (("elevator", "de", trim_de_rad), ("aileron", "da", trim_da_rad)):
@@ -215,21 +331,42 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
                      "max_requested_deg": float(np.degrees(np.nanmax(np.abs(req)))),
                      "achieved_up_deg": float(np.degrees(np.nanmax(ach))),
                      "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+    if rudder and engaged.any():
+        # the rudder's trim is where the run starts (the servo is declutched at the trim)
+        dr = a["dr_rad"]
+        ach = dr[engaged] - dr[0]
+        inc["rudder"] = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach))))}
     m["increment"] = inc
+    m["sample_rate_hz"] = {"servo": round(1.0 / dt, 3), "other": round(1.0 / dt, 3)}
+    fm = (frame_servo_measures(frames, series.get("/diag/controller", {}),
+                               {"elevator": trim_de_rad, "aileron": trim_da_rad, "rudder": trim_dr_rad},
+                               frame_period_s or {"elevator": 1e-3, "aileron": 1e-3, "rudder": 1e-2})
+          if frames else None)
+    if fm is not None:
+        m["saturation"], m["increment"] = fm
+        periods = frame_period_s or {"elevator": 1e-3, "aileron": 1e-3, "rudder": 1e-2}
+        m["sample_rate_hz"]["servo"] = {axis: 1.0 / periods[axis] for axis in fm[0]}
     track = {}
     sel = engaged & active_task
-    for axis, ref, meas in (("pitch", "theta_dot_ref_rad_s", "theta_dot"), ("roll", "phi_dot_ref_rad_s", "phi_dot")):
+    for axis, ref, meas, att, att_ref in (("pitch", "theta_dot_ref_rad_s", "theta_dot", "theta_rad", "theta_ref_rad"),
+                                          ("roll", "phi_dot_ref_rad_s", "phi_dot", "phi_rad", "phi_ref_rad")):
         if meas == "theta_dot":
             rate = a["q_rad_s"] * np.cos(a["phi_rad"]) - a["r_rad_s"] * np.sin(a["phi_rad"])
         else:
             rate = a["p_rad_s"] + np.tan(a["theta_rad"]) * (a["q_rad_s"] * np.sin(a["phi_rad"])
                                                           + a["r_rad_s"] * np.cos(a["phi_rad"]))
         if sel.sum() > 10:
-            track[axis] = {"nrms": normalised_rms(rate[sel] - a[ref][sel], a[ref][sel]),
-                           "rms_rad_s": float(np.sqrt(np.nanmean((rate[sel] - a[ref][sel]) ** 2)))}
+            ref_rms = float(np.sqrt(np.nanmean(a[ref][sel] ** 2)))
+            idle = not ref_rms >= IDLE_REFERENCE_RAD_S
+            track[axis] = {"nrms": math.nan if idle else normalised_rms(rate[sel] - a[ref][sel], a[ref][sel]),
+                           "rms_rad_s": float(np.sqrt(np.nanmean((rate[sel] - a[ref][sel]) ** 2))),
+                           "reference_rms_rad_s": ref_rms, "reference_idle": idle,
+                           "attitude_rms_deg": float(np.degrees(np.sqrt(np.nanmean((a[att][sel] - a[att_ref][sel]) ** 2))))}
         else:
-            track[axis] = {"nrms": math.nan, "rms_rad_s": math.nan}
+            track[axis] = {"nrms": math.nan, "rms_rad_s": math.nan, "reference_rms_rad_s": math.nan,
+                           "reference_idle": None, "attitude_rms_deg": math.nan}
     m["tracking"] = track
+    m["time_base"] = dict(TIME_BASE)
     m["engaged_s"] = float(engaged.sum() * dt)
     m["max_beta_deg"] = float(np.degrees(np.nanmax(np.abs(a["beta_rad"]))))
     il = [e for e in events if e.get("event") == "interlock"]
