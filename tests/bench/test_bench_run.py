@@ -100,17 +100,14 @@ def test_in_process_lockstep_is_routed_and_measures_from_memory(tmp_path):
     assert not {"/can/fbw/Clock", "/can/sim/Clock", "/can/fbw/ClockAck", "/can/sim/ClockAck"} & topics
     assert ls.summary["log"]["status"] == "ok"
     # the measures from memory are the ones computed from the log read back
-    from vsis_hil.bench.metrics import compute_metrics
-    from vsis_hil.bench.world import build_world, stick_feels
+    from vsis_hil.bench.metrics import frame_series
+    from vsis_hil.bench.run import run_measures
+    from vsis_hil.bench.world import build_world
     from vsis_hil.mcaplog.reader import McapLog
 
-    cfg = cfg_with(mode="lockstep")
     t0 = int(McapLog(ls.mcap_path).metadata()["run"]["t0_ns"])
     series, events, _ = series_from_mcap([ls.mcap_path], t0_ns=t0)
-    feel = stick_feels(cfg)
-    u = build_world(cfg).trim.inputs
-    again = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad,
-                            trim_da_rad=u.da_rad, roc_offset_m_s=cfg.condition.roc_m_s,
-                            stick_travel=(feel[0].travel, feel[1].travel))
+    again = run_measures(build_world(cfg_with(mode="lockstep")), series, events,
+                         frame_series([ls.mcap_path], t0_ns=t0))
     assert json.loads(json.dumps(again, default=float)) == json.loads(json.dumps(ls.summary["metrics"], default=float))
     assert [e["reason"] for e in ls.summary["metrics"]["interlock_events"]] == ["ARMED", "ENGAGED"]

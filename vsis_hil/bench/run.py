@@ -266,17 +266,11 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
                                                      t0_ns=None if mode == "realtime" else t0_ns)
     u = world.trim.inputs
     roc0 = cfg.condition.roc_m_s
-    feel = stick_feels(cfg)
     frames_logged = mode != "offline" or cfg.logging.raw_frames
     # the servo measures at the frames' rate when the log holds the frames (the 100 Hz diagnostics
     # otherwise); t = 0 as the diagnostics' series
     frames = frame_series([mcap_path, *extra_logs], t0_ns=series_t0) if frames_logged else None
-    periods = {axis: send_schedule(world.protocol, msg, cfg.control.dt_s)[0] * cfg.control.dt_s
-               for axis, msg in (("elevator", "ElevatorServoStatus"), ("aileron", "AileronServoStatus"),
-                                 ("rudder", "RudderServoStatus"))}
-    metrics = compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad,
-                              roc_offset_m_s=roc0, stick_travel=(feel[0].travel, feel[1].travel),
-                              frames=frames, trim_dr_rad=u.dr_rad, frame_period_s=periods)
+    metrics = run_measures(world, series, events, frames)
     summary = {
         "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
                      "duration_s": cfg.scenario.duration_s, "alt_m": cfg.condition.alt_m,
@@ -318,6 +312,20 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     summary["files"]["figures"] = [str(f) for f in figs]
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
     return BenchResult(out_dir=out, mcap_path=mcap_path, summary=summary, figures=figs)
+
+
+def run_measures(world: World, series: dict, events: list, frames: dict | None) -> dict:
+    """The run's measures (:func:`~vsis_hil.bench.metrics.compute_metrics`) from its diagnostic
+    series and events and, when the log holds them, its frames (:func:`~vsis_hil.bench.metrics.frame_series`)."""
+    cfg = world.cfg
+    u = world.trim.inputs
+    feel = stick_feels(cfg)
+    periods = {axis: send_schedule(world.protocol, msg, cfg.control.dt_s)[0] * cfg.control.dt_s
+               for axis, msg in (("elevator", "ElevatorServoStatus"), ("aileron", "AileronServoStatus"),
+                                 ("rudder", "RudderServoStatus"))}
+    return compute_metrics(series, events, task=cfg.scenario.task, trim_de_rad=u.de_rad, trim_da_rad=u.da_rad,
+                           roc_offset_m_s=cfg.condition.roc_m_s, stick_travel=(feel[0].travel, feel[1].travel),
+                           frames=frames, trim_dr_rad=u.dr_rad, frame_period_s=periods)
 
 
 def _json_default(o):
