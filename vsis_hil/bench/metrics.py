@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -76,6 +76,49 @@ class SeriesTee:
             rec = dict(data)
             rec.setdefault("event", rec.get("name"))
             self.events.append({"topic": topic, "log_time_ns": log_time_ns, **rec})
+
+    def frame_sink(self, protocol, buses: Sequence[str]):
+        """A :attr:`~vsis_hil.mcaplog.recorder.FrameRecorder.tee` keeping the recorded frames of
+        :data:`FRAME_TOPICS`' messages, for :meth:`frames`."""
+        from vsis_hil.mcaplog.recorder import _DTYPE
+
+        self._protocol = protocol
+        self._frame_rows: list = []
+        index = {b: i for i, b in enumerate(buses)}
+        self._frame_keys = {}
+        for key, (topic, _sigs) in FRAME_TOPICS.items():
+            _, _, bus, name = topic.split("/")
+            if bus in index and name in protocol.bus(bus).messages:
+                self._frame_keys[key] = (index[bus], protocol.message(name, bus))
+        wanted = np.array(sorted(b << 32 | c.frame_id for b, c in self._frame_keys.values()), dtype=np.int64)
+        rows_kept = self._frame_rows
+
+        def tee(block, n: int) -> None:
+            rows = np.frombuffer(block, dtype=_DTYPE, count=n)
+            keys = rows["bus"].astype(np.int64) << 32 | rows["id"].astype(np.int64)
+            rows_kept.append(rows[np.isin(keys, wanted)].copy())
+        return tee
+
+    def frames(self, t0_ns: int) -> dict[str, dict[str, np.ndarray]]:
+        """What :func:`frame_series` reads from the log, from the frames :meth:`frame_sink` kept:
+        each message decoded by its codec, in log order."""
+        rows = np.concatenate(self._frame_rows) if self._frame_rows else None
+        out = {}
+        if rows is None:
+            return out
+        for key, (bi, codec) in self._frame_keys.items():
+            mine = rows[(rows["bus"] == bi) & (rows["id"] == codec.frame_id)]
+            if not len(mine):
+                continue
+            mine = mine[np.argsort(mine["log_ns"], kind="stable")]
+            decode = codec.decode_record
+            recs = [decode(bytes(d[:n])) for d, n in zip(mine["data"], mine["dlc"])]
+            s = {"t_s": (mine["log_ns"].astype(np.int64) - t0_ns) / 1e9}
+            for sig in FRAME_TOPICS[key][1]:
+                j = codec.index[sig]
+                s[sig] = np.array([math.nan if r[j] is None else float(r[j]) for r in recs])
+            out[key] = s
+        return out
 
     def series(self, t0_ns: int | None = None) -> tuple[dict, list, int]:
         """``(series, events, t0_ns)``: per topic its fields as float arrays (a missing or None

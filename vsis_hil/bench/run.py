@@ -269,7 +269,12 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     frames_logged = mode != "offline" or cfg.logging.raw_frames
     # the servo measures at the frames' rate when the log holds the frames (the 100 Hz diagnostics
     # otherwise); t = 0 as the diagnostics' series
-    frames = frame_series([mcap_path, *extra_logs], t0_ns=series_t0) if frames_logged else None
+    if not frames_logged:
+        frames = None
+    elif tee is not None and tee.rows.get("/diag/servo"):
+        frames = tee.frames(series_t0)
+    else:
+        frames = frame_series([mcap_path, *extra_logs], t0_ns=series_t0)
     metrics = run_measures(world, series, events, frames)
     summary = {
         "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
@@ -356,6 +361,8 @@ def _run_offline(world, log, sim, n_ticks, bar, t0_ns, mode: str = "offline") ->
         return t0_ns + tick * dt_ns
 
     tee = sim.get("tee")
+    if tee is not None:
+        rec.tee = tee.frame_sink(world.protocol, rec.buses)
 
     def diag(topic: str, data: dict, tick: int) -> None:
         rec.record(topic, data, t0_ns + tick * dt_ns)

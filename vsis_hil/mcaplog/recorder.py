@@ -84,7 +84,7 @@ class FrameRecorder:
 
     __slots__ = ("_sink", "bus_index", "buses", "_pool", "_block", "_n", "_cap", "_records",
                  "dropped", "recorded", "_extra", "_max_extra", "_opened", "handoff_s", "_pack", "_since",
-                 "_view", "_view_of")
+                 "_view", "_view_of", "tee")
 
     def __init__(self, sink, buses: Sequence[str], pool, *, max_blocks: int | None = None,
                  handoff_s: float = 0.25) -> None:
@@ -107,6 +107,8 @@ class FrameRecorder:
         #: :meth:`reserve`'s byte view of the current block, and the block it views
         self._view = None
         self._view_of = None
+        #: ``tee(block, n)``: shown each block's frames before it is handed on (it may copy rows)
+        self.tee = None
 
     def _new_block(self) -> bytearray | None:
         block = self._pool()
@@ -193,6 +195,8 @@ class FrameRecorder:
         self._opened = None
         self._block = self._new_block() if n else block
         if n:
+            if self.tee is not None:
+                self.tee(block, n)
             self._sink(block, n, records)
         else:
             self._sink(None, 0, records)
