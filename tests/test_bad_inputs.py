@@ -26,8 +26,8 @@ CASES = [
     # (argv with {d} for the folder, what the error line must say)
     (["bench", "--config", "{d}/adir"], "{d}/adir: expected a configuration file, got a directory"),
     (["bench", "--config", "{d}/latin1.yaml"], "{d}/latin1.yaml: expected UTF-8 text, got byte 0xE9 at offset 28"),
-    (["verify-interlocks", "--mutant", "bogus"], "--mutant: expected one of ignore_e2e, "),
-    (["verify-interlocks", "--mcdc", "--mutant", "bogus"], "--mutant: expected one of ignore_e2e, "),
+    (["verify-interlocks", "--mutant", "bogus"], "--mutant: expected one of accept_invalid_trigger_stream, adopt_rejected_counter, ignore_e2e, "),
+    (["verify-interlocks", "--mcdc", "--mutant", "bogus"], "--mutant: expected one of accept_invalid_trigger_stream, adopt_rejected_counter, ignore_e2e, "),
     (["bench", "--duration", "0.5", "--set", "scenario.settings_changes=[{t_s: 0.1, setting: CAP, value: -3}]"],
      "scenario.settings_changes[0].value: CAP: expected >= 0.05, got -3.0"),
     (["bench", "--duration", "0.5", "--set", "scenario.settings_changes=[{t_s: 0.1, setting: ZETA_Q, value: 1e6}]"],

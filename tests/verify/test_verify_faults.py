@@ -189,3 +189,48 @@ def test_read_filtered_bus_does_not_stop_at_a_filtered_frame():
     finally:
         for bus in (tx, raw, wrapped):
             bus.shutdown()
+
+
+def _forge(counter: int) -> bytes:
+    return bytes(CMD.encode({"de_cmd_rad": 0.1, "da_cmd_rad": 0.0, "dr_cmd_rad": 0.0}, counter))
+
+
+def test_preempt_puts_a_valid_frame_with_the_genuine_counter_first():
+    """A second sender's frame with the counter the genuine frame carries goes out before it: the
+    receiver takes the forged one (OK) and finds the genuine one REPEATED."""
+    rec, clock, bus, ch = _rig()
+    _send(bus, clock, ch, 3)
+    bus.add(FaultRule("preempt", CMD.frame_id, count=2, forge=_forge))
+    _send(bus, clock, ch, 3)
+    chk = E2EChecker(CMD.data_id, timeout_s=float("inf"), clock=lambda: 0.0)
+    outcomes = [chk.check(m.data).name for m in rec.frames]
+    assert outcomes == ["OK", "OK", "OK", "OK", "REPEATED", "OK", "REPEATED", "OK"]
+    assert [f.action for f in bus.sent] == ["ok"] * 3 + ["preempt", "ok", "preempt", "ok", "ok"]
+    assert CMD.decode(rec.frames[3].data)["de_cmd_rad"] == pytest.approx(0.1)
+
+
+def test_follow_sends_a_burst_out_of_sequence_after_each_genuine_frame():
+    rec, clock, bus, ch = _rig()
+    _send(bus, clock, ch, 2)
+    bus.add(FaultRule("follow", CMD.frame_id, amount=5, burst=2, forge=_forge))
+    _send(bus, clock, ch, 1)
+    counters = [m.data[1] & 0x0F for m in rec.frames]
+    assert counters == [0, 1, 2, 7, 8]
+    chk = E2EChecker(CMD.data_id, timeout_s=float("inf"), clock=lambda: 0.0)
+    assert [chk.check(m.data).name for m in rec.frames] == ["OK", "OK", "OK", "WRONG_SEQUENCE", "SYNC"]
+    with pytest.raises(ValueError, match="forge"):
+        FaultRule("follow", CMD.frame_id)
+
+
+def test_rogue_source_replays_frames_of_several_ids_and_sends_look_alikes():
+    rec, clock, bus, _ch = _rig()
+    frames = iter([(0x20, b"\x01\x02"), (0x30, b"\x03")])
+    bus.add_rogue(RogueSource(0, lambda: next(frames, None), period_ms=1.0))
+    bus.add_rogue(RogueSource(CMD.frame_id, lambda: bytes(8), period_ms=1.0, extended=True, fd=True))
+    for _ in range(4):
+        bus.service()
+        clock.t += 1.0
+    replay = [(m.arbitration_id, bytes(m.data)) for m in rec.frames if not m.is_extended_id]
+    assert replay == [(0x20, b"\x01\x02"), (0x30, b"\x03")]
+    look = [m for m in rec.frames if m.is_extended_id]
+    assert len(look) == 4 and all(m.is_fd and m.arbitration_id == CMD.frame_id for m in look)

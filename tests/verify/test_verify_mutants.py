@@ -14,7 +14,7 @@ from servo_emulator import mutants
 
 from verify_helpers import failures, run
 
-NAMES = sorted(mutants.MUTANTS)
+NAMES = list(mutants.NAMES)
 
 
 def _channels(tag: str) -> dict:
@@ -33,7 +33,8 @@ def test_the_suite_fails_against_mutant(name):
 def test_at_least_five_mutants_one_per_trigger():
     assert len(NAMES) >= 5
     for required in ("ignore_sp_trigger_pitch", "ignore_sp_trigger_roll", "ignore_exp_trigger_pitch",
-                     "ignore_exp_trigger_roll", "no_command_timeout", "ignore_e2e", "ignore_hands_on"):
+                     "ignore_exp_trigger_roll", "no_command_timeout", "ignore_e2e", "ignore_hands_on",
+                     "accept_invalid_trigger_stream", "adopt_rejected_counter"):
         assert required in NAMES
 
 
@@ -43,4 +44,5 @@ def test_full_suite_catches_every_requirement_the_mutant_breaks(name):
     """The whole suite against each mutant: every requirement it claims to break fails."""
     res = run(_channels(f"full_{name}"), mutant=name, power_cycle=False)
     failed = set(res.failed_requirements())
-    assert set(mutants.MUTANTS[name].breaks) <= failed, (sorted(failed), mutants.MUTANTS[name].breaks)
+    cls = mutants.MUTANTS.get(name) or mutants.RECEIVER_MUTANTS[name]
+    assert set(cls.breaks) <= failed, (sorted(failed), cls.breaks)

@@ -22,8 +22,8 @@ def _ch(tag):
 
 @pytest.fixture(scope="module")
 def results():
-    return (run(_ch("ok"), only=["IL-06", "IL-12"]),
-            run(_ch("bad"), only=["IL-06"], mutant="ignore_sp_trigger_pitch"))
+    return (run(_ch("ok"), ids=["IL-06", "IL-12"]),
+            run(_ch("bad"), ids=["IL-06"], mutant="ignore_sp_trigger_pitch"))
 
 
 def test_markdown_report(results):
@@ -61,7 +61,7 @@ def test_json_report(results):
     sc = data["scenarios"][0]
     assert sc["id"] == "IL-06" and sc["status"] == "fail"
     assert {"requirement", "check", "expected", "observed", "measured_ms", "window_ms", "status"} == set(sc["checks"][0])
-    assert report.to_json(ok)["counts"] == {"pass": 13, "fail": 0, "skip": 0}
+    assert report.to_json(ok)["counts"] == {"pass": 13, "fail": 0, "skip": 0, "measured": 0}
 
 
 def test_cli_run_writes_reports_and_sets_the_exit_status(capsys, tmp_path):
@@ -70,7 +70,7 @@ def test_cli_run_writes_reports_and_sets_the_exit_status(capsys, tmp_path):
             "cli_fbw,cli_sim", "--report", str(md), "--junit", str(xml), "--json"]
     assert main(args) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["passed"] and [s["id"] for s in data["scenarios"]] == ["IL-07", "FI-03"]
+    assert data["passed"] and [s["id"] for s in data["scenarios"]] == ["IL-07", "FI-03", "AT-01"]
     assert "**PASSED**" in md.read_text()
     assert ET.parse(xml).getroot().get("failures") == "0"
     assert main(args[:-1] + ["--mutant", "ignore_exp_trigger_roll"]) == 1

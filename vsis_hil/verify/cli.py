@@ -76,8 +76,8 @@ def _check_mutant(name: str | None) -> None:
     from servo_emulator import mutants
     from vsis_hil.errors import ConfigError
 
-    if name and name not in mutants.MUTANTS:
-        raise ConfigError("--mutant", f"expected one of {', '.join(sorted(mutants.MUTANTS))}, got {name!r}")
+    if name and name not in mutants.NAMES:
+        raise ConfigError("--mutant", f"expected one of {', '.join(mutants.NAMES)}, got {name!r}")
 
 
 def cmd_mcdc(args) -> CommandResult:
@@ -87,6 +87,12 @@ def cmd_mcdc(args) -> CommandResult:
 
     cfg = _params(args)
     _check_mutant(args.mutant)
+    if args.mutant in mutants.RECEIVER_MUTANTS:
+        from vsis_hil.errors import ConfigError
+
+        raise ConfigError("--mutant", f"expected an interlock mutant with --mcdc ({', '.join(sorted(mutants.MUTANTS))}), "
+                                      f"got {args.mutant!r}, which breaks the servo node's receive path: the bus "
+                                      f"suite's attack scenarios catch it")
     lock = mutants.build(args.mutant) if args.mutant else INTERLOCK
     res = mcdc.analyse(lock, cfg.interlock)
     lines = [f"MC/DC of interlock {res.interlock!r}: {'PASSED' if res.passed else 'FAILED'}"]
@@ -202,8 +208,8 @@ def cmd_verify(args) -> CommandResult:
         Path(args.junit).write_text(report.to_junit(res))
     n = res.counts()
     head = (f"{'PASSED' if res.passed else 'FAILED'}: {n['pass']} checks passed, {n['fail']} failed, {n['skip']} "
-            f"skipped ({res.target}, {res.mode}, {interface}, {res.duration_s:.1f} s)")
-    rows = [[c.requirement, s.id, c.name, c.expected, c.observed, c.status.upper() if c.status != "skip" else "skip"]
+            f"skipped" + (f", {n['measured']} attack outcomes measured" if n["measured"] else "") + f" ({res.target}, {res.mode}, {interface}, {res.duration_s:.1f} s)")
+    rows = [[c.requirement, s.id, c.name, c.expected, c.observed, c.status.upper() if c.status in ("pass", "fail") else c.status]
             for s in res.scenarios for c in s.checks if c.status != "pass"]
     text = [head, "", table(["requirement", "scenarios", "checks passed", "skipped", "result"], report.summary_rows(res)),
             "", "measured times:", table(["requirement", "check", "window ms", "measured ms", "result"],

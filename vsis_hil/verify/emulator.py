@@ -5,7 +5,7 @@ The same node as ``vsis-hil node servo`` (:class:`vsis_hil.nodes.servo.ServoNode
 keyword arguments and the servo/interlock parameters come as JSON (so every python-can option,
 e.g. a multicast port, passes through exactly; the buses are read through
 :class:`~vsis_hil.verify.buswrap.ReadFilteredBus`), ``--mutant`` runs a deliberately broken interlock
-(:mod:`servo_emulator.mutants`), and stdin is a fault port: a line ``fault AXIS 0|1`` sets or
+or receive path (:mod:`servo_emulator.mutants`), and stdin is a fault port: a line ``fault AXIS 0|1`` sets or
 clears that axis's built-in-test fault and is answered ``ok`` once applied. ``ready`` on stdout
 means the buses are open. SIGTERM (or stdin closing) stops the node.
 """
@@ -24,7 +24,7 @@ def main(argv=None) -> int:
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
     p.add_argument("--buses-json", required=True, help='{"fbw": {python-can kwargs}, "sim": {...}}')
     p.add_argument("--config-json", default="{}", help='{"servo": {...}, "interlock": {...}}')
-    p.add_argument("--mutant", help="run this mutated interlock (servo_emulator.mutants)")
+    p.add_argument("--mutant", help="run this mutated interlock or receive path (servo_emulator.mutants)")
     p.add_argument("--startup-timeout", type=float, default=20.0)
     args = p.parse_args(argv)
 
@@ -40,9 +40,11 @@ def main(argv=None) -> int:
     from vsis_hil.verify.targets import FaultableServoNode
 
     cfg = json.loads(args.config_json)
+    receiver = args.mutant if args.mutant in mutants.RECEIVER_MUTANTS else None
     factory = FaultableServoNode(from_dict(ServoParams, cfg.get("servo"), "servo"),
                                  from_dict(InterlockParams, cfg.get("interlock"), "interlock"),
-                                 interlock_logic=mutants.build(args.mutant) if args.mutant else INTERLOCK)
+                                 interlock_logic=mutants.build(args.mutant) if args.mutant and not receiver else INTERLOCK,
+                                 receiver_mutant=receiver)
     protocol = load_protocol()
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())

@@ -14,6 +14,11 @@ removed) and applies one fault to them, as a faulty or hostile node on the aircr
                           E2E configuration on a frame id it should not send)
 ``drop``                  the frame is not sent
 ``delay``                 the frame is held back ``delay_ms`` and released later, order kept
+``preempt``               a second sender's frame goes out just before this one, carrying its alive
+                          counter plus ``amount`` with a valid CRC (``forge``); the genuine frame that
+                          follows is then REPEATED (amount 0) at the receiver
+``follow``                ``burst`` frames of a second sender go out right after this one, counters
+                          ``amount``, ``amount + 1``, ... above its own, each with a valid CRC
 ========================  ==============================================================================
 
 :class:`RogueSource` adds frames a node that should not send them puts on an id (a second sender).
@@ -36,9 +41,10 @@ from vsis_hil.protocol.e2e import COUNTER_MODULO, frame_crc
 
 __all__ = ["FaultRule", "RogueSource", "FaultInjectingBus", "SentFrame", "FAULT_KINDS", "send_times", "max_gap_ms"]
 
-FaultKind = Literal["corrupt_crc", "repeat", "skip_counter", "masquerade", "wrong_data_id", "drop", "delay"]
+FaultKind = Literal["corrupt_crc", "repeat", "skip_counter", "masquerade", "wrong_data_id", "drop", "delay",
+                    "preempt", "follow"]
 FAULT_KINDS: tuple[str, ...] = ("corrupt_crc", "repeat", "skip_counter", "masquerade", "wrong_data_id",
-                                "drop", "delay")
+                                "drop", "delay", "preempt", "follow")
 
 
 @dataclass
@@ -57,6 +63,9 @@ class FaultRule:
     delay_ms : hold-back time of ``delay``, in the tester's clock (ms).
     replacement : ``masquerade``: called once per damaged frame, returns the frame bytes of the other
         message (valid for that message).
+    forge : ``preempt`` / ``follow``: the second sender's frame for a given alive counter (E2E
+        protected with the message's own data id, so its CRC is valid).
+    burst : ``follow``: frames sent after each genuine one.
     """
 
     kind: FaultKind
@@ -67,6 +76,8 @@ class FaultRule:
     data_id: int | None = None
     delay_ms: float = 0.0
     replacement: Callable[[], bytes] | None = None
+    forge: Callable[[int], bytes] | None = None
+    burst: int = 1
     seen: int = 0
     applied: int = 0
 
@@ -81,6 +92,13 @@ class FaultRule:
             raise ValueError("wrong_data_id: expected a data_id, got None")
         if self.kind == "masquerade" and self.replacement is None:
             raise ValueError("masquerade: expected a replacement frame source, got None")
+        if self.kind in ("preempt", "follow"):
+            if self.forge is None:
+                raise ValueError(f"{self.kind}: expected a forge(counter) frame source, got None")
+            if not 0 <= self.amount < COUNTER_MODULO:
+                raise ValueError(f"{self.kind} amount: expected 0..{COUNTER_MODULO - 1}, got {self.amount}")
+            if self.burst < 1:
+                raise ValueError(f"burst: expected >= 1, got {self.burst}")
         if self.kind == "delay" and self.delay_ms <= 0:
             raise ValueError(f"delay_ms: expected > 0, got {self.delay_ms}")
 
@@ -102,14 +120,21 @@ class FaultRule:
 @dataclass
 class RogueSource:
     """Frames from a node that should not send them: ``build()`` every ``period_ms`` on ``frame_id``
-    (``error_frame``: an error frame instead, ``build`` unused)."""
+    (``error_frame``: an error frame instead, ``build`` unused).
+
+    ``build`` may also return ``(frame_id, data)`` (a replay of frames of several ids) or ``None``
+    (the source has nothing more to send). ``extended`` sends 29-bit frames, ``fd`` CAN FD frames
+    (look-alikes of an 11-bit classic frame with the same id number)."""
 
     frame_id: int
-    build: Callable[[], bytes]
+    build: Callable[[], "bytes | tuple[int, bytes] | None"]
     period_ms: float
     error_frame: bool = False
+    extended: bool = False
+    fd: bool = False
     next_ms: float | None = None
     sent: int = 0
+    done: bool = False
 
 
 @dataclass(frozen=True)
@@ -208,6 +233,13 @@ class FaultInjectingBus:
                 self._emit(_copy(msg, bytes(data)), now, kind)
             elif kind == "masquerade":
                 self._emit(_copy(msg, bytes(rule.replacement())), now, kind)
+            elif kind == "preempt":
+                self._emit(_copy(msg, bytes(rule.forge(self._counter_plus(msg, rule.amount)))), now, kind)
+                self._emit(msg, now, "ok")
+            elif kind == "follow":
+                self._emit(msg, now, "ok")
+                for j in range(rule.burst):
+                    self._emit(_copy(msg, bytes(rule.forge(self._counter_plus(msg, rule.amount + j)))), now, kind)
             else:  # pragma: no cover - kinds are checked in FaultRule
                 raise can.CanOperationError(f"unknown fault {kind!r}")
 
@@ -264,14 +296,19 @@ class FaultInjectingBus:
             for r in self._rogues:
                 if r.next_ms is None:
                     r.next_ms = stamp
-                if stamp >= r.next_ms:
+                if stamp >= r.next_ms and not r.done:
                     import can
 
                     if r.error_frame:
                         self.send_error_frame()
                     else:
-                        self._emit(can.Message(arbitration_id=r.frame_id, data=bytes(r.build()),
-                                               is_extended_id=False), stamp, "rogue")
+                        built = r.build()
+                        if built is None:
+                            r.done = True
+                            continue
+                        fid, data = built if isinstance(built, tuple) else (r.frame_id, built)
+                        self._emit(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=r.extended,
+                                               is_fd=r.fd), stamp, "rogue")
                     r.sent += 1
                     r.next_ms += r.period_ms
                     if r.next_ms < stamp:
@@ -282,6 +319,11 @@ class FaultInjectingBus:
         return sum(len(h) for h in self._held.values())
 
     # -- internals --------------------------------------------------------------------------------
+    @staticmethod
+    def _counter_plus(msg, amount: int) -> int:
+        """The alive counter of protected frame ``msg`` plus ``amount`` (mod 15)."""
+        return ((msg.data[1] & 0x0F) + amount) % COUNTER_MODULO
+
     def _reprotect(self, msg):
         """``msg`` with its alive counter moved by the id's accumulated skips (CRC recomputed)."""
         fid = msg.arbitration_id

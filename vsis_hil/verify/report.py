@@ -16,7 +16,7 @@ from vsis_hil.verify.suite import Check, SuiteResult
 
 __all__ = ["to_json", "to_markdown", "to_junit", "summary_rows", "timing_rows"]
 
-_MARK = {"pass": "PASS", "fail": "FAIL", "skip": "skip"}
+_MARK = {"pass": "PASS", "fail": "FAIL", "skip": "skip", "measured": "measured"}
 
 
 def _num(x: float | None) -> float | None:
@@ -92,7 +92,8 @@ def to_markdown(res: SuiteResult) -> str:
         "# Interlock verification report",
         "",
         f"**{'PASSED' if res.passed else 'FAILED'}**: {n['pass']} checks passed, {n['fail']} failed, "
-        f"{n['skip']} skipped" + (f"; failed requirements: {', '.join(res.failed_requirements())}"
+        f"{n['skip']} skipped" + (f", {n['measured']} outcomes of attacks measured (not claimed)"
+                                  if n["measured"] else "") + (f"; failed requirements: {', '.join(res.failed_requirements())}"
                                   if res.failed_requirements() else "") + ".",
         "",
         f"* target: {res.target}",
@@ -146,6 +147,12 @@ def to_junit(res: SuiteResult) -> str:
                 ET.SubElement(case, "failure", message=text[:500], type="RequirementViolated").text = text
             elif c.status == "skip":
                 ET.SubElement(case, "skipped", message=c.observed[:500])
+            elif c.status == "measured":
+                # an outcome recorded, not a requirement: JUnit has no such verdict, so a property
+                # marks it and the text says what was measured
+                cprops = ET.SubElement(case, "properties")
+                ET.SubElement(cprops, "property", name="outcome", value="measured")
+                ET.SubElement(case, "system-out").text = "measured (not claimed): " + text
             else:
                 ET.SubElement(case, "system-out").text = text
         if s.notes:

@@ -99,7 +99,8 @@ class Check:
     expected: str
     observed: str
     status: str
-    """"pass", "fail" or "skip\""""
+    """"pass", "fail", "skip", or "measured": the outcome of an attack the protection does not claim
+    to stop (docs/verify.md), recorded as observed; it neither passes nor fails the run"""
     measured_ms: float | None = None
     window_ms: tuple[float, float] | None = None
 
@@ -122,7 +123,7 @@ class ScenarioResult:
     def status(self) -> str:
         if any(c.status == "fail" for c in self.checks):
             return "fail"
-        if self.checks and all(c.status == "skip" for c in self.checks):
+        if self.checks and all(c.status in ("skip", "measured") for c in self.checks):
             return "skip"
         return "pass"
 
@@ -152,7 +153,7 @@ class SuiteResult:
         return sorted({c.requirement for c in self.checks if c.status == "fail"})
 
     def counts(self) -> dict[str, int]:
-        out = {"pass": 0, "fail": 0, "skip": 0}
+        out = {"pass": 0, "fail": 0, "skip": 0, "measured": 0}
         for c in self.checks:
             out[c.status] += 1
         return out
@@ -246,6 +247,11 @@ class Ctx:
 
     def skip(self, requirement: str, name: str, reason: str) -> None:
         self.checks.append(Check(requirement, self.scenario.id, name, "-", reason, "skip"))
+
+    def measure(self, requirement: str, name: str, limitation: str, observed: str,
+                measured_ms: float | None = None) -> None:
+        """Record what an attack the protection cannot stop did (``limitation`` says why not)."""
+        self.checks.append(Check(requirement, self.scenario.id, name, limitation, observed, "measured", measured_ms))
 
     def timed(self, requirement: str, name: str, measured: float | None, nominal_ms: float,
               what: str = "") -> bool:

@@ -100,10 +100,12 @@ class FaultableServoNode:
     """
 
     def __init__(self, servo: ServoParams, interlock: InterlockParams, *, interlock_logic: Interlock = INTERLOCK,
-                 trim_rad: Mapping[str, float] | None = None) -> None:
+                 trim_rad: Mapping[str, float] | None = None, receiver_mutant: str | None = None) -> None:
         self.servo = servo
         self.interlock = interlock
         self.interlock_logic = interlock_logic
+        #: a broken receive path (servo_emulator.mutants.RECEIVER_MUTANTS) applied to every node built
+        self.receiver_mutant = receiver_mutant
         self.trim_rad = dict(trim_rad or {"elevator": 0.0, "aileron": 0.0, "rudder": 0.0})
         self.faults: dict[str, bool] = {}
 
@@ -111,11 +113,18 @@ class FaultableServoNode:
         from vsis_hil.nodes.servo import ServoNode
 
         faults = self.faults
+        broken = None
+        if self.receiver_mutant:
+            from servo_emulator.mutants import RECEIVER_MUTANTS
+
+            broken = RECEIVER_MUTANTS[self.receiver_mutant]()
 
         class _Node(ServoNode):
             def init(self, ctx) -> None:
                 super().init(ctx)
                 self.bank = _FaultBank(self.bank, faults)
+                if broken is not None:
+                    broken.apply(self)
 
         return _Node(self.servo, self.interlock, trim_rad=self.trim_rad, interlock_logic=self.interlock_logic)
 
@@ -137,14 +146,14 @@ class EmulatorThread(Target):
     def __init__(self, protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
                  servo: ServoParams | None = None, interlock: InterlockParams | None = None,
                  interlock_logic: Interlock = INTERLOCK, startup_timeout_s: float = 20.0,
-                 realtime=None) -> None:
+                 realtime=None, receiver_mutant: str | None = None) -> None:
         self.protocol = protocol
         #: real time: the emulator's loop thread under these RealtimeSettings (SCHED_FIFO, spin)
         self.realtime = realtime
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
         self.mode = mode
         self.factory = FaultableServoNode(servo or ServoParams(), interlock or InterlockParams(),
-                                          interlock_logic=interlock_logic)
+                                          interlock_logic=interlock_logic, receiver_mutant=receiver_mutant)
         self.startup_timeout_s = startup_timeout_s
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -155,7 +164,8 @@ class EmulatorThread(Target):
 
     def describe(self) -> str:
         logic = self.factory.interlock_logic
-        return f"servo emulator (thread), interlock {logic.name}"
+        broken = self.factory.receiver_mutant
+        return f"servo emulator (thread), interlock {logic.name}" + (f", receive path {broken}" if broken else "")
 
     def start(self) -> None:
         import can
@@ -248,6 +258,10 @@ class EmulatorProcess(Target):
         self.summaries: list[dict] = []
 
     def describe(self) -> str:
+        from servo_emulator.mutants import RECEIVER_MUTANTS
+
+        if self.mutant in RECEIVER_MUTANTS:
+            return f"servo emulator (process), interlock default, receive path {self.mutant}"
         return f"servo emulator (process), interlock {self.mutant or 'default'}"
 
     def command(self) -> list[str]:
@@ -334,7 +348,8 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
                                              f"{', '.join(sorted(i for i in interfaces if i))}")
         return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant,
                                realtime=realtime)
-    logic = mutants.build(mutant) if mutant else INTERLOCK
+    receiver = mutant if mutant in mutants.RECEIVER_MUTANTS else None
+    logic = mutants.build(mutant) if mutant and receiver is None else INTERLOCK
     return EmulatorThread(protocol, bus_kwargs, mode=mode, servo=servo, interlock=interlock, interlock_logic=logic,
-                          realtime=realtime)
+                          realtime=realtime, receiver_mutant=receiver)
 
