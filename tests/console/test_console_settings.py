@@ -59,15 +59,11 @@ def test_a_transaction_is_every_staged_value_then_commit():
         st.frames()
 
 
-def test_the_actuator_model_is_committed_alone():
-    """The servos apply it on COMMIT whatever the controller answers: never mixed with the law's."""
+def test_the_actuator_model_commits_with_the_laws_settings():
+    """The controller's answer to the COMMIT decides the transaction for the servos too (all or
+    nothing, tests/nodes/test_nodes_logic.py): the stage takes a mix, COMMIT last."""
     st = Stage()
     st.stage("CAP", 0.45)
-    with pytest.raises(ConfigError, match="ACTUATOR_MODEL is committed alone"):
-        st.stage("ACTUATOR_MODEL", 1)
-    assert st.items == {"CAP": 0.45}
-    st.clear()
     st.stage("ACTUATOR_MODEL", 1)
-    with pytest.raises(ConfigError, match="committed alone"):
-        st.stage("ZETA_Q", 0.7)
-    assert st.frames() == [(9, 1.0), (COMMIT_ID, 0.0)]
+    assert st.items == {"CAP": 0.45, "ACTUATOR_MODEL": 1.0}
+    assert st.frames() == [(1, 0.45), (9, 1.0), (COMMIT_ID, 0.0)]

@@ -106,6 +106,66 @@ def test_actuator_model_switch_over_can():
     assert [a["status"] for _, a in station.acks] == [ACK_STATUS["STAGED"], ACK_STATUS["APPLIED"]]
 
 
+def _transaction(frames: dict, ticks: int = 700):
+    w = world()
+    logics = make_logics(w, ["controller", "servo", "plant", "stick", "panel"])
+    station = Station(frames)
+    router = OfflineRouter(w.protocol, [station, *logics.values()])
+    router.run(ticks)
+    return logics, {a["sequence"]: a["status"] for _, a in station.acks}
+
+
+def test_a_commit_applies_all_or_nothing_across_the_nodes():
+    """A transaction with the servos' actuator model and the law's settings: one value rejected
+    and the COMMIT rejected, nothing changes anywhere (before, the servos applied their model on
+    any COMMIT: the law kept its settings, the servos changed theirs, half a transaction). All
+    values valid, both parts apply together."""
+    ids = SETTING_IDS
+    bad_law = {500: {"setting_id": ids["ACTUATOR_MODEL"], "value": 1.0, "sequence": 1},
+               510: {"setting_id": ids["CAP"], "value": -3.0, "sequence": 2},      # out of range
+               520: {"setting_id": ids["COMMIT"], "value": 0.0, "sequence": 3}}
+    logics, status = _transaction(bad_law)
+    assert status == {1: ACK_STATUS["STAGED"], 2: ACK_STATUS["REJECTED_RANGE"], 3: ACK_STATUS["REJECTED_RANGE"]}
+    assert logics["servo"].bank.model == "nonlinear" and logics["controller"].law.settings.cap != -3.0
+    bad_servo = {500: {"setting_id": ids["CAP"], "value": 0.45, "sequence": 1},
+                 510: {"setting_id": ids["ACTUATOR_MODEL"], "value": 7.0, "sequence": 2},  # no such model
+                 520: {"setting_id": ids["COMMIT"], "value": 0.0, "sequence": 3}}
+    logics, status = _transaction(bad_servo)
+    assert status == {1: ACK_STATUS["STAGED"], 2: ACK_STATUS["REJECTED_RANGE"], 3: ACK_STATUS["REJECTED_RANGE"]}
+    assert logics["servo"].bank.model == "nonlinear"
+    assert logics["controller"].law.settings.cap == pytest.approx(world().cfg.control.settings.cap)
+    good = {500: {"setting_id": ids["ACTUATOR_MODEL"], "value": 1.0, "sequence": 1},
+            510: {"setting_id": ids["CAP"], "value": 0.45, "sequence": 2},
+            520: {"setting_id": ids["COMMIT"], "value": 0.0, "sequence": 3}}
+    logics, status = _transaction(good)
+    assert status[3] == ACK_STATUS["APPLIED"]
+    assert logics["servo"].bank.model == "first_order"
+    assert logics["controller"].law.settings.cap == pytest.approx(0.45, abs=1e-6)
+
+
+def test_the_servos_apply_on_the_answer_to_their_commit_only():
+    """The servos follow the controller's answer to the COMMIT they saw (its sequence): an
+    answer to another setting, or to an earlier COMMIT, applies nothing; a COMMIT the controller
+    never answers leaves the model as it was. A model staged after a rejected transaction applies
+    with the next COMMIT."""
+    ids = SETTING_IDS
+    frames = {500: {"setting_id": ids["ACTUATOR_MODEL"], "value": 1.0, "sequence": 1},
+              510: {"setting_id": ids["CAP"], "value": -3.0, "sequence": 2},
+              520: {"setting_id": ids["COMMIT"], "value": 0.0, "sequence": 3},      # rejected
+              600: {"setting_id": ids["ACTUATOR_MODEL"], "value": 1.0, "sequence": 4},
+              610: {"setting_id": ids["COMMIT"], "value": 0.0, "sequence": 5}}      # applied
+    logics, status = _transaction(frames)
+    assert status[3] == ACK_STATUS["REJECTED_RANGE"] and status[5] == ACK_STATUS["APPLIED"]
+    assert logics["servo"].bank.model == "first_order"
+    # the controller silent: the servos see the COMMIT but no answer, and apply nothing
+    w = world()
+    logics = make_logics(w, ["servo", "plant", "stick", "panel"])
+    station = Station({500: {"setting_id": ids["ACTUATOR_MODEL"], "value": 1.0, "sequence": 1},
+                       510: {"setting_id": ids["COMMIT"], "value": 0.0, "sequence": 2}})
+    OfflineRouter(w.protocol, [station, *logics.values()]).run(600)
+    assert logics["servo"].bank.model == "nonlinear"
+
+
 def test_settings_change_mid_run_is_bumpless():
     """Damping 0.5 -> 0.15 while engaged (as in the flight test): no step in the surface command."""
     cfg_extra = {"scenario": {"settings_changes": [{"t_s": 1.0, "setting": "ZETA_Q", "value": 0.15}],

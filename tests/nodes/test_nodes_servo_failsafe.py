@@ -31,7 +31,8 @@ class Bench:
         self.node.init(NodeContext(protocol=PROTOCOL, dt_s=DT, mode="lockstep"))
         self.k = 0
         self.inbox = Inbox(PROTOCOL, self.node.consumes, clock=lambda: self.k * DT)
-        self.tx = {n: TxChannel(PROTOCOL.message(n)) for n in self.node.consumes if n != "VssSetting"}
+        self.tx = {n: TxChannel(PROTOCOL.message(n)) for n in self.node.consumes
+                   if n not in ("VssSetting", "VssSettingAck")}
         self.sched = {n: send_schedule(PROTOCOL, n) for n in self.tx}
         self.sp_held = self.exp_held = False
         self.hands_on = True

@@ -8,9 +8,9 @@ never staged: a commit sends only values that passed, so the console never sends
 knows the controller must reject. The controller still checks everything again (another station, or
 a combination only the law can judge) and its answer is what the page shows as the outcome.
 
-One more rule is the console's own: the servos apply ``ACTUATOR_MODEL`` on the ``COMMIT`` whatever
-the controller answers, so a transaction that mixes it with the law's settings could be applied in
-half (servos yes, law no). The stage refuses such a mix; the actuator model is committed alone.
+A transaction may mix the servos' ``ACTUATOR_MODEL`` with the law's settings: the controller's
+answer to the ``COMMIT`` decides it for every node (the servos apply their part only on
+``APPLIED``), so it applies all or nothing.
 """
 
 from __future__ import annotations
@@ -142,10 +142,6 @@ class Stage:
         except ConfigError as err:  # the bus's reason, under the setting's name once
             detail = err.detail[len(key) + 2:] if err.detail.startswith(f"{key}: ") else err.detail
             raise ConfigError(key, detail) from None
-        owners = {self._specs[n].owner for n in self._items if n != key} | {spec.owner}
-        if len(owners) > 1:
-            raise ConfigError(key, "ACTUATOR_MODEL is committed alone: the servos apply it on COMMIT whatever "
-                                   "the controller answers, so a mix with the law's settings could apply in half")
         self._items[key] = value
         return value
 

@@ -979,6 +979,12 @@ class ControlLaw:
             self._pending = design_coefficients(base.params, base.trim, new)
         return answer
 
+    def discard_staged(self) -> None:
+        """Drop the staged settings unapplied (another node's part of the transaction was
+        rejected, so its COMMIT applies nothing)."""
+        self._require()
+        self._buffer.clear()
+
     def apply_settings(self, **values: Any) -> SettingAnswer:
         """Stage ``values`` by field name and commit; the first rejection aborts (nothing applied)."""
         self._require()

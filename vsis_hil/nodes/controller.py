@@ -83,6 +83,8 @@ class ControllerNode(NodeLogic):
         self.trim_defl = {"de_rad": self.trim_info.de_rad, "da_rad": self.trim_info.da_rad,
                           "dr_rad": self.trim_info.dr_rad}
         self.foreign_staged = False
+        #: an ACTUATOR_MODEL of the open transaction was out of range: its COMMIT applies nothing
+        self.foreign_rejected = False
         self.setting_answers: list[dict] = []
         self.limited = 0
         self.silent = False
@@ -165,14 +167,25 @@ class ControllerNode(NodeLogic):
     def _setting(self, s: dict, out: dict) -> None:
         sid, seq = int(s["setting_id"]), int(s["sequence"])
         if sid == SETTING_IDS["ACTUATOR_MODEL"]:
-            self.foreign_staged = True  # the servos' setting: acknowledged, applied by the servos
-            status, reason = SettingStatus.STAGED, "actuator model (servo emulator)"
+            # the servos' setting: its value checked here, as the law checks its own, so that the
+            # COMMIT answer (which the servos follow) decides the whole transaction
+            v = float(s["value"])
+            if v in (0.0, 1.0):
+                self.foreign_staged = True
+                status, reason = SettingStatus.STAGED, "actuator model (servo emulator)"
+            else:
+                self.foreign_rejected = True
+                status, reason = SettingStatus.REJECTED_RANGE, f"actuator_model: expected 0 or 1, got {v:g}"
         elif sid == SETTING_IDS["COMMIT"]:
-            ans = self.law.commit()
-            status, reason = ans.status, ans.reason
-            if status == SettingStatus.REJECTED_STATE and self.foreign_staged:
-                status, reason = SettingStatus.APPLIED, "actuator model"
-            self.foreign_staged = False
+            if self.foreign_rejected:
+                self.law.discard_staged()
+                status, reason = SettingStatus.REJECTED_RANGE, "transaction not applied: actuator_model rejected"
+            else:
+                ans = self.law.commit()
+                status, reason = ans.status, ans.reason
+                if status == SettingStatus.REJECTED_STATE and self.foreign_staged:
+                    status, reason = SettingStatus.APPLIED, "actuator model"
+            self.foreign_staged = self.foreign_rejected = False
         else:
             ans = self.law.stage(sid, s["value"])
             status, reason = ans.status, ans.reason
@@ -180,8 +193,12 @@ class ControllerNode(NodeLogic):
               "reason": reason, "sequence": seq}
         self.setting_answers.append(ev)
         self.ctx.event("setting", ev)
-        # one acknowledgement frame per tick: the last answer of the tick (each is in the log)
-        out["VssSettingAck"] = {"setting_id": sid, "status": int(status), "sequence": seq}
+        # one acknowledgement frame per tick: the last answer of the tick (each is in the log), but
+        # a COMMIT's answer is never displaced by a later setting's: the servos apply their part
+        # of the transaction on it
+        prev = out.get("VssSettingAck")
+        if prev is None or prev["setting_id"] != SETTING_IDS["COMMIT"] or sid == SETTING_IDS["COMMIT"]:
+            out["VssSettingAck"] = {"setting_id": sid, "status": int(status), "sequence": seq}
 
     def _sensors_lost(self, inbox: Inbox) -> bool:
         """The 1 kHz sensor frames timed out (after having arrived): the law flies blind."""

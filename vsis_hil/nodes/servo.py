@@ -27,13 +27,14 @@ from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H
 from servo_emulator.params import InterlockParams, ServoParams
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
 from vsis_hil.protocol.e2e import E2EOutcome, E2EState
-from vsis_hil.protocol.names import NODE_STATES, SETTING_IDS
+from vsis_hil.protocol.names import ACK_STATUS, NODE_STATES, SETTING_IDS
 
 _NODATA = E2EState.NODATA
 _INIT = E2EState.INIT
 _VALID = E2EState.VALID
 _TIMEOUT = E2EOutcome.TIMEOUT
 _RUNNING = NODE_STATES["RUNNING"]
+_ACK_NAMES = {v: k for k, v in ACK_STATUS.items()}
 #: the order in which the tick builds each frame's values (the codec's order comes from the DBC)
 _STATUS_FIELDS = ("surface_rad", "servo_rad", "current_a", "engaged", "active", "saturated", "torque_limited",
                   "fault", "reduction_active")
@@ -66,7 +67,7 @@ class ServoNode(NodeLogic):
         self.dbc_nodes = tuple(_DBC_NODE[a] for a in self.axes)
         self.consumes = {
             "SurfaceCmd": "fbw", "SafetyPilotPanel": "fbw", "ExperimenterTriggers": "fbw", "Stick": "fbw",
-            "Heartbeat_CONTROLLER": "fbw", "VssSetting": "fbw",
+            "Heartbeat_CONTROLLER": "fbw", "VssSetting": "fbw", "VssSettingAck": "fbw",
             "SurfaceLoads": "sim", "MechControls": "sim", "SensorAirData2": "sim",
         }
         self.peers = ("CONTROLLER", "PLANT")
@@ -89,6 +90,8 @@ class ServoNode(NodeLogic):
         self._il_row = self._il.out
         self._il_stepped = False
         self.staged_model: str | None = None
+        #: (COMMIT sequence, model) waiting for the controller's answer to that COMMIT
+        self._pending_model: tuple[int, str] | None = None
         # (cycle, phase) of each axis's status and auxiliary frames, and of the interlock status
         self._status_sched: dict[str, tuple[int, int]] = {}
         self._aux_sched: dict[str, tuple[int, int]] = {}
@@ -212,15 +215,31 @@ class ServoNode(NodeLogic):
         return flags, pitch, roll
 
     def _settings(self, inbox: Inbox) -> None:
+        """The actuator model is the servos' part of a settings transaction, which the controller
+        decides for every node: a model staged in it is applied when the controller answers the
+        transaction's COMMIT ``APPLIED`` (``VssSettingAck`` with the COMMIT's sequence), and
+        discarded on any other answer, so a COMMIT applies all or nothing across the nodes."""
         for s in inbox.events.get("VssSetting", ()):
             sid = int(s["setting_id"])
             if sid == SETTING_IDS["ACTUATOR_MODEL"]:
                 self.staged_model = "first_order" if round(s["value"]) == 1 else "nonlinear"
-            elif sid == SETTING_IDS["COMMIT"] and self.staged_model is not None:
-                if self.staged_model != self.bank.model:
-                    self.bank.set_model(self.staged_model)
-                    self.ctx.event("actuator_model", {"model": self.staged_model})
-                self.staged_model = None
+            elif sid == SETTING_IDS["COMMIT"]:
+                # a newer COMMIT supersedes one whose answer never came
+                model, self.staged_model = self.staged_model, None
+                self._pending_model = None if model is None else (int(s["sequence"]), model)
+        pending = self._pending_model
+        for a in inbox.events.get("VssSettingAck", ()):
+            if pending is None or int(a["setting_id"]) != SETTING_IDS["COMMIT"] or int(a["sequence"]) != pending[0]:
+                continue
+            self._pending_model = None
+            model = pending[1]
+            if int(a["status"]) != ACK_STATUS["APPLIED"]:
+                self.ctx.event("actuator_model", {"model": model, "applied": False,
+                                                  "status": _ACK_NAMES.get(int(a["status"]), str(a["status"]))})
+            elif model != self.bank.model:
+                self.bank.set_model(model)
+                self.ctx.event("actuator_model", {"model": model, "applied": True})
+            break
 
     # -- the tick ----------------------------------------------------------------------------------
     def step(self, tick: int, inbox: Inbox) -> Mapping[str, Mapping[str, float] | tuple]:
