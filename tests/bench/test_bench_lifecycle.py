@@ -197,6 +197,93 @@ def test_a_killed_bench_leaves_no_node_process_behind(tmp_path):
             os.kill(int(pid), signal.SIGKILL)
 
 
+@pytest.mark.multicast
+@pytest.mark.realtime
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_a_killed_bench_stops_commanding_and_the_servo_box_declutches(tmp_path):
+    """The servos as a box of their own (``deployment.external: [servo]``, a ``vsis-hil node servo``
+    the bench did not start) engaged by the bench; the bench is SIGKILLed. Its node processes stop
+    at once (the kernel's parent-death signal, the parent watch behind it), so the controller's
+    commands stop within a second, and the servo box declutches by its own watchdogs (stale
+    commands, lost heartbeat, a crew stream timed out), not by anything the dead bench sent.
+    Real time, seven processes of 1 kHz loops: on a host busy with other work the crew's streams
+    time out and the bench never holds an engagement (marked realtime: run with nothing else)."""
+    import can
+    import json
+    import yaml
+
+    from servo_emulator.interlock import Reason, State
+    from vsis_hil.protocol import load_protocol
+
+    proto = load_protocol()
+    il, cmd = proto.message("InterlockStatus"), proto.message("SurfaceCmd")
+    buses = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.9", "kwargs": {"port": 43509}},
+             "sim": {"interface": "udp_multicast", "channel": "239.74.163.10", "kwargs": {"port": 43510}}}
+    cfg = tmp_path / "cfg.yaml"
+    # six Python 1 kHz loops under the normal scheduler on a shared host miss ticks: the relaxed command
+    # timeout of the real-time verification keeps the engagement from latching COMMAND_STALE on its own
+    cfg.write_text(yaml.safe_dump({"buses": buses, "interlock": {"cmd_timeout_ticks": 25},
+                                   "deployment": {"mode": "realtime", "placement": "processes",
+                                                  "external": ["servo"]}}))
+    out = tmp_path / "run"
+    box = subprocess.Popen([sys.executable, "-m", "vsis_hil", "node", "servo", "--config", str(cfg), "--duration", "300",
+                            "--summary", str(tmp_path / "servo.json")], stdout=subprocess.DEVNULL,
+                           stderr=open(tmp_path / "servo.err", "wb"))
+    listener = can.Bus(interface="udp_multicast", channel="239.74.163.9", port=43509)
+    bench = None
+
+    def nodes():
+        return subprocess.run(["pgrep", "-f", f"vsis_hil node .* --config {out}"], capture_output=True,
+                              text=True).stdout.split()
+    try:
+        bench = subprocess.Popen([sys.executable, "-m", "vsis_hil", "bench", "--config", str(cfg), "--duration", "60",
+                                  "--out", str(out), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 150
+        state, seen = None, []
+        while state != State.ACTIVE:
+            assert time.monotonic() < deadline and bench.poll() is None and box.poll() is None, \
+                f"never engaged (bench {bench.poll()}, box {box.poll()}, states seen {seen[-8:]})"
+            msg = listener.recv(0.1)
+            if msg is not None and msg.arbitration_id == il.frame_id:
+                state = il.decode(msg.data)["state"]
+                if not seen or seen[-1] != state:
+                    seen.append(state)
+        time.sleep(0.5)
+        bench.kill()
+        t_kill = time.monotonic()
+        bench.wait()
+        last_cmd, drop = t_kill, None
+        while time.monotonic() < t_kill + 5.0:
+            msg = listener.recv(0.05)
+            if msg is None:
+                continue
+            if msg.arbitration_id == cmd.frame_id:
+                last_cmd = time.monotonic()
+            elif msg.arbitration_id == il.frame_id and drop is None:
+                v = il.decode(msg.data)
+                if v["state"] != State.ACTIVE:
+                    drop = (time.monotonic(), Reason(int(v["reason"])), State(int(v["state"])))
+        assert last_cmd - t_kill < 1.0, f"commands went on {last_cmd - t_kill:.1f} s after the bench died"
+        assert drop is not None, "the servo box stayed ACTIVE"
+        watchdogs = {Reason.COMMAND_STALE, Reason.CONTROLLER_HEARTBEAT_LOST, Reason.SP_PANEL_LOST,
+                     Reason.EXP_STATION_LOST}
+        assert drop[1] in watchdogs and drop[0] - t_kill < 1.5, drop
+        deadline = time.monotonic() + 30.0
+        while nodes() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not {pid: _proc_state(pid) for pid in nodes()}, "node processes outlived the bench"
+    finally:
+        listener.shutdown()
+        if bench is not None and bench.poll() is None:
+            bench.kill()
+        for pid in nodes():
+            os.kill(int(pid), signal.SIGKILL)
+        box.terminate()
+        box.wait(timeout=15)
+    events = json.loads((tmp_path / "servo.json").read_text())["interlock_events"]
+    assert events[-1]["reason"] == drop[1].name and events[-1]["from"] == "ACTIVE", events[-3:]
+
+
 def _proc_state(pid: str) -> str:
     """A process's command line and scheduler state, for a failure message."""
     try:

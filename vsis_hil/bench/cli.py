@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -239,14 +240,26 @@ def cmd_config_show(args) -> CommandResult:
     return CommandResult(data=data, text=yaml.safe_dump(data, sort_keys=False).rstrip())
 
 
-def _watch_parent(pid: int, stop: threading.Event, period_s: float = 0.2) -> threading.Thread:
-    """A thread that stops this node once ``pid`` is no longer its parent (the bench died, even by
-    SIGKILL, and the node was handed to another process): a SIGTERM to itself (finish the log) and,
-    from this thread, the 5 s alarm that ends the process whatever its main thread is blocked in."""
+def _watch_parent(pid: int, stop: threading.Event, period_s: float = 0.05) -> threading.Thread:
+    """Stop this node once ``pid`` is no longer its parent (the bench died, even by SIGKILL, and
+    the node was handed to another process).
+
+    Two mechanisms, so that neither depends on the other. The kernel's parent-death signal
+    (``PR_SET_PDEATHSIG``, SIGTERM, set here by the node itself: no ``preexec_fn`` in the bench,
+    which forks from a process with threads) tells the node at once. It is one signal, handled by a
+    Python handler that only runs when the main thread returns to the interpreter, and it is sent
+    when the thread that started the node ends. So a thread also watches ``getppid()`` every
+    ``period_s``; once the bench is gone it sets ``stop`` itself (the node's loop ends at its next
+    tick and finishes its log, whatever the main thread is blocked in), signals SIGTERM to the
+    process, and arms, from this thread, the 5 s alarm that ends the process if finishing hangs
+    (SIGALRM has no handler: the kernel ends the process without Python code)."""
+    _set_parent_death_signal(pid)
+
     def watch() -> None:
         while not stop.is_set():
             if os.getppid() != pid:
                 signal.alarm(5)
+                stop.set()
                 os.kill(os.getpid(), signal.SIGTERM)
                 return
             time.sleep(period_s)
@@ -254,6 +267,22 @@ def _watch_parent(pid: int, stop: threading.Event, period_s: float = 0.2) -> thr
     t = threading.Thread(target=watch, name="parent-watch", daemon=True)
     t.start()
     return t
+
+
+def _set_parent_death_signal(pid: int) -> bool:
+    """SIGTERM from the kernel when the parent ends (Linux); checked against ``pid`` after the
+    call, which closes the race with a parent that died before it (the watch then sees it)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, int(signal.SIGTERM), 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+            return False
+    except (OSError, AttributeError):
+        return False
+    return os.getppid() == pid
 
 
 def stop_on_signals(parent_pid: int | None) -> threading.Event:
