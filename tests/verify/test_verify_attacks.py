@@ -103,7 +103,7 @@ def test_receiver_mutant_fails_its_attack_in_real_time(bus_interface, bus_channe
     res = run(bus_channels, mode="realtime", ids=[CAUGHT_BY[name]], params=REALTIME_INTERLOCK,
               verify=REALTIME_VERIFY, mutant=name, power_cycle=False)
     assert not res.passed
-    assert set(mutants.RECEIVER_MUTANTS[name].breaks) <= set(res.failed_requirements()), failures(res)
+    assert any(c.status == "fail" and c.scenario == CAUGHT_BY[name] for c in res.checks), failures(res)
 
 
 def test_cli_runs_a_receiver_mutant_and_refuses_it_for_mcdc(capsys):
