@@ -33,8 +33,8 @@ def register_cli(sub) -> None:
                    help="real time on the wall clock (default), or lock-step with the tester as the bench clock")
     p.add_argument("--placement", choices=("thread", "process"),
                    help="emulator in this process or a child process (default: by interface)")
-    p.add_argument("--mutant", help="run the emulator with this broken interlock (servo_emulator.mutants); "
-                                    "the run must fail")
+    p.add_argument("--mutant", help="run the emulator with this broken interlock or receive path "
+                                    "(servo_emulator.mutants); the run must fail")
     p.add_argument("--only", help="comma-separated scenario or requirement ids (e.g. IL-06,FI-03)")
     p.add_argument("--fail-fast", action="store_true", help="stop at the first failing scenario")
     p.add_argument("--config", help="bench configuration YAML: buses, and the target's interlock thresholds")
