@@ -20,7 +20,7 @@ from vsis_hil.protocol.codec import TxChannel
 from vsis_hil.protocol.e2e import COUNTER_MODULO, E2EChecker
 from vsis_hil.protocol.names import NODE_STATES
 from vsis_hil.verify.faults import FaultRule, RogueSource
-from vsis_hil.verify.scenarios import _armed, _is, _triggers
+from vsis_hil.verify.scenarios import _armed
 from vsis_hil.verify.suite import Ctx, scenario, state_text
 
 EL, AI, IL = Ctx.EL, Ctx.AI, Ctx.IL
