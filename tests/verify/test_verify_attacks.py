@@ -41,9 +41,13 @@ def test_attacks_end_released_or_disengaged_in_lockstep(bus_interface, bus_chann
     assert measured(res, "AT-04", "counter +7 (from the last valid one): elevator Active cleared") == \
         [p.heartbeat_timeout_ticks + 1]
     assert measured(res, "AT-04", "controller dead, its heartbeat continued")[:1] == [p.cmd_timeout_ticks + 1]
+    # a format the interface cannot send (CAN FD on a classic SocketCAN bus) is skipped, with the reason
+    skipped = [c for c in res.checks if c.scenario == "AT-05" and c.status == "skip"]
+    assert all("cannot send" in c.observed for c in skipped) and len(skipped) <= (bus_interface == "socketcan")
+    n = 2 - len(skipped)
     look = measured(res, "AT-05", "look-alike commands every 1 ms: elevator Active cleared")
-    assert look == [p.cmd_timeout_ticks + 1] * 2, look
-    assert measured(res, "AT-05", "look-alike 'held' panel frames every 5 ms: elevator Active cleared") == [0.0, 0.0]
+    assert look == [p.cmd_timeout_ticks + 1] * n, look
+    assert measured(res, "AT-05", "look-alike 'held' panel frames every 5 ms: elevator Active cleared") == [0.0] * n
     reasons = {c.observed.split(",")[1].strip() for c in res.checks
                if c.scenario == "AT-01" and c.name.endswith("state and reason")}
     assert reasons == {"SP_PANEL_LOST", "EXP_STATION_LOST"}
