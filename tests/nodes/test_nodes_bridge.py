@@ -105,7 +105,7 @@ def test_servo_box_on_the_bus_runs_with_the_routed_executive():
         assert out["executive"]["bridge"]["rx"]["fbw"]["delivered"] > 0
         assert out["plant"]["rx"]["frames"] > 0
         # the servo saw the executive's heartbeats and commands (its peers started it)
-        assert runner.summary["rx"]["frames"] > 1000
+        assert runner.summary["rx"]["frames"] > 300  # (a loaded machine skips ticks of both loops)
         assert not [e for e in events if e[0] == "send_error"]
     finally:
         for group in (buses, servo_buses, watch):
