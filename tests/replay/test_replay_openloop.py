@@ -23,15 +23,17 @@ from vsis_hil.replay.openloop import emit_ticks, replay_commands, replay_sensors
 DURATION_S = 3.0  # the default engage sequence engages at 2 s: the last second is closed loop
 
 
-def _run(tmp_path_factory, mode):
+def _run(tmp_path_factory, mode, placement="executive"):
     cfg = load_config(None, overrides={"scenario": {"duration_s": DURATION_S},
-                                       "deployment": {"mode": mode}})
+                                       "deployment": {"mode": mode, "placement": placement}})
     out = tmp_path_factory.mktemp(f"bench_{mode}")
     return run_bench(cfg, out, figures=False).mcap_path
 
 
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
+    # the default lock-step (routed in-process): no Clock frames, each frame at its send tick's
+    # log time, which gives the replay its ticks
     return _run(tmp_path_factory, "lockstep")
 
 
@@ -50,14 +52,14 @@ def _assert_reproduced(result, n_expected):
     assert result["within_quantisation"], result["signals"]
     for key, v in result["signals"].items():
         assert v["samples"] >= n_expected, key
-        assert v["max_error_counts"] <= 1.0, key
+        assert v["max_error_counts"] <= 1.0 + 1e-9, key  # one DBC count, as compare() allows
 
 
 @pytest.mark.slow  # replays of a lock-step bench run (about 6 s each)
 def test_sensors_replay_of_a_lockstep_run_reproduces_the_commands(lockstep_run, tmp_path):
     rec = load_recording(lockstep_run)
     result = replay_sensors(rec, plot=tmp_path / "cmp.png")
-    assert result["tick_source"] == "clock"
+    assert result["tick_source"] == "time"
     assert result["live_nodes"] == ["controller"]
     _assert_reproduced(result, int(DURATION_S * 1000))
     assert "sim.SensorRates" in result["fed_messages"] and "fbw.Stick" in result["fed_messages"]
@@ -68,7 +70,7 @@ def test_sensors_replay_of_a_lockstep_run_reproduces_the_commands(lockstep_run, 
 @pytest.mark.slow  # replays of a lock-step bench run (about 6 s each)
 def test_sensors_replay_from_an_exported_candump_log(lockstep_run, tmp_path):
     """The same run as a candump log (no configuration inside: the shipped default, which the
-    run used) still carries the clock frames, so the ticks are exact."""
+    run used): its microsecond times still give every frame its tick."""
     rec = load_recording(lockstep_run)
     log = tmp_path / "run.log"
     write_frames(rec.frames, log, "candump")
