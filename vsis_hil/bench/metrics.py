@@ -82,7 +82,6 @@ class SeriesTee:
         :data:`FRAME_TOPICS`' messages, for :meth:`frames`."""
         from vsis_hil.mcaplog.recorder import _DTYPE
 
-        self._protocol = protocol
         self._frame_rows: list = []
         index = {b: i for i, b in enumerate(buses)}
         self._frame_keys = {}
@@ -102,10 +101,11 @@ class SeriesTee:
     def frames(self, t0_ns: int) -> dict[str, dict[str, np.ndarray]]:
         """What :func:`frame_series` reads from the log, from the frames :meth:`frame_sink` kept:
         each message decoded by its codec, in log order."""
-        rows = np.concatenate(self._frame_rows) if self._frame_rows else None
-        out = {}
-        if rows is None:
+        kept = getattr(self, "_frame_rows", None)
+        out: dict[str, dict[str, np.ndarray]] = {}
+        if not kept:
             return out
+        rows = np.concatenate(kept)
         for key, (bi, codec) in self._frame_keys.items():
             mine = rows[(rows["bus"] == bi) & (rows["id"] == codec.frame_id)]
             if not len(mine):
