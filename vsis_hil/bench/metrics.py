@@ -68,6 +68,9 @@ class SeriesTee:
     def __init__(self) -> None:
         self.rows: dict[str, list[tuple[int, dict]]] = defaultdict(list)
         self.events: list[dict] = []
+        #: the recorded frames' rows :meth:`frame_sink` kept, and per measured key (bus index, codec)
+        self._frame_rows: list = []
+        self._frame_keys: dict = {}
 
     def __call__(self, topic: str, data: dict, log_time_ns: int) -> None:
         if topic in DIAG_TOPICS:
@@ -82,9 +85,7 @@ class SeriesTee:
         :data:`FRAME_TOPICS`' messages, for :meth:`frames`."""
         from vsis_hil.mcaplog.recorder import _DTYPE
 
-        self._frame_rows: list = []
         index = {b: i for i, b in enumerate(buses)}
-        self._frame_keys = {}
         for key, (topic, _sigs) in FRAME_TOPICS.items():
             _, _, bus, name = topic.split("/")
             if bus in index and name in protocol.bus(bus).messages:
@@ -101,11 +102,10 @@ class SeriesTee:
     def frames(self, t0_ns: int) -> dict[str, dict[str, np.ndarray]]:
         """What :func:`frame_series` reads from the log, from the frames :meth:`frame_sink` kept:
         each message decoded by its codec, in log order."""
-        kept = getattr(self, "_frame_rows", None)
         out: dict[str, dict[str, np.ndarray]] = {}
-        if not kept:
+        if not self._frame_rows:
             return out
-        rows = np.concatenate(kept)
+        rows = np.concatenate(self._frame_rows)
         for key, (bi, codec) in self._frame_keys.items():
             mine = rows[(rows["bus"] == bi) & (rows["id"] == codec.frame_id)]
             if not len(mine):

@@ -259,7 +259,9 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     if log_summary["status"] != "ok":
         print(f"warning: the log is incomplete: {log_summary['status']}", file=sys.stderr)
     # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
-    if tee is not None and tee.rows.get("/diag/servo"):
+    # what the run kept in memory stands for its log when it has the servos' diagnostics
+    from_memory = tee is not None and bool(tee.rows.get("/diag/servo"))
+    if from_memory:
         series, events, series_t0 = tee.series(t0_ns)
     else:
         series, events, series_t0 = series_from_mcap([mcap_path, *extra_logs],
@@ -271,7 +273,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     # otherwise); t = 0 as the diagnostics' series
     if not frames_logged:
         frames = None
-    elif tee is not None and tee.rows.get("/diag/servo"):
+    elif from_memory:
         frames = tee.frames(series_t0)
     else:
         frames = frame_series([mcap_path, *extra_logs], t0_ns=series_t0)
