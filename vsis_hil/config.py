@@ -6,7 +6,7 @@ values with a :class:`~vsis_hil.errors.ConfigError` naming the key path, and ret
 effective configuration written into the MCAP log is exactly what ran.
 
 Top-level keys: ``buses``, ``condition``, ``plant``, ``servo``, ``interlock``, ``control``,
-``scenario``, ``deployment``, ``logging``. ``vsis-hil config show`` prints every key with its
+``scenario``, ``deployment``, ``logging``, ``security``. ``vsis-hil config show`` prints every key with its
 default; ``vsis_hil/data/default.yaml`` is the shipped default scenario.
 """
 
@@ -160,6 +160,36 @@ class LoggingConfig:
                         "catches up; beyond them frames are counted as dropped and the log's status says so"})
 
 
+#: the messages authenticated by default when authentication is on: the crew's and the settings'
+#: frames (the 1 kHz SurfaceCmd's authenticator does not fit the classic 1 Mbit/s fbw bus's budget)
+DEFAULT_AUTHENTICATED = ("SafetyPilotPanel", "ExperimenterTriggers", "VssSetting")
+AUTHENTICABLE = ("SafetyPilotPanel", "ExperimenterTriggers", "VssSetting", "SurfaceCmd")
+
+
+@dataclass(frozen=True)
+class SecurityConfig:
+    """SecOC-style authentication of frames on the buses (:mod:`vsis_hil.protocol.secoc`)."""
+
+    authentication: bool = field(default=False, metadata={
+        "doc": "send an authenticator (freshness value and truncated AES-CMAC) after every frame of "
+               "security.messages, and refuse those frames without a valid one, where frames cross a bus "
+               "(threads, processes, external nodes, verify-interlocks); in-process routes carry no third sender"})
+    key_file: str | None = field(default=None, metadata={
+        "doc": "the 128-bit key shared by the nodes: a file of 32 hex digits readable by its owner only, kept "
+               "outside the repository (vsis-hil keygen FILE makes one)"})
+    messages: tuple[str, ...] = field(default=DEFAULT_AUTHENTICATED, metadata={
+        "doc": "the messages authenticated: SafetyPilotPanel, ExperimenterTriggers, VssSetting, SurfaceCmd (the "
+               "last adds a frame every 1 ms: 13.5 % of a classic 1 Mbit/s bus, over its budget; use CAN FD)"})
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.messages if m not in AUTHENTICABLE]
+        if unknown:
+            raise ConfigError("security.messages", f"expected messages among {', '.join(AUTHENTICABLE)}, "
+                                                   f"got {unknown[0]!r}")
+        if len(set(self.messages)) != len(self.messages):
+            raise ConfigError("security.messages", f"expected each message once, got {list(self.messages)}")
+
+
 @dataclass(frozen=True)
 class BenchConfig:
     buses: dict[str, BusConfig] = field(default_factory=_default_buses, metadata={
@@ -172,6 +202,7 @@ class BenchConfig:
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     deployment: DeploymentConfig = field(default_factory=DeploymentConfig)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
+    security: SecurityConfig = field(default_factory=SecurityConfig)
 
     def __post_init__(self) -> None:
         unknown = [b for b in self.buses if b not in ("fbw", "sim")]

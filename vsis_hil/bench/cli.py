@@ -372,6 +372,8 @@ def cmd_node(args) -> CommandResult:
                 n.stop()
             summary = {"frames": logger.stats}
         else:
+            from vsis_hil.protocol.secoc import SecOC
+
             logic = make_logics(world, [args.name])[args.name]
             buses = {}
             for b in NODE_BUSES[args.name]:
@@ -387,7 +389,8 @@ def cmd_node(args) -> CommandResult:
                                tick_timeout_s=cfg.deployment.tick_timeout_s,
                                duration_s=cfg.scenario.duration_s if mode == "realtime" else None,
                                dt_s=cfg.control.dt_s, poll=rec.poll if rec is not None else None,
-                               realtime=RealtimeSettings.from_config(cfg.deployment) if mode == "realtime" else None)
+                               realtime=RealtimeSettings.from_config(cfg.deployment) if mode == "realtime" else None,
+                               secoc=SecOC.from_config(world.protocol, cfg.security))
             summary = runner.run()
     finally:
         if logger is not None:

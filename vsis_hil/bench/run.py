@@ -213,6 +213,10 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     cfg = world.cfg  # the effective configuration, seeds applied
     protocol = world.protocol
     loads = check_bus_budget(cfg, protocol)
+    if cfg.security.authentication:
+        from vsis_hil.protocol.secoc import SecOC
+
+        SecOC.from_config(protocol, cfg.security)  # a missing or unreadable key stops the run here
     mode = cfg.deployment.mode
     t0_ns = time.time_ns()
     mcap_path = out / "run.mcap"
@@ -491,6 +495,12 @@ def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
 
     external = set(cfg.deployment.external)
     bridged = [n for n, b in cfg.buses.items() if external or b.interface not in ("vsis_local", "virtual")]
+    if bridged and cfg.security.authentication:
+        from vsis_hil.errors import ConfigError
+
+        raise ConfigError("security.authentication", "expected placement threads or processes for authenticated "
+                                                     "frames on a bus others can reach: the real-time executive's "
+                                                     "bus bridge sends them unauthenticated")
     logics = [lg for n, lg in make_logics(world).items() if n not in external]
     router = OfflineRouter(world.protocol, logics, recorder=rec, log_ns=log_ns, log=diag, dt_s=dt, mode="realtime",
                            wire=bool(bridged))
@@ -556,6 +566,9 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
                              dt_ns=round(dt * 1e9))
                 taps.append(tap)
                 notifiers.append(can.Notifier(bus(name), [tap.listener], timeout=0.05))
+        from vsis_hil.protocol.secoc import SecOC
+
+        secoc = SecOC.from_config(world.protocol, cfg.security)
         runners = {}
         for name, logic in logics.items():
             nb = {b: bus(b) for b in NODE_BUSES[name]}
@@ -564,7 +577,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
                                       startup_timeout_s=cfg.deployment.startup_timeout_s + cfg.deployment.tick_timeout_s,
                                       tick_timeout_s=cfg.deployment.tick_timeout_s,
                                       duration_s=cfg.scenario.duration_s if mode == "realtime" else None, dt_s=dt,
-                                      recorder=rec)
+                                      recorder=rec, secoc=secoc)
 
         def target(name, runner):
             try:

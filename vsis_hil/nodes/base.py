@@ -43,7 +43,8 @@ class RxStats:
     and decoded or rejected); the others were rejected before: ``extended_id``, ``fd_frame``,
     ``remote_frame`` are frames in a format no message of the DBC has (a 29-bit id, CAN FD, a
     remote request) whatever their id; ``malformed_clock`` are lock-step clock frames of the wrong
-    length."""
+    length. ``auth_ok`` / ``auth_failed``: frames of authenticated messages whose SecOC
+    authenticator passed / failed (the failures by reason in the runner's summary, ``secoc``)."""
 
     frames: int = 0
     unknown_id: int = 0
@@ -54,6 +55,8 @@ class RxStats:
     fd_frame: int = 0
     remote_frame: int = 0
     malformed_clock: int = 0
+    auth_ok: int = 0
+    auth_failed: int = 0
 
 
 class Inbox:
@@ -66,13 +69,19 @@ class Inbox:
     works unchanged and a message nobody reads by name never costs a dict. A record or dict once
     handed out never changes: the next frame brings a new one. Event messages (settings,
     acknowledgements) also keep every valid frame of the tick, as dicts, in :attr:`events`.
+
+    With ``secoc`` (a :class:`~vsis_hil.protocol.secoc.SecOC`), the frames of the authenticated
+    messages it consumes wait for their authenticator and go on to E2E and the decoder only with
+    a valid one; a failure is counted, reported to :attr:`on_auth_fault`, and marks the message
+    in this tick's :attr:`auth_failures` (which the servos read as the stream lost).
     """
 
     __slots__ = ("fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
-                 "_timeouts", "on_fault", "events", "_event_names", "_latest", "_views", "_rx", "_polls")
+                 "_timeouts", "on_fault", "events", "_event_names", "_latest", "_views", "_rx", "_polls",
+                 "verifier", "_secured", "_auth_of", "auth_failures", "on_auth_fault")
 
     def __init__(self, protocol: Protocol, consumes: Mapping[str, str], clock: Callable[[], float],
-                 timeout_cycles: float = 3.0) -> None:
+                 timeout_cycles: float = 3.0, secoc=None) -> None:
         self.fresh: dict[str, int] = {}
         self.errors: dict[str, list[E2EOutcome]] = {}
         self.last_tick: dict[str, int] = {}
@@ -105,6 +114,20 @@ class Inbox:
         # an event message's checker has no timeout (inf): polling it can never give TIMEOUT
         self._polls = tuple((name, chk.poll) for name, chk in self._checkers.items()
                             if chk.timeout_s != float("inf"))
+        #: authenticated messages this tick whose frames failed their authenticator: message -> count
+        self.auth_failures: dict[str, int] = {}
+        self.on_auth_fault: Callable[[str, str], None] | None = None
+        self.verifier = secoc.verifier(consumes) if secoc is not None else None
+        #: authenticator name -> its message
+        self._auth_of: dict[str, str] = {}
+        if self.verifier is not None:
+            self._auth_of = {secoc.pairs[n].auth: n for n in self.verifier.messages}
+        #: the names deliver_frame hands to the verifier: authenticated messages and their authenticators
+        self._secured = frozenset((*self._auth_of, *self._auth_of.values()))
+
+    def auth_names(self) -> Mapping[str, str]:
+        """authenticator name -> its message, for the authenticated messages this inbox consumes."""
+        return self._auth_of
 
     @property
     def codecs(self) -> Mapping[str, MessageCodec]:
@@ -122,12 +145,37 @@ class Inbox:
         self.fresh.clear()
         self.errors.clear()
         self.events.clear()
+        if self.auth_failures:
+            self.auth_failures.clear()
 
     def deliver_frame(self, name: str, data: bytes | bytearray, tick: int, now: float | None = None) -> None:
-        """A received frame of message ``name``: check, decode, store. Never raises.
+        """A received frame of message ``name`` (or of an authenticator): check, decode, store.
+        Never raises.
 
         ``now``: the E2E clock's reading, when the caller has it (the offline router's simulated
         time); by default the checker reads its clock."""
+        if name in self._secured:
+            verifier = self.verifier
+            message = self._auth_of.get(name)
+            if message is None:  # a frame of an authenticated message: held for its authenticator
+                if verifier.frame(name, data) is not None:
+                    self._auth_fail(name, "missing")
+                return
+            held, reason = verifier.auth(message, data)
+            if held is None:
+                self._auth_fail(message, reason)
+                return
+            self.stats.auth_ok += 1
+            name, data = message, held
+        self._deliver(name, data, tick, now)
+
+    def _auth_fail(self, name: str, reason: str) -> None:
+        self.stats.auth_failed += 1
+        self.auth_failures[name] = self.auth_failures.get(name, 0) + 1
+        if self.on_auth_fault is not None:
+            self.on_auth_fault(name, reason)
+
+    def _deliver(self, name: str, data: bytes | bytearray, tick: int, now: float | None) -> None:
         dlc, checker, decode_record, event, codec = self._rx[name]
         self.stats.frames += 1
         if len(data) != dlc:
@@ -227,6 +275,19 @@ def fault_logger(event: Callable[[str, dict], None], cap: int = 50) -> Callable[
             seen[name] = n + 1
             event("e2e_fault", {"message": name, "outcome": outcome.name, "capped": n + 1 == cap})
     return on_fault
+
+
+def auth_fault_logger(event: Callable[[str, dict], None], cap: int = 50) -> Callable[[str, str], None]:
+    """An ``Inbox.on_auth_fault`` that logs each authentication failure as an ``auth_fault`` event
+    (message, reason), at most ``cap`` per message and reason."""
+    seen: dict[tuple[str, str], int] = {}
+
+    def on_auth_fault(name: str, reason: str) -> None:
+        n = seen.get((name, reason), 0)
+        if n < cap:
+            seen[name, reason] = n + 1
+            event("auth_fault", {"message": name, "reason": reason, "capped": n + 1 == cap})
+    return on_auth_fault
 
 
 @dataclass

@@ -29,7 +29,7 @@ import numpy as np
 
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.bridge import ECHO, catch_up_split, raw_link
-from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, fault_logger, send_schedule
+from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, auth_fault_logger, fault_logger, send_schedule
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
 from vsis_hil.protocol.codec import TxChannel
@@ -366,6 +366,9 @@ class BusRunner:
     realtime_process_wide : False when the node's loop shares its process with other loops (a
         thread beside a tester): the loop thread alone gets the settings (see
         :class:`RealtimeThread`).
+    secoc : a :class:`~vsis_hil.protocol.secoc.SecOC`: every frame of its messages this node sends
+        is followed by its authenticator, and the frames of its messages this node consumes are
+        delivered only with a valid one (:class:`~vsis_hil.nodes.base.Inbox`).
     """
 
     def __init__(self, logic: NodeLogic, protocol: Protocol, buses: Mapping[str, object], *,
@@ -373,7 +376,8 @@ class BusRunner:
                  stop: threading.Event | None = None, startup_timeout_s: float = 20.0,
                  tick_timeout_s: float = 10.0, duration_s: float | None = None, spin_s: float = 0.0,
                  dt_s: float = TICK_S, recorder=None, realtime: RealtimeSettings | None = None,
-                 realtime_process_wide: bool = True, poll: Callable[[], None] | None = None) -> None:
+                 realtime_process_wide: bool = True, poll: Callable[[], None] | None = None,
+                 secoc=None) -> None:
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode: expected 'lockstep' or 'realtime', got {mode!r}")
         self.logic = logic
@@ -424,8 +428,12 @@ class BusRunner:
         #: message -> (its channel's encode_frame, bus, frame id, vsis_local send_data or None)
         self._tx_of: dict[str, tuple] = {}
         clock = self._sim_time if mode == "lockstep" else time.monotonic
-        self.inbox = Inbox(protocol, logic.consumes, clock=clock)
+        self._secoc = secoc
+        self.inbox = Inbox(protocol, logic.consumes, clock=clock, secoc=secoc)
         self.inbox.on_fault = fault_logger(self._event)
+        self.inbox.on_auth_fault = auth_fault_logger(self._event)
+        #: the sender's side of authentication (None: this node authenticates nothing it sends)
+        self._auth = secoc.authenticator() if secoc is not None else None
         self.timing = TimingStats(period_s=dt_s, expected_loops=round((duration_s or 0) / dt_s) + 1)
         self.error_frames = 0
         self.send_errors = 0
@@ -438,6 +446,10 @@ class BusRunner:
         for name, bus in logic.consumes.items():
             if bus in self._dispatch:
                 self._dispatch[bus][protocol.message(name, bus).frame_id] = name
+        for auth, name in self.inbox.auth_names().items():
+            bus = logic.consumes[name]
+            if bus in self._dispatch:
+                self._dispatch[bus][protocol.message(auth, bus).frame_id] = auth
         self._node_id = NODE_IDS[logic.dbc_nodes[0]] if logic.dbc_nodes else 0
         # receive only what this node consumes, the clock, and its peers' heartbeats (kernel filters
         # on SocketCAN; send-side on vsis_local; read-side elsewhere)
@@ -492,6 +504,15 @@ class BusRunner:
             self._event("send_error", {"message": name, "error": str(err)})
             return
         self._sent(bus, name, frame_id, data)
+        auth = self._auth
+        if auth is not None and auth.covers(name):
+            auth_name, auth_id, auth_data = auth.auth_frame(name, data)
+            try:
+                self._send_raw(bus, auth_id, auth_data, auth_name)
+            except can.CanError as err:
+                self.send_retries += getattr(err, "retries", 0)
+                self.send_errors += 1
+                self._event("send_error", {"message": auth_name, "error": str(err)})
 
     def _sent(self, bus: str, name: str, frame_id: int, data: bytes) -> None:
         counts = self.tx_frames[bus]
@@ -674,8 +695,10 @@ class BusRunner:
         """What came before tick 0 was start-up traffic: start from a clean slate, as offline does,
         except for the heartbeats' alive counters, which run on from the start-up heartbeats (a
         receiver that saw those would count the restarted counter as REPEATED)."""
-        self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time)
+        # the senders' freshness runs on: a receiver's last accepted value starts again from 0
+        self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time, secoc=self._secoc)
         self.inbox.on_fault = fault_logger(self._event)
+        self.inbox.on_auth_fault = auth_fault_logger(self._event)
         old = self._tx
         self._tx = TxBank(self.protocol)
         for hb in self.logic.heartbeat_messages():
@@ -851,6 +874,11 @@ class BusRunner:
         self.summary = dict(self.logic.finish() or {})
         self.summary["rx"] = vars(self.inbox.stats).copy()
         self.summary["tx"] = {b: dict(c) for b, c in self.tx_frames.items() if c}
+        verifier = self.inbox.verifier
+        sent = self._auth.freshness if self._auth is not None else {}
+        if (verifier is not None and verifier.messages) or sent:
+            self.summary["secoc"] = {**(verifier.summary() if verifier is not None and verifier.messages else {}),
+                                     **({"sent_freshness": sent} if sent else {})}
         for key in ("error_frames", "send_errors", "send_retries", "bus_errors"):
             if hasattr(self, key):
                 self.summary[key] = getattr(self, key)

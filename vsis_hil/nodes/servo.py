@@ -1,7 +1,8 @@
 """The servo-emulator node: elevator, aileron (and rudder) servos with the engage interlock.
 
 Consumes the controller's ``SurfaceCmd`` (E2E checked: a valid frame this tick is ``cmd_ok``, a
-failing one ``cmd_e2e_error``), the safety-pilot panel, the experimenter triggers, the stick's
+failing one ``cmd_e2e_error``; with its authentication on, a frame failing its authenticator is
+dropped, so the command watchdog acts), the safety-pilot panel, the experimenter triggers, the stick's
 hands-on sensor, the controller's heartbeat, and from the simulation bus the surface loads (hinge
 moments), the mechanical controls' position and the pressure altitude. Publishes each servo's
 status every tick (rudder at its DBC rate), the headroom frames at 50 Hz, and the interlock status
@@ -162,9 +163,14 @@ class ServoNode(NodeLogic):
         station's frames) reads as released, and so does the safety pilot's panel in a tick with
         any E2E failure of its frames: losing or doubting a crew station disengages, and the
         interlock reports it as the station lost (SP_PANEL_LOST, EXP_STATION_LOST), not a release.
+        With authentication on, a tick in which a frame of the stream failed its authenticator
+        (a frame without one, a wrong MAC, a stale freshness) reads the same: lost. Before the
+        first authentic frame the triggers stay held (the power-up inhibit), whatever comes.
         """
         if rec is None:
             return True, True, False
+        if inbox.auth_failures and name in inbox.auth_failures:
+            return False, False, True
         chk = inbox.checker(name)
         # (a checker that never saw a frame: values delivered unchecked, offline without the codec)
         if chk is not None and chk.state is not _NODATA:

@@ -103,12 +103,14 @@ class BusLoadReport:
 
 def bus_load(bus: BusProtocol, *, bitrate: int, fd: bool = False, data_bitrate: int | None = None,
              budget_pct: float = 60.0, present_nodes: Iterable[str] | None = None,
-             mode: str = "realtime") -> BusLoadReport:
+             mode: str = "realtime", authenticated: Iterable[str] = ()) -> BusLoadReport:
     """Worst-case load of ``bus`` at ``bitrate`` with the nodes in ``present_nodes`` sending.
 
     ``mode`` "realtime" leaves out lock-step-only frames; "lockstep" counts one ClockAck per
-    sending node and tick.
+    sending node and tick. A SecOC authenticator (``<message>Auth``) counts only when its message
+    is in ``authenticated``; it goes out with every frame of its message.
     """
+    authenticated = set(authenticated)
     if mode not in ("realtime", "lockstep"):
         raise ValueError(f"mode: expected 'realtime' or 'lockstep', got {mode!r}")
     present = None if present_nodes is None else set(present_nodes)
@@ -117,6 +119,9 @@ def bus_load(bus: BusProtocol, *, bitrate: int, fd: bool = False, data_bitrate: 
         if m.lockstep_only and mode == "realtime":
             continue
         if present is not None and not (set(m.senders) & present):
+            continue
+        if (m.name.endswith("Auth") and m.name[:-4] in bus.messages
+                and m.name[:-4] not in authenticated):
             continue
         period = m.cycle_time_ms if m.send_type == "Cyclic" else m.min_interval_ms
         if not period:

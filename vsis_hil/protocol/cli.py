@@ -1,4 +1,4 @@
-"""``vsis-hil busload`` and ``vsis-hil dbc check|catalogue``."""
+"""``vsis-hil busload``, ``vsis-hil dbc check|catalogue`` and ``vsis-hil keygen``."""
 
 from __future__ import annotations
 
@@ -37,6 +37,20 @@ def register_cli(sub) -> None:
     add_json_flag(k)
     k.set_defaults(func=cmd_dbc_catalogue)
 
+    g = sub.add_parser(
+        "keygen", help="write a new key for authenticated frames (SecOC)",
+        description="Write a new random 128-bit AES key for the authenticated frames (security.key_file): 32 hex "
+                    "digits, readable by its owner only. Keep it outside the repository; every node of a bench "
+                    "(and verify-interlocks as the crew and controller) needs the same file.",
+        epilog="examples:\n  vsis-hil keygen ~/.config/vsis-hil/secoc.key\n"
+               "  vsis-hil keygen bench.key --force          replace the key in bench.key\n"
+               "  then in the configuration: security: {authentication: true, key_file: bench.key}",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    g.add_argument("path", help="the key file to write")
+    g.add_argument("--force", action="store_true", help="replace an existing key file")
+    add_json_flag(g)
+    g.set_defaults(func=cmd_keygen)
+
 
 def _deployment(args):
     from vsis_hil.config import load_config
@@ -56,7 +70,8 @@ def busload_reports(cfg, buses, protocol=None):
     protocol = protocol or load_protocol()
     present = cfg.present_nodes()
     return [bus_load(protocol.bus(name), bitrate=b.bitrate, fd=b.fd, data_bitrate=b.data_bitrate,
-                     budget_pct=b.budget_pct, present_nodes=present)
+                     budget_pct=b.budget_pct, present_nodes=present,
+                     authenticated=cfg.security.messages if cfg.security.authentication else ())
             for name, b in buses.items() if name in protocol.buses]
 
 
@@ -139,3 +154,16 @@ def cmd_dbc_catalogue(args) -> CommandResult:
                      [[d["bus"], d["id"], d["message"], d["dlc"], _period_text(d), ",".join(d["sender"]),
                        ", ".join(s["name"] for s in d["signals"])] for d in data])
     return CommandResult(data=data, text=text)
+
+
+def cmd_keygen(args) -> CommandResult:
+    from pathlib import Path
+
+    from vsis_hil.protocol.secoc import generate_key_file
+
+    path = Path(args.path).expanduser()
+    if not path.parent.exists():
+        path.parent.mkdir(parents=True, mode=0o700)
+    p = generate_key_file(path, force=args.force)
+    return CommandResult(data={"key_file": str(p), "bits": 128},
+                         text=f"wrote a new 128-bit key to {p} (mode 0600); name it in security.key_file")

@@ -53,6 +53,11 @@ NODE_IDS: dict[str, int] = {
     "STICK": 6, "SP_PANEL": 7, "EXP_STATION": 8, "CLOCK": 9,
 }
 
+#: the SecOC authenticator frames (:mod:`vsis_hil.protocol.secoc`): ``<message>Auth`` follows each frame of ``<message>``
+AUTHENTICATED_MESSAGES = ("SafetyPilotPanel", "ExperimenterTriggers", "SurfaceCmd", "VssSetting")
+for _name in AUTHENTICATED_MESSAGES:
+    SIGNAL_NAMES[f"{_name}Auth"] = {"Freshness": "freshness", "Mac": "mac"}
+
 AXES = ("Elevator", "Aileron", "Rudder")
 for _axis in AXES:
     SIGNAL_NAMES[f"{_axis}ServoStatus"] = dict(_SERVO_STATUS)
