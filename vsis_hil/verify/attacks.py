@@ -85,7 +85,8 @@ def at01(ctx: Ctx) -> None:
     the genuine sender is about to use (or one two ahead). The genuine frame is then REPEATED (or
     out of sequence) at the servos. The panel reads as released in a tick with any E2E failure of
     its frames: the servos drop at the first pre-empted frame, SP_PANEL_LOST. The station reads as
-    released once its checker is INVALID (three errors): EXP_STATION_LOST at the third."""
+    released once its checker is INVALID (three errors): EXP_STATION_LOST at the third (at the first
+    with the station's frames authenticated: the forged frame has no authenticator)."""
     t = ctx.t
     for amount in (0, 2):
         ctx.engage("IL-06")
@@ -110,7 +111,8 @@ def at01(ctx: Ctx) -> None:
     rule = t.bus_of("ExperimenterTriggers").add(FaultRule(
         "preempt", t.protocol.message("ExperimenterTriggers").frame_id,
         forge=_forge(ctx, "ExperimenterTriggers", _EXP_HELD)))
-    limit = E2EChecker(0).max_errors
+    # with authentication the first forged frame already fails (no authenticator): lost at once
+    limit = 1 if t.authenticated("ExperimenterTriggers") else E2EChecker(0).max_errors
     cycle = t.protocol.message("ExperimenterTriggers").cycle_time_ms or 20
     ctx.wait_il(lambda x: x["state"] != State.ACTIVE, start, (limit + 1) * cycle + ctx.timing.wait_ms(0))
     pre = _action_times(ctx, "ExperimenterTriggers", "preempt", start)
@@ -330,3 +332,196 @@ def at05(ctx: Ctx) -> None:
         ctx.expect_disengage("IL-06", f"SP released, {label} look-alike 'held' panel frames every 5 ms", e,
                              Reason.SP_TRIGGER_RELEASED, latched=False, nominal_ms=0)
         t.bus_of("SafetyPilotPanel").remove(rogue)
+
+
+# -- authenticated frames (SecOC) ----------------------------------------------------------------
+#: the key a forger uses: any key but the target's (the forger does not have it)
+_FORGER_KEY = bytes(range(100, 116))
+
+
+def _needs_auth(ctx: Ctx, requirement: str, what: str, *names: str) -> bool:
+    """Whether the tester authenticates every one of ``names``; a skip with the reason if not."""
+    missing = [n for n in names if not ctx.t.authenticated(n)]
+    if missing:
+        ctx.skip(requirement, what, f"{', '.join(missing)} not authenticated (security.authentication, "
+                                    f"security.messages)")
+        return False
+    return True
+
+
+def _forged_pair(ctx: Ctx, name: str, values: dict, key: bytes = _FORGER_KEY):
+    """``counter -> [(id, frame), (auth id, authenticator)]``: ``name`` with ``values`` (valid CRC)
+    and an authenticator of its own, made with a key that is not the target's (a wrong MAC)."""
+    from vsis_hil.protocol.secoc import SecOC
+
+    codec = ctx.t.protocol.message(name)
+    forger = SecOC(ctx.t.protocol, key, [name]).authenticator()
+
+    def build(counter: int) -> list[tuple[int, bytes]]:
+        data = bytes(codec.encode(values, counter))
+        _n, auth_id, auth = forger.auth_frame(name, data)
+        return [(codec.frame_id, data), (auth_id, auth)]
+    return build
+
+
+@scenario("AT-06", "authenticated crew frames: forgeries with a wrong MAC", ("IL-06", "IL-07", "IL-01"))
+def at06(ctx: Ctx) -> None:
+    """With the crew's frames authenticated (security.authentication), a second sender that knows
+    the DBC but not the key forges 'held' frames with a valid CRC, the genuine stream's next
+    counter and an authenticator of its own (its MAC made with another key). (1) While ACTIVE, one
+    before each genuine panel frame: the panel reads as lost at the first, SP_PANEL_LOST, 0 ms.
+    (2) The same on the experimenter's station: EXP_STATION_LOST at the first. (3) Safety pilot
+    holding, experimenter released, forged 'held' station frames every 5 ms on the station's next
+    counter (without authentication this armed both axes at once, AT-02 +1): nothing arms."""
+    t = ctx.t
+    if not _needs_auth(ctx, "IL-06", "forged panel and station frames", "SafetyPilotPanel", "ExperimenterTriggers"):
+        return
+    for name, req, reason, values in (("SafetyPilotPanel", "IL-06", Reason.SP_PANEL_LOST, _PANEL_HELD),
+                                      ("ExperimenterTriggers", "IL-07", Reason.EXP_STATION_LOST, _EXP_HELD)):
+        ctx.engage(req)
+        start = t.now_ms()
+        codec = t.protocol.message(name)
+        rule = t.bus_of(name).add(FaultRule("preempt", codec.frame_id, forge=_forged_pair(ctx, name, values)))
+        cycle = codec.cycle_time_ms or 20
+        ctx.wait_il(lambda x: x["state"] != State.ACTIVE, start, 2 * cycle + ctx.timing.wait_ms(0))
+        first = _action_times(ctx, name, "preempt", start)
+        what = f"'held' {name} frames with a wrong MAC before the genuine ones"
+        if ctx.check(req, f"{what}: sent", ">= 1 frame", f"{len(first)} frames", bool(first)):
+            ctx.expect_disengage(req, f"{what} (from the first)", first[0], reason, latched=False, nominal_ms=0)
+        t.bus_of(name).remove(rule)
+        t.set(sp_pitch=False, sp_roll=False, exp_pitch=False, exp_roll=False)
+        _settle(ctx, name)
+    name = "ExperimenterTriggers"
+    codec = t.protocol.message(name)
+    cycle = codec.cycle_time_ms or 20
+    ctx.baseline()
+    t.set(sp_pitch=True, sp_roll=True)
+    t.sleep(ctx.timing.wait_ms(0))
+    forge = _forged_pair(ctx, name, _EXP_HELD)
+    start = t.now_ms()
+    rogue = t.bus_of(name).add_rogue(RogueSource(codec.frame_id, lambda: forge(_next_counter(ctx, name)),
+                                                 period_ms=5.0))
+    ctx.hold_il("IL-01", "'held' station frames with a wrong MAC every 5 ms, the station's next counter: "
+                "nothing armed", start, lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED,
+                "armed 0/0, DECLUTCHED", for_ms=15 * cycle)
+    t.bus_of(name).remove(rogue)
+    ctx.check("IL-01", "forged station frames on the bus", ">= 50 frames", f"{rogue.sent} frames", rogue.sent >= 50)
+    _settle(ctx, name)
+    e = t.set(sp_pitch=False, sp_roll=False)
+    ctx.expect_il("IL-01", "attack removed, safety pilot released: nothing armed", e,
+                  lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
+                  periodic=True)
+
+
+@scenario("AT-07", "replay of authenticated crew frames (stale freshness) at 1, 5 and 20 ms", ("IL-01", "IL-05"))
+def at07(ctx: Ctx) -> None:
+    """With the crew's frames authenticated, the frames of an engage are captured with their
+    authenticators (panel, station, stick: triggers held, hand on then off the stick), the crew
+    lets go, and the capture is replayed in a loop for 300 ms at one frame (with its
+    authenticator) every 1, 5 and 20 ms while the genuine senders keep sending 'released'. Every
+    replayed pair has a valid MAC and a freshness the target has already passed: stale. Without
+    authentication the 1 ms replay armed both axes (AT-03); here nothing may arm, and the target
+    is released after it."""
+    t = ctx.t
+    if not _needs_auth(ctx, "IL-05", "replayed authenticated crew frames", "SafetyPilotPanel", "ExperimenterTriggers"):
+        return
+    pairs = t.secoc.pairs
+    names = ("SafetyPilotPanel", "ExperimenterTriggers", "Stick")
+    ids = {t.protocol.message(n).frame_id for n in names} | {pairs[n].auth_id for n in names if n in pairs}
+    auth_of = {pairs[n].frame_id: pairs[n].auth_id for n in names if n in pairs}
+    ctx.engage("IL-05")
+    panel = t.protocol.message("SafetyPilotPanel")
+    sent = [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action in ("ok", "auth")]
+    pressed = next((f.t_ms for f in sent if f.frame_id == panel.frame_id and panel.decode(f.data)["trigger_pitch"]),
+                   None)
+    if pressed is None:
+        ctx.check("IL-05", "crew frames captured during an engage", "triggers pressed", "no such panel frame", False)
+        return
+    t.sleep(max(0.0, pressed + _CAPTURE_MS - t.now_ms()) + 1)
+    sent = [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action in ("ok", "auth")]
+    window = [(f.frame_id, f.data) for f in sent if pressed <= f.t_ms < pressed + _CAPTURE_MS + 1]
+    # a frame with the authenticator that followed it, sent back to back in the replay
+    units: list[list[tuple[int, bytes]]] = []
+    for i, (fid, data) in enumerate(window):
+        if fid in auth_of:
+            nxt = window[i + 1] if i + 1 < len(window) else None
+            if nxt is not None and nxt[0] == auth_of[fid]:
+                units.append([(fid, data), nxt])
+        elif fid not in auth_of.values():
+            units.append([(fid, data)])
+    n_auth = sum(len(u) == 2 for u in units)
+    if not ctx.check("IL-05", "authenticated crew frames captured during an engage", ">= 25 frames with "
+                     "authenticators", f"{n_auth} frames with authenticators, {len(units)} in all", n_auth >= 25):
+        return
+    for period in (1.0, 5.0, 20.0):
+        ctx.baseline()
+        k = [0]
+
+        def replay():
+            u = units[k[0] % len(units)]
+            k[0] += 1
+            return list(u)
+        start = t.now_ms()
+        rogue = t.bus_of("SafetyPilotPanel").add_rogue(RogueSource(0, replay, period_ms=period))
+        ctx.hold_il("IL-01", f"replay with authenticators every {period:g} ms: nothing armed", start,
+                    lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
+                    for_ms=300.0)
+        t.bus_of("SafetyPilotPanel").remove(rogue)
+        ctx.check("IL-05", f"replay every {period:g} ms: frames on the bus", f">= {int(300 / period) - 1} units",
+                  f"{rogue.sent} units", rogue.sent >= int(300 / period) - 1)
+        _settle(ctx, "SafetyPilotPanel")
+        e = t.now_ms()
+        ctx.expect_il("IL-01", f"replay every {period:g} ms: after it, released", e,
+                      lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
+                      periodic=True)
+
+
+@scenario("AT-08", "masquerade without the key: a stream continued by another sender", ("IL-06", "IL-09"))
+def at08(ctx: Ctx) -> None:
+    """The genuine sender falls silent and a second sender continues its stream exactly (the next
+    counters, valid CRCs) but without the key: its authenticators' MACs are wrong. E2E cannot tell
+    the sender (AT-04 (3)); authentication can. (1) The safety pilot's panel taken over with
+    'held' while ACTIVE: SP_PANEL_LOST at the first frame. (2) With SurfaceCmd authenticated
+    (security.messages), the controller's commands taken over every 1 ms: none is applied,
+    COMMAND_STALE at ``cmd_timeout + 1`` from the last genuine command."""
+    t = ctx.t
+    if not _needs_auth(ctx, "IL-06", "the panel's stream continued by a sender without the key", "SafetyPilotPanel"):
+        return
+    name = "SafetyPilotPanel"
+    codec = t.protocol.message(name)
+    cycle = codec.cycle_time_ms or 20
+    ctx.engage("IL-06")
+    drop = t.bus_of(name).add(FaultRule("drop", codec.frame_id))
+    forge = _forged_pair(ctx, name, _PANEL_HELD)
+    # the genuine counter runs on while its frames are dropped: the masquerader sends what the
+    # panel would have sent next, on the panel's cycle
+    rogue = t.bus_of(name).add_rogue(RogueSource(codec.frame_id, lambda: forge(_next_counter(ctx, name)),
+                                                 period_ms=float(cycle)))
+    start = t.now_ms()
+    ctx.wait_il(lambda x: x["state"] != State.ACTIVE, start, 2 * cycle + ctx.timing.wait_ms(0))
+    first = [f.t_ms for f in list(t.bus_of(name).sent) if f.frame_id == codec.frame_id and f.action == "rogue"
+             and f.t_ms >= start]
+    if ctx.check("IL-06", "panel frames continued by a sender without the key: sent", ">= 1 frame",
+                 f"{len(first)} frames", bool(first)):
+        ctx.expect_disengage("IL-06", "panel continued by a sender without the key (from its first frame)", first[0],
+                             Reason.SP_PANEL_LOST, latched=False, nominal_ms=0)
+    t.bus_of(name).remove(rogue)
+    t.bus_of(name).remove(drop)
+    t.set(sp_pitch=False, sp_roll=False)
+    _settle(ctx, name)
+    if not _needs_auth(ctx, "IL-09", "the controller's commands continued by a sender without the key", "SurfaceCmd"):
+        return
+    cmd = t.protocol.message("SurfaceCmd")
+    ctx.engage("IL-09")
+    e = t.set(commands=False)
+    values = {"de_cmd_rad": 0.05, "da_cmd_rad": -0.05, "dr_cmd_rad": 0.0}
+    forge = _forged_pair(ctx, "SurfaceCmd", values)
+    rogue = t.bus_of("SurfaceCmd").add_rogue(RogueSource(cmd.frame_id, lambda: forge(_next_counter(ctx, "SurfaceCmd")),
+                                                         period_ms=1.0))
+    last = ctx.last_sent_before("SurfaceCmd", e + 1e-6)
+    ctx.expect_disengage("IL-09", "commands continued every 1 ms by a sender without the key",
+                         last if last is not None else e, Reason.COMMAND_STALE, latched=True,
+                         nominal_ms=ctx.p.cmd_timeout_ticks + 1, applied=e)
+    t.bus_of("SurfaceCmd").remove(rogue)
+    ctx.check("IL-09", "commands without the key on the bus", ">= 3 frames", f"{rogue.sent} frames", rogue.sent >= 3)
+    t.set(commands=True)

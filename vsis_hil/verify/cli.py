@@ -158,6 +158,12 @@ def cmd_verify(args) -> CommandResult:
         vp = replace(vp, retries=args.retries)
     scenarios = select(args.only.split(",") if args.only else None)
     protocol = load_protocol()
+    from vsis_hil.protocol.secoc import SecOC
+
+    # with security.authentication the tester authenticates the crew's (and the controller's)
+    # frames with the configuration's key, as the target must then require; a bad key file stops
+    # the run here, before any bus is open
+    secoc = SecOC.from_config(protocol, cfg.security)
     kwargs = {b: cfg.buses[b].bus_kwargs() for b in ("fbw", "sim")}
     buses = {}
     try:
@@ -172,10 +178,10 @@ def cmd_verify(args) -> CommandResult:
     # below them with the collector off, so that work beside the suite (other CI tiers) cannot
     # make the tester late or the emulator's command watchdog trip
     rt = RealtimeSettings.from_config(cfg.deployment) if args.mode == "realtime" else None
-    tester = BusTester(protocol, buses, mode=args.mode, bus_kwargs=kwargs, realtime=rt)
+    tester = BusTester(protocol, buses, mode=args.mode, bus_kwargs=kwargs, realtime=rt, secoc=secoc)
     if args.target == "emulator":
         target = emulator_target(protocol, kwargs, mode=args.mode, placement=args.placement, servo=cfg.servo,
-                                 interlock=cfg.interlock, mutant=args.mutant, realtime=rt)
+                                 interlock=cfg.interlock, mutant=args.mutant, realtime=rt, security=cfg.security)
     else:
         target = ExternalTarget()
     interface = ", ".join(sorted({str(kw.get("interface")) for kw in kwargs.values()}))

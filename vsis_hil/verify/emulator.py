@@ -2,7 +2,8 @@
 
 The same node as ``vsis-hil node servo`` (:class:`vsis_hil.nodes.servo.ServoNode` under
 :class:`~vsis_hil.nodes.runner.BusRunner`), with three additions the verification needs: the bus
-keyword arguments and the servo/interlock parameters come as JSON (so every python-can option,
+keyword arguments and the servo/interlock parameters (and the authentication settings: the key
+file's path) come as JSON (so every python-can option,
 e.g. a multicast port, passes through exactly; the buses are read through
 :class:`~vsis_hil.verify.buswrap.ReadFilteredBus`), ``--mutant`` runs a deliberately broken interlock
 or receive path (:mod:`servo_emulator.mutants`), and stdin is a fault port: a line ``fault AXIS 0|1`` sets or
@@ -23,7 +24,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m vsis_hil.verify.emulator", description=__doc__.splitlines()[0])
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
     p.add_argument("--buses-json", required=True, help='{"fbw": {python-can kwargs}, "sim": {...}}')
-    p.add_argument("--config-json", default="{}", help='{"servo": {...}, "interlock": {...}}')
+    p.add_argument("--config-json", default="{}", help='{"servo": {...}, "interlock": {...}, "security": {...}}')
     p.add_argument("--mutant", help="run this mutated interlock or receive path (servo_emulator.mutants)")
     p.add_argument("--startup-timeout", type=float, default=20.0)
     args = p.parse_args(argv)
@@ -52,8 +53,13 @@ def main(argv=None) -> int:
     rt = cfg.get("realtime")
     realtime = RealtimeSettings(priority=int(rt["priority"]), cpus=tuple(rt["cpus"]), spin_s=float(rt["spin_s"])) \
         if rt and args.mode == "realtime" else None
+    from vsis_hil.config import SecurityConfig
+    from vsis_hil.protocol.secoc import SecOC
+
+    secoc = SecOC.from_config(protocol, from_dict(SecurityConfig, cfg["security"], "security")) \
+        if cfg.get("security") else None
     runner = BusRunner(factory.build(), protocol, buses, mode=args.mode, stop=stop,
-                       startup_timeout_s=args.startup_timeout, realtime=realtime)
+                       startup_timeout_s=args.startup_timeout, realtime=realtime, secoc=secoc)
 
     def fault_port() -> None:
         for line in sys.stdin:

@@ -64,7 +64,8 @@ class FaultRule:
     replacement : ``masquerade``: called once per damaged frame, returns the frame bytes of the other
         message (valid for that message).
     forge : ``preempt`` / ``follow``: the second sender's frame for a given alive counter (E2E
-        protected with the message's own data id, so its CRC is valid).
+        protected with the message's own data id, so its CRC is valid); for ``preempt`` also a
+        list of ``(frame_id, data)`` sent back to back (a frame and an authenticator of its own).
     burst : ``follow``: frames sent after each genuine one.
     """
 
@@ -122,8 +123,9 @@ class RogueSource:
     """Frames from a node that should not send them: ``build()`` every ``period_ms`` on ``frame_id``
     (``error_frame``: an error frame instead, ``build`` unused).
 
-    ``build`` may also return ``(frame_id, data)`` (a replay of frames of several ids) or ``None``
-    (the source has nothing more to send). ``extended`` sends 29-bit frames, ``fd`` CAN FD frames
+    ``build`` may also return ``(frame_id, data)`` (a replay of frames of several ids), a list of
+    those (sent back to back: a frame and its authenticator) or ``None`` (the source has nothing
+    more to send). ``extended`` sends 29-bit frames, ``fd`` CAN FD frames
     (look-alikes of an 11-bit classic frame with the same id number)."""
 
     frame_id: int
@@ -164,10 +166,18 @@ class FaultInjectingBus:
         re-protect frames for ``skip_counter``).
     clock : the tester's time in ms.
     record : keep a :class:`SentFrame` of every frame (the tester clears it per scenario).
+    authenticator : a :class:`~vsis_hil.protocol.secoc.Authenticator`: the tester's genuine
+        frames of the messages it covers (``auth_ids``: frame id -> message) are followed by their
+        authenticator, as the genuine node's SecOC layer would; the faults here act below that
+        layer (a faulty node authenticates what it sends), while the frames of an attack
+        (``preempt`` and ``follow`` forgeries, rogue sources) go out without one.
     """
 
-    def __init__(self, bus, data_ids: dict[int, int], clock: Callable[[], float], *, record: bool = True) -> None:
+    def __init__(self, bus, data_ids: dict[int, int], clock: Callable[[], float], *, record: bool = True,
+                 authenticator=None, auth_ids: dict[int, str] | None = None) -> None:
         self.bus = bus
+        self.authenticator = authenticator
+        self.auth_ids = dict(auth_ids or {})
         self.data_ids = dict(data_ids)
         self.clock = clock
         self.record = record
@@ -234,7 +244,13 @@ class FaultInjectingBus:
             elif kind == "masquerade":
                 self._emit(_copy(msg, bytes(rule.replacement())), now, kind)
             elif kind == "preempt":
-                self._emit(_copy(msg, bytes(rule.forge(self._counter_plus(msg, rule.amount)))), now, kind)
+                forged = rule.forge(self._counter_plus(msg, rule.amount))
+                if isinstance(forged, list):
+                    for fid_f, data_f in forged:
+                        self._emit(can.Message(arbitration_id=fid_f, data=bytes(data_f), is_extended_id=False),
+                                   now, kind)
+                else:
+                    self._emit(_copy(msg, bytes(forged)), now, kind)
                 self._emit(msg, now, "ok")
             elif kind == "follow":
                 self._emit(msg, now, "ok")
@@ -306,9 +322,11 @@ class FaultInjectingBus:
                         if built is None:
                             r.done = True
                             continue
-                        fid, data = built if isinstance(built, tuple) else (r.frame_id, built)
-                        self._emit(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=r.extended,
-                                               is_fd=r.fd), stamp, "rogue")
+                        frames = built if isinstance(built, list) else [
+                            built if isinstance(built, tuple) else (r.frame_id, built)]
+                        for fid, data in frames:
+                            self._emit(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=r.extended,
+                                                   is_fd=r.fd), stamp, "rogue")
                     r.sent += 1
                     r.next_ms += r.period_ms
                     if r.next_ms < stamp:
@@ -344,10 +362,24 @@ class FaultInjectingBus:
     def _emit(self, msg, now: float, action: str) -> None:
         self.bus.send(msg)
         self._log(now, msg.arbitration_id, bytes(msg.data), action)
+        auth = self.authenticator
+        if auth is None or action in _FORGED or msg.is_extended_id or msg.is_fd:
+            return
+        name = self.auth_ids.get(msg.arbitration_id)
+        if name is not None:
+            import can
+
+            _n, fid, data = auth.auth_frame(name, bytes(msg.data))
+            self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+            self._log(now, fid, data, "auth")
 
     def _log(self, now: float, fid: int, data: bytes, action: str) -> None:
         if self.record:
             self.sent.append(SentFrame(now, fid, data, action))
+
+
+#: actions whose frames come from an attacker, who has no key: sent without an authenticator
+_FORGED = frozenset(("preempt", "follow", "rogue"))
 
 
 def _copy(msg, data: bytes):

@@ -690,6 +690,11 @@ def fi06(ctx: Ctx) -> None:
                     "armed 0/0, DECLUTCHED", for_ms=max(ctx.v.hold_ms, 2 * ctx.il_cycle_ms))
         ctx.check("IL-01", f"{what}: rogue frames on the bus", ">= 5 frames", f"{rogue.sent} frames", rogue.sent >= 5)
         bus.remove(rogue)
+    if t.authenticated("ExperimenterTriggers"):
+        # the rogue's last frame waits at the target for an authenticator that never comes; the
+        # next genuine frame displaces it, and the station reads as lost in that tick: one genuine
+        # cycle first, so the press is judged on a clean stream
+        t.sleep(exp.cycle_time_ms or 20)
     e = t.set(exp_pitch=True, exp_roll=True)
     ctx.expect_il("IL-01", "the genuine experimenter presses: ARMED", e, _is(State.ARMED), "ARMED")
 

@@ -146,8 +146,10 @@ class EmulatorThread(Target):
     def __init__(self, protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
                  servo: ServoParams | None = None, interlock: InterlockParams | None = None,
                  interlock_logic: Interlock = INTERLOCK, startup_timeout_s: float = 20.0,
-                 realtime=None, receiver_mutant: str | None = None) -> None:
+                 realtime=None, receiver_mutant: str | None = None, secoc=None) -> None:
         self.protocol = protocol
+        #: the key and messages the emulator verifies (a SecOC), or None
+        self.secoc = secoc
         #: real time: the emulator's loop thread under these RealtimeSettings (SCHED_FIFO, spin)
         self.realtime = realtime
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
@@ -188,7 +190,7 @@ class EmulatorThread(Target):
         self.runner = BusRunner(self.factory.build(), self.protocol, buses, mode=self.mode, stop=self._stop,
                                 startup_timeout_s=self.startup_timeout_s,
                                 realtime=self.realtime if self.mode == "realtime" else None,
-                                realtime_process_wide=False)
+                                realtime_process_wide=False, secoc=self.secoc)
 
         def run():
             try:
@@ -243,12 +245,16 @@ class EmulatorProcess(Target):
 
     def __init__(self, bus_kwargs: Mapping[str, Mapping], *, mode: str = "realtime",
                  servo: ServoParams | None = None, interlock: InterlockParams | None = None,
-                 mutant: str | None = None, startup_timeout_s: float = 20.0, realtime=None) -> None:
+                 mutant: str | None = None, startup_timeout_s: float = 20.0, realtime=None,
+                 security=None) -> None:
         from vsis_hil.schema import to_dict
 
         self.bus_kwargs = {b: dict(kw) for b, kw in bus_kwargs.items()}
         self.mode = mode
         self.config = {"servo": to_dict(servo or ServoParams()), "interlock": to_dict(interlock or InterlockParams())}
+        if security is not None and security.authentication:
+            # the key file's path, never the key: the child reads the file itself
+            self.config["security"] = to_dict(security)
         if realtime is not None:  # the child's loop under RealtimeSettings (its process to itself)
             self.config["realtime"] = {"priority": realtime.priority, "cpus": list(realtime.cpus),
                                        "spin_s": realtime.spin_s}
@@ -331,9 +337,10 @@ class EmulatorProcess(Target):
 
 def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, placement: str | None = None,
                     servo: ServoParams | None = None, interlock: InterlockParams | None = None,
-                    mutant: str | None = None, realtime=None) -> Target:
+                    mutant: str | None = None, realtime=None, security=None) -> Target:
     """The emulator as a thread (in-process interfaces) or a process (cross-process ones);
-    ``realtime``: the thread's loop settings (:class:`~vsis_hil.nodes.runner.RealtimeSettings`)."""
+    ``realtime``: the thread's loop settings (:class:`~vsis_hil.nodes.runner.RealtimeSettings`);
+    ``security``: the configuration's :class:`~vsis_hil.config.SecurityConfig` (authentication)."""
     from servo_emulator import mutants
 
     interfaces = {kw.get("interface") for kw in bus_kwargs.values()}
@@ -347,9 +354,11 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
             raise ConfigError("--placement", f"expected a cross-process interface for an emulator process, got "
                                              f"{', '.join(sorted(i for i in interfaces if i))}")
         return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant,
-                               realtime=realtime)
+                               realtime=realtime, security=security)
     receiver = mutant if mutant in mutants.RECEIVER_MUTANTS else None
     logic = mutants.build(mutant) if mutant and receiver is None else INTERLOCK
+    from vsis_hil.protocol.secoc import SecOC
+
     return EmulatorThread(protocol, bus_kwargs, mode=mode, servo=servo, interlock=interlock, interlock_logic=logic,
-                          realtime=realtime, receiver_mutant=receiver)
+                          realtime=realtime, receiver_mutant=receiver, secoc=SecOC.from_config(protocol, security))
 

@@ -183,11 +183,14 @@ class BusTester:
     tick_timeout_s : lock-step: longest wait for the target's acknowledgement of a tick.
     bus_kwargs : the python-can keyword arguments the buses were opened with, when known; a
         controller process started for a scenario joins the same channels with them.
+    secoc : a :class:`~vsis_hil.protocol.secoc.SecOC` with the target's key: the tester's frames
+        of its messages go out with their authenticators (the attack scenarios' forged frames
+        without); None: no authentication.
     """
 
     def __init__(self, protocol: Protocol, buses: Mapping[str, object], *, mode: str = "realtime",
                  target_nodes: tuple[str, ...] = ("SERVO_ELEV",), tick_timeout_s: float = 5.0,
-                 bus_kwargs: Mapping[str, Mapping] | None = None, realtime=None) -> None:
+                 bus_kwargs: Mapping[str, Mapping] | None = None, realtime=None, secoc=None) -> None:
         if mode not in ("realtime", "lockstep"):
             raise ValueError(f"mode: expected 'realtime' or 'lockstep', got {mode!r}")
         import can  # noqa: F401  (fail early without python-can)
@@ -207,11 +210,15 @@ class BusTester:
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
         self.buses: dict[str, FaultInjectingBus] = {}
+        self.secoc = secoc
+        authenticator = secoc.authenticator() if secoc is not None else None
         # lock-step: count the frames the target's acknowledgements announce (as the bench clock does)
         self._count = {b: not delivers_in_send(bus) for b, bus in buses.items()}
         for b, bus in buses.items():
             ids = {m.frame_id: m.data_id for m in protocol.bus(b).messages.values() if m.protected}
-            self.buses[b] = FaultInjectingBus(ReadFilteredBus(bus), ids, self.now_ms)
+            auth_ids = {p.frame_id: n for n, p in secoc.pairs.items() if p.bus == b} if secoc is not None else {}
+            self.buses[b] = FaultInjectingBus(ReadFilteredBus(bus), ids, self.now_ms, authenticator=authenticator,
+                                              auth_ids=auth_ids)
         from vsis_hil.nodes.base import TxBank
 
         self._txbank = TxBank(protocol)
@@ -250,6 +257,10 @@ class BusTester:
         if self.mode == "lockstep":
             return float(self._k)
         return (time.time() - self._wall0) * 1000.0
+
+    def authenticated(self, message: str) -> bool:
+        """Whether the tester authenticates ``message`` (and the target is taken to verify it)."""
+        return self.secoc is not None and message in self.secoc.pairs
 
     def _cycle_ticks(self, name: str) -> int:
         return max(1, round(self.protocol.message(name).cycle_time_ms or 1))
