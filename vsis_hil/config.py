@@ -181,6 +181,12 @@ class SecurityConfig:
         "doc": "the messages authenticated: SafetyPilotPanel, ExperimenterTriggers, VssSetting, SurfaceCmd (the "
                "last adds a frame every 1 ms: 13.5 % of a classic 1 Mbit/s bus, over its budget; use CAN FD)"})
 
+    freshness_window_ms: float | None = field(default=1000.0, metadata={
+        "gt": 0, "unit": "ms", "doc": "real time: a receiver takes only freshness values within this many ms of its "
+                                      "own wall clock (the nodes' clocks must agree to better than that; null: "
+                                      "only the rising-freshness check). Lock-step runs faster than the clock "
+                                      "and checks the rise only"})
+
     def __post_init__(self) -> None:
         unknown = [m for m in self.messages if m not in AUTHENTICABLE]
         if unknown:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import stat
+import time
 
 import cantools
 import pytest
@@ -16,7 +17,8 @@ from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.busload import bus_load
 from vsis_hil.protocol.cli import busload_reports
 from vsis_hil.protocol.dbc import default_dbc_paths
-from vsis_hil.protocol.secoc import Cmac, SecOC, auth_pairs, generate_key_file, read_key_file
+from vsis_hil.protocol.secoc import (FRESHNESS_EPOCH_MS, Cmac, SecOC, auth_pairs, generate_key_file, pack_auth,
+                                     read_key_file, unpack_auth)
 
 PROTOCOL = load_protocol()
 
@@ -99,16 +101,23 @@ def test_the_dbc_pairs_each_authenticated_message_with_its_authenticator():
 
 def test_authenticator_layout_decodes_with_cantools_and_the_mac_is_the_cmac_of_the_secoc_input(key_file):
     secoc = SecOC(PROTOCOL, read_key_file(key_file))
-    auth = secoc.authenticator()
+    now = [5_000]
+    auth = secoc.authenticator(clock=lambda: now[0])
     frame = bytes.fromhex("a1b2c3d4e5")
+    # time-based: the clock, or the last value + 1 when the clock has not moved past it
     names = [auth.auth_frame("SafetyPilotPanel", frame) for _ in range(3)]
-    name, fid, data = names[-1]
+    assert [unpack_auth(d)[0] for _n, _i, d in names] == [5_000, 5_001, 5_002]
+    now[0] = 9_000
+    name, fid, data = auth.auth_frame("SafetyPilotPanel", frame)
     assert (name, fid, len(data)) == ("SafetyPilotPanelAuth", 0x21, 8)
     db = cantools.database.load_file(str(default_dbc_paths()["fbw"]))
     sig = db.decode_message(fid, data)
-    assert sig["Freshness"] == 3
-    expect = Cmac(read_key_file(key_file)).tag((32).to_bytes(2, "big") + frame + (3).to_bytes(4, "big"))[:4]
+    assert sig["Freshness"] == 9_000
+    expect = Cmac(read_key_file(key_file)).tag((32).to_bytes(2, "big") + frame + (9_000).to_bytes(5, "big"))[:3]
     assert sig["Mac"] == int.from_bytes(expect, "big")
+    # the real clock: ms since 2026-01-01, within a second of the host's
+    fv = unpack_auth(SecOC(PROTOCOL, bytes(16)).authenticator().auth_frame("SurfaceCmd", bytes(8))[2])[0]
+    assert abs(fv - (time.time() * 1000 - FRESHNESS_EPOCH_MS)) < 1000
 
 
 def _pair(secoc, name="SurfaceCmd", frame=b"\x11" * 8):
@@ -138,9 +147,38 @@ def test_receiver_accepts_authentic_frames_and_refuses_by_reason(key_file):
     # another key: every MAC fails
     other = SecOC(PROTOCOL, bytes(16), ["SurfaceCmd"]).authenticator()
     assert rx.auth("SurfaceCmd", other.auth_frame("SurfaceCmd", frame)[2]) == (None, "mac")
-    assert rx.counts == {"ok": 2, "mac": 2, "stale": 1, "missing": 1, "orphan": 1, "malformed": 1}
+    assert rx.counts == {"ok": 2, "mac": 2, "stale": 1, "future": 0, "missing": 1, "orphan": 1, "malformed": 1}
     assert rx.per_message["SurfaceCmd"]["mac"] == 2
-    assert rx.last_freshness("SurfaceCmd") == 2
+    assert rx.last_freshness("SurfaceCmd") == unpack_auth(a2)[0]
+
+
+def test_a_restarted_sender_stays_above_its_earlier_run_and_a_capture_of_it_is_stale(key_file):
+    """Time-based freshness: a capture of an earlier run cannot outbid the genuine sender's frames at a
+    restarted receiver (a counter from 1 would let it), and with a window the receiver refuses
+    values far from its clock either way."""
+    secoc = SecOC(PROTOCOL, read_key_file(key_file), ["SafetyPilotPanel"])
+    frame = bytes(5)
+    clock = [1_000_000]
+    yesterday = secoc.authenticator(clock=lambda: clock[0])
+    capture = [yesterday.auth_frame("SafetyPilotPanel", frame)[2] for _ in range(50)]
+    clock[0] += 86_400_000  # a day later: sender and receiver restarted
+    today = secoc.authenticator(clock=lambda: clock[0])
+    rx = secoc.verifier(["SafetyPilotPanel"], window_ms=1000.0, clock=lambda: clock[0])
+    rx.frame("SafetyPilotPanel", frame)
+    assert rx.auth("SafetyPilotPanel", capture[-1]) == (None, "stale")  # older than the window
+    rx.frame("SafetyPilotPanel", frame)
+    assert rx.auth("SafetyPilotPanel", today.auth_frame("SafetyPilotPanel", frame)[2]) == (frame, None)
+    no_window = secoc.verifier(["SafetyPilotPanel"])
+    no_window.frame("SafetyPilotPanel", frame)
+    no_window.auth("SafetyPilotPanel", today.auth_frame("SafetyPilotPanel", frame)[2])
+    for old in capture:
+        no_window.frame("SafetyPilotPanel", frame)
+        assert no_window.auth("SafetyPilotPanel", old) == (None, "stale")
+    # a sender whose clock runs 5 s ahead: refused as from the future where a window is kept
+    ahead = secoc.authenticator(clock=lambda: clock[0] + 5_000)
+    rx.frame("SafetyPilotPanel", frame)
+    assert rx.auth("SafetyPilotPanel", ahead.auth_frame("SafetyPilotPanel", frame)[2]) == (None, "future")
+    assert unpack_auth(pack_auth(2**40 - 1, 2**24 - 1)) == (2**40 - 1, 2**24 - 1)
 
 
 def test_bus_load_counts_authenticators_only_for_authenticated_messages():

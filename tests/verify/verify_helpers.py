@@ -39,16 +39,24 @@ def requirement_ids() -> list[str]:
 
 def run(channels: dict, *, mode: str = "lockstep", only=None, ids=None, params: InterlockParams | None = None,
         verify: VerifyParams | None = None, mutant: str | None = None, fail_fast: bool = False,
-        power_cycle: bool = True, placement: str | None = None):
+        power_cycle: bool = True, placement: str | None = None, security=None, target_security="same"):
     """Run the suite against a fresh emulator on ``channels``; returns the SuiteResult.
 
     ``only`` selects scenarios as the CLI does (scenario or requirement ids), ``ids`` by exact
-    scenario id.
+    scenario id. ``security`` (a :class:`~vsis_hil.config.SecurityConfig`): the tester
+    authenticates with it, and so does the emulator unless ``target_security`` says otherwise
+    (None: a target that verifies nothing).
     """
+    from vsis_hil.protocol.secoc import SecOC
+
     params = params or InterlockParams()
+    if target_security == "same":
+        target_security = security
+    secoc = SecOC.from_config(PROTOCOL, security)
     buses = {b: can.Bus(**kw) for b, kw in channels.items()}
-    tester = BusTester(PROTOCOL, buses, mode=mode, bus_kwargs=channels)
-    target = emulator_target(PROTOCOL, channels, mode=mode, interlock=params, mutant=mutant, placement=placement)
+    tester = BusTester(PROTOCOL, buses, mode=mode, bus_kwargs=channels, secoc=secoc)
+    target = emulator_target(PROTOCOL, channels, mode=mode, interlock=params, mutant=mutant, placement=placement,
+                             security=target_security)
     if not power_cycle:
         target.capabilities = target.capabilities - {"power_cycle"}
     try:

@@ -74,6 +74,7 @@ class Inbox:
     messages it consumes wait for their authenticator and go on to E2E and the decoder only with
     a valid one; a failure is counted, reported to :attr:`on_auth_fault`, and marks the message
     in this tick's :attr:`auth_failures` (which the servos read as the stream lost).
+    ``auth_window_ms``: the verifier's freshness window around the wall clock (real time).
     """
 
     __slots__ = ("fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
@@ -81,7 +82,7 @@ class Inbox:
                  "verifier", "_secured", "_auth_of", "auth_failures", "on_auth_fault")
 
     def __init__(self, protocol: Protocol, consumes: Mapping[str, str], clock: Callable[[], float],
-                 timeout_cycles: float = 3.0, secoc=None) -> None:
+                 timeout_cycles: float = 3.0, secoc=None, auth_window_ms: float | None = None) -> None:
         self.fresh: dict[str, int] = {}
         self.errors: dict[str, list[E2EOutcome]] = {}
         self.last_tick: dict[str, int] = {}
@@ -117,7 +118,7 @@ class Inbox:
         #: authenticated messages this tick whose frames failed their authenticator: message -> count
         self.auth_failures: dict[str, int] = {}
         self.on_auth_fault: Callable[[str, str], None] | None = None
-        self.verifier = secoc.verifier(consumes) if secoc is not None else None
+        self.verifier = secoc.verifier(consumes, window_ms=auth_window_ms) if secoc is not None else None
         #: authenticator name -> its message
         self._auth_of: dict[str, str] = {}
         if self.verifier is not None:

@@ -429,7 +429,9 @@ class BusRunner:
         self._tx_of: dict[str, tuple] = {}
         clock = self._sim_time if mode == "lockstep" else time.monotonic
         self._secoc = secoc
-        self.inbox = Inbox(protocol, logic.consumes, clock=clock, secoc=secoc)
+        #: real time: the freshness window of the authenticated frames around the wall clock
+        self._auth_window = secoc.window_ms if secoc is not None and mode == "realtime" else None
+        self.inbox = Inbox(protocol, logic.consumes, clock=clock, secoc=secoc, auth_window_ms=self._auth_window)
         self.inbox.on_fault = fault_logger(self._event)
         self.inbox.on_auth_fault = auth_fault_logger(self._event)
         #: the sender's side of authentication (None: this node authenticates nothing it sends)
@@ -696,7 +698,8 @@ class BusRunner:
         except for the heartbeats' alive counters, which run on from the start-up heartbeats (a
         receiver that saw those would count the restarted counter as REPEATED)."""
         # the senders' freshness runs on: a receiver's last accepted value starts again from 0
-        self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time, secoc=self._secoc)
+        self.inbox = Inbox(self.protocol, self.logic.consumes, clock=self._sim_time, secoc=self._secoc,
+                           auth_window_ms=self._auth_window)
         self.inbox.on_fault = fault_logger(self._event)
         self.inbox.on_auth_fault = auth_fault_logger(self._event)
         old = self._tx

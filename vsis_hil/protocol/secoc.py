@@ -11,29 +11,36 @@ message's own, so it keeps the message's priority order on a real bus):
 =========  =====  ================================================================================
 signal     bits   meaning
 =========  =====  ================================================================================
-Freshness  0..31  the sender's count of frames of this message, from 1 (the complete value: the
-                  receiver needs no reconstruction and no synchronisation message)
-Mac        32..63 AES-CMAC (RFC 4493, AUTOSAR SecOC's MAC) truncated to its first 32 bits, over
-                  ``data id (2 bytes, big-endian) || the message's frame || freshness (4 bytes,
-                  big-endian)`` (SecOC's *DataToAuthenticator*)
+Freshness  0..39  the complete freshness value (no truncation: the receiver needs no
+                  reconstruction and no synchronisation message): time-based, the sender's wall
+                  clock in ms since 2026-01-01 UTC, or its last value + 1 when that is not above it
+Mac        40..63 AES-CMAC (RFC 4493, AUTOSAR SecOC's MAC) truncated to its first 24 bits (SecOC
+                  profile 1's length), over ``data id (2 bytes, big-endian) || the message's frame
+                  || freshness (5 bytes, big-endian)`` (SecOC's *DataToAuthenticator*)
 =========  =====  ================================================================================
 
 A sender transmits each frame of an authenticated message followed by its authenticator. A
 receiver holds the frame until the authenticator comes, then checks the MAC and that the
-freshness is above the last one it accepted; only then does the frame go on to E2E and the
-decoder. What fails is counted by reason (:data:`REASONS`) and the frame is dropped:
+freshness is above the last one it accepted (and, in real time, within ``window_ms`` of its own
+clock); only then does the frame go on to E2E and the decoder. Time-based freshness keeps a
+restarted sender's values above those of its earlier runs (a counter from 1 would let a capture of
+yesterday's run outbid today's genuine frames at a restarted receiver). What fails is counted by
+reason (:data:`REASONS`) and the frame is dropped:
 
 - ``mac``: the MAC does not match (a frame or authenticator forged or corrupted, another key);
-- ``stale``: the MAC matches but the freshness is not above the last accepted (a replay);
+- ``stale``: the MAC matches but the freshness is not above the last accepted, or older than the
+  window (a replay);
+- ``future``: the MAC matches but the freshness is ahead of the receiver's clock by more than the
+  window (a capture of a sender whose clock ran ahead);
 - ``missing``: a frame of the message came before the authenticator of the one held (a frame
   without authenticator: a sender without the key, or a second sender's frame between the two);
 - ``orphan``: an authenticator with no frame held;
 - ``malformed``: an authenticator of the wrong length.
 
-The MAC input of every message here is at most 14 bytes, one AES block; :class:`Cmac` keys the
+The MAC input of every message here is at most 15 bytes, one AES block; :class:`Cmac` keys the
 cipher once and copies the keyed context per frame (checked against RFC 4493's test vectors).
-A 32-bit MAC lets a forger
-succeed with probability 2**-32 per frame; every failed attempt counts and reads as the stream
+A 24-bit MAC lets a forger
+succeed with probability 2**-24 per frame; every failed attempt counts and reads as the stream
 lost (triggers released), so guessing disengages long before it succeeds.
 
 The key is 16 random bytes kept as 32 hex digits in a file the configuration names
@@ -47,6 +54,7 @@ import os
 import secrets
 import stat
 import struct
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -54,12 +62,30 @@ from typing import Iterable, Mapping
 from vsis_hil.errors import ConfigError, ProtocolError
 
 KEY_BYTES = 16
-MAC_BYTES = 4
-FRESHNESS_MAX = 0xFFFFFFFF
+MAC_BYTES = 3
+FRESHNESS_BITS = 40
+FRESHNESS_MAX = (1 << FRESHNESS_BITS) - 1
+#: the freshness clock's epoch, 2026-01-01T00:00:00Z, in ms of the Unix epoch
+FRESHNESS_EPOCH_MS = 1_767_225_600_000
 AUTH_SUFFIX = "Auth"
 #: failure reasons a receiver counts (see the module docstring)
-REASONS = ("mac", "stale", "missing", "orphan", "malformed")
-_AUTH = struct.Struct("<II")  # Freshness, Mac: the DBC's little-endian 32-bit signals
+REASONS = ("mac", "stale", "future", "missing", "orphan", "malformed")
+_AUTH = struct.Struct("<Q")  # Freshness | Mac << 40: the DBC's little-endian signals
+
+
+def freshness_clock_ms() -> int:
+    """The freshness clock: ms since :data:`FRESHNESS_EPOCH_MS` on this host's wall clock."""
+    return time.time_ns() // 1_000_000 - FRESHNESS_EPOCH_MS
+
+
+def pack_auth(freshness: int, mac: int) -> bytes:
+    return _AUTH.pack(freshness | (mac << FRESHNESS_BITS))
+
+
+def unpack_auth(data: bytes) -> tuple[int, int]:
+    """(freshness, mac) of an authenticator's 8 bytes."""
+    v = _AUTH.unpack(data)[0]
+    return v & FRESHNESS_MAX, v >> FRESHNESS_BITS
 
 
 # -- AES-CMAC -----------------------------------------------------------------------------------------
@@ -161,9 +187,10 @@ def auth_pairs(protocol) -> dict[str, AuthPair]:
         if data is None:
             raise ProtocolError(f"{codec.name}: an authenticator needs the message {base} on bus {codec.bus}")
         layout = [(s.dbc_name, s.start, s.length, s.signed) for s in codec.signals]
-        if codec.dlc != 8 or layout != [("Freshness", 0, 32, False), ("Mac", 32, 32, False)]:
-            raise ProtocolError(f"{codec.name}: expected 8 bytes with Freshness 0|32 and Mac 32|32 unsigned, "
-                                f"got {codec.dlc} bytes with {layout}")
+        want = [("Freshness", 0, FRESHNESS_BITS, False), ("Mac", FRESHNESS_BITS, 8 * MAC_BYTES, False)]
+        if codec.dlc != 8 or layout != want:
+            raise ProtocolError(f"{codec.name}: expected 8 bytes with Freshness 0|{FRESHNESS_BITS} and Mac "
+                                f"{FRESHNESS_BITS}|{8 * MAC_BYTES} unsigned, got {codec.dlc} bytes with {layout}")
         if data.data_id is None:
             raise ProtocolError(f"{codec.name}: the authenticated message {base} needs an E2EDataID")
         pairs[base] = AuthPair(base, codec.name, codec.bus, data.data_id, data.frame_id, codec.frame_id)
@@ -174,7 +201,10 @@ class SecOC:
     """The key and the messages it authenticates; makes a sender's :class:`Authenticator` and a
     receiver's :class:`Verifier`."""
 
-    def __init__(self, protocol, key: bytes, messages: Iterable[str] | None = None) -> None:
+    def __init__(self, protocol, key: bytes, messages: Iterable[str] | None = None, *,
+                 window_ms: float | None = None) -> None:
+        #: real time: the receivers' freshness window around their clock (None: counter check only)
+        self.window_ms = window_ms
         pairs = auth_pairs(protocol)
         names = tuple(pairs) if messages is None else tuple(messages)
         unknown = [n for n in names if n not in pairs]
@@ -194,30 +224,34 @@ class SecOC:
         if not security.key_file:
             raise ConfigError("security.key_file", "expected the path of a key file when authentication is on, "
                                                    "got none (make one with 'vsis-hil keygen FILE')")
-        return cls(protocol, read_key_file(security.key_file), security.messages)
+        return cls(protocol, read_key_file(security.key_file), security.messages,
+                   window_ms=security.freshness_window_ms)
 
     def cmac(self) -> Cmac:
         return Cmac(self.key)
 
-    def authenticator(self) -> "Authenticator":
-        return Authenticator(self)
+    def authenticator(self, clock=freshness_clock_ms) -> "Authenticator":
+        return Authenticator(self, clock)
 
-    def verifier(self, consumes: Iterable[str]) -> "Verifier":
-        return Verifier(self, [n for n in consumes if n in self.pairs])
+    def verifier(self, consumes: Iterable[str], *, window_ms: float | None = None,
+                 clock=freshness_clock_ms) -> "Verifier":
+        return Verifier(self, [n for n in consumes if n in self.pairs], window_ms=window_ms, clock=clock)
 
 
 def mac_input(data_id: int, data: bytes, freshness: int) -> bytes:
-    return data_id.to_bytes(2, "big") + bytes(data) + freshness.to_bytes(4, "big")
+    """SecOC's DataToAuthenticator: data id, the frame, the complete freshness value."""
+    return data_id.to_bytes(2, "big") + bytes(data) + freshness.to_bytes(5, "big")
 
 
 class Authenticator:
-    """A sender's side: per message, the freshness counter; :meth:`auth_frame` gives the
-    authenticator of a frame about to be sent."""
+    """A sender's side: per message, the last freshness value; :meth:`auth_frame` gives the
+    authenticator of a frame about to be sent. ``clock``: the freshness clock (ms)."""
 
-    __slots__ = ("_cmac", "_tx")
+    __slots__ = ("_cmac", "_tx", "_clock")
 
-    def __init__(self, secoc: SecOC) -> None:
+    def __init__(self, secoc: SecOC, clock=freshness_clock_ms) -> None:
         self._cmac = secoc.cmac()
+        self._clock = clock
         #: message -> [data id prefix, last freshness, authenticator name, authenticator id]
         self._tx = {n: [p.data_id.to_bytes(2, "big"), 0, p.auth, p.auth_id] for n, p in secoc.pairs.items()}
 
@@ -227,12 +261,12 @@ class Authenticator:
     def auth_frame(self, name: str, data: bytes) -> tuple[str, int, bytes]:
         """(authenticator name, its frame id, its 8 bytes) for the frame ``data`` of ``name``."""
         tx = self._tx[name]
-        fv = tx[1] + 1
+        fv = max(tx[1] + 1, self._clock())
         if fv > FRESHNESS_MAX:
-            raise ProtocolError(f"{name}: freshness value exhausted after {FRESHNESS_MAX} frames; a new key is needed")
+            raise ProtocolError(f"{name}: freshness value {fv} beyond {FRESHNESS_BITS} bits (the sender's clock?)")
         tx[1] = fv
-        tag = self._cmac.tag(tx[0] + bytes(data) + fv.to_bytes(4, "big"))
-        return tx[2], tx[3], _AUTH.pack(fv, int.from_bytes(tag[:MAC_BYTES], "big"))
+        tag = self._cmac.tag(tx[0] + bytes(data) + fv.to_bytes(5, "big"))
+        return tx[2], tx[3], pack_auth(fv, int.from_bytes(tag[:MAC_BYTES], "big"))
 
     @property
     def freshness(self) -> dict[str, int]:
@@ -242,12 +276,17 @@ class Authenticator:
 
 class Verifier:
     """A receiver's side: per message, the frame held for its authenticator and the last accepted
-    freshness; counts of what passed (``ok``) and failed by reason."""
+    freshness (and with ``window_ms``, freshness within that many ms of the receiver's clock);
+    counts of what passed (``ok``) and failed by reason."""
 
-    __slots__ = ("_cmac", "_rx", "_held", "counts", "per_message")
+    __slots__ = ("_cmac", "_rx", "_held", "counts", "per_message", "window_ms", "_clock")
 
-    def __init__(self, secoc: SecOC, messages: Iterable[str]) -> None:
+    def __init__(self, secoc: SecOC, messages: Iterable[str], *, window_ms: float | None = None,
+                 clock=freshness_clock_ms) -> None:
         self._cmac = secoc.cmac()
+        #: real time: accept only freshness within this many ms of ``clock`` (None: no clock check)
+        self.window_ms = window_ms
+        self._clock = clock
         #: message -> [data id prefix, last accepted freshness]
         self._rx = {n: [secoc.pairs[n].data_id.to_bytes(2, "big"), 0] for n in messages}
         self._held: dict[str, bytes] = {}
@@ -282,13 +321,19 @@ class Verifier:
             return None, self._fail(name, "malformed")
         if held is None:
             return None, self._fail(name, "orphan")
-        fv, mac = _AUTH.unpack(data)
+        fv, mac = unpack_auth(data)
         rx = self._rx[name]
-        tag = self._cmac.tag(rx[0] + held + fv.to_bytes(4, "big"))
+        tag = self._cmac.tag(rx[0] + held + fv.to_bytes(5, "big"))
         if int.from_bytes(tag[:MAC_BYTES], "big") != mac:
             return None, self._fail(name, "mac")
         if fv <= rx[1]:
             return None, self._fail(name, "stale")
+        if self.window_ms is not None:
+            now = self._clock()
+            if fv < now - self.window_ms:
+                return None, self._fail(name, "stale")
+            if fv > now + self.window_ms:
+                return None, self._fail(name, "future")
         rx[1] = fv
         self.counts["ok"] += 1
         return held, None
