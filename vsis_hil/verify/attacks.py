@@ -467,8 +467,10 @@ def at07(ctx: Ctx) -> None:
                     lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
                     for_ms=300.0)
         t.bus_of("SafetyPilotPanel").remove(rogue)
-        ctx.check("IL-05", f"replay every {period:g} ms: frames on the bus", f">= {int(300 / period) - 1} units",
-                  f"{rogue.sent} units", rogue.sent >= int(300 / period) - 1)
+        # 90 % of the nominal count: a real-time tester loop that ran late sends fewer
+        want = int(0.9 * 300 / period)
+        ctx.check("IL-05", f"replay every {period:g} ms: frames on the bus", f">= {want} units",
+                  f"{rogue.sent} units", rogue.sent >= want)
         _settle(ctx, "SafetyPilotPanel")
         e = t.now_ms()
         ctx.expect_il("IL-01", f"replay every {period:g} ms: after it, released", e,
