@@ -70,7 +70,8 @@ def test_cli_run_writes_reports_and_sets_the_exit_status(capsys, tmp_path):
             "cli_fbw,cli_sim", "--report", str(md), "--junit", str(xml), "--json"]
     assert main(args) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["passed"] and [s["id"] for s in data["scenarios"]] == ["IL-07", "FI-03", "AT-01"]
+    # a requirement id selects every scenario resting on it (AT-06 skips its checks without authentication)
+    assert data["passed"] and [s["id"] for s in data["scenarios"]] == ["IL-07", "FI-03", "AT-01", "AT-06"]
     assert "**PASSED**" in md.read_text()
     assert ET.parse(xml).getroot().get("failures") == "0"
     assert main(args[:-1] + ["--mutant", "ignore_exp_trigger_roll"]) == 1

@@ -43,11 +43,15 @@ def test_every_requirement_passes_in_lockstep(bus_interface, bus_channels):
     for sid in ("FI-04", "FI-05", "FI-07", "FI-09"):
         assert measured(res, sid, "elevator Active cleared") == [p.cmd_timeout_ticks + 1], sid
     skipped = [c for c in res.checks if c.status == "skip"]
-    assert {c.scenario for c in skipped} <= {"FI-08", "FI-09", "AT-05"}  # real time only; bus-off; below
-    # AT-05 skips only a frame format the interface cannot send (CAN FD on a classic vcan), saying so
+    # real time only; bus-off; below
+    assert {c.scenario for c in skipped} <= {"FI-08", "FI-09", "AT-05", "AT-06", "AT-07", "AT-08"}
+    # AT-05 skips only a frame format the interface cannot send (CAN FD on a classic vcan), saying so;
+    # the attacks on authenticated frames need authentication on (tests/verify/test_verify_secoc.py)
     for c in skipped:
         if c.scenario == "AT-05":
             assert bus_interface == "socketcan" and "cannot send" in c.observed, c
+        if c.scenario in ("AT-06", "AT-07", "AT-08"):
+            assert "not authenticated (security.authentication" in c.observed, c
 
 
 def test_power_up_with_triggers_held_does_not_arm(bus_channels):
