@@ -28,11 +28,12 @@ REALTIME_STATION_DT_S = 0.005
 
 
 def _station_main(bus_cfg, mode: str, dt_s: float, startup_timeout_s: float, tick_timeout_s: float,
-                  priority: int, storage, frames, sent, stop, results, parent_pid: int) -> None:
+                  priority: int, storage, frames, sent, stop, results, parent_pid: int, security=None) -> None:
     from vsis_hil.errors import NodeError
     from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RealtimeThread
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
+    from vsis_hil.protocol.secoc import SecOC
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the console stops the station (a Ctrl-C reaches both)
 
@@ -47,8 +48,11 @@ def _station_main(bus_cfg, mode: str, dt_s: float, startup_timeout_s: float, tic
     bus = open_bus("fbw", bus_cfg)
     summary: dict = {}
     try:
-        runner = BusRunner(station, load_protocol(), {"fbw": bus}, mode=mode, stop=stop,
-                           startup_timeout_s=startup_timeout_s, tick_timeout_s=tick_timeout_s, dt_s=dt_s)
+        protocol = load_protocol()
+        # the station authenticates its triggers and settings as the scripted experimenter does
+        runner = BusRunner(station, protocol, {"fbw": bus}, mode=mode, stop=stop,
+                           startup_timeout_s=startup_timeout_s, tick_timeout_s=tick_timeout_s, dt_s=dt_s,
+                           secoc=SecOC.from_config(protocol, security))
         if mode == "realtime":
             # SCHED_FIFO where permitted, below the bench's own loop
             with RealtimeThread(RealtimeSettings(priority=priority, spin_s=0.0)) as rt:
@@ -67,6 +71,10 @@ class StationProcess:
     """Start the station for ``triggers`` and ``transactions`` on ``cfg``'s fbw bus; :meth:`wait`."""
 
     def __init__(self, cfg, mode: str, triggers: Triggers, transactions: Transactions) -> None:
+        from vsis_hil.protocol import load_protocol
+        from vsis_hil.protocol.secoc import SecOC
+
+        SecOC.from_config(load_protocol(), cfg.security)  # a bad key file stops the console here, not in the child
         ctx = multiprocessing.get_context("spawn")
         storage = ctx.Array("d", 3, lock=False)
         for i, v in enumerate(triggers._until):
@@ -80,7 +88,7 @@ class StationProcess:
         self.proc = ctx.Process(target=_station_main, name="console-station", daemon=True, args=(
             cfg.buses["fbw"], mode, dt, cfg.deployment.startup_timeout_s, cfg.deployment.tick_timeout_s,
             max(0, cfg.deployment.rt_priority - 10), storage, self._frames, self._sent, self.stop_event,
-            self._results, os.getpid()))
+            self._results, os.getpid(), cfg.security))
         self._reader = threading.Thread(target=self._read_sent, name="console-station-sent", daemon=True)
 
     def start(self) -> "StationProcess":

@@ -92,7 +92,7 @@ def unpack_auth(data: bytes) -> tuple[int, int]:
 class Cmac:
     """AES-128 CMAC (RFC 4493) with the key schedule and subkeys made once: :meth:`tag` copies a
     CMAC context keyed at construction (``cryptography``'s ``CMAC.copy``) instead of keying a new
-    one per frame, 0.5 against 3.1 us a tag (``tools/bench_secoc.py``)."""
+    one per frame: about a fifth of the time per tag (``tools/bench_secoc.py``)."""
 
     __slots__ = ("_base",)
 
