@@ -15,6 +15,8 @@ from vsis_hil.mcaplog.reader import iter_decoded
 from vsis_hil.protocol.secoc import generate_key_file, unpack_auth
 from vsis_hil.schema import merge
 
+from tiers import MULTICAST_OK, MULTICAST_WHY
+
 SHORT = {
     "scenario": {"duration_s": 3.0, "task": {"start_s": 1.0},
                  "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7},
@@ -72,13 +74,31 @@ def test_bad_key_settings_stop_the_run_before_it_starts(tmp_path, change, match)
     assert not (tmp_path / "run" / "run.mcap").exists()
 
 
-def test_the_realtime_executives_bus_bridge_refuses_authentication(tmp_path):
-    cfg = _cfg(tmp_path)
+@pytest.mark.multicast
+@pytest.mark.skipif(not MULTICAST_OK, reason=MULTICAST_WHY)
+def test_the_realtime_executives_bus_bridge_authenticates_what_it_sends(tmp_path):
+    """The executive in real time with a bus others can reach (the HIL placement's shape, here
+    with every node in the process): the bridge puts each authenticated frame on the bus with its
+    authenticator, and both are in the log."""
+    base = _cfg(tmp_path)
     cfg = load_config(overrides=merge(SHORT, {
-        "security": {"authentication": True, "key_file": cfg.security.key_file},
-        "deployment": {"mode": "realtime", "placement": "executive", "external": ["servo"]},
+        "security": {"authentication": True, "key_file": base.security.key_file},
+        "deployment": {"mode": "realtime", "placement": "executive"},
+        "buses": {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.31", "kwargs": {"port": 43331}}},
+        "scenario": {"duration_s": 1.0}}))
+    res = run_bench(cfg, tmp_path / "run", figures=False)
+    panel = _topic(res.mcap_path, "/can/fbw/SafetyPilotPanel")
+    auth = _topic(res.mcap_path, "/can/fbw/SafetyPilotPanelAuth")
+    assert len(panel) >= 40 and len(auth) == len(panel)
+
+
+def test_the_bridge_refuses_authenticated_messages_from_an_external_sender(tmp_path):
+    base = _cfg(tmp_path)
+    cfg = load_config(overrides=merge(SHORT, {
+        "security": {"authentication": True, "key_file": base.security.key_file},
+        "deployment": {"mode": "realtime", "placement": "executive", "external": ["panel"], "startup_timeout_s": 1.0},
         "scenario": {"duration_s": 0.5}}))
-    with pytest.raises(ConfigError, match="security.authentication: expected placement threads or processes"):
+    with pytest.raises(ConfigError, match="SafetyPilotPanel from outside it"):
         run_bench(cfg, tmp_path / "run", figures=False)
 
 

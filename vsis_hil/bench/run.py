@@ -495,12 +495,6 @@ def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
 
     external = set(cfg.deployment.external)
     bridged = [n for n, b in cfg.buses.items() if external or b.interface not in ("vsis_local", "virtual")]
-    if bridged and cfg.security.authentication:
-        from vsis_hil.errors import ConfigError
-
-        raise ConfigError("security.authentication", "expected placement threads or processes for authenticated "
-                                                     "frames on a bus others can reach: the real-time executive's "
-                                                     "bus bridge sends them unauthenticated")
     logics = [lg for n, lg in make_logics(world).items() if n not in external]
     router = OfflineRouter(world.protocol, logics, recorder=rec, log_ns=log_ns, log=diag, dt_s=dt, mode="realtime",
                            wire=bool(bridged))
@@ -516,8 +510,11 @@ def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             def event(name: str, data: dict) -> None:
                 diag("/events/executive", {"event": name, **data}, router.tick)
 
+            from vsis_hil.protocol.secoc import SecOC
+
             bridge = BusBridge(router, buses, recorder=rec, log_ns=log_ns, event=event,
-                               publish=cfg.deployment.bus_publish)
+                               publish=cfg.deployment.bus_publish,
+                               secoc=SecOC.from_config(world.protocol, cfg.security))
             stack.callback(bridge.close)
         ex = RoutedExecutive(router, duration_s=cfg.scenario.duration_s, dt_s=dt,
                              settings=RealtimeSettings.from_config(cfg.deployment), poll=rec.poll,

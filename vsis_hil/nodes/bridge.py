@@ -90,13 +90,17 @@ class BusBridge:
         costs its sender about 20-30 us (the loopback delivers it to every member socket inside
         the send), so on that interface this halves the executive's bus time in the HIL
         placement.
+    secoc : a :class:`~vsis_hil.protocol.secoc.SecOC`: every frame of its messages this bridge
+        puts on a bus is followed by its authenticator (recorded in the log as well). The frames
+        the bridge takes in are not verified: a configuration whose external nodes send an
+        authenticated message is refused (:class:`~vsis_hil.errors.ConfigError`).
     """
 
     PUBLISH = ("all", "receivers")
 
     def __init__(self, router, buses: Mapping[str, object], *, recorder, log_ns: Callable[[int], int],
                  event: Callable[[str, dict], None] | None = None, max_frames: int = 64,
-                 publish: str = "all") -> None:
+                 publish: str = "all", secoc=None) -> None:
         from vsis_hil.protocol.localbus import LocalBus
 
         if router.wire is None:
@@ -146,6 +150,25 @@ class BusBridge:
         self.tx: dict[str, dict[str, int]] = {name: {"frames": 0, "send_errors": 0, "send_retries": 0}
                                               for name, *_ in self._buses}
         self.bus_errors: dict[str, dict] = {}
+        #: the sender's side of authentication; per recorder bus index: frame id -> message
+        self._auth = None
+        self._auth_ids: dict[int, dict[int, str]] = {}
+        if secoc is not None:
+            from vsis_hil.errors import ConfigError
+
+            self._auth = secoc.authenticator()
+            for name, _link, bi, ids in self._buses:
+                self._auth_ids[bi] = {p.frame_id: n for n, p in secoc.pairs.items() if p.bus == name}
+                foreign = [ids[p.frame_id][0] for n, p in secoc.pairs.items()
+                           if p.bus == name and not ids[p.frame_id][1]]
+                if foreign:
+                    self.close()
+                    raise ConfigError("security.authentication", f"expected the senders of the authenticated "
+                                      f"messages in this process with the executive's bus bridge, got "
+                                      f"{', '.join(foreign)} from outside it (the bridge does not verify): "
+                                      f"use placement threads or processes")
+            for v in self.tx.values():
+                v["authenticators"] = 0
 
     # -- sending -----------------------------------------------------------------------------------
     def send_wire(self) -> int:
@@ -175,7 +198,29 @@ class BusBridge:
                 continue
             tx["frames"] += 1
             sent += 1
+            if self._auth is not None:
+                auth_of = self._auth_ids.get(bi)
+                name = auth_of.get(fid) if auth_of else None
+                if name is not None:
+                    sent += self._send_auth(bi, name, raw[8 * j:8 * j + dlc], send, tx)
         return sent
+
+    def _send_auth(self, bi: int, name: str, data: bytes, send, tx: dict) -> int:
+        """The authenticator of the frame ``data`` of ``name`` just sent: on the bus and in the log."""
+        _n, fid, auth = self._auth.auth_frame(name, data)
+        try:
+            tx["send_retries"] += send(fid, auth)
+        except _can_error() as err:
+            tx["send_retries"] += getattr(err, "retries", 0)
+            tx["send_errors"] += 1
+            if tx["send_errors"] <= _EVENTS:
+                self._emit("send_error", {"bus": self._bus_names[bi], "id": fid, "error": str(err),
+                                          "capped": tx["send_errors"] == _EVENTS})
+            return 0
+        tick = max(0, self.router.tick - 1)  # the router's step has moved on to the next tick
+        self.recorder.frame(bi, fid, auth, tick, self.log_ns(tick))
+        tx["authenticators"] += 1
+        return 1
 
     # -- receiving ---------------------------------------------------------------------------------
     def take(self, tick: int, behind: int = 0) -> int:
