@@ -8,6 +8,7 @@ names; a target that does not verify the authenticators must fail them.
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -17,7 +18,7 @@ from vsis_hil.config import SecurityConfig
 from vsis_hil.protocol.secoc import generate_key_file
 from vsis_hil.verify import report
 
-from verify_helpers import failures, measured, run
+from verify_helpers import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
 
 SECURED = ["AT-06", "AT-07", "AT-08"]
 EVERY = ("SafetyPilotPanel", "ExperimenterTriggers", "VssSetting", "SurfaceCmd")
@@ -104,3 +105,18 @@ def test_cli_runs_the_authenticated_attacks_with_the_configured_key(tmp_path, ca
     rc = main(["verify-interlocks", "--mode", "lockstep", "--only", "AT-06", "--quiet",
                "--set", "security.authentication=true", "--set", f"security.key_file={key}"])
     assert rc != 0 and "security.key_file" in capsys.readouterr().err
+
+
+@pytest.mark.realtime
+@pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
+def test_authenticated_attacks_in_real_time(bus_interface, bus_channels, security):
+    if bus_interface in ("virtual", "vsis_local") and os.environ.get("VSIS_REALTIME_INPROCESS") != "1":
+        pytest.skip("tester and emulator threads share one interpreter lock: in-process wall-clock timing on a "
+                    "shared host is not a measurement (VSIS_REALTIME_INPROCESS=1 runs it here)")
+    res = run(bus_channels, mode="realtime", ids=SECURED, params=REALTIME_INTERLOCK, verify=REALTIME_VERIFY,
+              power_cycle=False, security=security)
+    assert not failures(res), "\n".join(failures(res) + [n for s in res.scenarios for n in s.notes])
+    assert all(0.0 <= m <= 21.0 for m in measured(res, "AT-06", "elevator Active cleared"))
+    p = REALTIME_INTERLOCK
+    stale = measured(res, "AT-08", "commands continued every 1 ms by a sender without the key: elevator")
+    assert len(stale) == 1 and p.cmd_timeout_ticks - 2 <= stale[0] <= p.cmd_timeout_ticks + 22

@@ -57,7 +57,7 @@ import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Iterable
 
 from vsis_hil.errors import ConfigError, ProtocolError
 
@@ -238,11 +238,6 @@ class SecOC:
         return Verifier(self, [n for n in consumes if n in self.pairs], window_ms=window_ms, clock=clock)
 
 
-def mac_input(data_id: int, data: bytes, freshness: int) -> bytes:
-    """SecOC's DataToAuthenticator: data id, the frame, the complete freshness value."""
-    return data_id.to_bytes(2, "big") + bytes(data) + freshness.to_bytes(5, "big")
-
-
 class Authenticator:
     """A sender's side: per message, the last freshness value; :meth:`auth_frame` gives the
     authenticator of a frame about to be sent. ``clock``: the freshness clock (ms)."""
@@ -347,7 +342,3 @@ class Verifier:
     def summary(self) -> dict:
         return {"counts": dict(self.counts), "failures": {n: dict(r) for n, r in self.per_message.items()},
                 "last_freshness": {n: rx[1] for n, rx in self._rx.items()}}
-
-
-def security_messages(secoc: SecOC | None) -> Mapping[str, AuthPair]:
-    return {} if secoc is None else secoc.pairs
