@@ -29,7 +29,8 @@ import numpy as np
 
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.bridge import ECHO, catch_up_split, raw_link
-from vsis_hil.nodes.base import Inbox, NodeContext, NodeLogic, TICK_S, TxBank, auth_fault_logger, fault_logger, send_schedule
+from vsis_hil.nodes.base import (Inbox, NodeContext, NodeLogic, TICK_S, TxBank, auth_fault_logger, fault_logger,
+                                 send_schedule)
 from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
 from vsis_hil.protocol.codec import TxChannel
