@@ -42,7 +42,10 @@ def test_yaml_then_overrides(tmp_path):
     ({"buses": {"fbw": {"bitrate": "fast"}}}, "buses.fbw.bitrate: expected an integer, got 'fast'"),
     ({"buses": {"fbw": {"bitrate": 2_000_000}}}, "buses.fbw.bitrate: expected <= 1000000, got 2000000"),
     ({"nope": 1}, "nope: unknown key (expected one of: buses, condition, control, deployment, interlock, "
-                  "logging, plant, scenario, servo)"),
+                  "logging, plant, scenario, security, servo)"),
+    ({"security": {"messages": ["Stick"]}}, "security.messages: expected messages among SafetyPilotPanel, "
+     "ExperimenterTriggers, VssSetting, SurfaceCmd, got 'Stick'"),
+    ({"security": {"freshness_window_ms": 0}}, "security.freshness_window_ms: expected > 0, got 0.0"),
     ({"scenario": {"duration_s": 0}}, "scenario.duration_s: expected >= 0.05, got 0.0"),
     ({"scenario": {"settings_changes": [{"t_s": 1, "setting": "CAPX", "value": 1}]}},
      "scenario.settings_changes[0].setting: expected one of 'CAP', 'ZETA_Q', 'OMEGA_P', 'ZETA_P', "
