@@ -53,6 +53,17 @@ def test_an_authenticated_run_engages_and_logs_every_authenticator(tmp_path):
     assert all(b > a for a, b in zip(fresh, fresh[1:]))  # rising
     assert not _topic(res.mcap_path, "/can/fbw/SurfaceCmdAuth")  # not in the default list
     assert summary["log"]["status"] == "ok"
+    # the bus load measured from the log (tools/bench_secoc.py): the authenticators at their rates
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_secoc", Path(__file__).resolve().parents[2] / "tools" / "bench_secoc.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    load = tool.load_from_log(res.mcap_path)["buses"]["fbw"]
+    assert load["messages"]["SafetyPilotPanelAuth"]["frames_per_s"] == pytest.approx(50.0, rel=0.02)
+    assert 0.5 < load["authenticators_load_pct"] < load["authenticators_worst_pct"] <= 1.4
 
 
 def test_surfacecmd_authentication_is_refused_over_the_classic_bus_budget(tmp_path):

@@ -206,3 +206,35 @@ def test_keygen_command_writes_a_key_and_refuses_to_overwrite(tmp_path, capsys):
     assert main(["keygen", str(p)]) != 0
     assert "exists; give --force" in capsys.readouterr().err
     assert main(["keygen", str(p), "--force"]) == 0
+
+
+def _bench_secoc():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "tools" / "bench_secoc.py"
+    spec = importlib.util.spec_from_file_location("bench_secoc", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_log_load_tool_counts_exact_frame_lengths():
+    """tools/bench_secoc.py's exact frame length: CRC-15/CAN (check value 0x059E over '123456789'),
+    and a length between the unstuffed frame and the worst case the budget counts."""
+    import random
+
+    from vsis_hil.protocol.busload import classic_frame_bits
+
+    tool = _bench_secoc()
+    bits = [(b >> (7 - i)) & 1 for b in b"123456789" for i in range(8)]
+    assert tool._crc15(bits) == 0x059E
+    rng = random.Random(7)
+    for _ in range(200):
+        n = rng.randrange(9)
+        data = bytes(rng.randrange(256) for _ in range(n))
+        fid = rng.randrange(0x800)
+        got = tool.frame_bits(fid, data)
+        assert 47 + 8 * n <= got <= classic_frame_bits(n), (fid, data, got)
+    # all-zero payload: the longest runs, the most stuff bits
+    assert tool.frame_bits(0x000, bytes(8)) > tool.frame_bits(0x555, bytes.fromhex("5555555555555555"))
