@@ -76,8 +76,10 @@ def test_the_whole_suite_passes_with_authentication_on(bus_channels, security):
     assert not failures(res), "\n".join(failures(res))
     assert not res.target_e2e_errors
     # without the key, what E2E alone let through (AT-02's free-running sender, AT-03's replay) arms nothing
-    rows = {c.name: c.observed for c in res.checks if c.status == "measured" and c.scenario in ("AT-02", "AT-03")}
+    measured_rows = [c for c in res.checks if c.status == "measured" and c.scenario in ("AT-02", "AT-03")]
+    rows = {c.name: c.observed for c in measured_rows}
     assert rows and all(("not armed" in v or v == "nothing armed") and "armed after" not in v for v in rows.values()), rows
+    assert all(c.expected.startswith("authentication on") for c in measured_rows)
 
 
 def test_without_authentication_the_authenticated_attacks_are_skipped_with_the_reason(bus_channels):

@@ -28,6 +28,14 @@ _PANEL_HELD = {"trigger_pitch": 1, "trigger_roll": 1, "disconnect": 0, "column_f
 _EXP_HELD = {"trigger_pitch": 1, "trigger_roll": 1, "fault_reset": 0}
 #: the E2E limitation every ``measured`` row refers to
 _NOT_CLAIMED = "not claimed by E2E (valid CRC, own counter: needs authentication)"
+
+
+def _limitation(ctx: Ctx, *names: str) -> str:
+    """What a measured row's attack is up against: E2E alone, or the authenticators of ``names``
+    (the attack's frames carry none)."""
+    if names and all(ctx.t.authenticated(n) for n in names):
+        return "authentication on: the forged frames carry no authenticator"
+    return _NOT_CLAIMED
 #: AT-03's capture: whole turns of the alive counter of every crew stream (20 ms and 10 ms cycles)
 _CAPTURE_MS = 300.0
 
@@ -161,7 +169,8 @@ def at02(ctx: Ctx) -> None:
         outcomes.append("not armed in 300 ms" if o is None else f"armed after {o.t_ms - start:.0f} ms")
         _settle(ctx, name)
         ctx.wait_il(_armed(0, 0), t.now_ms(), 4 * cycle)
-    ctx.measure("IL-01", "'held' frames every 5 ms on a free-running counter (start +1, +4, +8)", _NOT_CLAIMED,
+    ctx.measure("IL-01", "'held' frames every 5 ms on a free-running counter (start +1, +4, +8)",
+                _limitation(ctx, name),
                 "; ".join(outcomes))
     e = t.set(sp_pitch=False, sp_roll=False)
     ctx.expect_il("IL-01", "attack removed, safety pilot released: nothing armed", e,
@@ -224,7 +233,8 @@ def at03(ctx: Ctx) -> None:
             outcome = f"ARMED after {armed.t_ms - start:.0f} ms, never ACTIVE"
         else:
             outcome = "nothing armed"
-        ctx.measure("IL-05", f"{what}: during the replay", _NOT_CLAIMED, outcome)
+        ctx.measure("IL-05", f"{what}: during the replay",
+                    _limitation(ctx, "SafetyPilotPanel", "ExperimenterTriggers"), outcome)
         if active is not None:
             # the first frame out of ACTIVE is the disengage (during the replay, or once it stopped)
             drop = drops[0] if drops else ctx.wait_il(lambda x: x["state"] != State.ACTIVE, end,
