@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["bench_kernels", "kernels_cached"]
+__all__ = ["batch_kernels", "bench_kernels", "kernels_cached"]
 
 
 def bench_kernels() -> list:
@@ -25,11 +25,19 @@ def bench_kernels() -> list:
     return [plant_sim_tick, servo_step, law_tick, interlock_tick, deliver_tick, encode_tick, pilot_tick]
 
 
-def kernels_cached() -> bool | None:
-    """True when every bench kernel has a cache index on disk; None when that cannot be told
-    (``NUMBA_DISABLE_JIT=1``, caching off, or a numba that lays its cache out differently)."""
+def batch_kernels() -> list:
+    """The kernels of the batch path (:mod:`vsis_hil.hq.kernel`: the closed loop over runs)."""
+    from vsis_hil.hq.kernel import fly_chunk, fly_chunk_serial
+
+    return [fly_chunk, fly_chunk_serial]
+
+
+def kernels_cached(kernels: list | None = None) -> bool | None:
+    """True when every bench kernel (or every one of ``kernels``) has a cache index on disk; None
+    when that cannot be told (``NUMBA_DISABLE_JIT=1``, caching off, or a numba that lays its cache
+    out differently)."""
     try:
-        for f in bench_kernels():
+        for f in (bench_kernels() if kernels is None else kernels):
             cache = getattr(f, "_cache", None)
             path = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
             if path is None:

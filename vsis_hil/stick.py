@@ -334,6 +334,35 @@ _PILOT_ROWS = ("gain", "b0", "b1", "a1", "l0", "l1", "la1", "perc", "rem_sd", "c
 
 
 @njit(cache=True)
+def pilot_axis_step(i, j, first, e, c_in, prm, nd, L, w, buf, st, noise, use_noise, rem, rem_a, rem_b):
+    """Axis ``i`` of run ``j`` of :func:`pilot_tick` for one tick: the displayed error ``e`` and its
+    command ``c_in``, write slot ``w`` of the delay line of length ``L``, ``first`` after a reset;
+    returns the pilot output. The closed loop of :mod:`vsis_hil.hq.kernel` calls it per run."""
+    ca = prm[i, 9, j]
+    c = c_in - e if first else st[i, 0, j]
+    c = ca * c + (1.0 - ca) * c_in
+    e = e - (c_in - c)
+    pf = prm[i, 7, j]
+    p = pf * st[i, 1, j] + (1.0 - pf) * e
+    buf[i, w, j] = p
+    delayed = buf[i, (w - nd[i, j]) % L, j]
+    y_old = st[i, 3, j]
+    y = prm[i, 1, j] * delayed + prm[i, 2, j] * st[i, 2, j] - prm[i, 3, j] * y_old
+    z = prm[i, 4, j] * y + prm[i, 5, j] * y_old - prm[i, 6, j] * st[i, 4, j]
+    st[i, 0, j] = c
+    st[i, 1, j] = p
+    st[i, 2, j] = delayed
+    st[i, 3, j] = y
+    st[i, 4, j] = z
+    o = prm[i, 0, j] * z
+    if use_noise:
+        r = rem_a * rem[i, j] + rem_b * prm[i, 8, j] * noise
+        rem[i, j] = r
+        o += r
+    return o
+
+
+@njit(cache=True)
 def pilot_tick(err, cmd, prm, nd, lens, buf, st, started, idx, noise, use_noise, rem, rem_a, rem_b, out):
     """One tick of the crossover pilot of every run, in place (:class:`CrossoverPilot`).
 
@@ -351,30 +380,8 @@ def pilot_tick(err, cmd, prm, nd, lens, buf, st, started, idx, noise, use_noise,
         first = started[i] == 0
         started[i] = 1
         for j in range(n):
-            e = err[i, j]
-            c_in = cmd[i, j]
-            ca = prm[i, 9, j]
-            c = c_in - e if first else st[i, 0, j]
-            c = ca * c + (1.0 - ca) * c_in
-            e = e - (c_in - c)
-            pf = prm[i, 7, j]
-            p = pf * st[i, 1, j] + (1.0 - pf) * e
-            buf[i, w, j] = p
-            delayed = buf[i, (w - nd[i, j]) % L, j]
-            y_old = st[i, 3, j]
-            y = prm[i, 1, j] * delayed + prm[i, 2, j] * st[i, 2, j] - prm[i, 3, j] * y_old
-            z = prm[i, 4, j] * y + prm[i, 5, j] * y_old - prm[i, 6, j] * st[i, 4, j]
-            st[i, 0, j] = c
-            st[i, 1, j] = p
-            st[i, 2, j] = delayed
-            st[i, 3, j] = y
-            st[i, 4, j] = z
-            o = prm[i, 0, j] * z
-            if use_noise:
-                r = rem_a * rem[i, j] + rem_b * prm[i, 8, j] * noise[i, j]
-                rem[i, j] = r
-                o += r
-            out[i, j] = o
+            out[i, j] = pilot_axis_step(i, j, first, err[i, j], cmd[i, j], prm, nd, L, w, buf, st, noise[i, j],
+                                        use_noise, rem, rem_a, rem_b)
 
 
 class CrossoverPilot:
@@ -448,6 +455,23 @@ class CrossoverPilot:
         row = self.noise[self.noise_row]
         self.noise_row += 1
         return row
+
+    def noise_rows(self, m: int) -> np.ndarray:
+        """The remnant noise of the next ``m`` steps, shape (m, 2, N): the rows :meth:`step` would
+        draw, in order (zeros without remnant); the batch's compiled loop takes them per chunk."""
+        if not self.any_remnant:
+            return np.zeros((m, 2, self.n))
+        rows = np.empty((m, 2, self.n))
+        got = 0
+        while got < m:
+            if self.noise_row >= self.noise.shape[0]:
+                self.noise = np.stack([g.standard_normal((_REMNANT_BLOCK, 2)) for g in self.rngs], axis=2)
+                self.noise_row = 0
+            take = min(m - got, self.noise.shape[0] - self.noise_row)
+            rows[got:got + take] = self.noise[self.noise_row:self.noise_row + take]
+            self.noise_row += take
+            got += take
+        return rows
 
     def step(self, err_pitch, err_roll, cmd_pitch=None, cmd_roll=None) -> np.ndarray:
         """Pilot output (pitch, roll) of every run, shape (2, N), for the displayed errors and, for

@@ -42,13 +42,18 @@ def test_both_ends_of_the_cap_range_saturate(coarse):
 
 
 @pytest.mark.slow  # a coarse limits map (about 11 s)
-def test_the_cache_makes_a_replot_instant(coarse):
-    base, cache, m, first_s = coarse
+def test_the_cache_makes_a_replot_instant(coarse, monkeypatch):
+    """A second map of the same inputs comes from the cache file: nothing is flown."""
+    import vsis_hil.hq.limits as lim
+
+    base, cache, m, _ = coarse
     files = list(cache.glob("limits-*.json"))
     assert len(files) == 1 and m.key in files[0].name and not m.from_cache
-    t0 = time.perf_counter()
+    flown = []
+    monkeypatch.setattr(lim, "_run_grid", lambda cfgs, **kw: flown.append(len(cfgs)) or [
+        dict(lim._NAN_RESULT, error="not flown") for _ in cfgs])
     again = settings_map(base, CAPS, [0.5], [2.0], duration_s=12.5, cache_dir=cache)
-    assert time.perf_counter() - t0 < 0.5 < first_s
+    assert flown == []
     assert again.from_cache and again.key == m.key
     np.testing.assert_array_equal(again.longest_s, m.longest_s)
     doc = json.loads(files[0].read_text())

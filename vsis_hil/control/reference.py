@@ -34,6 +34,7 @@ on a packed model (:meth:`RateModel.packed`) and a state array, in place.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -80,14 +81,7 @@ class RateModel:
     def design(cls, n1: float, n0: float, d1: float, d0: float, dt_s: float) -> "RateModel":
         if not (d0 > 0 and d1 > 0):
             raise ConfigError("reference", f"expected a stable model (d1 > 0, d0 > 0), got d1={d1}, d0={d0}")
-        a = np.array([[0.0, 1.0, 0.0], [0.0, -d1, 1.0], [0.0, -d0, 0.0]])
-        b = np.array([[0.0, 0.0], [n1, -1.0], [n0, 0.0]])
-        aug = np.zeros((5, 5))
-        aug[:3, :3] = a
-        aug[:3, 3:] = b
-        e = expm(aug * dt_s)
-        ad = tuple(tuple(float(v) for v in row) for row in e[:3, :3])
-        bd = tuple(tuple(float(v) for v in row) for row in e[:3, 3:])
+        ad, bd = _discretise(float(n1), float(n0), float(d1), float(d0), float(dt_s))
         return cls(n1=float(n1), n0=float(n0), d1=float(d1), d0=float(d0), dt_s=float(dt_s), ad=ad, bd=bd)
 
     def outputs(self, state: RateState, u: float, h: float) -> tuple[float, float, float]:
@@ -118,6 +112,22 @@ class RateModel:
         """Continuous rate response ``(n1 s + n0)/(s^2 + d1 s + d0)`` at ``s = j omega``."""
         s = 1j * np.asarray(omega_rad_s, dtype=float)
         return (self.n1 * s + self.n0) / (s * s + self.d1 * s + self.d0)
+
+
+@functools.lru_cache(maxsize=4096)
+def _discretise(n1: float, n0: float, d1: float, d0: float, dt_s: float) -> tuple[tuple, tuple]:
+    """Zero-order-hold ``(ad, bd)`` of :class:`RateModel` (the exponential of the augmented
+    matrix, about 2 ms each): kept per coefficients, as a settings grid designs the same roll
+    model and each pitch model more than once."""
+    a = np.array([[0.0, 1.0, 0.0], [0.0, -d1, 1.0], [0.0, -d0, 0.0]])
+    b = np.array([[0.0, 0.0], [n1, -1.0], [n0, 0.0]])
+    aug = np.zeros((5, 5))
+    aug[:3, :3] = a
+    aug[:3, 3:] = b
+    e = expm(aug * dt_s)
+    ad = tuple(tuple(float(v) for v in row) for row in e[:3, :3])
+    bd = tuple(tuple(float(v) for v in row) for row in e[:3, 3:])
+    return ad, bd
 
 
 def cap_coefficients(cap: float, zeta_q: float, k_theta: float, t_theta2_s: float, tas_m_s: float,

@@ -3,10 +3,12 @@
 One run is what :func:`vsis_hil.bench.run.run_bench` flies offline without quantisation: the
 6-DOF plant with its sensors, the elevator and aileron servos (and the rudder servo when one is
 fitted: the law's 3-axis allocation), the control law, the pilot model
-(or a stick program) and the engage sequence, stepped at 1 kHz. Here N runs share every numpy
-operation (a leading batch axis; the plant's kernels :func:`sim_plant.kernels.batch_full_step`, the servo of
-:mod:`vsis_hil.hq.vservo`, the law of :mod:`vsis_hil.hq.vlaw`), so a grid of settings or flight
-conditions costs little more per tick than one run.
+(or a stick program) and the engage sequence, stepped at 1 kHz. Here N runs go through one
+compiled closed loop (:mod:`vsis_hil.hq.kernel`: the runs in parallel, each tick calling the
+kernels the nodes call, the plant's :func:`sim_plant.kernels.plant_full_step`, the servo's
+:func:`servo_emulator.first_order.servo_step`, the law's :func:`vsis_hil.control.law.law_tick` and
+the pilot's :func:`vsis_hil.stick.pilot_axis_step`), so a grid of settings or flight conditions
+costs about one aircraft's arithmetic per run and no Python per tick.
 
 **Timing is the bench's.** Every node sees at tick ``k`` what the others sent at ticks ``< k``
 (:mod:`vsis_hil.nodes.base`), each message at its DBC cycle and held in between: the rates and
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -44,25 +47,22 @@ from vsis_hil.bench.world import World, seeded, stick_feels
 from vsis_hil.config import BenchConfig
 from vsis_hil.control.law import LawInputs, design_coefficients
 from vsis_hil.errors import ConfigError
+from vsis_hil.hq import kernel as K
+from vsis_hil.jitcache import kernels_cached
 from vsis_hil.hq.vlaw import LP1_CHANNELS, BatchLaw
 from vsis_hil.hq.vservo import BatchServoAxis
 from vsis_hil.nodes.plant import SENSOR_FRAMES
-from vsis_hil.nodes.base import diag_due, send_schedule
+from vsis_hil.nodes.base import send_schedule
 from vsis_hil.protocol import load_protocol
 from vsis_hil.stick import STICK_LIMIT_DEG, CrossoverPilot, StickFeel, StickObservation, StickSource
 
 __all__ = ["BatchBench", "BatchResult", "RECORDABLE", "run_batch", "world_key", "build_worlds"]
 
 #: signals :class:`BatchBench` can record (``record=``), each shape (n_records, N)
-RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "phi_rad", "beta_rad", "alt_m",
-              "tas_m_s", "de_rad", "da_rad", "dr_rad", "de_cmd_rad", "da_cmd_rad", "dr_cmd_rad", "de_req_rad",
-              "da_req_rad", "u_req_q_rad", "u_req_p_rad_s", "theta_dot_ref_rad_s", "phi_dot_ref_rad_s",
-              "stick_pitch_deg", "stick_roll_deg", "de_saturated", "da_saturated", "dr_saturated", "de_current_a",
-              "da_current_a", "de_i_max_a", "da_i_max_a", "engaged")
+RECORDABLE = K.RECORDABLE
 
 _SI = {n: i for i, n in enumerate(SENSOR_NAMES)}
 _LP1_IDX = np.array([_SI[n] for n in LP1_CHANNELS])
-_ACC_IDX = np.array([_SI["p_dot_rad_s2"], _SI["q_dot_rad_s2"], _SI["r_dot_rad_s2"]])
 _NOISE_BLOCK = 1024
 
 
@@ -379,22 +379,94 @@ class BatchBench:
         self.program = prog
 
     # -- the loop --------------------------------------------------------------------------------
-    def _plant_step(self) -> None:
-        """The plant of every run: outputs at the start of the step into :attr:`plant_out`, then one
-        RK4 step of :attr:`X` (:func:`sim_plant.kernels.batch_full_step`); the sensor noise row of the
-        seeded generator is the same for every run, as one plant node would draw it."""
-        if self.any_noise:
+    def _sensor_noise(self, m: int) -> np.ndarray:
+        """The plant's noise-and-bias rows of the next ``m`` ticks, shape (m, n_sensors): one row a
+        tick from the batch's seeded generator (blocks of :data:`_NOISE_BLOCK`), the same for every
+        run, as one plant node would draw it; the bias alone without noise."""
+        rows = np.empty((m, len(SENSOR_NAMES)))
+        if not self.any_noise:
+            rows[:] = self.bias
+            return rows
+        got = 0
+        while got < m:
             if self.noise_row >= _NOISE_BLOCK:
                 self.noise = self.rng.standard_normal((_NOISE_BLOCK, len(SENSOR_NAMES))) * self.noise_sd + self.bias
                 self.noise_row = 0
-            self.noise_bias[:] = self.noise[self.noise_row]
-            self.noise_row += 1
-        step = pk.batch_full_step if self.n >= pk.PARALLEL_MIN_RUNS else pk.batch_full_step_serial
-        step(self.X, self.U, self.G, self.noise_bias, self.K, self.sp, self.sbuf, self.sstate, self.dt,
-             self.plant_out, self.plant_work)
+            take = min(m - got, _NOISE_BLOCK - self.noise_row)
+            rows[got:got + take] = self.noise[self.noise_row:self.noise_row + take]
+            self.noise_row += take
+            got += take
+        return rows
 
-    def run(self, progress: bool = False, desc: str = "batch") -> BatchResult:
-        """Fly every run to the end of the scenario; returns the measures and the records."""
+    def _pack(self) -> dict:
+        """The arrays of :func:`vsis_hil.hq.kernel.fly_chunk` (run axis first), from the set-up."""
+        n, dt = self.n, self.dt
+        law = self.law
+        axes = [self.el, self.ai] + ([self.ru] if self.rudder else [])
+        task = self.cfgs[0].scenario.task
+        consts = np.zeros(len(K.C_NAMES))
+        consts[K.C_DT] = dt
+        consts[K.C_LAW_DT] = law.dt_s
+        consts[K.C_BAND] = task.band_frac
+        consts[K.C_BANK_TASK] = task.kind == "bank"
+        consts[K.C_BANK_BAND] = math.radians(task.bank_band_deg)
+        consts[K.C_RUDDER] = self.rudder
+        consts[K.C_USE_PILOT] = self.pilot is not None
+        consts[K.C_STICK_CYC], consts[K.C_STICK_PH] = self.stick_cycle, self.stick_phase
+        consts[K.C_RU_CYC], consts[K.C_RU_PH] = self.ru_cycle, self.ru_phase
+        consts[K.C_REC_EVERY] = self.record_every
+        if self.pilot is not None:
+            pl = self.pilot
+            consts[K.C_USE_REM] = pl.any_remnant
+            consts[K.C_REM_A], consts[K.C_REM_B] = pl.rem_a, pl.rem_b
+            pilot = dict(prm=pl.prm, nd=pl.nd, lens=pl.lens, pbuf=pl.buf, pst=pl.state, prem=pl.remnant_state,
+                         feel=np.ascontiguousarray(np.stack([np.stack((f.gradient * np.ones(n), f.travel * np.ones(n)))
+                                                             for f in self.feel])))
+            program = np.zeros((1, n, 2))
+        else:
+            pilot = dict(prm=np.zeros((2, 10, n)), nd=np.zeros((2, n), dtype=np.int64), lens=np.ones(2, dtype=np.int64),
+                         pbuf=np.zeros((2, 1, n)), pst=np.zeros((2, 5, n)), prem=np.zeros((2, n)),
+                         feel=np.ones((2, 2, n)))
+            program = np.ascontiguousarray(self.program)
+        sens = np.zeros((n, len(SENSOR_NAMES)))
+        sens[:, _LP1_IDX] = self.first_s1.T
+        H = np.zeros((n, len(K.HOLD_NAMES)))
+        trims = np.ascontiguousarray(np.stack((self.trim_de, self.trim_da, self.trim_dr), axis=1))
+        H[:, K.H_CDE:K.H_CDE + 3] = trims
+        H[:, K.H_SDE:K.H_SDE + 3] = trims
+        lims = np.array([[self.cmd_lo[j, 0], self.cmd_hi[j, 0]] for j in range(3)]
+                        + [[self.loads_lo[j, 0], self.loads_hi[j, 0]] for j in range(3)]
+                        + [[lo[0, 0], hi[0, 0]] for lo, hi in ((self.el_lo, self.el_hi), (self.ai_lo, self.ai_hi),
+                                                              (self.ru_lo, self.ru_hi))])
+        stop_q, stop_p = self.travel[0] - STOP_TOLERANCE_DEG, self.travel[1] - STOP_TOLERANCE_DEG
+        n_rec = len(range(self.record_every // 2, self.n_ticks, self.record_every)) if self.record else 0
+        return dict(
+            consts=consts, task_active=np.ascontiguousarray(self.task_active, dtype=np.bool_),
+            hands=np.ascontiguousarray(self.hands, dtype=np.bool_), task_cmd=np.ascontiguousarray(self.task_cmd, dtype=float),
+            bank_cmd=np.ascontiguousarray(self.bank_cmd, dtype=float),
+            active_nominal=np.ascontiguousarray(self.active_nominal, dtype=np.bool_), program=program,
+            roc_offset=np.ascontiguousarray(self.roc_offset, dtype=float), **pilot,
+            lc=law.c, ls=law.s, lbuf=law.buf, lhist=law.hist, lx=law.x, lout=law.out, ldiag=law.diag,
+            sc=np.ascontiguousarray(np.stack([ax.coeffs for ax in axes])),
+            ss=np.ascontiguousarray(np.stack([ax.state_rows for ax in axes])),
+            su=np.ascontiguousarray(np.stack([ax.inputs for ax in axes])),
+            so=np.ascontiguousarray(np.stack([ax.outputs for ax in axes])),
+            snl=np.ascontiguousarray(np.stack([ax.nl_outputs for ax in axes])),
+            X=self.X, U=self.U, G=self.G, K=self.K, SP=self.sp, SBUF=self.sbuf, SSTATE=self.sstate, POUT=self.plant_out,
+            PWORK=self.plant_work,
+            fr_sched=np.array([[cyc, ph] for cyc, ph, *_ in self.frames], dtype=np.int64),
+            fr_idx=np.array([idx for _, _, idx, _, _ in self.frames], dtype=np.int64),
+            fr_lo=np.array([lo[:, 0] for *_, lo, _ in self.frames]), fr_hi=np.array([hi[:, 0] for *_, hi in self.frames]),
+            lims=lims, trims=trims, stops=np.ascontiguousarray(np.stack((stop_q * np.ones(n), stop_p * np.ones(n)), axis=1)),
+            sens=sens, H=H, ST=np.zeros((n, len(K.STAT_NAMES))),
+            rec=np.zeros((n_rec, len(self.record), n)),
+            rec_sig=np.array([K.RECORDABLE.index(r) for r in self.record], dtype=np.int64))
+
+    def run(self, progress: bool = False, desc: str = "batch", chunk: int = 1000) -> BatchResult:
+        """Fly every run to the end of the scenario; returns the measures and the records.
+
+        The ticks go through the compiled closed loop (:func:`vsis_hil.hq.kernel.fly_chunk`) ``chunk``
+        at a time; between chunks the random rows of the next chunk are drawn and the progress bar moves."""
         import time
 
         n, dt, nt = self.n, self.dt, self.n_ticks
@@ -404,163 +476,31 @@ class BatchBench:
             from tqdm import tqdm
 
             bar = tqdm(total=nt, desc=desc, unit="tick", unit_scale=True, leave=False)
-        law = self.law
-        # message holds: what each node received up to the previous tick
-        sens = np.zeros((len(SENSOR_NAMES), n))
-        sens[_LP1_IDX] = self.first_s1
-        have_sens = False
-        roc_seen = np.zeros(n)
-        phi_seen = np.zeros(n)
-        alt_seen = np.zeros(n)
-        stick_seen = np.zeros((2, n))
-        hands_seen = False
-        cmd_prev = None
-        loads_prev = np.zeros((3, n))
-        surf_de = self.trim_de.copy()
-        surf_da = self.trim_da.copy()
-        surf_dr = self.trim_dr.copy()
-        ru_seen = False
-        sat_dr_prev = np.zeros(n, dtype=bool)
-        status_seen = False
-        active_prev = np.zeros(n, dtype=bool)
-        sat_de_prev = np.zeros(n, dtype=bool)
-        sat_da_prev = np.zeros(n, dtype=bool)
-        latched = np.zeros(n, dtype=bool)
-        # measures
-        run_e = np.zeros(n)
-        run_a = np.zeros(n)
-        run_ce = np.zeros(n)
-        run_ca = np.zeros(n)
-        run_r = np.zeros(n)
-        stat = {k: np.zeros(n) for k in ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca",
-                                         "max_r", "tot_r", "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "inc_r",
-                                         "req_e", "req_a", "stop_q", "stop_p", "stick_max_q", "stick_max_p", "beta")}
-        stop_q, stop_p = self.travel[0] - STOP_TOLERANCE_DEG, self.travel[1] - STOP_TOLERANCE_DEG
-        n_task = 0
-        rec = {r: [] for r in self.record}
-        task = self.cfgs[0].scenario.task
-        band = task.band_frac
-        bank_task = task.kind == "bank"
-        bank_band = math.radians(task.bank_band_deg)
-        stick_now = np.zeros((2, n))
-        for k in range(nt):
-            t = k * dt
-            # -- stick node: what the pilot sees, the stick this tick
-            if self.pilot is not None:
-                if self.task_active[k] and self.hands[k]:
-                    cmd_roc = self.task_cmd[k] + self.roc_offset
-                    cmd_phi = self.bank_cmd[k]
-                    force = self.pilot.step(cmd_roc - roc_seen, cmd_phi - phi_seen, cmd_roc, cmd_phi)
-                    stick_now = np.stack((self.feel[0].deflection(force[0]), self.feel[1].deflection(force[1])))
-                else:
-                    self.pilot.reset()
-                    stick_now = np.zeros((2, n))
-            else:
-                stick_now = self.program[k].T
-            # -- controller node
-            if have_sens:
-                s1 = sens[_LP1_IDX]
-                s2 = sens[_ACC_IDX]
-            else:
-                s1 = self.first_s1
-                s2 = np.zeros((3, n))
-            defl = np.stack((surf_da, surf_de, surf_dr))
-            servo_active = active_prev if status_seen else np.zeros(n, dtype=bool)
-            out = law.step(s1, s2, stick_seen[0], stick_seen[1], np.full(n, hands_seen), defl, servo_active,
-                           sat_de_prev & status_seen, sat_da_prev & status_seen, sat_dr=sat_dr_prev & ru_seen)
-            cmd = np.stack((out["de_cmd_rad"], out["da_cmd_rad"], out["dr_cmd_rad"]))
-            np.minimum(np.maximum(cmd, self.cmd_lo, out=cmd), self.cmd_hi, out=cmd)
-            # -- servo node: last tick's command, loads and altitude; clutch from the interlock
-            engaged = active_prev
-            if cmd_prev is None:
-                c_de, c_da, c_dr = self.trim_de, self.trim_da, self.trim_dr
-            else:
-                c_de, c_da, c_dr = cmd_prev[0], cmd_prev[1], cmd_prev[2]
-            eo = self.el.step(c_de, loads_prev[0], alt_seen, engaged, self.trim_de)
-            ao = self.ai.step(c_da, loads_prev[1], alt_seen, engaged, self.trim_da)
-            ro = self.ru.step(c_dr, loads_prev[2], alt_seen, engaged, self.trim_dr) if self.rudder else None
-
-            latched |= eo.fault | ao.fault
-            if ro is not None:
-                latched |= ro.fault
-            active = self.active_nominal[k] & ~latched
-            # -- plant node: last tick's surfaces
-            # (its state advances here: nothing below reads it before the next tick)
-            self.U[:, 0] = surf_de
-            self.U[:, 1] = surf_da
-            self.U[:, 2] = surf_dr
-            self._plant_step()
-            po = self.plant_out
-            truth = po[:, pk.O_TRUTH:pk.O_TRUTH + len(SENSOR_NAMES)].T
-            meas = po[:, pk.O_SENS:pk.O_SENS + len(SENSOR_NAMES)].T
-            he, ha, hr = po[:, pk.O_LOAD], po[:, pk.O_LOAD + 1], po[:, pk.O_LOAD + 2]
-            # -- measures of this tick
-            sat_e, sat_a = eo.saturated, ao.saturated
-            q_true, p_true = truth[1], truth[0]
-            comb_e = sat_e & (out["u_req_q_rad"] * q_true < 0)
-            comb_a = sat_a & (out["u_req_p_rad_s"] * p_true < 0)
-            for r_arr, flag, mx, tot in ((run_e, sat_e, "max_e", "tot_e"), (run_a, sat_a, "max_a", "tot_a"),
-                                         (run_ce, comb_e, "max_ce", "tot_ce"), (run_ca, comb_a, "max_ca", "tot_ca")):
-                r_arr += flag
-                r_arr *= flag
-                np.maximum(stat[mx], r_arr, out=stat[mx])
-                stat[tot] += flag
-            if ro is not None:
-                run_r += ro.saturated
-                run_r *= ro.saturated
-                np.maximum(stat["max_r"], run_r, out=stat["max_r"])
-                stat["tot_r"] += ro.saturated
-            if self.task_active[k]:
-                n_task += 1
-                cmd_roc = self.task_cmd[k]
-                if bank_task:
-                    stat["inside"] += np.abs(truth[6] - self.bank_cmd[k]) <= bank_band
-                else:
-                    stat["inside"] += np.abs(truth[14] - cmd_roc) <= band * abs(cmd_roc)
-                stat["stick_s1"] += stick_seen[0]
-                stat["stick_s2"] += stick_seen[0] * stick_seen[0]
-                aq, ap = np.abs(stick_seen[0]), np.abs(stick_seen[1])
-                stat["stop_q"] += aq >= stop_q
-                stat["stop_p"] += ap >= stop_p
-                np.maximum(stat["stick_max_q"], aq, out=stat["stick_max_q"])
-                np.maximum(stat["stick_max_p"], ap, out=stat["stick_max_p"])
-            eng_now = out["engaged"]
-            if eng_now.any():
-                np.maximum(stat["inc_e"], np.where(eng_now, np.abs(surf_de - self.trim_de), 0.0), out=stat["inc_e"])
-                np.maximum(stat["inc_a"], np.where(eng_now, np.abs(surf_da - self.trim_da), 0.0), out=stat["inc_a"])
-                np.maximum(stat["req_e"], np.where(eng_now, np.abs(out["de_req_rad"] - self.trim_de), 0.0), out=stat["req_e"])
-                np.maximum(stat["req_a"], np.where(eng_now, np.abs(out["da_req_rad"] - self.trim_da), 0.0), out=stat["req_a"])
-                np.maximum(stat["inc_r"], np.where(eng_now, np.abs(surf_dr - self.trim_dr), 0.0), out=stat["inc_r"])
-            np.maximum(stat["beta"], np.abs(truth[_SI["beta_rad"]]), out=stat["beta"])
-            if self.record and diag_due(k, self.record_every):
-                self._record(rec, t, truth, (surf_de, surf_da, surf_dr), cmd, out, stick_seen, (eo, ao, ro))
-            # -- advance: the plant integrates, every message sent this tick becomes visible
-            for cyc, ph, idx, lo, hi in self.frames:
-                if k % cyc == ph:
-                    sens[idx] = np.minimum(np.maximum(meas[idx], lo), hi)
-            have_sens = True
-            roc_seen = sens[_SI["roc_m_s"]]
-            phi_seen = sens[_SI["phi_rad"]]
-            alt_seen = sens[_SI["alt_m"]].copy()
-            loads_prev = np.minimum(np.maximum(np.stack((he, ha, hr)), self.loads_lo), self.loads_hi)
-            if k % self.stick_cycle == self.stick_phase:
-                stick_seen = stick_now.copy()
-                hands_seen = bool(self.hands[k])
-            cmd_prev = cmd
-            surf_de = np.minimum(np.maximum(eo.surface_rad, self.el_lo[0]), self.el_hi[0])
-            surf_da = np.minimum(np.maximum(ao.surface_rad, self.ai_lo[0]), self.ai_hi[0])
-            if ro is not None and k % self.ru_cycle == self.ru_phase:
-                surf_dr = np.minimum(np.maximum(ro.surface_rad, self.ru_lo[0]), self.ru_hi[0])
-                sat_dr_prev = ro.saturated
-                ru_seen = True
-            status_seen = True
-            active_prev = active
-            sat_de_prev, sat_da_prev = sat_e, sat_a
-            if bar is not None and k % 1000 == 999:
-                bar.update(1000)
+        a = self._pack()
+        fly = K.fly_chunk if n >= pk.PARALLEL_MIN_RUNS else K.fly_chunk_serial
+        if kernels_cached([fly]) is False:
+            print("compiling the batch's closed loop (numba, first run on this machine; cached for later runs) ...",
+                  file=sys.stderr, flush=True)
+        pilot_steps = self.task_active & self.hands if self.pilot is not None else None
+        for k0 in range(0, nt, chunk):
+            k1 = min(nt, k0 + chunk)
+            a["NB"] = self._sensor_noise(k1 - k0)
+            m = int(pilot_steps[k0:k1].sum()) if pilot_steps is not None else 0
+            a["pnoise"] = self.pilot.noise_rows(m) if m else np.zeros((1, 2, n))
+            a["H"][:, K.H_PNROW] = 0.0
+            fly(k0, k1, a["consts"], a["task_active"], a["hands"], a["task_cmd"], a["bank_cmd"], a["active_nominal"],
+                a["program"], a["roc_offset"], a["prm"], a["nd"], a["lens"], a["pbuf"], a["pst"], a["pnoise"],
+                a["prem"], a["feel"], a["lc"], a["ls"], a["lbuf"], a["lhist"], a["lx"], a["lout"], a["ldiag"],
+                a["sc"], a["ss"], a["su"], a["so"], a["snl"], a["X"], a["U"], a["G"], a["NB"], a["K"], a["SP"],
+                a["SBUF"], a["SSTATE"], a["POUT"], a["PWORK"], a["fr_sched"], a["fr_idx"], a["fr_lo"], a["fr_hi"],
+                a["lims"], a["trims"], a["stops"], a["sens"], a["H"], a["ST"], a["rec"], a["rec_sig"])
+            if bar is not None:
+                bar.update(k1 - k0)
         if bar is not None:
-            bar.update(nt - bar.n)
             bar.close()
+        n_task = int(self.task_active.sum())
+        latched = a["H"][:, K.H_LATCHED] != 0.0
+        stat = {name: a["ST"][:, j] for j, name in enumerate(K.STAT_NAMES)}
         metrics = []
         for i in range(n):
             mean = stat["stick_s1"][i] / n_task if n_task else math.nan
@@ -591,32 +531,9 @@ class BatchBench:
                 "servo_fault": bool(latched[i]),
                 "task_s": n_task * dt,
             })
-        records = {k: np.array(v) for k, v in rec.items()}
+        records = {r: a["rec"][:, j, :].copy() for j, r in enumerate(self.record)}
         return BatchResult(metrics=metrics, records=records, record_every=self.record_every, n_ticks=nt,
                            wall_s=time.perf_counter() - wall0, worlds=self.worlds)
-
-    def _record(self, rec, t, truth, surf, cmd, out, stick_seen, servo_out) -> None:
-        eo, ao, ro = servo_out
-        none = np.zeros(self.n)
-        values = {"t_s": lambda: np.full(self.n, t), "roc_m_s": lambda: truth[14], "q_rad_s": lambda: truth[1],
-                  "p_rad_s": lambda: truth[0], "r_rad_s": lambda: truth[_SI["r_rad_s"]], "theta_rad": lambda: truth[7],
-                  "phi_rad": lambda: truth[6], "beta_rad": lambda: truth[_SI["beta_rad"]],
-                  "alt_m": lambda: truth[13], "tas_m_s": lambda: truth[9], "de_rad": lambda: surf[0],
-                  "da_rad": lambda: surf[1], "dr_rad": lambda: surf[2], "de_cmd_rad": lambda: cmd[0],
-                  "da_cmd_rad": lambda: cmd[1], "dr_cmd_rad": lambda: cmd[2],
-                  "de_req_rad": lambda: out["de_req_rad"], "da_req_rad": lambda: out["da_req_rad"],
-                  "u_req_q_rad": lambda: out["u_req_q_rad"], "u_req_p_rad_s": lambda: out["u_req_p_rad_s"],
-                  "theta_dot_ref_rad_s": lambda: out["theta_dot_ref_rad_s"],
-                  "phi_dot_ref_rad_s": lambda: out["phi_dot_ref_rad_s"],
-                  "stick_pitch_deg": lambda: stick_seen[0], "stick_roll_deg": lambda: stick_seen[1],
-                  "de_saturated": lambda: eo.saturated.astype(float), "da_saturated": lambda: ao.saturated.astype(float),
-                  "dr_saturated": lambda: ro.saturated.astype(float) if ro is not None else none,
-                  "de_current_a": lambda: eo.current_a, "da_current_a": lambda: ao.current_a,
-                  "de_i_max_a": lambda: eo.i_max_a, "da_i_max_a": lambda: ao.i_max_a,
-                  "engaged": lambda: out["engaged"].astype(float)}
-        for r in self.record:
-            rec[r].append(np.array(values[r](), dtype=float))
-
 
 def run_batch(cfgs: Sequence[BenchConfig], *, worlds: Sequence[World] | None = None,
               stick_program: np.ndarray | None = None, record: Sequence[str] = (), record_every: int = 10,
