@@ -19,7 +19,7 @@ which shows what the node glue costs apart from the frame path around it.
 
 ``--only realtime`` runs the default scenario in real time on the executive (every node on one
 1 ms loop) and reports the loop's deadline-miss rate and compute time per tick (p50, p99) instead,
-and the median compute by tick % 20 (where the 10 and 20 ms messages and the diagnostics fall).
+and the loop's lateness (p99, max) and skipped ticks, and the median compute by tick % 20 (where the 10 and 20 ms messages and the diagnostics fall).
 """
 
 from __future__ import annotations
@@ -97,6 +97,8 @@ if "ex" in executive:  # the executive's compute per tick, median by tick % 20 (
                       for r in range(20)])  # a baseline without tick records: by loop index, means
 print(json.dumps({"miss_pct": 100 * ex.get("deadline_miss_rate", 0.0), "compute_p50_us": ex.get("compute_p50_us", 0.0),
                   "compute_p99_us": ex.get("compute_p99_us", 0.0), "compute_by_phase_us": by_phase,
+                  "late_p99_us": ex.get("jitter_p99_us", 0.0), "late_max_us": ex.get("jitter_max_us", 0.0),
+                  "skipped": ex.get("ticks_skipped", 0),
                   "tick_cpu_us": loop.get("cpu_s", 0.0) / ticks * 1e6, "loop_wall_s": loop.get("wall_s", 0.0),
                   "child_cpu_us": (children.ru_utime + children.ru_stime) / ticks * 1e6,
                   "run_wall_s": wall, "speed_x": duration / wall,
@@ -164,13 +166,15 @@ def _report(args, modes, by_label: dict) -> None:
     rt = [(k, rs) for k, rs in results.items() if k[1] == "realtime"]
     results = {k: rs for k, rs in results.items() if k[1] != "realtime"}
     if rt:
-        print(f"{'tree':24s} {'mode':9s} {'misses %':>16s} {'compute p50 us':>16s} {'compute p99 us':>16s}")
+        print(f"{'tree':24s} {'mode':9s} {'misses %':>16s} {'late p99 us':>16s} {'late max us':>18s} "
+              f"{'compute p50 us':>16s} {'compute p99 us':>16s} {'skipped':>10s}")
         for (label, mode), rs in rt:
             def mr(key):
-                v = [r[key] for r in rs]
+                v = [r.get(key, float("nan")) for r in rs]
                 return f"{min(v):7.2f} / {statistics.median(v):6.2f}"
-            print(f"{label:24s} {mode:9s} {mr('miss_pct'):>16s} {mr('compute_p50_us'):>16s} "
-                  f"{mr('compute_p99_us'):>16s}")
+            print(f"{label:24s} {mode:9s} {mr('miss_pct'):>16s} {mr('late_p99_us'):>16s} {mr('late_max_us'):>18s} "
+                  f"{mr('compute_p50_us'):>16s} {mr('compute_p99_us'):>16s} "
+                  f"{max(r.get('skipped', 0) for r in rs):>10d}")
         for (label, mode), rs in rt:
             phases = [statistics.median(r["compute_by_phase_us"][i] for r in rs) for i in range(20)]
             print(f"{label:24s} compute p50 us by tick % 20: " + " ".join(f"{v:.0f}" for v in phases))

@@ -23,6 +23,7 @@ Supported field types: ``bool``, ``int``, ``float`` (ints accepted), ``str``, ``
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -132,6 +133,13 @@ def _type_name(tp: Any) -> str:
     return {bool: "bool", int: "integer", float: "number", str: "string"}.get(tp, str(tp))
 
 
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls: type) -> dict[str, Any]:
+    """The resolved field types of dataclass ``cls`` (resolving the annotations is most of what a
+    configuration load costs; they do not change)."""
+    return typing.get_type_hints(cls)
+
+
 def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     """Build dataclass ``cls`` from ``data``; missing keys take their defaults.
 
@@ -142,7 +150,7 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
         data = {}
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = [k for k in data if k not in fields]
     if unknown:
