@@ -126,7 +126,7 @@ def test_emit_ticks_from_clock_frames(protocol):
 
 def test_cli_sensors_json_and_plot(offline_run, tmp_path, capsys):
     png = tmp_path / "s.png"
-    assert main(["replay", "sensors", str(offline_run), "--plot", str(png), "--end", "1.0",
+    assert main(["replay", "sensors", str(offline_run), "--open-loop", "--plot", str(png), "--end", "1.0",
                  "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["within_quantisation"] is True

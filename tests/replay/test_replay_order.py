@@ -43,7 +43,7 @@ def test_sensors_replay_with_nothing_to_compare_says_so_and_plots(tmp_path, caps
     (tmp_path / "nocmd.log").write_text("\n".join(kept) + "\n")
     capsys.readouterr()
     png = tmp_path / "cmp.png"
-    assert cli.main(["replay", "sensors", str(tmp_path / "nocmd.log"), "--plot", str(png)]) == 0
+    assert cli.main(["replay", "sensors", str(tmp_path / "nocmd.log"), "--open-loop", "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "nothing compared: no tick has both a live and a recorded SurfaceCmd frame" in out, out
     assert "differs from the recording" not in out

@@ -43,7 +43,7 @@ def _scaled(frames, changes: dict[tuple[str, str], float]):
 def test_a_consistent_recording_passes(flight):
     res = check_air_data(flight, PROTOCOL)
     assert res.ok, res.problems
-    assert set(res.checks) == {"tas_ias", "ias", "roc"}, res.checks
+    assert set(res.checks) == {"tas_ias", "ias", "roc", "nz", "pitch_rate", "roll_rate"}, res.checks
 
 
 def test_altitude_in_feet_is_named(flight):
@@ -69,3 +69,24 @@ def test_replay_refuses_an_implausible_recording(flight, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 1 and "the air data is not plausible" in err and "Altitude in feet" in err, err
     assert "Traceback" not in err
+
+
+def test_the_rates_and_the_load_factor_are_checked_against_the_attitude_and_1_g(flight):
+    res = check_air_data(flight, PROTOCOL)
+    assert {"nz", "pitch_rate", "roll_rate"} <= set(res.checks), res.checks
+    # the first 10 s pitch at most 2.9 deg/s: in deg/s they pass the DBC's range (3.27 rad/s)
+    gentle = [m for m in flight if m.timestamp - flight[0].timestamp < 9.9]
+    deg = check_air_data(_scaled(gentle, {("SensorRates", "q_rad_s"): 180 / 3.141592653589793}), PROTOCOL)
+    assert any("SensorRates.Q is" in p and "SensorRates.Q in deg/s (x 0.01745)" in p for p in deg.problems), \
+        deg.problems
+    sign = check_air_data(_scaled(flight, {("SensorRates", "p_rad_s"): -1.0}), PROTOCOL)
+    assert any("SensorRates.P of the opposite sign" in p for p in sign.problems), sign.problems
+    nz = check_air_data(_scaled(flight, {("SensorLoadFactor", "nz_g"): -1.0}), PROTOCOL)
+    assert any("Nz has a median of -1.0" in p and "opposite sign" in p for p in nz.problems), nz.problems
+
+
+def test_heavy_sensor_noise_is_not_taken_for_a_unit_mistake():
+    """Ten times the default noise (altitude 5 m, attitude 5e-3 rad): the gains are regressed on
+    the less noisy side, so noise does not pull them away from 1."""
+    res = check_air_data(scripted_frames(30.0, noise=10.0, seed=3), PROTOCOL)
+    assert res.ok, res.problems

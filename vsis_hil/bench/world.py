@@ -41,6 +41,9 @@ class World:
     roll_gain: float
     #: the pilot model designed for this world's controlled elements (pitch, roll)
     pilot_loops: tuple[PilotLoop, PilotLoop] | None = None
+    #: node name -> ``factory(world, live_logic) -> NodeLogic``: what :func:`make_logics` runs in
+    #: that node's place (a replay puts a recording where the plant is)
+    node_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def pilot_designs(self) -> tuple[PilotAxisDesign, PilotAxisDesign]:
         """The pilot model as it flies this world (pitch, roll)."""
@@ -246,5 +249,8 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
                                         truth_every_ticks=cfg.logging.diag_every_ticks))
         else:
             raise ValueError(f"unknown node {name!r} (expected one of {', '.join(NODE_NAMES)})")
+        factory = world.node_overrides.get(name)
+        if factory is not None:
+            out[name] = factory(world, out[name])
     return out
 

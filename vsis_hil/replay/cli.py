@@ -14,7 +14,10 @@ EXAMPLES = """examples:
   vsis-hil replay frames run.mcap --afap -i socketcan -c vcan0,vcan1
   vsis-hil replay frames trace.asc --map 0=fbw --map 1=sim --loop 3
   vsis-hil replay frames flight.csv --mapping flight.yaml
-  vsis-hil replay sensors run.mcap --plot cmp.png        recorded sensors + stick into the live controller
+  vsis-hil replay sensors flight.csv --mapping flight.yaml --plot run.png
+                                                         a bench run with the plant replaced by the recording
+  vsis-hil replay sensors run.mcap --mode realtime       the same on the 1 kHz wall-clock loop
+  vsis-hil replay sensors run.mcap --open-loop           the live controller alone, open loop
   vsis-hil replay commands run.mcap --plot cmp.png       recorded surface commands into the live servos + plant
   vsis-hil replay synth --out data/                      synthetic recording in every input format
   vsis-hil replay synth --from run.mcap --noise 2 --out data/
@@ -48,8 +51,9 @@ def register_cli(subparsers) -> None:
     add_json_flag(fr)
     fr.set_defaults(func=cmd_frames)
 
-    for mode, text in (("sensors", "recorded sensors and stick into the live controller, compare its "
-                                   "commands with the recorded ones"),
+    for mode, text in (("sensors", "a bench run with the plant replaced by the recording: the live "
+                                   "controller, servos and crew stations; engage, fail-silent ticks, "
+                                   "sensor age, commands against the recorded ones"),
                        ("commands", "recorded surface commands into the live servo emulator and "
                                     "plant, compare deflections and currents")):
         p = sub.add_parser(mode, help=text, epilog=EXAMPLES,
@@ -60,9 +64,30 @@ def register_cli(subparsers) -> None:
         p.add_argument("--config", help="bench configuration YAML of the recorded run (default: the "
                                         "configuration stored in the MCAP log, else the shipped one)")
         p.add_argument("--plot", metavar="PNG", help="write a comparison plot")
-        p.add_argument("--out", metavar="MCAP", help="log the live node's frames to this MCAP file")
         p.add_argument("--no-plausibility", action="store_true",
                        help="replay a recording whose air data fails the plausibility check (units)")
+        if mode == "sensors":
+            p.add_argument("--open-loop", action="store_true",
+                           help="the live controller alone in the offline router, every other recorded "
+                                "message delivered as recorded (default: a bench run with the plant "
+                                "replaced by the recording)")
+            p.add_argument("--out", metavar="PATH",
+                           help="bench run: its output folder (default ./vsis-replay: run.mcap, "
+                                "summary.json, run.png, replay.json); --open-loop: an MCAP file for the "
+                                "live node's frames")
+            p.add_argument("--mode", choices=("offline", "lockstep", "realtime"),
+                           help="bench run: time mode (default: the configuration's, lockstep)")
+            p.add_argument("--placement", choices=("threads", "executive"),
+                           help="bench run: node placement (default: the configuration's, executive)")
+            p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                           help="bench run: override one configuration value (repeatable), e.g. "
+                                "scenario.engage.sp_triggers_s=3")
+            p.add_argument("--quiet", action="store_true", help="bench run: no progress display")
+            from vsis_hil.protocol.buses import add_bus_arguments
+
+            add_bus_arguments(p)
+        else:
+            p.add_argument("--out", metavar="MCAP", help="log the live node's frames to this MCAP file")
         add_json_flag(p)
         p.set_defaults(func=cmd_sensors if mode == "sensors" else cmd_commands)
 
@@ -91,6 +116,12 @@ def register_export(log_sub) -> None:
     ex.add_argument("--to", required=True, choices=list(EXPORT_FORMATS), help="output format")
     ex.add_argument("--out", metavar="FILE", help="output file (csv: directory); default next to FILE")
     ex.add_argument("--bus", metavar="NAME", help="export this bus only")
+    ex.add_argument("--mapping", metavar="YAML", help="column mapping of a CSV or .mat FILE (as replay takes it)")
+    ex.add_argument("--clip", action="store_true",
+                    help="CSV/.mat: clamp values outside a signal's DBC range to it (counted) instead of refusing")
+    ex.add_argument("--no-resample", action="store_true",
+                    help="CSV/.mat: one frame per recorded row (default: a message recorded less often than its "
+                         "DBC cycle is resampled to the cycle)")
     add_json_flag(ex)
     ex.set_defaults(func=cmd_export)
 
@@ -140,14 +171,18 @@ def _load(args):
     rec = load_recording(args.file, mapping=args.mapping, channel_map=_channel_map(args.map),
                          mcap_source=args.mcap_source, salvage=getattr(args, "salvage", False),
                          clip=getattr(args, "clip", False), resample=not getattr(args, "no_resample", False))
-    for name, r in rec.resampled.items():
-        print(f"warning: {rec.path}: {name} recorded every {r['recorded_ms']:g} ms, its DBC cycle is "
+    _warn_recording(rec.path, rec.resampled, rec.clipped)
+    return rec
+
+
+def _warn_recording(path, resampled, clipped) -> None:
+    for name, r in resampled.items():
+        print(f"warning: {path}: {name} recorded every {r['recorded_ms']:g} ms, its DBC cycle is "
               f"{r['cycle_ms']:g} ms: resampled by linear interpolation ({r['rows']} rows -> {r['frames']} "
               f"frames; --no-resample sends one frame per row)", file=sys.stderr)
-    if rec.clipped:
-        print(f"warning: {rec.path}: clamped to the DBC range (--clip): "
-              + ", ".join(f"{k} {n} rows" for k, n in rec.clipped.items()), file=sys.stderr)
-    return rec
+    if clipped:
+        print(f"warning: {path}: clamped to the DBC range (--clip): "
+              + ", ".join(f"{k} {n} rows" for k, n in clipped.items()), file=sys.stderr)
 
 
 def cmd_frames(args) -> CommandResult:
@@ -171,10 +206,16 @@ def cmd_frames(args) -> CommandResult:
                              + (" (after --skip)" if args.skip else ""))
     configs = apply_bus_arguments(load_config(args.config).buses, args)
     needed = sorted(rec.counts())
+    from vsis_hil.protocol import load_protocol
+    from vsis_hil.replay.frames import unknown_ids, unknown_ids_warning
+
+    unknown = unknown_ids(rec.frames, load_protocol())
+    if unknown:
+        print(unknown_ids_warning(rec.path, unknown, "sent as recorded"), file=sys.stderr)
     with open_buses(configs, needed) as buses:
         report = replay_frames(rec.frames, buses, options)
     data = {"recording": rec.summary(), "timing": report.summary(),
-            "buses": {n: configs[n].bus_kwargs() for n in needed}}
+            "buses": {n: configs[n].bus_kwargs() for n in needed}, "unknown_ids": unknown}
     s = data["timing"]
     rows = [("recording", f"{rec.path} ({rec.format}{', encoded from signals' if rec.encoded else ''})"),
             ("frames sent", s["frames"]),
@@ -183,6 +224,8 @@ def cmd_frames(args) -> CommandResult:
             ("wall time", f"{s['wall_duration_s']:.3f} s"),
             ("speed", "as fast as possible" if s["afap"] else f"{s['speed']:g}x"),
             ("achieved", f"{s['achieved_speed']:.3g}x" if s["achieved_speed"] else "-")]
+    if unknown:
+        rows.append(("unknown ids (sent)", ", ".join(f"{k} ({n})" for k, n in sorted(unknown.items()))))
     if "timing_error_p99_us" in s:
         rows.append(("timing error", f"p50 {s['timing_error_p50_us']:.0f} us, p99 "
                                      f"{s['timing_error_p99_us']:.0f} us, max {s['timing_error_max_us']:.0f} us"))
@@ -216,9 +259,19 @@ def _load_plain(path):
 def cmd_export(args) -> CommandResult:
     from vsis_hil.replay.export import export_log
 
-    rep = export_log(args.file, args.to, args.out, args.bus)
+    rep = export_log(args.file, args.to, args.out, args.bus, mapping=args.mapping, clip=args.clip,
+                     resample=not args.no_resample)
+    _warn_recording(args.file, rep["recording"]["resampled"], rep["recording"]["clipped"])
+    if rep["unknown_ids"]:
+        from vsis_hil.replay.frames import unknown_ids_warning
+
+        what = ("not in the CSV/.mat tables (they cannot be decoded)" if args.to in ("csv", "mat")
+                else "exported as they are")
+        print(unknown_ids_warning(args.file, rep["unknown_ids"], what), file=sys.stderr)
     rows = [("source", rep["source"]), ("format", rep["format"]), ("written", rep["path"]),
             ("frames", rep["frames"])]
+    if rep["unknown_ids"]:
+        rows.append(("unknown ids", ", ".join(f"{k} ({n})" for k, n in sorted(rep["unknown_ids"].items()))))
     if rep["skipped_frames"]:
         rows.append(("skipped (not in the DBC)", rep["skipped_frames"]))
     if rep["files"]:
@@ -247,10 +300,62 @@ def cmd_sensors(args) -> CommandResult:
 
     rec = _load(args)
     plausibility = _plausible(rec, args)
-    result = replay_sensors(rec, config=args.config, start_s=args.start, end_s=args.end,
-                            plot=args.plot, out=args.out)
+    if args.open_loop:
+        bench_only = [f for f, v in (("--mode", args.mode), ("--placement", args.placement),
+                                      ("--set", args.set)) if v]
+        if bench_only:
+            raise ConfigError(bench_only[0], "expected no bench-run option with --open-loop (the open loop "
+                                             "runs the controller alone in the offline router)")
+        result = replay_sensors(rec, config=args.config, start_s=args.start, end_s=args.end,
+                                plot=args.plot, out=args.out)
+        result["plausibility"] = plausibility
+        return CommandResult(data=result, text=format_comparison(result))
+    from vsis_hil.replay.benchrun import format_run_report, replay_sensors_run
+
+    cfg, t0_s, source = _bench_config(rec, args)
+    keys = [s.split("=", 1)[0].strip() for s in args.set]
+    stick_given = any(k.startswith("scenario.stick") for k in keys)
+    # the trim condition from the recording, unless a configuration or --set names one
+    from_recording = source == "shipped default" and not any(k.startswith("condition") for k in keys)
+    result = replay_sensors_run(rec, cfg, config_source=source, out_dir=args.out or "vsis-replay", t0_s=t0_s,
+                                start_s=args.start, end_s=args.end, plot=args.plot,
+                                progress=not (args.quiet or args.json), stick_given=stick_given,
+                                condition_from_recording=from_recording)
     result["plausibility"] = plausibility
-    return CommandResult(data=result, text=format_comparison(result))
+    return CommandResult(data=result, text=format_run_report(result))
+
+
+def _bench_config(rec, args):
+    """The replay run's configuration: ``--config``, else the one a bench MCAP log stored (its
+    deployment and buses replaced by the shipped default's), else the shipped default; then
+    ``--mode``, ``--placement``, ``--set`` and the bus flags."""
+    from dataclasses import replace
+
+    from vsis_hil.bench.cli import parse_sets
+    from vsis_hil.config import BenchConfig, load_config
+    from vsis_hil.protocol.buses import apply_bus_arguments
+    from vsis_hil.replay.openloop import _run_config
+    from vsis_hil.schema import from_dict, merge, to_dict
+
+    over = parse_sets(args.set)
+    if args.mode:
+        over = merge(over, {"deployment": {"mode": args.mode}})
+    if args.placement:
+        over = merge(over, {"deployment": {"placement": args.placement}})
+    base, t0_s, source = _run_config(rec, args.config)
+    if args.config is not None or source == "shipped default":
+        cfg = load_config(args.config, overrides=over)
+    else:
+        # the recorded run's law, servos and scenario; where this replay runs (time mode,
+        # placement, buses) is today's choice: the shipped default's and the command line's
+        data = to_dict(base)
+        shipped = to_dict(load_config(None))
+        data["deployment"], data["buses"] = shipped["deployment"], shipped["buses"]
+        cfg = from_dict(BenchConfig, merge(data, over), "config")
+    buses = apply_bus_arguments(cfg.buses, args)
+    if buses != cfg.buses:
+        cfg = replace(cfg, buses=buses)
+    return cfg, t0_s, source
 
 
 def cmd_commands(args) -> CommandResult:

@@ -189,15 +189,17 @@ def _write_mat(tables: dict, path: str) -> None:
 
 
 def export_log(source: str | os.PathLike, to: str, out: str | os.PathLike | None = None,
-               bus: str | None = None, protocol: Protocol | None = None) -> dict:
+               bus: str | None = None, protocol: Protocol | None = None, *,
+               mapping: str | os.PathLike | None = None, clip: bool = False, resample: bool = True) -> dict:
     """Export the raw frames of a bench MCAP log (or of any recording :func:`load_recording`
-    reads) as ``to``; ``bus`` keeps one bus only."""
+    reads: a CSV or .mat file with its ``mapping``, ``clip`` and ``resample`` as there) as
+    ``to``; ``bus`` keeps one bus only."""
     from vsis_hil.replay.inputs import load_recording
 
     protocol = protocol or load_protocol()
     if to not in EXPORT_FORMATS:
         raise ConfigError("--to", f"expected one of {', '.join(EXPORT_FORMATS)}, got {to!r}")
-    rec = load_recording(source, protocol=protocol)
+    rec = load_recording(source, protocol=protocol, mapping=mapping, clip=clip, resample=resample)
     frames = rec.frames
     if bus is not None:
         if bus not in protocol.buses:
@@ -209,4 +211,8 @@ def export_log(source: str | os.PathLike, to: str, out: str | os.PathLike | None
     report = write_frames(frames, target, to, protocol)
     report["source"] = os.fspath(source)
     report["bus"] = bus
+    report["recording"] = {"clipped": dict(rec.clipped), "resampled": dict(rec.resampled)}
+    from vsis_hil.replay.frames import unknown_ids
+
+    report["unknown_ids"] = unknown_ids(frames, protocol)
     return report

@@ -197,3 +197,23 @@ def without_messages(frames: Iterable[can.Message], protocol: Protocol, names: I
         raise ConfigError("--skip", f"expected DBC message names, got {unknown[0]!r}")
     drop = {(c.bus, c.frame_id) for c in protocol.all_messages() if c.name in names}
     return [m for m in frames if (m.channel, m.arbitration_id) not in drop]
+
+
+def unknown_ids(frames: Iterable[can.Message], protocol: Protocol) -> dict[str, int]:
+    """``"bus 0xID"`` -> frames whose id no DBC message of their bus has (error frames and frames
+    of a channel that is no bus are not counted here)."""
+    by_id = {b: protocol.bus(b).by_id for b in protocol.buses}
+    out: dict[str, int] = {}
+    for m in frames:
+        ids = by_id.get(m.channel)
+        if ids is None or m.is_error_frame or m.arbitration_id in ids:
+            continue
+        key = f"{m.channel} 0x{m.arbitration_id:03X}"
+        out[key] = out.get(key, 0) + 1
+    return out
+
+
+def unknown_ids_warning(path: str, counts: Mapping[str, int], what: str) -> str:
+    """One warning line naming the unknown ids and what happened to their frames."""
+    return (f"warning: {path}: {sum(counts.values())} frames of ids no DBC message has, {what}: "
+            + ", ".join(f"{k} ({n})" for k, n in sorted(counts.items())))

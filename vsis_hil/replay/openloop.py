@@ -1,6 +1,9 @@
-"""``sensors`` and ``commands`` modes: recorded frames into live node logics, open loop.
+"""``commands`` mode and ``sensors --open-loop``: recorded frames into live node logics, open loop.
 
-``sensors``
+(``replay sensors`` without ``--open-loop`` is a bench run with the plant replaced by the
+recording: :mod:`vsis_hil.replay.benchrun`.)
+
+``sensors`` (``--open-loop``)
     The recorded sensor frames, stick, servo status, interlock status and settings go into the
     live controller logic (:class:`~vsis_hil.nodes.controller.ControllerNode`); its surface
     commands are compared with the recorded ``SurfaceCmd`` frames.
@@ -423,6 +426,11 @@ def format_comparison(result: Mapping[str, Any]) -> str:
         verdict = "differs from the recording by more than the DBC quantisation"
     text = head + "\n" + table(("signal", "samples", "rms error", "max error", "quantum",
                                 "max [counts]", "unit"), rows) + f"\n{verdict}"
+    ctrl = result.get("nodes", {}).get("controller")
+    if ctrl is not None:
+        n = result["ticks"][1] - result["ticks"][0] + 1
+        text += (f"\ncontroller: fail-silent (no fresh sensor frames, no command sent) on "
+                 f"{ctrl.get('fail_silent_ticks', 0)} of {n} ticks; E2E errors {ctrl.get('rx', {}).get('e2e_errors', 0)}")
     if result.get("plot"):
         text += f"\nplot: {result['plot']}"
     return text

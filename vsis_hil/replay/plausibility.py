@@ -10,7 +10,11 @@ and with itself:
   recorded altitude (equivalent airspeed for indicated; at the Mach numbers this aircraft flies the
   compressibility difference is under 2 %);
 * the rate of climb against the recorded altitude's own derivative (over windows of 1 s);
-* the indicated airspeed against the speeds a Citation-class aircraft flies (``IAS_MAX_M_S``).
+* the indicated airspeed against the speeds a Citation-class aircraft flies (``IAS_MAX_M_S``);
+* the normal load factor's median against 1 g (a flight's load factor averages about 1 g);
+* the pitch and roll rates against the recorded attitude's derivative (the Euler kinematics:
+  ``theta_dot = q cos(phi) - r sin(phi)``, ``phi_dot = p + tan(theta) (q sin(phi) + r cos(phi))``),
+  when the attitude moves.
 
 When a check fails it tries the usual unit mistakes (feet for metres, knots for m/s, feet per
 minute for m/s) and names the one that makes the recording consistent. The replay refuses a
@@ -33,6 +37,14 @@ IAS_MAX_M_S = 150.0
 #: tolerances: the speed ratio to the ISA's, the climb rate's gain against the altitude's derivative
 RATIO_TOL = 0.10
 ROC_TOL = 0.25
+#: the normal load factor's median must lie in this band, g
+NZ_BAND_G = (0.6, 1.6)
+#: tolerance of the rates' gain against the attitude's derivative; the aircraft must turn at least
+#: this fast (rms of the kinematic rate, rad/s) for the check to be made
+RATE_TOL = 0.25
+RATE_MIN_RMS_RAD_S = 0.01
+RATE_WINDOW_S = 0.2
+DEG = np.pi / 180.0
 
 
 @dataclass
@@ -74,6 +86,8 @@ def check_air_data(frames, protocol) -> Plausibility:
     """Check the air data of a recording (see the module docstring); frames without air data give
     an empty result."""
     res = Plausibility()
+    _check_load_factor(frames, protocol, res)
+    _check_rates(frames, protocol, res)
     t_h, h = _series(frames, protocol, "SensorAirData2", "Altitude")
     t_i, ias = _series(frames, protocol, "SensorAirData2", "Ias")
     t_t, tas = _series(frames, protocol, "SensorAirData", "Tas")
@@ -119,7 +133,10 @@ def check_air_data(frames, protocol) -> Plausibility:
             spread = float(np.std(dh))
             res.checks["roc"] = f"Roc against d(Altitude)/dt over {dh.size} windows of 1 s"
             if spread > 0.5 and float(np.std(rr)) > 0.1:
-                gain = float(np.dot(rr, dh) / np.dot(dh, dh))  # roc = gain * dh/dt
+                # the altitude's differences are the noisier side (0.5 m of noise is 0.7 m/s over
+                # 1 s): regressed on the rate of climb, their noise does not bias the gain
+                rd = float(np.dot(rr, dh))
+                gain = float(np.dot(rr, rr)) / rd if rd != 0.0 else float("inf")  # roc = gain * dh/dt
                 res.checks["roc"] += f": gain {gain:.3f}"
                 if abs(gain - 1.0) > ROC_TOL:
                     hint = ""
@@ -131,3 +148,68 @@ def check_air_data(frames, protocol) -> Plausibility:
                     res.problems.append(f"SensorAirData2.Roc is {gain:.3f} times the recorded altitude's rate of "
                                         f"change{hint}")
     return res
+
+
+def _check_load_factor(frames, protocol, res: Plausibility) -> None:
+    """The normal load factor averages about 1 g in flight (``nz = -f_z/g``, 1 when level)."""
+    _t, nz = _series(frames, protocol, "SensorLoadFactor", "Nz")
+    if nz.size < 10:
+        return
+    med = float(np.median(nz))
+    lo, hi = NZ_BAND_G
+    res.checks["nz"] = f"Nz median {med:.3f} g, expected {lo:g}..{hi:g} g"
+    if lo <= med <= hi:
+        return
+    hint = ""
+    if lo <= med / 9.80665 <= hi:
+        hint = "; it fits with Nz in m/s^2 (x 0.10197)"
+    elif lo <= -med <= hi:
+        hint = ("; it fits with the opposite sign (a z-down accelerometer reads -1 g level: scale -1; "
+                "the DBC's Nz is -f_z/g)")
+    res.problems.append(f"SensorLoadFactor.Nz has a median of {med:.3f} g, a flight's is about 1 g{hint}")
+
+
+def _check_rates(frames, protocol, res: Plausibility) -> None:
+    """Pitch and roll rates against the recorded attitude's derivative (Euler kinematics), as a
+    least-squares gain over windows of ``RATE_WINDOW_S``: the attitude's change over each window
+    against the kinematic rate integrated over it, so sensor noise averages out of both."""
+    t_a, phi = _series(frames, protocol, "SensorAttitude", "Phi")
+    _t, theta = _series(frames, protocol, "SensorAttitude", "Theta")
+    t_w, p = _series(frames, protocol, "SensorRates", "P")
+    _t, q = _series(frames, protocol, "SensorRates", "Q")
+    _t, r = _series(frames, protocol, "SensorRates", "R")
+    if t_a.size < 20 or t_w.size < 20:
+        return
+    lo, hi = max(t_a[0], t_w[0]), min(t_a[-1], t_w[-1])
+    edges = np.arange(lo, hi, RATE_WINDOW_S)
+    inside = (t_w >= lo) & (t_w <= hi)
+    if edges.size < 10 or inside.sum() < 20:
+        return
+    tw = t_w[inside]
+    ph, th = _at(t_a, phi, tw), _at(t_a, theta, tw)
+    pp, qq, rr = p[inside], q[inside], r[inside]
+    for axis, att, kin, rate, angle in (
+            ("pitch", theta, qq * np.cos(ph) - rr * np.sin(ph), "SensorRates.Q", "SensorAttitude.Theta"),
+            ("roll", phi, pp + np.tan(th) * (qq * np.sin(ph) + rr * np.cos(ph)), "SensorRates.P",
+             "SensorAttitude.Phi")):
+        d = np.diff(_at(t_a, att, edges)) / RATE_WINDOW_S
+        integral = np.concatenate(([0.0], np.cumsum(0.5 * (kin[1:] + kin[:-1]) * np.diff(tw))))
+        k = np.diff(_at(tw, integral, edges)) / RATE_WINDOW_S
+        # the window means of the rates carry far less noise than the attitude's differences: the
+        # gain is the attitude's derivative regressed on them (noise there does not bias it), and
+        # whether the aircraft turns is the rates' word
+        if float(np.sqrt(np.mean(k ** 2))) < RATE_MIN_RMS_RAD_S:
+            res.checks[f"{axis}_rate"] = f"{rate} against d({angle})/dt: the aircraft does not turn enough"
+            continue
+        kd = float(np.dot(k, d))
+        gain = float(np.dot(k, k)) / kd if kd != 0.0 else float("inf")  # kinematic rate = gain * d/dt
+        res.checks[f"{axis}_rate"] = f"{rate} against d({angle})/dt over {d.size} windows: gain {gain:.3f}"
+        if abs(gain - 1.0) <= RATE_TOL:
+            continue
+        hint = ""
+        for label, g in ((f"{rate} in deg/s (x 0.01745)", 1.0 / DEG), (f"{angle} in degrees (x 0.01745)", DEG),
+                         (f"{rate} of the opposite sign (scale -1)", -1.0)):
+            if abs(gain / g - 1.0) <= RATE_TOL:
+                hint = f"; it fits with {label}"
+                break
+        res.problems.append(f"{rate} is {gain:.3f} times the recorded {axis} attitude's rate of change{hint}")
