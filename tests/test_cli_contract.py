@@ -134,3 +134,18 @@ def test_debug_before_or_after_the_command(argv, capsys):
 def test_without_debug_an_error_is_one_line(capsys):
     assert cli.main(["log", "info", "/nonexistent/run.mcap"]) == 1
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_each_command_is_run_with_its_own_module_only():
+    """``main`` loads only the module of the command it runs (COMMAND_MODULES): the table must name
+    every command each module registers, and nothing else."""
+    import importlib
+
+    registered = {}
+    for name in cli.SUBCOMMAND_MODULES:
+        p = argparse.ArgumentParser()
+        importlib.import_module(name).register_cli(p.add_subparsers())
+        registered.update({command: name for command in _subparsers(p)})
+    assert cli.COMMAND_MODULES == registered
+    assert cli._command_module(["--json", "log", "info", "x.mcap"]) == "vsis_hil.mcaplog.cli"
+    assert cli._command_module(["--help"]) is None and cli._command_module(["nonsense"]) is None

@@ -33,6 +33,18 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.reproduce",
 )
 
+#: the top-level commands each module of :data:`SUBCOMMAND_MODULES` registers, so that ``main``
+#: imports only the module of the command it runs (the whole tree imports the control law, numba
+#: and scipy: most of a second before ``vsis-hil log info`` could start);
+#: ``tests/test_cli_contract.py`` checks it against what the modules register
+COMMAND_MODULES: dict[str, str] = {
+    "busload": "vsis_hil.protocol.cli", "dbc": "vsis_hil.protocol.cli", "plant": "sim_plant.cli",
+    "servo": "servo_emulator.cli", "log": "vsis_hil.mcaplog.cli", "replay": "vsis_hil.replay.cli",
+    "control": "vsis_hil.control.cli", "vcan": "vsis_hil.vcan_cli", "verify-interlocks": "vsis_hil.verify.cli",
+    "hq": "vsis_hil.hq.cli", "bench": "vsis_hil.bench.cli", "config": "vsis_hil.bench.cli",
+    "node": "vsis_hil.bench.cli", "console": "vsis_hil.console.cli", "reproduce": "vsis_hil.reproduce",
+}
+
 EPILOG = """examples:
   vsis-hil bench                          run the default scenario, outputs in ./vsis-run
   vsis-hil busload                        bus-load table of the default deployment
@@ -131,7 +143,8 @@ def _finish_subcommands(parser: argparse.ArgumentParser) -> None:
                 action.default = argparse.SUPPRESS
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(modules: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The command line; ``modules``: only these of :data:`SUBCOMMAND_MODULES` (default all)."""
     parser = argparse.ArgumentParser(
         prog="vsis-hil",
         description="Hardware-in-the-loop bench for an INDI variable-stability in-flight simulator.",
@@ -143,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true",
                         help="print the result as one JSON document (commands that have a result)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in SUBCOMMAND_MODULES:
+    for name in SUBCOMMAND_MODULES if modules is None else modules:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as err:
@@ -175,8 +188,21 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _command_module(argv: Sequence[str]) -> str | None:
+    """The module registering the command ``argv`` names (its first word after the global flags),
+    or None: then every module is loaded (``--help``, no command, an unknown one)."""
+    for tok in argv:
+        if tok in ("--debug", "--json"):
+            continue
+        module = COMMAND_MODULES.get(tok)
+        return module if module in SUBCOMMAND_MODULES else None
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    module = _command_module(argv)
+    parser = build_parser(None if module is None else (module,))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -110,15 +110,54 @@ def _no_record_walk(monkeypatch):
     monkeypatch.setattr(info_mod.McapLog, "records", walk)
 
 
+def _no_message_read(monkeypatch):
+    """Make reading any message record fail, also through the mcap package's reader."""
+    from mcap.reader import SeekingReader
+
+    _no_record_walk(monkeypatch)
+
+    def read(self, *a, **k):
+        raise AssertionError("log info read message records of a complete file")
+    monkeypatch.setattr(SeekingReader, "iter_messages", read)
+
+
 def test_a_complete_log_is_answered_from_its_summary(log_path, monkeypatch):
     """The summary (counts, rates, first/last times per topic, E2E faults, metadata) comes from the
-    summary section and the indexes, and equals what reading every record gives."""
+    summary section, the indexes and the logger's own counts at close, without reading one message
+    record, and equals what reading every record gives."""
     from vsis_hil.mcaplog.info import summarize
 
     full = summarize(log_path, full=True)
-    _no_record_walk(monkeypatch)
+    assert full["logger_stats"]["e2e_faults"] == full["e2e_faults"]["faults"]
+    _no_message_read(monkeypatch)
     assert summarize(log_path) == full
     assert full["e2e_faults"]["total"] == 5
+
+
+def test_a_log_without_the_loggers_fault_counts_reads_its_events(tmp_path, monkeypatch):
+    """A complete file whose ``logger_stats`` has no E2E counts (another writer, an older logger)
+    has its event records read for them."""
+    from mcap.writer import Writer
+
+    from vsis_hil.mcaplog.info import summarize
+    from vsis_hil.mcaplog.schemas import EVENT_SCHEMA, canonical_schema
+
+    path = tmp_path / "plain.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("vsis_hil.Event", "jsonschema", canonical_schema(EVENT_SCHEMA))
+        cid = w.register_channel("/events/servo", "json", sid)
+        for i, outcome in enumerate(("LOST", "LOST", "REPEATED")):
+            w.add_message(cid, T0 + i, json.dumps({"name": E2E_FAULT_EVENT, "message": "SurfaceCmd",
+                                                   "outcome": outcome}).encode(), T0 + i)
+        w.add_metadata("logger_stats", {"status": "ok"})
+        w.finish()
+    full = summarize(path, full=True)
+    _no_record_walk(monkeypatch)
+    fast = summarize(path)
+    assert fast == full
+    assert [(f["outcome"], f["count"]) for f in fast["e2e_faults"]["faults"]] == [("LOST", 2), ("REPEATED", 1)]
 
 
 def test_a_bench_log_is_answered_from_its_summary(tmp_path, monkeypatch):
@@ -131,5 +170,5 @@ def test_a_bench_log_is_answered_from_its_summary(tmp_path, monkeypatch):
                                            "logging": {"chunk_seconds": 0.25}}), tmp_path / "run", figures=False)
     full = summarize(res.mcap_path, full=True)
     assert full["messages"] > 10_000 and len(full["topics"]) > 20
-    _no_record_walk(monkeypatch)
+    _no_message_read(monkeypatch)
     assert summarize(res.mcap_path) == full

@@ -6,6 +6,10 @@ E2E faults are counted by convention (``docs/logging.md``):
   ``event(node, "e2e_fault", message=<message name>, outcome=<E2E outcome>)``;
 * decoded records carrying a field ``e2e_status`` whose value is not OK. The status is numeric
   in decoded records, ``0`` meaning OK (the text ``"OK"`` is accepted too).
+
+The logger counts the same faults as it writes them (:func:`~vsis_hil.mcaplog.schemas.e2e_fault_key`)
+and puts them into the ``logger_stats`` metadata record at close, so a complete file is answered
+without reading a single message record.
 """
 
 from __future__ import annotations
@@ -19,10 +23,9 @@ from typing import Any
 from mcap.records import Channel, Message, Metadata, Schema
 
 from vsis_hil.mcaplog.reader import McapLog, TopicSummary, _schema_dict
+from vsis_hil.mcaplog.schemas import E2E_STATUS_FIELD, e2e_fault_key, e2e_fault_list
 
 __all__ = ["summarize", "format_summary", "iso_utc"]
-
-E2E_STATUS_FIELD = "e2e_status"
 
 
 def iso_utc(t_ns: int | None) -> str | None:
@@ -33,12 +36,6 @@ def iso_utc(t_ns: int | None) -> str | None:
     return t.isoformat(timespec="microseconds").replace("+00:00", "Z")
 
 
-def _status_ok(value: Any) -> bool:
-    if isinstance(value, str):
-        return value.upper() == "OK"
-    return value == 0
-
-
 def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = False) -> dict[str, Any]:
     """A JSON-able summary of the log (see ``vsis-hil log info --json``). A file damaged inside is
     refused (:class:`~vsis_hil.errors.InputFileError` naming the byte) unless ``salvage``, which
@@ -46,9 +43,10 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
 
     A complete file is answered from its summary section (statistics, channels, chunk and
     metadata indexes): the counts and times per topic come from the statistics and the chunks'
-    message indexes, and only the chunks holding events are opened, for the E2E faults. ``full``
-    (and every truncated or salvaged file) reads every record instead, checking every chunk's CRC;
-    both give the same summary."""
+    message indexes, the E2E faults from the ``logger_stats`` record written at close (a file
+    without them in ``logger_stats``, written by an older logger, has the chunks holding events
+    opened instead). ``full`` (and every truncated or salvaged file) reads every record instead,
+    checking every chunk's CRC; both give the same summary."""
     log = McapLog(path, salvage=salvage)
     if log.complete and not full:
         fast = _from_summary(log)
@@ -61,8 +59,7 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
     # channels whose records need decoding for the E2E count: events, and decoded messages
     # whose schema has an e2e_status field
     watch: dict[int, str] = {}
-    event_faults: Counter = Counter()
-    status_faults: Counter = Counter()
+    faults: Counter = Counter()
     start = end = None
     total = 0
     for record in log.records():
@@ -81,7 +78,7 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
             kind = watch.get(record.channel_id)
             if kind is None:
                 continue
-            _count_fault(kind, summary.topic, record.data, event_faults, status_faults)
+            _count_fault(kind, summary.topic, record.data, faults)
         elif isinstance(record, Channel):
             schema = schemas.get(record.schema_id)
             schema_doc = _schema_dict(schema)
@@ -92,23 +89,17 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
             if record.topic.startswith("/events/"):
                 watch[record.id] = "event"
             elif E2E_STATUS_FIELD in (schema_doc.get("properties") or {}):
-                watch[record.id] = "status"
+                watch[record.id] = E2E_STATUS_FIELD
         elif isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
 
-    return _result(log, topics, total, start, end, event_faults, status_faults, metadata)
+    return _result(log, topics, total, start, end, e2e_fault_list(faults), metadata)
 
 
-def _result(log, topics, total, start, end, event_faults, status_faults, metadata) -> dict[str, Any]:
+def _result(log, topics, total, start, end, faults, metadata) -> dict[str, Any]:
     duration_s = (end - start) * 1e-9 if start is not None else 0.0
-    faults = [{"topic": topic, "kind": "event", "name": name, "message": message,
-               "outcome": outcome, "count": n}
-              for (topic, name, message, outcome), n in sorted(event_faults.items())]
-    faults += [{"topic": topic, "kind": E2E_STATUS_FIELD, "name": E2E_STATUS_FIELD,
-                "message": topic.rsplit("/", 1)[-1], "outcome": status, "count": n}
-               for (topic, status), n in sorted(status_faults.items())]
     return {
         "file": log.path,
         "truncated": log.truncated,
@@ -161,7 +152,7 @@ def _from_summary(log: McapLog) -> dict[str, Any] | None:
             if ch.topic.startswith("/events/"):
                 watch[cid] = "event"
             elif E2E_STATUS_FIELD in (schema_doc.get("properties") or {}):
-                watch[cid] = "status"
+                watch[cid] = E2E_STATUS_FIELD
         # first and last log time per channel: the message index of the earliest (latest) chunks
         # holding it, until a chunk cannot hold an earlier (later) one
         index = struct.Struct("<BQHI")
@@ -204,25 +195,25 @@ def _from_summary(log: McapLog) -> dict[str, Any] | None:
         total = stats.message_count
         start = stats.message_start_time if total else None
         end = stats.message_end_time if total else None
-        event_faults: Counter = Counter()
-        status_faults: Counter = Counter()
-        wanted = [summary.channels[cid].topic for cid in watch if counts.get(cid)]
-        if wanted:
-            for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
-                _count_fault(watch[channel.id], channel.topic, message.data, event_faults, status_faults)
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    return _result(log, topics, total, start, end, event_faults, status_faults, metadata)
+        written = _logger_stats(metadata.get("logger_stats"))
+        if written is not None and isinstance(written.get("e2e_faults"), list):
+            faults = written["e2e_faults"]
+        else:
+            counted: Counter = Counter()
+            wanted = [summary.channels[cid].topic for cid in watch if counts.get(cid)]
+            if wanted:
+                for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
+                    _count_fault(watch[channel.id], channel.topic, message.data, counted)
+            faults = e2e_fault_list(counted)
+    return _result(log, topics, total, start, end, faults, metadata)
 
 
-def _count_fault(kind: str, topic: str, payload: bytes, event_faults: Counter, status_faults: Counter) -> None:
-    """An E2E fault in a watched record (``kind`` "event" or "status", see the module docstring)."""
-    data = _json(payload)
-    if kind == "event":
-        name = str(data.get("name", ""))
-        if name.startswith("e2e"):
-            event_faults[(topic, name, str(data.get("message", "")), str(data.get("outcome", "")))] += 1
-    elif E2E_STATUS_FIELD in data and not _status_ok(data[E2E_STATUS_FIELD]):
-        status_faults[(topic, str(data[E2E_STATUS_FIELD]))] += 1
+def _count_fault(kind: str, topic: str, payload: bytes, faults: Counter) -> None:
+    """An E2E fault in a watched record (``kind`` "event" or "e2e_status", see the module docstring)."""
+    key = e2e_fault_key(kind, topic, _json(payload))
+    if key is not None:
+        faults[key] += 1
 
 
 def _json(payload: bytes) -> dict[str, Any]:
@@ -233,13 +224,20 @@ def _json(payload: bytes) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
+def _json_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
+
+
 def _logger_stats(record: dict[str, str] | None) -> dict[str, Any] | None:
     """The ``logger_stats`` record written at close (absent from a truncated file)."""
     if record is None:
         return None
     out: dict[str, Any] = {}
     for key, value in record.items():
-        parsed = _json(value.encode()) if value.startswith("{") else None
+        parsed = _json_value(value) if value[:1] in ("{", "[") else None
         if parsed is None:
             try:
                 parsed = int(value)
@@ -276,6 +274,10 @@ def format_summary(info: dict[str, Any]) -> str:
             lines.append(f"undecodable frames: {sum(undecodable.values())}"
                          + (f" ({', '.join(f'{k}: {v}' for k, v in undecodable.items())})"
                             if undecodable else ""))
+        dropped = stats.get("dropped_frames")
+        if isinstance(dropped, dict):
+            lines.append(f"dropped frames: {sum(dropped.values())}"
+                         + (f" ({', '.join(f'{k}: {v}' for k, v in dropped.items())})" if dropped else ""))
         lines.append(f"logger status: {stats.get('status', '-')}")
     lines.append("")
     def fixed(v, digits):  # one format per column: rates to 0.01 Hz, times to the millisecond

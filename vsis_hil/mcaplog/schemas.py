@@ -41,6 +41,9 @@ __all__ = [
     "decoded_schema",
     "canonical_schema",
     "schema_fields",
+    "E2E_STATUS_FIELD",
+    "e2e_fault_key",
+    "e2e_fault_list",
 ]
 
 RAW_FRAME_SCHEMA_NAME = "vsis_hil.CanFrame"
@@ -125,6 +128,38 @@ def log_json(node: str, name: str, fields: Mapping[str, Any], log_time_ns: int) 
     text = name + "".join(f" {k}={v}" for k, v in fields.items())
     return record_json({"timestamp": {"sec": log_time_ns // 1_000_000_000, "nsec": log_time_ns % 1_000_000_000},
                         "level": log_level(name, fields), "message": text, "name": node, "file": "", "line": 0})
+
+
+#: field of a decoded record that carries its E2E check's outcome (0 or "OK": no fault)
+E2E_STATUS_FIELD = "e2e_status"
+
+
+def e2e_fault_key(kind: str, topic: str, data: Mapping[str, Any]) -> tuple[str, str, str, str, str] | None:
+    """``(topic, kind, name, message, outcome)`` of the E2E fault a record reports, or None.
+
+    ``kind`` is ``"event"`` for an ``/events/<node>`` record (a fault is an event whose name
+    starts with ``e2e``, with fields ``message`` and ``outcome``) or ``"e2e_status"`` for a record
+    of a topic whose schema has :data:`E2E_STATUS_FIELD` (a fault is a status other than 0 or
+    ``"OK"``). ``data`` is the record as JSON gives it back. The logger counts with this at write
+    time and ``vsis-hil log info`` when it reads records, so both count alike."""
+    if kind == "event":
+        name = str(data.get("name", ""))
+        if name.startswith("e2e"):
+            return (topic, "event", name, str(data.get("message", "")), str(data.get("outcome", "")))
+        return None
+    if E2E_STATUS_FIELD not in data:
+        return None
+    status = data[E2E_STATUS_FIELD]
+    if (status.upper() == "OK") if isinstance(status, str) else status == 0:
+        return None
+    return (topic, E2E_STATUS_FIELD, E2E_STATUS_FIELD, topic.rsplit("/", 1)[-1], str(status))
+
+
+def e2e_fault_list(faults: Mapping[tuple, int]) -> list[dict[str, Any]]:
+    """E2E fault counts by :func:`e2e_fault_key` as ``vsis-hil log info`` lists them and the
+    logger's ``logger_stats`` holds them: events first, each kind sorted."""
+    return [{"topic": k[0], "kind": k[1], "name": k[2], "message": k[3], "outcome": k[4], "count": faults[k]}
+            for k in sorted(faults, key=lambda k: (k[1] != "event", k))]
 
 
 _TRUE_FALSE = ("false", "true")

@@ -29,6 +29,7 @@ import platform
 import struct
 import threading
 import time
+from collections import Counter
 from importlib import metadata as importlib_metadata
 from typing import Any, Callable, Mapping, Optional, Tuple
 
@@ -89,14 +90,17 @@ class LoggerClosedError(VsisError, RuntimeError):
 class _Topic:
     """One registered channel: its id, sequence counter and schema field sets."""
 
-    __slots__ = ("id", "seq", "schema_bytes", "allowed", "required", "name")
+    __slots__ = ("id", "seq", "schema_bytes", "allowed", "required", "name", "topic", "e2e")
 
-    def __init__(self, channel_id: int, schema: Mapping[str, Any], schema_bytes: bytes) -> None:
+    def __init__(self, channel_id: int, topic: str, schema: Mapping[str, Any], schema_bytes: bytes) -> None:
         self.id = channel_id
+        self.topic = topic
         self.seq = 0
         self.schema_bytes = schema_bytes
         self.allowed, self.required = S.schema_fields(schema)
         self.name = str(schema.get("title", ""))
+        #: the topic's records carry an E2E status (counted into ``logger_stats`` at close)
+        self.e2e = S.E2E_STATUS_FIELD in (schema.get("properties") or {})
 
 
 def _plain_config(value: Any) -> Any:
@@ -226,6 +230,8 @@ class McapLogger(can.Listener):
         self._reported_undecodable: set[tuple[str, int]] = set()
         self._messages = 0
         self._chunks = 0
+        #: E2E faults logged so far, by :func:`~vsis_hil.mcaplog.schemas.e2e_fault_key`
+        self._e2e: Counter = Counter()
         self._open_since: float | None = None
         self._open_bytes = 0
         self._closed = False
@@ -329,6 +335,8 @@ class McapLogger(can.Listener):
                     raise self._conflict(f"/can/{bus}/{name}", topic, keys)
                 topic.seq += 1
                 self._writer.add_message(topic.id, t, payload, t, topic.seq)
+                if topic.e2e:
+                    self._count_status(topic, (payload,))
                 self._after_add(size + len(payload), 2)
             else:
                 if decoder is not None:
@@ -364,6 +372,8 @@ class McapLogger(can.Listener):
                 raise self._conflict(f"/can/{bus}/{name}", topic, keys)
             size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
             topic.seq += len(payloads)
+            if topic.e2e:
+                self._count_status(topic, payloads)
             self._after_add(size, len(payloads))
 
     def note_undecodable(self, bus: str, frame_id: int, count: int, reason: str,
@@ -424,6 +434,8 @@ class McapLogger(can.Listener):
                     or not keys >= entry.required:
                 raise self._conflict(topic, entry, keys)
             self._append(entry, payload, log_time_ns)
+            if entry.e2e:
+                self._count_status(entry, (payload,))
 
     def event(self, node: str, name: str, *, log_time_ns: int | None = None,
               **fields: Any) -> None:
@@ -446,6 +458,9 @@ class McapLogger(can.Listener):
                                           f"{entry.name!r}, not the event schema")
             t = self._clock() if log_time_ns is None else log_time_ns
             self._append(entry, payload, t)
+            if str(name).startswith("e2e"):
+                # counted from the record as written, as a reader of the file counts it
+                self._e2e[S.e2e_fault_key("event", topic, json.loads(payload))] += 1
             self._mirror_to_log(node, str(name), fields, t)
 
     def _mirror_to_log(self, node: str, name: str, fields: Mapping[str, Any], t: int) -> None:
@@ -503,6 +518,7 @@ class McapLogger(can.Listener):
                          "decoder_errors": self._decoder_errors,
                          "messages": self._messages,
                          "chunks": self._chunks + (self._open_since is not None),
+                         "e2e_faults": S.e2e_fault_list(self._e2e),
                          **dict(extra or {})}
                 self._writer.add_metadata(_STATS_NAME, self._metadata_strings(stats))
                 self._writer.finish()
@@ -514,6 +530,13 @@ class McapLogger(can.Listener):
         if self._thread_error is not None:
             raise VsisError(f"writing {self.path} failed in the flush thread") \
                 from self._thread_error
+
+    def _count_status(self, entry: _Topic, payloads) -> None:
+        """Count the E2E faults in records of a topic whose schema has an E2E status (lock held)."""
+        for payload in payloads:
+            key = S.e2e_fault_key(S.E2E_STATUS_FIELD, entry.topic, json.loads(payload))
+            if key is not None:
+                self._e2e[key] += 1
 
     def __enter__(self) -> "McapLogger":
         return self
@@ -560,7 +583,7 @@ class McapLogger(can.Listener):
             self._schema_ids[(name, schema_bytes)] = schema_id
         channel_id = self._writer.register_channel(topic, MessageEncoding.JSON, schema_id,
                                                    dict(channel_metadata))
-        entry = _Topic(channel_id, schema, schema_bytes)
+        entry = _Topic(channel_id, topic, schema, schema_bytes)
         self._topics[topic] = entry
         return entry
 
