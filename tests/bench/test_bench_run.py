@@ -30,7 +30,7 @@ def cfg_with(extra=None, **deployment):
 
 
 def surface_commands(path):
-    return [(m.log_time_ns, tuple(round(v, 5) for v in (m.data["de_cmd_rad"], m.data["da_cmd_rad"], m.data["dr_cmd_rad"])))
+    return [(m.log_time_ns, tuple(round(v, 5) for v in (m.data["ElevatorCmd"], m.data["AileronCmd"], m.data["RudderCmd"])))
             for m in iter_decoded(path, "/can/fbw/SurfaceCmd")]
 
 

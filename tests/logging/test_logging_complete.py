@@ -80,13 +80,13 @@ def test_lockstep_frames_carry_their_send_tick(tmp_path, placement):
     assert np.all(np.diff(cmd) == 1_000_000)  # one per 1 ms tick, none bunched
     if placement == "executive":
         return
-    clocks = [(m.log_time_ns, m.data["tick"]) for m in log.messages(topics=["/can/sim/Clock"])]
+    clocks = [(m.log_time_ns, m.data["Tick"]) for m in log.messages(topics=["/can/sim/Clock"])]
     for t, tick in clocks[:-1]:
         assert t == t0 + tick * 1_000_000
     stop_t, stop_tick = clocks[-1]
     assert stop_tick == 0xFFFFFFFF and stop_t == t0 + (len(clocks) - 1) * 1_000_000
     # a node's reply to tick k is logged at tick k
-    acks = [(m.log_time_ns, m.data["tick"]) for m in log.messages(topics=["/can/fbw/ClockAck"])]
+    acks = [(m.log_time_ns, m.data["Tick"]) for m in log.messages(topics=["/can/fbw/ClockAck"])]
     assert all(t == t0 + k * 1_000_000 for t, k in acks)
 
 

@@ -100,7 +100,7 @@ def surface_commands(mcap_path) -> list[tuple[float, float, float]]:
     """Every logged ``SurfaceCmd`` frame of a run, decoded, in log order."""
     from vsis_hil.mcaplog.reader import iter_decoded
 
-    return [(m.data["de_cmd_rad"], m.data["da_cmd_rad"], m.data["dr_cmd_rad"])
+    return [(m.data["ElevatorCmd"], m.data["AileronCmd"], m.data["RudderCmd"])
             for m in iter_decoded(mcap_path, "/can/fbw/SurfaceCmd")]
 
 
@@ -108,7 +108,7 @@ def interlock_states(mcap_path) -> list[tuple[int, int, int]]:
     """Every logged ``InterlockStatus`` frame as (state, armed_pitch, armed_roll)."""
     from vsis_hil.mcaplog.reader import iter_decoded
 
-    return [(m.data["state"], m.data["armed_pitch"], m.data["armed_roll"])
+    return [(m.data["State"], m.data["ArmedPitch"], m.data["ArmedRoll"])
             for m in iter_decoded(mcap_path, "/can/fbw/InterlockStatus")]
 
 

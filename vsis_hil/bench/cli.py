@@ -318,7 +318,7 @@ def stop_on_signals(parent_pid: int | None) -> threading.Event:
 
 
 def cmd_node(args) -> CommandResult:
-    from vsis_hil.bench.run import NODE_BUSES, make_decoder
+    from vsis_hil.bench.run import NODE_BUSES
     from vsis_hil.bench.world import build_world, make_logics
     from vsis_hil.config import effective_config
     from vsis_hil.nodes.runner import BusRunner, RealtimeSettings
@@ -343,7 +343,9 @@ def cmd_node(args) -> CommandResult:
     try:
         if args.log and args.name == "logger":
             from vsis_hil.mcaplog import McapLogger
-            logger = McapLogger(args.log, config=None, chunk_seconds=cfg.logging.chunk_seconds)
+            from vsis_hil.mcaplog.decoded import log_schemas
+            logger = McapLogger(args.log, config=None, chunk_seconds=cfg.logging.chunk_seconds,
+                                schemas=log_schemas(world.protocol))
         elif args.log:
             # the node's diagnostics and events are recorded in its loop and written by a child
             # process, as the bench's own log: no file, lock or JSON on the node's tick
@@ -357,6 +359,8 @@ def cmd_node(args) -> CommandResult:
         if args.name == "logger":
             import can
 
+            from vsis_hil.mcaplog.decoded import log_decoder
+
             if logger is None:
                 from vsis_hil.errors import ConfigError
                 raise ConfigError("--log", "expected a file for the logger node, got none")
@@ -364,7 +368,7 @@ def cmd_node(args) -> CommandResult:
             for b in cfg.buses:
                 bus = open_bus(b, cfg.buses[b])
                 opened.append(bus)
-                notifiers.append(can.Notifier(bus, [logger.listener_for(b, decoder=make_decoder(world.protocol, b))]))
+                notifiers.append(can.Notifier(bus, [logger.listener_for(b, decoder=log_decoder(world.protocol, b))]))
             end = None if args.duration is None else time.monotonic() + args.duration
             while not stop.is_set() and (end is None or time.monotonic() < end):
                 time.sleep(0.1)

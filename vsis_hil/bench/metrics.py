@@ -147,7 +147,23 @@ class SeriesTee:
         return series, events, t0_ns
 
 
-#: servo diagnostics and the bus signals that carry them: (topic, signal) per diagnostics field
+def _logged_column(topic: str, records: Iterable[Mapping[str, Any]], py_name: str) -> np.ndarray:
+    """Signal ``py_name`` (the cores' name) of decoded records of ``topic``: logs hold it under its
+    DBC name (:mod:`vsis_hil.mcaplog.decoded`), logs written before that under ``py_name``; NaN
+    where absent or null."""
+    from vsis_hil.mcaplog.decoded import dbc_field
+
+    dbc = dbc_field(topic.rsplit("/", 1)[-1], py_name)
+    out = []
+    for d in records:
+        v = d.get(dbc)
+        if v is None:
+            v = d.get(py_name)
+        out.append(math.nan if v is None else float(v))
+    return np.array(out, dtype=float)
+
+
+#: servo diagnostics and the bus signals that carry them: (topic, Python signal name) per diagnostics field
 _SERVO_FROM_BUS = {
     "de_saturated": ("/can/fbw/ElevatorServoStatus", "saturated"),
     "da_saturated": ("/can/fbw/AileronServoStatus", "saturated"),
@@ -182,14 +198,14 @@ def _servo_rows_from_bus(paths: Iterable[str]) -> list[tuple[int, dict]]:
         if not recs:
             continue
         rt = np.array([t for t, _ in recs], dtype=np.int64)
-        rv = np.array([float(d.get(sig, math.nan)) for _, d in recs])
+        rv = _logged_column(topic, (d for _, d in recs), sig)
         # each sample holds until the next one (the bus's sample and hold)
         idx = np.searchsorted(rt, times, side="right") - 1
         cols[field_name] = np.where(idx >= 0, rv[np.clip(idx, 0, None)], math.nan)
     return [(int(t), {k: float(v[i]) for k, v in cols.items()}) for i, t in enumerate(times.tolist())]
 
 
-#: the bus topics the frame-rate measures read: (topic, signals)
+#: the bus topics the frame-rate measures read: (topic, signals by their Python names)
 FRAME_TOPICS = {
     "elevator": ("/can/fbw/ElevatorServoStatus", ("surface_rad", "saturated", "active")),
     "aileron": ("/can/fbw/AileronServoStatus", ("surface_rad", "saturated", "active")),
@@ -213,8 +229,9 @@ def frame_series(paths: Iterable[str], t0_ns: int) -> dict[str, dict[str, np.nda
     for key, recs in rows.items():
         recs.sort(key=lambda r: r[0])
         s = {"t_s": (np.array([t for t, _ in recs], dtype=np.int64) - t0_ns) / 1e9}
+        topic = FRAME_TOPICS[key][0]
         for sig in FRAME_TOPICS[key][1]:
-            s[sig] = np.array([float(d.get(sig, math.nan)) if d.get(sig) is not None else math.nan for _, d in recs])
+            s[sig] = _logged_column(topic, (d for _, d in recs), sig)
         out[key] = s
     return out
 

@@ -113,17 +113,6 @@ class BenchResult:
     figures: list[Path] = field(default_factory=list)
 
 
-def make_decoder(protocol, bus: str):
-    by_id = protocol.bus(bus).by_id
-
-    def decode(msg):
-        codec = by_id.get(msg.arbitration_id)
-        if codec is None or msg.is_error_frame or len(msg.data) != codec.dlc:
-            return None
-        return codec.name, codec.decode(msg.data)
-    return decode
-
-
 def log_record(log, topic: str, data: dict, log_time_ns: int) -> None:
     """Node diagnostics to their topic; events (``/events/<node>``) through the logger's event schema."""
     if topic.startswith("/events/"):

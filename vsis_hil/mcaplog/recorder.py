@@ -9,8 +9,9 @@ on that path takes a lock, writes a file or formats JSON.
 Full blocks (or blocks older than ``handoff_s`` of wall time, so a killed run loses little) are
 handed to :class:`LogWriterProcess`: a sender thread pickles them into the pipe of a child process
 (``python -m vsis_hil.mcaplog.recorder``) that owns the MCAP file. The child writes every frame
-raw (``/can/<bus>/raw``, in send order) and decoded (``/can/<bus>/<Message>``; the signals of all
-frames of one message id in a block are unpacked at once with numpy), plus the diagnostics and
+raw (``/can/<bus>/raw``, in send order) and decoded (``/can/<bus>/<Message>``, DBC-named as
+:mod:`vsis_hil.mcaplog.decoded` describes; the signals of all frames of one message id in a block are
+unpacked at once with numpy), plus the diagnostics and
 events, through :class:`~vsis_hil.mcaplog.writer.McapLogger`, so the file is the same ordinary
 bench log every reader knows. The writer runs on the other CPU core; it never holds the
 interpreter lock of the process that runs the nodes.
@@ -43,6 +44,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import can
 import numpy as np
+
+from vsis_hil.mcaplog.decoded import decode_tables
 
 __all__ = ["FrameRecorder", "LogWriterProcess", "BusTap", "RECORD", "FLAG_EXTENDED", "FLAG_FD", "FLAG_BRS",
            "FLAG_ERROR", "FLAG_REMOTE", "FLAG_RX", "decode_tables"]
@@ -204,24 +207,6 @@ class FrameRecorder:
     @property
     def dropped_by_bus(self) -> dict[str, int]:
         return {b: self.dropped[i] for i, b in enumerate(self.buses) if self.dropped[i]}
-
-
-def decode_tables(protocol, buses: Iterable[str]) -> dict:
-    """What the writer needs to decode each bus's frames: ``{bus: {id: (name, dlc, signals)}}``,
-    signals as ``(py_name, start, length, signed, scale, offset, as_int)`` in the codec's order."""
-    tables = {}
-    for b in buses:
-        out = {}
-        for fid, codec in protocol.bus(b).by_id.items():
-            sigs = []
-            for s in codec.signals:
-                if s.dbc_name in ("Crc", "Counter") and codec.data_id is not None:
-                    continue
-                sigs.append((s.py_name, s.start, s.length, s.signed, float(s.scale), float(s.offset),
-                             s.scale == 1 and s.offset == 0))
-            out[int(fid)] = (codec.name, codec.dlc, tuple(sigs))
-        tables[b] = out
-    return tables
 
 
 class LogWriterProcess:
@@ -537,7 +522,7 @@ class _BlockWriter:
                                           log_time_ns=log_ns[first_bad])
             if rows.size == 0:
                 continue
-            name, dlcn, sigs = entry
+            name, dlcn, sigs, schema = entry
             cols = _unpack(a["data"][rows], dlcn, sigs)
             tmpl = self.decoded_templates.get((b, fid))
             if tmpl is None:
@@ -546,7 +531,7 @@ class _BlockWriter:
             fmt, names = tmpl
             payloads = [(fmt % row).encode() for row in zip(*cols)] if sigs else [b"{}"] * rows.size
             first = dict(zip(names, (c[0] for c in cols)))
-            self.log.write_decoded(b, name, [log_ns[i] for i in rows.tolist()], payloads, first)
+            self.log.write_decoded(b, name, [log_ns[i] for i in rows.tolist()], payloads, first, schema=schema)
 
 
 def _unpack(data: np.ndarray, dlc: int, sigs) -> list[list]:
@@ -555,7 +540,7 @@ def _unpack(data: np.ndarray, dlc: int, sigs) -> list[list]:
     raw8[:, :min(dlc, 8)] = data[:, :min(dlc, 8)]
     word = raw8.view("<u8")[:, 0]
     cols = []
-    for py, start, length, signed, scale, offset, as_int in sigs:
+    for _name, start, length, signed, scale, offset, as_int in sigs:
         v = (word >> np.uint64(start)) & np.uint64((1 << length) - 1)
         v = v.astype(np.int64)
         if signed:

@@ -360,13 +360,14 @@ class McapLogger(can.Listener):
             self._after_add(size, n)
 
     def write_decoded(self, bus: str, name: str, times_ns: list, payloads: list,
-                      first: Mapping[str, Any]) -> None:
+                      first: Mapping[str, Any], schema: Mapping[str, Any] | None = None) -> None:
         """Log pre-formatted decoded records of message ``name`` of ``bus``; ``first`` is the
-        first record's signals (registers the topic's schema)."""
+        first record's signals, ``schema`` the topic's schema (default: the logger's ``schemas``,
+        else inferred from ``first``)."""
         with self._lock:
             if self._closed:
                 raise LoggerClosedError(f"frames on bus {bus!r} after the logger of {self.path} was closed")
-            topic = self._decoded.get((bus, name)) or self._decoded_topic(bus, name, first)
+            topic = self._decoded.get((bus, name)) or self._decoded_topic(bus, name, first, schema)
             keys = first.keys()
             if (topic.allowed is not None and not keys <= topic.allowed) or not keys >= topic.required:
                 raise self._conflict(f"/can/{bus}/{name}", topic, keys)
@@ -599,10 +600,12 @@ class McapLogger(can.Listener):
         self._raw[bus] = entry
         return entry
 
-    def _decoded_topic(self, bus: str, name: str, signals: Mapping[str, Any]) -> _Topic:
+    def _decoded_topic(self, bus: str, name: str, signals: Mapping[str, Any],
+                       schema: Mapping[str, Any] | None = None) -> _Topic:
         _check_name("message name", name)
         topic = f"/can/{bus}/{name}"
-        schema = self._schemas(name) if self._schemas is not None else None
+        if schema is None and self._schemas is not None:
+            schema = self._schemas(name)
         if schema is None:
             schema = S.infer_schema(name, signals)
         entry = self._topics.get(topic)

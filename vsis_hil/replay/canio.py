@@ -58,7 +58,17 @@ class McapWriter(MessageWriter):
         # command-line values arrive as text or numbers (python-can casts "--decode=0" to 0)
         self._decode = str(decode).lower() not in ("0", "false", "no", "off")
         self._decoders: dict[str, Any] = {}
-        self._logger = McapLogger(file)
+        self._schemas = None
+        self._logger = McapLogger(file, schemas=self._schema)
+
+    def _schema(self, name: str):
+        """The DBC schema of a decoded message (asked only once a frame of the DBC was decoded)."""
+        if self._schemas is None:
+            from vsis_hil.mcaplog.decoded import log_schemas
+            from vsis_hil.protocol import load_protocol
+
+            self._schemas = log_schemas(load_protocol())
+        return self._schemas(name)
 
     def _bus(self, msg: can.Message) -> str:
         if self._bus_name:

@@ -110,21 +110,13 @@ def write_frames(frames: Sequence[can.Message], path: str | os.PathLike, to: str
 
 def _write_mcap(frames: Sequence[can.Message], path: str, protocol: Protocol) -> None:
     from vsis_hil.mcaplog import McapLogger
-    from vsis_hil.mcaplog.schemas import decoded_schema
+    from vsis_hil.mcaplog.decoded import log_schemas
     from vsis_hil.replay.frames import protocol_decoder
 
     first = int(round(frames[0].timestamp * 1e9)) if frames else 0
     now = [max(first, 0)]
 
-    def schema(name: str):
-        for b in protocol.buses.values():
-            codec = b.messages.get(name)
-            if codec is not None:
-                units = {s.py_name: s.unit for s in codec.signals if s.py_name in codec.py_names}
-                return decoded_schema(name, sorted(codec.py_names), units=units)
-        return None
-
-    with McapLogger(path, clock=lambda: now[0], schemas=schema) as log:
+    with McapLogger(path, clock=lambda: now[0], schemas=log_schemas(protocol)) as log:
         listeners = {b: log.listener_for(b, decoder=protocol_decoder(protocol, b))
                      for b in protocol.buses}
         for m in frames:

@@ -136,15 +136,11 @@ def resolve_channels(frames: list, protocol: Protocol, channel_map: Mapping[str,
 
 def protocol_decoder(protocol: Protocol, bus: str):
     """A :class:`~vsis_hil.mcaplog.McapLogger` decoder for bus ``bus``: ``(message name,
-    {python signal name: value})`` from the DBC codec, ``None`` for an id not in the DBC."""
-    by_id = protocol.bus(bus).by_id
+    {DBC signal name: value})``, ``None`` for an id not in the DBC
+    (:func:`vsis_hil.mcaplog.decoded.log_decoder`: the names every bench log's decoded topics carry)."""
+    from vsis_hil.mcaplog.decoded import log_decoder
 
-    def decode(msg: can.Message):
-        codec = by_id.get(msg.arbitration_id)
-        if codec is None or msg.is_error_frame or msg.is_remote_frame or len(msg.data) < codec.dlc:
-            return None
-        return codec.name, codec.decode(msg.data)
-    return decode
+    return log_decoder(protocol, bus)
 
 
 @dataclass

@@ -352,11 +352,12 @@ def _replay(rec: Recording, mode: str, *, config=None, start_s=None, end_s=None,
         import can
 
         from vsis_hil.mcaplog import McapLogger
+        from vsis_hil.mcaplog.decoded import log_schemas
         from vsis_hil.replay.frames import protocol_decoder
 
         base_ns = int(round(rec.frames[0].timestamp * 1e9))
         now = [base_ns]
-        logger = McapLogger(out, clock=lambda: now[0], config=cfg,
+        logger = McapLogger(out, clock=lambda: now[0], config=cfg, schemas=log_schemas(protocol),
                             metadata={"replay": {"mode": mode, "source": rec.path}})
         decoders = {b: protocol_decoder(protocol, b) for b in protocol.buses}
 
