@@ -236,6 +236,13 @@ def frame_series(paths: Iterable[str], t0_ns: int) -> dict[str, dict[str, np.nda
     return out
 
 
+def combined_flag(saturated: np.ndarray, u_req: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """The paper's combined flag: the servo saturated while the pilot's requested input opposes
+    the aircraft's present motion (``u_req * rate < 0``; a missing value counts as 0)."""
+    flag = np.nan_to_num(np.asarray(saturated, dtype=float)) > 0.5
+    return flag & (np.nan_to_num(u_req) * np.nan_to_num(rate) < 0)
+
+
 def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
     """``v_src`` sampled and held at the times ``t`` (the latest sample at or before each; NaN before the first)."""
     if len(t_src) == 0:
@@ -271,7 +278,7 @@ def frame_servo_measures(frames: Mapping[str, Mapping[str, np.ndarray]], diag: M
         if req is not None:
             u = _hold(diag.get("t_s", np.array([])), diag.get(req, np.array([])), f["t_s"])
             w = _hold(rates["t_s"], rates[rate], f["t_s"]) if rates is not None else np.full(len(flag), np.nan)
-            combined = flag & (np.nan_to_num(u) * np.nan_to_num(w) < 0)
+            combined = combined_flag(flag, u, w)
             sat[axis].update({"combined_max_continuous_s": longest_run_s(combined, dt),
                               "combined_total_s": float(combined.sum() * dt)})
         active = np.nan_to_num(f["active"]) > 0.5
@@ -307,11 +314,11 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
         out[k] = _on_grid(pt, k, t)
     for k in ("de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "theta_ref_rad", "phi_ref_rad",
               "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "u_req_q_rad", "u_req_p_rad_s", "stick_pitch_deg",
-              "stick_roll_deg", "servo_active", "nu_q", "nu_h_q", "nu_p", "nu_h_p"):
+              "stick_roll_deg", "servo_active", "nu_q", "nu_h_q", "nu_p", "nu_h_p", "dr_cmd_rad"):
         out[k] = _on_grid(ct, k, t)
     for k in ("de_current_a", "da_current_a", "de_i_max_a", "da_i_max_a", "de_saturated", "da_saturated",
               "de_headroom_up_rad", "de_headroom_down_rad", "da_headroom_up_rad", "da_headroom_down_rad",
-              "interlock_state", "dr_saturated"):
+              "interlock_state", "dr_saturated", "dr_current_a", "dr_i_max_a"):
         out[k] = _on_grid(sv, k, t)
     return out
 
@@ -373,7 +380,7 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
     sat: dict[str, Any] = {}
     for axis, short, req, rate in (("elevator", "de", "u_req_q_rad", "q_rad_s"), ("aileron", "da", "u_req_p_rad_s", "p_rad_s")):
         flag = np.nan_to_num(a[f"{short}_saturated"]) > 0.5
-        combined = flag & (np.nan_to_num(a[req]) * np.nan_to_num(a[rate]) < 0)
+        combined = combined_flag(flag, a[req], a[rate])
         sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt),
                      "combined_max_continuous_s": longest_run_s(combined, dt),
                      "combined_total_s": float(combined.sum() * dt)}

@@ -304,7 +304,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
             title = (f"{cfg.scenario.model}  CAP {cfg.control.settings.cap}  ζq {cfg.control.settings.zeta_q}  "
                      f"{cfg.condition.alt_m:.0f} m  {world.trim.tas_m_s:.0f} m/s TAS  ({mode})")
             figs.append(run_figure(a, cfg.scenario.task, out / "run.png", title=title,
-                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad, roc_offset_m_s=roc0))
+                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad, roc_offset_m_s=roc0, events=events))
     summary["files"]["figures"] = [str(f) for f in figs]
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
     return BenchResult(out_dir=out, mcap_path=mcap_path, summary=summary, figures=figs)
