@@ -185,4 +185,4 @@ def test_fly_the_experiment_from_the_console(tmp_path):
     assert [(a["setting_id"], a["status"]) for a in answers] == [(1, "STAGED"), (255, "APPLIED")], answers
     assert answers[0]["value"] == pytest.approx(0.45)
     frames = [m.data for m in log.messages(topics=["/can/fbw/VssSetting"])]
-    assert [(f["setting_id"], round(f["value"], 6)) for f in frames] == [(1, 0.45), (255, 0.0)]
+    assert [(f["SettingId"], round(f["Value"], 6)) for f in frames] == [(1, 0.45), (255, 0.0)]

@@ -208,8 +208,8 @@ def test_candump_sees_the_bench_frames_and_cantools_decodes_them(tmp_path):
     ours = [m.data for m in iter_decoded(res.mcap_path, "/can/fbw/SurfaceCmd")]
     assert len(cmds) == 300 and len(ours) >= 290  # one per tick; the bench log may miss its last ticks
     for theirs, mine in zip(cmds, ours):
-        assert theirs["ElevatorCmd"] == pytest.approx(mine["de_cmd_rad"], abs=1e-9)
-        assert theirs["AileronCmd"] == pytest.approx(mine["da_cmd_rad"], abs=1e-9)
+        assert theirs["ElevatorCmd"] == pytest.approx(mine["ElevatorCmd"], abs=1e-9)
+        assert theirs["AileronCmd"] == pytest.approx(mine["AileronCmd"], abs=1e-9)
 
 
 # -- cansend arms the servo emulator ------------------------------------------------------------------
