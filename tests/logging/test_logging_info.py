@@ -170,5 +170,8 @@ def test_a_bench_log_is_answered_from_its_summary(tmp_path, monkeypatch):
                                            "logging": {"chunk_seconds": 0.25}}), tmp_path / "run", figures=False)
     full = summarize(res.mcap_path, full=True)
     assert full["messages"] > 10_000 and len(full["topics"]) > 20
+    # times in s are the nanosecond counts' decimals, not float noise (59.982, not 59.982000000000006)
+    for t in full["topics"]:
+        assert t["first_s"] == round(t["first_s"], 9) and t["last_s"] == round(t["last_s"], 9), t
     _no_message_read(monkeypatch)
     assert summarize(res.mcap_path) == full

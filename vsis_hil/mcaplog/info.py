@@ -99,7 +99,7 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
 
 
 def _result(log, topics, total, start, end, faults, metadata) -> dict[str, Any]:
-    duration_s = (end - start) * 1e-9 if start is not None else 0.0
+    duration_s = (end - start) / 1e9 if start is not None else 0.0
     return {
         "file": log.path,
         "truncated": log.truncated,
@@ -115,9 +115,9 @@ def _result(log, topics, total, start, end, faults, metadata) -> dict[str, Any]:
         "topics": [{"topic": s.topic, "schema": s.schema_name, "count": s.count,
                     "rate_hz": s.rate_hz,
                     "first_s": None if s.first_log_time_ns is None
-                    else (s.first_log_time_ns - start) * 1e-9,
+                    else (s.first_log_time_ns - start) / 1e9,
                     "last_s": None if s.last_log_time_ns is None
-                    else (s.last_log_time_ns - start) * 1e-9}
+                    else (s.last_log_time_ns - start) / 1e9}
                    for s in topics.values()],
         "e2e_faults": {"total": sum(f["count"] for f in faults), "faults": faults},
         "metadata": sorted(metadata),
