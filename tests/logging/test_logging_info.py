@@ -134,6 +134,20 @@ def test_a_complete_log_is_answered_from_its_summary(log_path, monkeypatch):
     assert full["e2e_faults"]["total"] == 5
 
 
+def test_an_e2e_event_logged_as_a_plain_record_is_counted_at_write_time(tmp_path, monkeypatch):
+    from vsis_hil.mcaplog.info import summarize
+
+    path = tmp_path / "plain_event.mcap"
+    with McapLogger(path) as lg:
+        lg.log("/events/servo_aileron", {"name": E2E_FAULT_EVENT, "message": "SurfaceCmd", "outcome": "LOST"})
+        lg.log("/events/servo_aileron", {"name": "e2e_recovered", "message": "SurfaceCmd", "outcome": "OK"})
+    full = summarize(path, full=True)
+    _no_message_read(monkeypatch)
+    assert summarize(path) == full
+    assert [(f["name"], f["outcome"], f["count"]) for f in full["e2e_faults"]["faults"]] == [
+        ("e2e_fault", "LOST", 1), ("e2e_recovered", "OK", 1)]  # every event named e2e* counts
+
+
 def test_a_log_without_the_loggers_fault_counts_reads_its_events(tmp_path, monkeypatch):
     """A complete file whose ``logger_stats`` has no E2E counts (another writer, an older logger)
     has its event records read for them."""

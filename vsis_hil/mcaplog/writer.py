@@ -437,6 +437,9 @@ class McapLogger(can.Listener):
             self._append(entry, payload, log_time_ns)
             if entry.e2e:
                 self._count_status(entry, (payload,))
+            if topic.startswith("/events/") and str(data.get("name", "")).startswith("e2e"):
+                # an event record logged as a plain record: a reader counts it all the same
+                self._e2e[S.e2e_fault_key("event", topic, json.loads(payload))] += 1
 
     def event(self, node: str, name: str, *, log_time_ns: int | None = None,
               **fields: Any) -> None:
