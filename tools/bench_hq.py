@@ -3,7 +3,7 @@
 
 Prints, for the default 10 x 10 CAP x zeta grid at crossovers 1 and 2 rad/s (200 runs of a 35 s
 ROC task, no cache): the wall time of the map against the 120 s goal, its aggregate real-time
-factor (simulated run-seconds per wall second; issue goal 2,000x on 2 cores), the share of the
+factor (simulated run-seconds per wall second; goal 2,000x on 2 cores), the share of the
 wall time spent in the batch's compiled loop (the rest is the set-up: configurations, trims,
 reference models and pilot designs per run), and as the baseline measured in the same run the
 single-aircraft node path (the offline bench, unquantised, one run of 3 s) in run-ticks per

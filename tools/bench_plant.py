@@ -9,7 +9,7 @@ baseline measured in the same run:
 - JSBSim's ``c172x`` at 1 kHz (``FGFDMExec.run``), when the optional ``jsbsim`` package is installed.
 
 Also printed: the cold compile time of the plant kernels (their numba cache files deleted first,
-measured in a subprocess; ``--no-compile`` skips it, as it throws the cache away). Goal (issue 13):
+measured in a subprocess; ``--no-compile`` skips it, as it throws the cache away). Goal:
 plant full step with sensors >= 300 000 steps/s on one aircraft.
 """
 
