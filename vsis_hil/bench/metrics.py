@@ -147,7 +147,23 @@ class SeriesTee:
         return series, events, t0_ns
 
 
-#: servo diagnostics and the bus signals that carry them: (topic, signal) per diagnostics field
+def _logged_column(topic: str, records: Iterable[Mapping[str, Any]], py_name: str) -> np.ndarray:
+    """Signal ``py_name`` (the cores' name) of decoded records of ``topic``: logs hold it under its
+    DBC name (:mod:`vsis_hil.mcaplog.decoded`), logs written before that under ``py_name``; NaN
+    where absent or null."""
+    from vsis_hil.mcaplog.decoded import dbc_field
+
+    dbc = dbc_field(topic.rsplit("/", 1)[-1], py_name)
+    out = []
+    for d in records:
+        v = d.get(dbc)
+        if v is None:
+            v = d.get(py_name)
+        out.append(math.nan if v is None else float(v))
+    return np.array(out, dtype=float)
+
+
+#: servo diagnostics and the bus signals that carry them: (topic, Python signal name) per diagnostics field
 _SERVO_FROM_BUS = {
     "de_saturated": ("/can/fbw/ElevatorServoStatus", "saturated"),
     "da_saturated": ("/can/fbw/AileronServoStatus", "saturated"),
@@ -182,14 +198,14 @@ def _servo_rows_from_bus(paths: Iterable[str]) -> list[tuple[int, dict]]:
         if not recs:
             continue
         rt = np.array([t for t, _ in recs], dtype=np.int64)
-        rv = np.array([float(d.get(sig, math.nan)) for _, d in recs])
+        rv = _logged_column(topic, (d for _, d in recs), sig)
         # each sample holds until the next one (the bus's sample and hold)
         idx = np.searchsorted(rt, times, side="right") - 1
         cols[field_name] = np.where(idx >= 0, rv[np.clip(idx, 0, None)], math.nan)
     return [(int(t), {k: float(v[i]) for k, v in cols.items()}) for i, t in enumerate(times.tolist())]
 
 
-#: the bus topics the frame-rate measures read: (topic, signals)
+#: the bus topics the frame-rate measures read: (topic, signals by their Python names)
 FRAME_TOPICS = {
     "elevator": ("/can/fbw/ElevatorServoStatus", ("surface_rad", "saturated", "active")),
     "aileron": ("/can/fbw/AileronServoStatus", ("surface_rad", "saturated", "active")),
@@ -213,10 +229,18 @@ def frame_series(paths: Iterable[str], t0_ns: int) -> dict[str, dict[str, np.nda
     for key, recs in rows.items():
         recs.sort(key=lambda r: r[0])
         s = {"t_s": (np.array([t for t, _ in recs], dtype=np.int64) - t0_ns) / 1e9}
+        topic = FRAME_TOPICS[key][0]
         for sig in FRAME_TOPICS[key][1]:
-            s[sig] = np.array([float(d.get(sig, math.nan)) if d.get(sig) is not None else math.nan for _, d in recs])
+            s[sig] = _logged_column(topic, (d for _, d in recs), sig)
         out[key] = s
     return out
+
+
+def combined_flag(saturated: np.ndarray, u_req: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """The paper's combined flag: the servo saturated while the pilot's requested input opposes
+    the aircraft's present motion (``u_req * rate < 0``; a missing value counts as 0)."""
+    flag = np.nan_to_num(np.asarray(saturated, dtype=float)) > 0.5
+    return flag & (np.nan_to_num(u_req) * np.nan_to_num(rate) < 0)
 
 
 def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -254,7 +278,7 @@ def frame_servo_measures(frames: Mapping[str, Mapping[str, np.ndarray]], diag: M
         if req is not None:
             u = _hold(diag.get("t_s", np.array([])), diag.get(req, np.array([])), f["t_s"])
             w = _hold(rates["t_s"], rates[rate], f["t_s"]) if rates is not None else np.full(len(flag), np.nan)
-            combined = flag & (np.nan_to_num(u) * np.nan_to_num(w) < 0)
+            combined = combined_flag(flag, u, w)
             sat[axis].update({"combined_max_continuous_s": longest_run_s(combined, dt),
                               "combined_total_s": float(combined.sum() * dt)})
         active = np.nan_to_num(f["active"]) > 0.5
@@ -290,11 +314,11 @@ def aligned(series: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, np.ndar
         out[k] = _on_grid(pt, k, t)
     for k in ("de_cmd_rad", "da_cmd_rad", "de_req_rad", "da_req_rad", "theta_ref_rad", "phi_ref_rad",
               "theta_dot_ref_rad_s", "phi_dot_ref_rad_s", "u_req_q_rad", "u_req_p_rad_s", "stick_pitch_deg",
-              "stick_roll_deg", "servo_active", "nu_q", "nu_h_q", "nu_p", "nu_h_p"):
+              "stick_roll_deg", "servo_active", "nu_q", "nu_h_q", "nu_p", "nu_h_p", "dr_cmd_rad"):
         out[k] = _on_grid(ct, k, t)
     for k in ("de_current_a", "da_current_a", "de_i_max_a", "da_i_max_a", "de_saturated", "da_saturated",
               "de_headroom_up_rad", "de_headroom_down_rad", "da_headroom_up_rad", "da_headroom_down_rad",
-              "interlock_state", "dr_saturated"):
+              "interlock_state", "dr_saturated", "dr_current_a", "dr_i_max_a"):
         out[k] = _on_grid(sv, k, t)
     return out
 
@@ -356,7 +380,7 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
     sat: dict[str, Any] = {}
     for axis, short, req, rate in (("elevator", "de", "u_req_q_rad", "q_rad_s"), ("aileron", "da", "u_req_p_rad_s", "p_rad_s")):
         flag = np.nan_to_num(a[f"{short}_saturated"]) > 0.5
-        combined = flag & (np.nan_to_num(a[req]) * np.nan_to_num(a[rate]) < 0)
+        combined = combined_flag(flag, a[req], a[rate])
         sat[axis] = {"max_continuous_s": longest_run_s(flag, dt), "total_s": float(flag.sum() * dt),
                      "combined_max_continuous_s": longest_run_s(combined, dt),
                      "combined_total_s": float(combined.sum() * dt)}

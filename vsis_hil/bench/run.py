@@ -113,17 +113,6 @@ class BenchResult:
     figures: list[Path] = field(default_factory=list)
 
 
-def make_decoder(protocol, bus: str):
-    by_id = protocol.bus(bus).by_id
-
-    def decode(msg):
-        codec = by_id.get(msg.arbitration_id)
-        if codec is None or msg.is_error_frame or len(msg.data) != codec.dlc:
-            return None
-        return codec.name, codec.decode(msg.data)
-    return decode
-
-
 def log_record(log, topic: str, data: dict, log_time_ns: int) -> None:
     """Node diagnostics to their topic; events (``/events/<node>``) through the logger's event schema."""
     if topic.startswith("/events/"):
@@ -319,7 +308,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
             title = (f"{cfg.scenario.model}  CAP {cfg.control.settings.cap}  ζq {cfg.control.settings.zeta_q}  "
                      f"{cfg.condition.alt_m:.0f} m  {world.trim.tas_m_s:.0f} m/s TAS  ({mode})")
             figs.append(run_figure(a, cfg.scenario.task, out / "run.png", title=title,
-                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad, roc_offset_m_s=roc0))
+                                   trim_de_rad=u.de_rad, trim_da_rad=u.da_rad, roc_offset_m_s=roc0, events=events))
     summary["files"]["figures"] = [str(f) for f in figs]
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
     return BenchResult(out_dir=out, mcap_path=mcap_path, summary=summary, figures=figs)

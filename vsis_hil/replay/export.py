@@ -110,21 +110,13 @@ def write_frames(frames: Sequence[can.Message], path: str | os.PathLike, to: str
 
 def _write_mcap(frames: Sequence[can.Message], path: str, protocol: Protocol) -> None:
     from vsis_hil.mcaplog import McapLogger
-    from vsis_hil.mcaplog.schemas import decoded_schema
+    from vsis_hil.mcaplog.decoded import log_schemas
     from vsis_hil.replay.frames import protocol_decoder
 
     first = int(round(frames[0].timestamp * 1e9)) if frames else 0
     now = [max(first, 0)]
 
-    def schema(name: str):
-        for b in protocol.buses.values():
-            codec = b.messages.get(name)
-            if codec is not None:
-                units = {s.py_name: s.unit for s in codec.signals if s.py_name in codec.py_names}
-                return decoded_schema(name, sorted(codec.py_names), units=units)
-        return None
-
-    with McapLogger(path, clock=lambda: now[0], schemas=schema) as log:
+    with McapLogger(path, clock=lambda: now[0], schemas=log_schemas(protocol)) as log:
         listeners = {b: log.listener_for(b, decoder=protocol_decoder(protocol, b))
                      for b in protocol.buses}
         for m in frames:
@@ -189,15 +181,17 @@ def _write_mat(tables: dict, path: str) -> None:
 
 
 def export_log(source: str | os.PathLike, to: str, out: str | os.PathLike | None = None,
-               bus: str | None = None, protocol: Protocol | None = None) -> dict:
+               bus: str | None = None, protocol: Protocol | None = None, *,
+               mapping: str | os.PathLike | None = None, clip: bool = False, resample: bool = True) -> dict:
     """Export the raw frames of a bench MCAP log (or of any recording :func:`load_recording`
-    reads) as ``to``; ``bus`` keeps one bus only."""
+    reads: a CSV or .mat file with its ``mapping``, ``clip`` and ``resample`` as there) as
+    ``to``; ``bus`` keeps one bus only."""
     from vsis_hil.replay.inputs import load_recording
 
     protocol = protocol or load_protocol()
     if to not in EXPORT_FORMATS:
         raise ConfigError("--to", f"expected one of {', '.join(EXPORT_FORMATS)}, got {to!r}")
-    rec = load_recording(source, protocol=protocol)
+    rec = load_recording(source, protocol=protocol, mapping=mapping, clip=clip, resample=resample)
     frames = rec.frames
     if bus is not None:
         if bus not in protocol.buses:
@@ -209,4 +203,8 @@ def export_log(source: str | os.PathLike, to: str, out: str | os.PathLike | None
     report = write_frames(frames, target, to, protocol)
     report["source"] = os.fspath(source)
     report["bus"] = bus
+    report["recording"] = {"clipped": dict(rec.clipped), "resampled": dict(rec.resampled)}
+    from vsis_hil.replay.frames import unknown_ids
+
+    report["unknown_ids"] = unknown_ids(frames, protocol)
     return report
