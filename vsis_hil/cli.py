@@ -38,7 +38,8 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
 #: and scipy: most of a second before ``vsis-hil log info`` could start);
 #: ``tests/test_cli_contract.py`` checks it against what the modules register
 COMMAND_MODULES: dict[str, str] = {
-    "busload": "vsis_hil.protocol.cli", "dbc": "vsis_hil.protocol.cli", "plant": "sim_plant.cli",
+    "busload": "vsis_hil.protocol.cli", "dbc": "vsis_hil.protocol.cli", "keygen": "vsis_hil.protocol.cli",
+    "plant": "sim_plant.cli",
     "servo": "servo_emulator.cli", "log": "vsis_hil.mcaplog.cli", "replay": "vsis_hil.replay.cli",
     "control": "vsis_hil.control.cli", "vcan": "vsis_hil.vcan_cli", "verify-interlocks": "vsis_hil.verify.cli",
     "hq": "vsis_hil.hq.cli", "bench": "vsis_hil.bench.cli", "config": "vsis_hil.bench.cli",

@@ -49,7 +49,7 @@ def test_an_authenticated_run_engages_and_logs_every_authenticator(tmp_path):
     panel = _topic(res.mcap_path, "/can/fbw/SafetyPilotPanel")
     auth = _topic(res.mcap_path, "/can/fbw/SafetyPilotPanelAuth")
     assert len(auth) == len(panel) == 150
-    fresh = [m.data["freshness"] for m in auth]
+    fresh = [m.data["Freshness"] for m in auth]
     assert all(b > a for a, b in zip(fresh, fresh[1:]))  # rising
     assert not _topic(res.mcap_path, "/can/fbw/SurfaceCmdAuth")  # not in the default list
     assert summary["log"]["status"] == "ok"
@@ -121,5 +121,5 @@ def test_authenticator_freshness_in_the_log_is_the_senders_clock(tmp_path):
     res = run_bench(_cfg(tmp_path), tmp_path / "run", figures=False)
     frames = _topic(res.mcap_path, "/can/fbw/ExperimenterTriggersAuth")
     now = time.time() * 1000 - FRESHNESS_EPOCH_MS
-    assert frames and all(now - 120_000 < m.data["freshness"] <= now + 1 for m in frames)
+    assert frames and all(now - 120_000 < m.data["Freshness"] <= now + 1 for m in frames)
     assert unpack_auth(bytes(8)) == (0, 0)
