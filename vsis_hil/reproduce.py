@@ -219,11 +219,6 @@ def capr_batch(cfgs: Sequence[BenchConfig]) -> list[dict]:
     return out
 
 
-def _ratio(m: dict, axis: str) -> float:
-    inc = m["increment"][axis]
-    return inc["max_requested_deg"] / inc["max_achieved_deg"] if inc["max_achieved_deg"] > 0 else math.nan
-
-
 def _mean(xs) -> float:
     xs = [x for x in xs if x is not None and math.isfinite(x)]
     return float(np.mean(xs)) if xs else math.nan
@@ -252,10 +247,17 @@ def compare(runs: list[dict]) -> list[Row]:
                     " < ".join(str(PAPER["combined_s"][c]) for c in CAPS), "ordered", order))
 
     def ratio_row(name, runs_, axis, paper, lo):
-        req = _mean(r["metrics"]["increment"][axis]["max_requested_deg"] for r in runs_)
-        ach = _mean(r["metrics"]["increment"][axis]["max_achieved_deg"] for r in runs_)
-        ratio = req / ach if ach > 0 else math.nan
-        rows.append(Row(name, f"{req:.2f} / {ach:.2f} deg = {ratio:.2f}x",
+        # per direction (vsis_hil.bench.metrics.request_ratio): the mean over the seeds of each
+        # direction's largest request and achievement, the direction the request exceeded most
+        incs = [r["metrics"]["increment"][axis] for r in runs_]
+        best = None
+        for d in ("up", "down"):
+            req = _mean(abs(i[f"requested_{d}_deg"]) for i in incs)
+            ach = _mean(abs(i[f"achieved_{d}_deg"]) for i in incs)
+            if ach > 0 and (best is None or req / ach > best[2]):
+                best = (req, ach, req / ach, d)
+        req, ach, ratio, d = best if best else (math.nan, math.nan, math.nan, "-")
+        rows.append(Row(name, f"{req:.2f} / {ach:.2f} deg {d} = {ratio:.2f}x",
                         f"{paper[0]} / {paper[1]} deg = {paper[0] / paper[1]:.2f}x", f">= {lo:g}x", ratio >= lo))
 
     ratio_row("elevator requested / achieved, trimmed, CAP 0.9", sel(group="pitch", model="FULL", cap=0.9),
@@ -372,6 +374,8 @@ def deflection_figure(records: dict, path: Path) -> Path:
 def write_report(res: ReproduceResult, out: Path, *, base: BenchConfig, seeds: Sequence[int],
                  limit_map: Any = None) -> Path:
     """``reproduce.md`` (the rows, the bands, the matrix) and ``reproduce.json`` in ``out``."""
+    from vsis_hil.bench.metrics import request_ratio
+
     out.mkdir(parents=True, exist_ok=True)
     records = res.files.pop("_records", None)
     figs = []
@@ -394,7 +398,8 @@ def write_report(res: ReproduceResult, out: Path, *, base: BenchConfig, seeds: S
         lines.append(f"| {r.name} | {r.ours} | {r.paper} | {r.band} | {'ok' if r.ok else 'OUT'} |")
     lines += ["", "## Bands", ""] + [f"- **{n}**: {b}" for n, b in ROWS]
     lines += ["", "## Runs", "", "| group | model | CAP | mistrim [m/s] | seed | performance | combined longest [s] | "
-              "elevator req / ach [deg] | stick at stop [%] |", "|---|---|---|---|---|---|---|---|---|"]
+              "elevator req / ach [deg] | elevator req / ach, per direction | stick at stop [%] |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res.runs:
         lab, m = r["label"], r["metrics"]
         sat = m.get("saturation", {}).get("elevator", {})
@@ -403,8 +408,8 @@ def write_report(res: ReproduceResult, out: Path, *, base: BenchConfig, seeds: S
         comb = sat.get("combined_max_continuous_s")
         lines.append(f"| {lab['group']} | {lab['model']} | {lab['cap']} | {lab['mistrim_ias_m_s']:g} | {lab['seed']} | "
                      f"{m['performance_ratio']:.3f} | " + ("-" if comb is None else f"{comb:.2f}") + " | "
-                     + (f"{inc['max_requested_deg']:.2f} / {inc['max_achieved_deg']:.2f}" if inc else "-")
-                     + f" | {100 * stop:.1f} |")
+                     + (f"{inc['max_requested_deg']:.2f} / {inc['max_achieved_deg']:.2f}" if inc else "-") + " | "
+                     + (f"{request_ratio(inc):.2f}x" if inc else "-") + f" | {100 * stop:.1f} |")
     if figs:
         lines += ["", "## Figures", ""] + [f"![{f.stem}]({f.name})" for f in figs]
     path = out / "reproduce.md"

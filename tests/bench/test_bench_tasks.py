@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from vsis_hil.bench.metrics import IDLE_REFERENCE_RAD_S, TIME_BASE, compute_metrics, series_from_mcap
+from vsis_hil.bench.metrics import IDLE_REFERENCE_RAD_S, TIME_BASE, compute_metrics, request_ratio, series_from_mcap
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
 from vsis_hil.errors import ConfigError
@@ -112,6 +112,25 @@ def test_mistrim_shifts_the_elevator_hold_and_its_saturation():
     assert fast.trim.he_nm < -10.0
     assert (res.metrics[1]["saturation"]["elevator"]["total_s"]
             >= res.metrics[0]["saturation"]["elevator"]["total_s"])
+
+
+def test_mistrim_takes_the_elevator_increment_against_the_hold_and_the_ratio_sees_it():
+    """The paper's mistrimmed run achieved less than the trimmed one (0.917 against about 1.0 deg,
+    section VI) in the direction the servo's held hinge moment opposes: flown 10 m/s fast, the tab's
+    hinge moment pushes the trailing edge up, so the servo has less band left to push it down. The
+    measure per direction shows it (down, here "up" = positive deflection: at most 70 % of the
+    trimmed run's), and the requested/achieved ratio per direction exceeds the ratio of the largest
+    request to the largest achievement either way, which sets one direction against the other."""
+    cfgs = [load_config(overrides=merge(SHORT, {"condition": {"mistrim_ias_m_s": v}})) for v in (0.0, 10.0)]
+    trimmed, fast = (m["increment"]["elevator"] for m in run_batch(cfgs).metrics)
+    assert trimmed["achieved_up_deg"] == pytest.approx(-trimmed["achieved_down_deg"], rel=0.15)
+    assert fast["achieved_up_deg"] < 0.7 * trimmed["achieved_up_deg"]
+    assert fast["achieved_up_deg"] < 0.7 * -fast["achieved_down_deg"]
+    for inc in (trimmed, fast):
+        assert inc["max_achieved_deg"] == pytest.approx(max(inc["achieved_up_deg"], -inc["achieved_down_deg"]))
+        assert inc["max_requested_deg"] == pytest.approx(max(inc["requested_up_deg"], -inc["requested_down_deg"]))
+    assert request_ratio(fast) > 1.3 * fast["max_requested_deg"] / fast["max_achieved_deg"]
+    assert request_ratio(fast) > 1.15 * request_ratio(trimmed)
 
 
 @pytest.mark.slow  # an offline bench beside the batch (about 5 s)

@@ -8,14 +8,17 @@ import math
 import pytest
 
 from vsis_hil import cli
+from vsis_hil.bench.metrics import request_ratio
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
 from vsis_hil.reproduce import CAPS, PAPER, capr_batch, compare, matrix, reproduce, write_report
 
 
 def _run(group, model, cap, *, perf=0.3, comb=1.0, req=2.2, ach=1.0, stop=0.0, pm=45.0, mis=0.0, axis="elevator"):
-    inc = {"elevator": {"max_requested_deg": req, "max_achieved_deg": ach},
-           "aileron": {"max_requested_deg": req, "max_achieved_deg": ach}}
+    # the same increments both ways (the per-direction ratio is the ratio of the largest ones)
+    each = {"max_requested_deg": req, "max_achieved_deg": ach, "requested_up_deg": req, "requested_down_deg": -req,
+            "achieved_up_deg": ach, "achieved_down_deg": -ach}
+    inc = {"elevator": dict(each), "aileron": dict(each)}
     m = {"performance_ratio": perf, "stick": {"pitch": {"at_stop_frac": stop}, "roll": {"at_stop_frac": 0.0}}}
     if model == "FULL":
         m.update(saturation={"elevator": {"combined_max_continuous_s": comb, "total_s": 2 * comb}}, increment=inc)
@@ -51,6 +54,24 @@ def test_a_row_out_of_its_band_fails_it(change, row):
     rows = {r.name: r for r in compare(_paper_like(change))}
     assert not rows[row].ok
     assert sum(not r.ok for r in rows.values()) <= 2          # the ordering row may follow a combined-flag row
+
+
+def test_requested_over_achieved_compares_each_direction():
+    """A servo holding a trim offset (the mistrim) has its band off-centre: the largest request one
+    way (2.0 deg, achieved 0.25 deg) and the largest achievement the other way (1.4 deg) must not be
+    set against each other (2.0 / 1.4 = 1.4x, out of the 10 m/s row's 5x band); the request exceeded
+    the surface by 8x."""
+    inc = {"max_requested_deg": 2.0, "max_achieved_deg": 1.4, "requested_up_deg": 2.0, "achieved_up_deg": 0.25,
+           "requested_down_deg": -1.5, "achieved_down_deg": -1.4}
+    assert request_ratio(inc) == pytest.approx(8.0)
+    assert math.isnan(request_ratio({**inc, "achieved_up_deg": 0.0, "achieved_down_deg": 0.0}))
+    runs = _paper_like()
+    for r in runs:
+        if r["label"]["group"] == "mistrim":
+            r["metrics"]["increment"]["elevator"] = dict(inc)
+    rows = {r.name: r for r in compare(runs)}
+    row = rows["elevator requested / achieved, mistrim 10 m/s"]
+    assert row.ok and row.ours == "2.00 / 0.25 deg up = 8.00x"
 
 
 def test_the_matrix_is_the_papers():
@@ -115,8 +136,10 @@ def test_full_matrix_rows_the_bench_reproduces(full_matrix):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the combined flag never fires (the pilot's request and the rate agree in sign "
-                                        "while the servo saturates), requested/achieved is 1.7x trimmed, 1.4-1.6x "
-                                        "mistrimmed and 1.04x in the roll task (paper 2.2x, 8.8x, 2.65x): docs/bench.md")
+                                        "while the servo saturates: the pilot model never reverses against it); "
+                                        "requested/achieved per direction is 1.8x trimmed, 1.7x and 2.2x mistrimmed and "
+                                        "1.04x in the roll task (paper 2.2x, 8.8x, 2.65x): the hedge keeps the request "
+                                        "near the achieved deflection; docs/bench.md")
 def test_full_matrix_passes(full_matrix):
     assert full_matrix.passed, [r.name for r in full_matrix.rows if not r.ok]
 

@@ -137,6 +137,11 @@ def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
             metrics["saturation"]["elevator"]["total_s"], abs=0.02)
         assert bm["increment"]["elevator"]["max_requested_deg"] == pytest.approx(
             metrics["increment"]["elevator"]["max_requested_deg"], rel=0.01)
+        # each way: the smaller peaks of these short runs (0.15-0.25 deg) fall between the 100 Hz
+        # samples by up to 0.004 deg (the frame-rate test below agrees to 1e-5 rad)
+        for key in ("requested_up_deg", "requested_down_deg", "achieved_up_deg", "achieved_down_deg"):
+            assert bm["increment"]["elevator"][key] == pytest.approx(
+                metrics["increment"]["elevator"][key], rel=0.01, abs=0.01), key
         # the same pilot (remnant included) and force stick: the stick frames' values agree
         for axis in ("pitch", "roll"):
             assert bm["stick"][axis]["max_abs_deg"] == pytest.approx(metrics["stick"][axis]["max_abs_deg"],
@@ -208,3 +213,6 @@ def test_frame_rate_measures_match_the_batch_tick_for_tick(tmp_path):
             bm["increment"][axis]["max_requested_deg"], abs=math.degrees(1e-5))
         assert m["increment"][axis]["max_achieved_deg"] == pytest.approx(
             bm["increment"][axis]["max_achieved_deg"], abs=math.degrees(1e-5))
+        # each way too (the requested/achieved ratio is taken per direction)
+        for key in ("requested_up_deg", "requested_down_deg", "achieved_up_deg", "achieved_down_deg"):
+            assert m["increment"][axis][key] == pytest.approx(bm["increment"][axis][key], abs=math.degrees(1e-5)), key

@@ -15,7 +15,9 @@ the servo measures of a log without frames, on the 100 Hz diagnostic grid the no
 - ``saturation``: per axis ``max_continuous_s`` and ``total_s`` of the servo saturation flag, and the
   same for the ``combined`` flag (saturated while the pilot's requested input opposes the present
   motion: ``u_req * rate < 0``);
-- ``increment``: per axis the largest achieved and requested surface increment from trim, deg;
+- ``increment``: per axis the largest achieved and requested surface increment from trim, deg, both
+  ways and each way (``achieved_up_deg``, ``achieved_down_deg``, ``requested_up_deg``,
+  ``requested_down_deg``; :func:`request_ratio` compares them direction by direction);
 - ``stick``: per axis ``at_stop_frac``, the fraction of task time with the stick at a stop, and
   ``max_abs_deg``, its largest deflection;
 - ``tracking``: per axis while engaged during the task: RMS of (Euler rate - reference rate), its
@@ -284,14 +286,34 @@ def frame_servo_measures(frames: Mapping[str, Mapping[str, np.ndarray]], diag: M
         active = np.nan_to_num(f["active"]) > 0.5
         trim = trim_rad[axis]
         ach = f["surface_rad"][active] - trim if active.any() else np.array([0.0])
-        d = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach)))),
-             "achieved_up_deg": float(np.degrees(np.nanmax(ach))), "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+        d = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach)))), **_directions("achieved", ach)}
         if cmd is not None and len(cmd["t_s"]):
             on = _hold(f["t_s"], active.astype(float), cmd["t_s"]) > 0.5
             rq = cmd[f"{short}_cmd_rad"][on] - trim if on.any() else np.array([0.0])
             d["max_requested_deg"] = float(np.degrees(np.nanmax(np.abs(rq))))
+            if req is not None:
+                d.update(_directions("requested", rq))
         inc[axis] = d
     return sat, inc
+
+
+def _directions(what: str, inc_rad: np.ndarray) -> dict[str, float]:
+    """The largest increment from trim each way, deg: ``<what>_up_deg`` >= 0 (positive deflection),
+    ``<what>_down_deg`` <= 0 (0 where the surface never went that way)."""
+    return {f"{what}_up_deg": float(np.degrees(max(0.0, np.nanmax(inc_rad)))),
+            f"{what}_down_deg": float(np.degrees(min(0.0, np.nanmin(inc_rad))))}
+
+
+def request_ratio(inc: Mapping[str, float]) -> float:
+    """How far the request exceeded what the surface achieved, the paper's "requested deflections
+    exceeded the achieved ones by factors of ..." (section VI): per direction, the largest
+    requested increment over the largest achieved one the same way, and the larger of the two
+    directions (NaN where the surface never moved either way). Per direction because a servo holding
+    a trim offset has its band off-centre: the largest request one way and the largest achievement
+    the other way measure two different limits."""
+    ratios = [abs(inc[f"requested_{d}_deg"]) / abs(inc[f"achieved_{d}_deg"])
+              for d in ("up", "down") if abs(inc[f"achieved_{d}_deg"]) > 0.0]
+    return max(ratios) if ratios else math.nan
 
 
 def _on_grid(s: Mapping[str, np.ndarray], key: str, t: np.ndarray) -> np.ndarray:
@@ -396,8 +418,7 @@ def compute_metrics(series: Mapping[str, Mapping[str, np.ndarray]], events: list
         req = a[f"{short}_req_rad"][engaged] - trim if engaged.any() else np.array([0.0])
         inc[axis] = {"max_achieved_deg": float(np.degrees(np.nanmax(np.abs(ach)))),
                      "max_requested_deg": float(np.degrees(np.nanmax(np.abs(req)))),
-                     "achieved_up_deg": float(np.degrees(np.nanmax(ach))),
-                     "achieved_down_deg": float(np.degrees(np.nanmin(ach)))}
+                     **_directions("achieved", ach), **_directions("requested", req)}
     if rudder and engaged.any():
         # the rudder's trim is where the run starts (the servo is declutched at the trim)
         dr = a["dr_rad"]

@@ -40,10 +40,12 @@ RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "p
 #: the measures accumulated per run (in ticks, or rad / deg as their names say)
 STAT_NAMES = ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca", "max_r", "tot_r",
               "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "inc_r", "req_e", "req_a", "stop_q", "stop_p",
-              "stick_max_q", "stick_max_p", "beta")
+              "stick_max_q", "stick_max_p", "beta", "inc_e_up", "inc_e_down", "req_e_up", "req_e_down", "inc_a_up",
+              "inc_a_down", "req_a_up", "req_a_down")
 (ST_MAX_E, ST_MAX_A, ST_MAX_CE, ST_MAX_CA, ST_TOT_E, ST_TOT_A, ST_TOT_CE, ST_TOT_CA, ST_MAX_R, ST_TOT_R, ST_INSIDE,
  ST_S1, ST_S2, ST_INC_E, ST_INC_A, ST_INC_R, ST_REQ_E, ST_REQ_A, ST_STOP_Q, ST_STOP_P, ST_SMAX_Q, ST_SMAX_P,
- ST_BETA) = range(len(STAT_NAMES))
+ ST_BETA, ST_INC_E_UP, ST_INC_E_DN, ST_REQ_E_UP, ST_REQ_E_DN, ST_INC_A_UP, ST_INC_A_DN, ST_REQ_A_UP,
+ ST_REQ_A_DN) = range(len(STAT_NAMES))
 
 #: what each run's nodes hold between ticks: the messages last received, the run lengths of the flags
 HOLD_NAMES = ("roc_seen", "phi_seen", "alt_seen", "he_prev", "ha_prev", "hr_prev", "stick_q_seen", "stick_p_seen",
@@ -243,11 +245,25 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
             st[ST_SMAX_Q] = max(st[ST_SMAX_Q], aq)
             st[ST_SMAX_P] = max(st[ST_SMAX_P], ap)
         if d[_D_ENGAGED] != 0.0:
-            st[ST_INC_E] = max(st[ST_INC_E], abs(h[H_SDE] - tde))
-            st[ST_INC_A] = max(st[ST_INC_A], abs(h[H_SDA] - tda))
-            st[ST_REQ_E] = max(st[ST_REQ_E], abs(d[_D_DE_REQ] - tde))
-            st[ST_REQ_A] = max(st[ST_REQ_A], abs(d[_D_DA_REQ] - tda))
+            # the largest increments from trim, and per direction (the servo's band is off-centre
+            # when it holds a trim offset: the request is compared with what was achieved the same way)
+            ie = h[H_SDE] - tde
+            ia = h[H_SDA] - tda
+            re_ = d[_D_DE_REQ] - tde
+            ra = d[_D_DA_REQ] - tda
+            st[ST_INC_E] = max(st[ST_INC_E], abs(ie))
+            st[ST_INC_A] = max(st[ST_INC_A], abs(ia))
+            st[ST_REQ_E] = max(st[ST_REQ_E], abs(re_))
+            st[ST_REQ_A] = max(st[ST_REQ_A], abs(ra))
             st[ST_INC_R] = max(st[ST_INC_R], abs(h[H_SDR] - tdr))
+            st[ST_INC_E_UP] = max(st[ST_INC_E_UP], ie)
+            st[ST_INC_E_DN] = min(st[ST_INC_E_DN], ie)
+            st[ST_REQ_E_UP] = max(st[ST_REQ_E_UP], re_)
+            st[ST_REQ_E_DN] = min(st[ST_REQ_E_DN], re_)
+            st[ST_INC_A_UP] = max(st[ST_INC_A_UP], ia)
+            st[ST_INC_A_DN] = min(st[ST_INC_A_DN], ia)
+            st[ST_REQ_A_UP] = max(st[ST_REQ_A_UP], ra)
+            st[ST_REQ_A_DN] = min(st[ST_REQ_A_DN], ra)
         st[ST_BETA] = max(st[ST_BETA], abs(po[_O_TRUTH + _BETA]))
         if rec_sig.shape[0] > 0 and k % rec_every == rec_every // 2:
             j = (k - rec_every // 2) // rec_every
