@@ -284,6 +284,9 @@ ROWS = (
     ("performance, FULL / CAPR", "FULL's mean below CAPR's (the paper: 0.242 vs 0.268)"),
     ("combined flag per CAP", "within a factor 2 of the paper's mean longest stretch (1.13 / 1.96 / 2.46 s)"),
     ("combined flag ordered", "longest at the lowest CAP, as the paper's"),
+    ("requested / achieved (every ratio row)", "the largest request over the largest achievement in the same "
+                                               "direction, the direction where the request exceeded it most "
+                                               "(a mistrimmed servo's band is off-centre; docs/bench.md)"),
     ("requested / achieved, trimmed", ">= 2x (the paper: 2.24 vs 1.01 deg, 2.2x)"),
     ("requested / achieved, mistrim 5 m/s", ">= 2x (at least the trimmed band)"),
     ("requested / achieved, mistrim 10 m/s", ">= 5x (the paper: 8.08 vs 0.917 deg, 8.8x)"),
