@@ -183,6 +183,24 @@ def test_two_axis_batch_agrees_with_the_offline_bench(tmp_path):
     assert "dr_surface_rad" not in series["/diag/servo"]
 
 
+def test_combined_flag_counts_a_reversal_against_the_saturated_servo():
+    """The paper's combined flag: saturated while the pilot's request opposes the aircraft's motion.
+    A weak elevator servo saturates under a 1 s pull; reversing the stick to a push while the nose
+    still rises (the servo saturated the other way) raises the flag until the pitch rate reverses
+    (about 0.2 s here); letting the stick go instead leaves no request to oppose anything."""
+    cfg = _cfg({"servo": {"elevator": {"i_max_a": 0.5}}})
+    t = np.arange(3000) * 1e-3
+    prog = np.zeros((len(t), 2, 2))
+    prog[(t >= 1.0) & (t < 2.0), :, 0] = 8.0
+    prog[t >= 2.0, 0, 0] = -8.0                 # run 0 reverses at 2 s, run 1 lets go
+    reverse, let_go = (m["saturation"]["elevator"] for m in run_batch([cfg, cfg], stick_program=prog).metrics)
+    assert reverse["max_continuous_s"] > 1.5 and let_go["max_continuous_s"] > 0.9
+    assert reverse["combined_max_continuous_s"] > 0.15
+    assert let_go["combined_max_continuous_s"] < 0.02
+    for s in (reverse, let_go):
+        assert s["combined_total_s"] <= s["total_s"]
+
+
 def test_batch_refuses_mixed_servo_axes():
     with pytest.raises(ConfigError, match=r"servo\.rudder: run 1: expected the same servo axes"):
         BatchBench([_cfg({}), _cfg({"servo": {"rudder": None}})])
@@ -206,6 +224,7 @@ def test_frame_rate_measures_match_the_batch_tick_for_tick(tmp_path):
     bm = batch.metrics[0]
     sat, bsat = m["saturation"]["elevator"], bm["saturation"]["elevator"]
     assert sat["total_s"] > 0.1
+    assert sat["combined_total_s"] > 0.01          # the combined flag rises too (noise at q = 0)
     assert sat["total_s"] == pytest.approx(bsat["total_s"], abs=1e-9)
     assert sat["max_continuous_s"] == pytest.approx(bsat["max_continuous_s"], abs=1e-9)
     for axis in ("elevator", "aileron"):
@@ -213,6 +232,9 @@ def test_frame_rate_measures_match_the_batch_tick_for_tick(tmp_path):
             bm["increment"][axis]["max_requested_deg"], abs=math.degrees(1e-5))
         assert m["increment"][axis]["max_achieved_deg"] == pytest.approx(
             bm["increment"][axis]["max_achieved_deg"], abs=math.degrees(1e-5))
+        # the combined flag from the same measured rate and logged request, stretch for stretch
+        for key in ("combined_max_continuous_s", "combined_total_s"):
+            assert m["saturation"][axis][key] == pytest.approx(bm["saturation"][axis][key], abs=1e-9), key
         # each way too (the requested/achieved ratio is taken per direction)
         for key in ("requested_up_deg", "requested_down_deg", "achieved_up_deg", "achieved_down_deg"):
             assert m["increment"][axis][key] == pytest.approx(bm["increment"][axis][key], abs=math.degrees(1e-5)), key

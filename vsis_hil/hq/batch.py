@@ -116,9 +116,11 @@ class BatchResult:
 
     ``metrics`` has one dict per run with the keys of the bench's ``summary.json`` metrics that a
     batch computes (``performance_ratio``, ``pitch_control_activity_deg2``, ``saturation`` per axis
-    with ``max_continuous_s``, ``total_s``, ``combined_max_continuous_s``, ``combined_total_s``,
-    and for a fitted rudder servo ``max_continuous_s``, ``total_s``; ``increment`` per axis with
-    ``max_achieved_deg`` and ``max_requested_deg``, the rudder's achieved only; ``max_beta_deg``;
+    with ``max_continuous_s``, ``total_s``, ``combined_max_continuous_s``, ``combined_total_s`` (the
+    measured rate against the logged ``u_req``, as the bench), and for a fitted rudder servo
+    ``max_continuous_s``, ``total_s``; ``increment`` per axis with ``max_achieved_deg`` and
+    ``max_requested_deg``, each way ``achieved_up_deg``, ``achieved_down_deg``,
+    ``requested_up_deg``, ``requested_down_deg``, the rudder's achieved only; ``max_beta_deg``;
     the performance ratio of the bank task is the bank's time in its band), measured at every
     tick (the bench's summary takes its servo measures from the logged frames, the others from its
     100 Hz diagnostics). ``records`` maps each recorded signal to an array
@@ -163,6 +165,7 @@ def _check_batch(cfgs: Sequence[BenchConfig], have_program: bool) -> None:
                           ("scenario.stick.hands_on_from_s", c.scenario.stick.hands_on_from_s,
                            c0.scenario.stick.hands_on_from_s),
                           ("plant.sensors", c.plant.sensors, c0.plant.sensors),
+                          ("logging.diag_every_ticks", c.logging.diag_every_ticks, c0.logging.diag_every_ticks),
                           ("interlock", c.interlock, c0.interlock)):
             if a != b:
                 raise ConfigError(key, f"{where}expected the same value in every run of a batch, got {a!r} and {b!r}")
@@ -415,6 +418,9 @@ class BatchBench:
         consts[K.C_STICK_CYC], consts[K.C_STICK_PH] = self.stick_cycle, self.stick_phase
         consts[K.C_RU_CYC], consts[K.C_RU_PH] = self.ru_cycle, self.ru_phase
         consts[K.C_REC_EVERY] = self.record_every
+        consts[K.C_DIAG_EVERY] = self.cfgs[0].logging.diag_every_ticks
+        (consts[K.C_P_LO], consts[K.C_Q_LO]), (consts[K.C_P_HI], consts[K.C_Q_HI]) = (
+            r[:2, 0] for r in _clip_ranges(self.protocol, "SensorRates", ("p_rad_s", "q_rad_s")))
         if self.pilot is not None:
             pl = self.pilot
             consts[K.C_USE_REM] = pl.any_remnant

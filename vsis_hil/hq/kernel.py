@@ -52,16 +52,17 @@ HOLD_NAMES = ("roc_seen", "phi_seen", "alt_seen", "he_prev", "ha_prev", "hr_prev
               "hands_seen", "cmd_de_prev", "cmd_da_prev", "cmd_dr_prev", "surf_de", "surf_da", "surf_dr",
               "sat_dr_prev", "ru_seen", "status_seen", "active_prev", "sat_de_prev", "sat_da_prev", "latched",
               "run_e", "run_a", "run_ce", "run_ca", "run_r", "pilot_started_q", "pilot_started_p",
-              "pilot_stepped", "pilot_idx", "pilot_noise_row")
+              "pilot_stepped", "pilot_idx", "pilot_noise_row", "u_req_q_logged", "u_req_p_logged")
 (H_ROC, H_PHI, H_ALT, H_HE, H_HA, H_HR, H_STQ, H_STP, H_HANDS, H_CDE, H_CDA, H_CDR, H_SDE, H_SDA, H_SDR, H_SATDR,
  H_RUSEEN, H_STATUS, H_ACTIVE, H_SATDE, H_SATDA, H_LATCHED, H_RUN_E, H_RUN_A, H_RUN_CE, H_RUN_CA, H_RUN_R,
- H_PST_Q, H_PST_P, H_PSTEPPED, H_PIDX, H_PNROW) = range(len(HOLD_NAMES))
+ H_PST_Q, H_PST_P, H_PSTEPPED, H_PIDX, H_PNROW, H_UREQ_Q_LOG, H_UREQ_P_LOG) = range(len(HOLD_NAMES))
 
 #: the batch's scalars, one float array (``consts``)
 C_NAMES = ("dt", "law_dt", "band_frac", "bank_task", "bank_band_rad", "rudder", "use_pilot", "use_remnant",
-           "rem_a", "rem_b", "stick_cycle", "stick_phase", "ru_cycle", "ru_phase", "record_every")
+           "rem_a", "rem_b", "stick_cycle", "stick_phase", "ru_cycle", "ru_phase", "record_every", "diag_every",
+           "q_lo", "q_hi", "p_lo", "p_hi")
 (C_DT, C_LAW_DT, C_BAND, C_BANK_TASK, C_BANK_BAND, C_RUDDER, C_USE_PILOT, C_USE_REM, C_REM_A, C_REM_B, C_STICK_CYC,
- C_STICK_PH, C_RU_CYC, C_RU_PH, C_REC_EVERY) = range(len(C_NAMES))
+ C_STICK_PH, C_RU_CYC, C_RU_PH, C_REC_EVERY, C_DIAG_EVERY, C_Q_LO, C_Q_HI, C_P_LO, C_P_HI) = range(len(C_NAMES))
 
 # law inputs the loop sets (the others keep their LawInputs defaults), diagnostics it reads
 _X_LP1 = np.array([L.INPUT_NAMES.index(n) for n in ("p_rad_s", "q_rad_s", "r_rad_s", "phi_rad", "theta_rad",
@@ -114,6 +115,7 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
     ru_cyc = int(consts[C_RU_CYC])
     ru_ph = int(consts[C_RU_PH])
     rec_every = int(consts[C_REC_EVERY])
+    diag_every = int(consts[C_DIAG_EVERY])
     n_axes = 3 if rudder else 2
     h = H[i]
     st = ST[i]
@@ -207,10 +209,16 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
         # -- measures of this tick
         sat_e = so[0, i, nl.O_SAT] != 0.0
         sat_a = so[1, i, nl.O_SAT] != 0.0
-        q_true = po[_O_TRUTH + _Q]
-        p_true = po[_O_TRUTH + _P]
-        comb_e = sat_e and d[_D_UREQ_Q] * q_true < 0
-        comb_a = sat_a and d[_D_UREQ_P] * p_true < 0
+        # the combined flag as the bench measures it (vsis_hil.bench.metrics.frame_servo_measures):
+        # the measured rate this tick's SensorRates frame carries, and the pilot's request u_req as
+        # the controller's diagnostics last logged it (every diag_every ticks, in the period's middle)
+        if k % diag_every == diag_every // 2:
+            h[H_UREQ_Q_LOG] = d[_D_UREQ_Q]
+            h[H_UREQ_P_LOG] = d[_D_UREQ_P]
+        q_meas = _clip(po[_O_SENS + _Q], consts[C_Q_LO], consts[C_Q_HI])
+        p_meas = _clip(po[_O_SENS + _P], consts[C_P_LO], consts[C_P_HI])
+        comb_e = sat_e and h[H_UREQ_Q_LOG] * q_meas < 0
+        comb_a = sat_a and h[H_UREQ_P_LOG] * p_meas < 0
         flags = (sat_e, sat_a, comb_e, comb_a)
         for f in range(4):
             fl = 1.0 if flags[f] else 0.0
