@@ -523,13 +523,13 @@ class BatchBench:
                                 "combined_total_s": float(stat["tot_ca"][i] * dt)},
                     **({"rudder": {"max_continuous_s": float(stat["max_r"][i] * dt),
                                    "total_s": float(stat["tot_r"][i] * dt)}} if self.rudder else {})},
-                "increment": {axis: {"max_achieved_deg": math.degrees(stat[f"inc_{x}"][i]),
-                                     "max_requested_deg": math.degrees(stat[f"req_{x}"][i]),
-                                     "achieved_up_deg": math.degrees(stat[f"inc_{x}_up"][i]),
-                                     "achieved_down_deg": math.degrees(stat[f"inc_{x}_down"][i]),
-                                     "requested_up_deg": math.degrees(stat[f"req_{x}_up"][i]),
-                                     "requested_down_deg": math.degrees(stat[f"req_{x}_down"][i])}
-                              for axis, x in (("elevator", "e"), ("aileron", "a"))} | {
+                "increment": {**{axis: {"max_achieved_deg": math.degrees(stat[f"inc_{x}"][i]),
+                                        "max_requested_deg": math.degrees(stat[f"req_{x}"][i]),
+                                        "achieved_up_deg": math.degrees(stat[f"inc_{x}_up"][i]),
+                                        "achieved_down_deg": math.degrees(stat[f"inc_{x}_down"][i]),
+                                        "requested_up_deg": math.degrees(stat[f"req_{x}_up"][i]),
+                                        "requested_down_deg": math.degrees(stat[f"req_{x}_down"][i])}
+                                 for axis, x in (("elevator", "e"), ("aileron", "a"))},
                               **({"rudder": {"max_achieved_deg": math.degrees(stat["inc_r"][i])}}
                                  if self.rudder else {})},
                 "max_beta_deg": math.degrees(stat["beta"][i]),
