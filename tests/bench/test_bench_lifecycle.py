@@ -102,7 +102,7 @@ def test_killed_node_process_is_named(tmp_path):
     def killer():
         deadline = time.monotonic() + 90  # six node processes start within the 60 s start-up timeout
         while time.monotonic() < deadline:
-            out = subprocess.run(["pgrep", "-f", "vsis_hil node servo"], capture_output=True, text=True).stdout.split()
+            out = subprocess.run(["pgrep", "-f", f"vsis_hil node servo --config {tmp_path}"], capture_output=True, text=True).stdout.split()
             if out and (tmp_path / "nodes" / "servo.mcap").exists():
                 time.sleep(1.0)
                 os.kill(int(out[0]), signal.SIGKILL)
