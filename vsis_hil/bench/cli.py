@@ -16,12 +16,16 @@ import yaml
 from vsis_hil.cliutil import CommandResult, add_json_flag, table
 from vsis_hil.protocol.buses import add_bus_arguments, apply_bus_arguments
 
+#: Foxglove's usual port for a WebSocket data source (``vsis_hil.mcaplog.live.DEFAULT_PORT``)
+DEFAULT_LIVE_PORT = 8765
+
 BENCH_EPILOG = """examples:
   vsis-hil bench                                  default scenario, lock-step on the in-process buses, ./vsis-run
   vsis-hil bench --mode offline --duration 20 --out /tmp/run
   vsis-hil bench --model CAPR --json
   vsis-hil bench --set control.settings.cap=0.25 --set control.settings.zeta_q=0.15
   vsis-hil bench --mode realtime --duration 60
+  vsis-hil bench --live --pace 1                  watch it in Foxglove / Lichtblick: ws://127.0.0.1:8765
   vsis-hil bench -i socketcan -c vcan0,vcan1 --placement processes
   vsis-hil bench --console --pace 1 -i socketcan -c vcan0,vcan1   fly it from the experimenter's console
 """
@@ -48,6 +52,9 @@ def register_cli(sub) -> None:
                    help="run the experimenter's console for this run (vsis-hil console, a web page on localhost) "
                         "in place of the scripted experimenter; needs a cross-process bus (-i socketcan, udp_multicast)")
     p.add_argument("--console-port", type=int, default=8080, metavar="PORT", help="the console's HTTP port")
+    p.add_argument("--live", type=int, nargs="?", const=DEFAULT_LIVE_PORT, metavar="PORT",
+                   help=f"serve the run's topics live over the Foxglove WebSocket protocol on ws://127.0.0.1:PORT "
+                        f"(Foxglove, Lichtblick; default port {DEFAULT_LIVE_PORT}, 0: any free port); needs the 'live' extra")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_bus_arguments(p)
@@ -69,6 +76,9 @@ def register_cli(sub) -> None:
     n.add_argument("--t0-ns", type=int, help="log time of tick 0 (lock-step), ns since the Unix epoch")
     n.add_argument("--log", metavar="FILE", help="write this node's diagnostics (logger: every frame) to FILE")
     n.add_argument("--summary", metavar="FILE", help="write the node's summary JSON to FILE at exit")
+    n.add_argument("--live", type=int, nargs="?", const=DEFAULT_LIVE_PORT, metavar="PORT",
+                   help=f"serve the --log file's topics live over the Foxglove WebSocket protocol on "
+                        f"ws://127.0.0.1:PORT (default port {DEFAULT_LIVE_PORT}); needs the 'live' extra")
     n.add_argument("--parent-pid", type=int, metavar="PID",
                    help="stop (as on SIGTERM) when process PID is no longer this node's parent: the bench "
                         "that started it died, even by SIGKILL")
@@ -145,12 +155,16 @@ def cmd_bench(args) -> CommandResult:
     if args.pace is not None:
         extra.setdefault("deployment", {})["pace"] = args.pace
     cfg = load_with_overrides(args, extra)
+    live = _bind_live(args.live)
     if cfg.deployment.pace > 0 and cfg.deployment.mode != "lockstep":
         from vsis_hil.errors import ConfigError
         raise ConfigError("--pace" if args.pace is not None else "deployment.pace",
                           f"expected lock-step mode for a paced run (real time is paced by itself; offline "
                           f"has no clock), got mode {cfg.deployment.mode!r}")
     console = world = None
+    if live is not None:
+        print(f"live view: ws://127.0.0.1:{live.getsockname()[1]} (Foxglove WebSocket; Foxglove or Lichtblick: "
+              f"open connection)", file=sys.stderr, flush=True)
     if args.console:
         from vsis_hil.bench.world import build_world
         from vsis_hil.console.launch import start_console, with_console
@@ -161,8 +175,10 @@ def cmd_bench(args) -> CommandResult:
                                 open_browser=not (args.quiet or args.json))
     try:
         res = run_bench(world.cfg if world is not None else cfg, args.out, progress=not (args.quiet or args.json),
-                        figures=not args.no_figures, world=world)
+                        figures=not args.no_figures, world=world, live=live)
     finally:
+        if live is not None and live.fileno() != -1:
+            live.close()  # the run did not get as far as its log writer
         if console is not None:
             console.stop()
     s = res.summary
@@ -244,6 +260,15 @@ def _log_row(log: dict) -> str:
     n = sum((log.get("frames") or {}).values())
     status = log.get("status", "-")
     return f"{n} frames, complete" if status == "ok" else f"{n} frames, {status}"
+
+
+def _bind_live(port):
+    """The live view's listening socket for ``--live PORT``, or None without ``--live``."""
+    if port is None:
+        return None
+    from vsis_hil.mcaplog.live import bind_live
+
+    return bind_live(port, "--live")
 
 
 def cmd_config_show(args) -> CommandResult:
@@ -334,6 +359,12 @@ def cmd_node(args) -> CommandResult:
     if mode == "offline":
         from vsis_hil.errors import ConfigError
         raise ConfigError("deployment.mode", "expected lockstep or realtime for a node on the bus, got 'offline'")
+    if args.live is not None and not args.log:
+        from vsis_hil.errors import ConfigError
+        raise ConfigError("--live", "expected --log FILE with it (the live view serves the log being written), got none")
+    live = _bind_live(args.live)
+    url = f"ws://127.0.0.1:{live.getsockname()[1]}" if live is not None else None
+    server = None
     world = build_world(cfg)
     stop = stop_on_signals(args.parent_pid)
     opened = []
@@ -344,8 +375,13 @@ def cmd_node(args) -> CommandResult:
         if args.log and args.name == "logger":
             from vsis_hil.mcaplog import McapLogger
             from vsis_hil.mcaplog.decoded import log_schemas
+            if live is not None:
+                from vsis_hil.mcaplog.live import LiveServer
+                server = LiveServer(live)
+                live = None
+                print(f"live view: {server.url} (Foxglove WebSocket)", file=sys.stderr, flush=True)
             logger = McapLogger(args.log, config=None, chunk_seconds=cfg.logging.chunk_seconds,
-                                schemas=log_schemas(world.protocol))
+                                schemas=log_schemas(world.protocol), live=server)
         elif args.log:
             # the node's diagnostics and events are recorded in its loop and written by a child
             # process, as the bench's own log: no file, lock or JSON on the node's tick
@@ -355,8 +391,11 @@ def cmd_node(args) -> CommandResult:
                                       logger_kwargs={"config": effective_config(cfg),
                                                      "chunk_seconds": cfg.logging.chunk_seconds,
                                                      "metadata": {"node": {"name": args.name, "mode": mode}}},
-                                      max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None)
-        if args.name == "logger":
+                                      max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None,
+                                      live=live)
+            if live is not None:
+                print(f"live view: {url} (Foxglove WebSocket)", file=sys.stderr, flush=True)
+                live = None
             import can
 
             from vsis_hil.mcaplog.decoded import log_decoder
@@ -399,6 +438,10 @@ def cmd_node(args) -> CommandResult:
     finally:
         if logger is not None:
             logger.close()
+        if server is not None:
+            summary["live"] = server.close()
+        if live is not None:
+            live.close()
         if writer is not None:
             res = writer.close("ok" if summary else "interrupted: the node stopped before its summary")
             summary["log"] = {"status": res.get("status", "n/a"), "dropped_records": writer.dropped()}

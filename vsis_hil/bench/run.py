@@ -187,8 +187,12 @@ def _private_buses(buses: dict[str, BusConfig], tag: str) -> dict[str, BusConfig
 
 
 def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = False,
-              figures: bool = True, world: World | None = None) -> BenchResult:
-    """Run ``cfg`` and write ``run.mcap``, ``summary.json`` and figures into ``out_dir``."""
+              figures: bool = True, world: World | None = None, live=None) -> BenchResult:
+    """Run ``cfg`` and write ``run.mcap``, ``summary.json`` and figures into ``out_dir``.
+
+    ``live``: a listening socket (:func:`vsis_hil.mcaplog.live.bind_live`) from which the log
+    writer's process serves the run's topics over the Foxglove WebSocket protocol while it runs.
+    """
     from vsis_hil.mcaplog.recorder import LogWriterProcess, decode_tables
 
     out = Path(out_dir)
@@ -224,7 +228,8 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
                            logger_kwargs={"config": effective_config(cfg), "chunk_seconds": cfg.logging.chunk_seconds,
                                           "metadata": {"run": {"mode": mode, "placement": cfg.deployment.placement,
                                                                "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}},
-                           max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None)
+                           max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None,
+                           live=live)
     status = "ok"
     try:
         if mode == "offline":
@@ -290,6 +295,8 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
         "speed_x_realtime": cfg.scenario.duration_s / wall if wall > 0 else None,
         "files": {"mcap": str(mcap_path)},
     }
+    if live is not None:
+        summary["live"] = log_stats.get("live", {})
     if "executive" in extras:
         summary["executive"] = extras["executive"]
     if extras.get("bus", {}).get("lockstep"):

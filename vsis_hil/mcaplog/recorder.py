@@ -220,10 +220,13 @@ class LogWriterProcess:
     logger_kwargs : keyword arguments of :class:`~vsis_hil.mcaplog.writer.McapLogger`
         (``config``, ``metadata``, ``chunk_seconds``, ...); must pickle.
     max_blocks : per recorder, see :class:`FrameRecorder` (None: lossless).
+    live : a listening socket (:func:`vsis_hil.mcaplog.live.bind_live`), or None: the child serves
+        the log live from it (:class:`~vsis_hil.mcaplog.live.LiveServer`, threads of the child, so
+        the recording threads do no work for a viewer); this process closes its copy.
     """
 
     def __init__(self, path, buses: Sequence[str], tables: Mapping, *, logger_kwargs: Mapping | None = None,
-                 max_blocks: int | None = None, handoff_s: float = 0.25) -> None:
+                 max_blocks: int | None = None, handoff_s: float = 0.25, live=None) -> None:
         self.path = os.fspath(path)
         self.buses = tuple(buses)
         self.max_blocks = max_blocks
@@ -234,11 +237,16 @@ class LogWriterProcess:
         self._closed = False
         self.result: dict | None = None
         self._error: BaseException | None = None
-        self._proc = subprocess.Popen([sys.executable, "-m", "vsis_hil.mcaplog.recorder"], stdin=subprocess.PIPE,
-                                      stdout=subprocess.PIPE)
+        live_fd = live.fileno() if live is not None else None
         try:
-            pickle.dump(("open", self.path, self.buses, dict(tables), dict(logger_kwargs or {})), self._proc.stdin,
-                        protocol=pickle.HIGHEST_PROTOCOL)
+            self._proc = subprocess.Popen([sys.executable, "-m", "vsis_hil.mcaplog.recorder"], stdin=subprocess.PIPE,
+                                          stdout=subprocess.PIPE, pass_fds=(live_fd,) if live_fd is not None else ())
+        finally:
+            if live is not None:
+                live.close()  # the child has its own descriptor of the socket
+        try:
+            pickle.dump(("open", self.path, self.buses, dict(tables), dict(logger_kwargs or {}), live_fd),
+                        self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
             self._proc.stdin.flush()
         except BaseException:
             self._proc.kill()
@@ -275,6 +283,7 @@ class LogWriterProcess:
                 if block is not None:
                     self._free.append(block)
                 pickle.dump(("block", data, n, records), out, protocol=pickle.HIGHEST_PROTOCOL)
+                out.flush()  # whole blocks at once: the file, and a live view, are at most a handoff behind
         except BaseException as err:  # reported by close(); later blocks are recycled unsent
             self._error = err
             while True:
@@ -559,7 +568,15 @@ def _child_main() -> int:
     inp = sys.stdin.buffer
     out = sys.stdout.buffer
     head = pickle.load(inp)
-    _, path, buses, tables, kwargs = head
+    _, path, buses, tables, kwargs, live_fd = head
+    server = None
+    if live_fd is not None:
+        import socket
+
+        from vsis_hil.mcaplog.live import LiveServer
+
+        server = LiveServer(socket.socket(fileno=live_fd))
+        kwargs = {**kwargs, "live": server}
     log = McapLogger(path, **kwargs)
     writer = _BlockWriter(log, buses, tables)
     status = "interrupted: the bench process ended without closing the log"
@@ -583,6 +600,8 @@ def _child_main() -> int:
                 break
     finally:
         extra = {**extra, "frames_by_message": writer.frames_by_message()}
+        if server is not None:
+            extra["live"] = server.close()
         stats = log.stats
         log.close(status, extra=extra)
     pickle.dump({**stats, **extra, "status": status}, out)

@@ -190,6 +190,9 @@ class McapLogger(can.Listener):
         Listener itself).
     fsync : bool
         Also ``os.fsync`` after every chunk (survives a power cut, not only a killed process).
+    live : LiveServer, optional
+        A :class:`~vsis_hil.mcaplog.live.LiveServer`: every channel is advertised to its clients
+        when registered and every record published as it is written (the live view).
     """
 
     def __init__(self, path: str | os.PathLike, *, decoder: Decoder | None = None,
@@ -198,7 +201,7 @@ class McapLogger(can.Listener):
                  config: Any = None,
                  chunk_seconds: float = 1.0, chunk_bytes: int = 1 << 20,
                  clock: Callable[[], int] | None = None, compression: str = "zstd",
-                 bus: str = "can", fsync: bool = False) -> None:
+                 bus: str = "can", fsync: bool = False, live: Any = None) -> None:
         if not (isinstance(chunk_seconds, (int, float)) and chunk_seconds > 0):
             raise ConfigError("chunk_seconds", f"expected > 0, got {chunk_seconds!r}")
         if not (isinstance(chunk_bytes, int) and chunk_bytes > 0):
@@ -218,6 +221,8 @@ class McapLogger(can.Listener):
         self._chunk_seconds = float(chunk_seconds)
         self._chunk_bytes = int(chunk_bytes)
         self._fsync = bool(fsync)
+        #: a :class:`~vsis_hil.mcaplog.live.LiveServer` shown every channel and record as written
+        self._live = live
 
         self._lock = threading.Lock()
         self._topics: dict[str, _Topic] = {}
@@ -317,6 +322,8 @@ class McapLogger(can.Listener):
                 topic = self._raw_topic(bus)
             topic.seq += 1
             self._writer.add_message(topic.id, t, raw, t, topic.seq)
+            if self._live is not None:
+                self._live.publish(topic.id, (t,), (raw,))
             size = len(raw)
             self._frames[bus] = self._frames.get(bus, 0) + 1
             if bad_output is not None:
@@ -335,6 +342,8 @@ class McapLogger(can.Listener):
                     raise self._conflict(f"/can/{bus}/{name}", topic, keys)
                 topic.seq += 1
                 self._writer.add_message(topic.id, t, payload, t, topic.seq)
+                if self._live is not None:
+                    self._live.publish(topic.id, (t,), (payload,))
                 if topic.e2e:
                     self._count_status(topic, (payload,))
                 self._after_add(size + len(payload), 2)
@@ -354,6 +363,8 @@ class McapLogger(can.Listener):
                 raise LoggerClosedError(f"frames on bus {bus!r} after the logger of {self.path} was closed")
             topic = self._raw.get(bus) or self._raw_topic(bus)
             size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
+            if self._live is not None:
+                self._live.publish(topic.id, times_ns, payloads)
             topic.seq += len(payloads)
             n = len(payloads)
             self._frames[bus] = self._frames.get(bus, 0) + n
@@ -372,6 +383,8 @@ class McapLogger(can.Listener):
             if (topic.allowed is not None and not keys <= topic.allowed) or not keys >= topic.required:
                 raise self._conflict(f"/can/{bus}/{name}", topic, keys)
             size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
+            if self._live is not None:
+                self._live.publish(topic.id, times_ns, payloads)
             topic.seq += len(payloads)
             if topic.e2e:
                 self._count_status(topic, payloads)
@@ -589,6 +602,8 @@ class McapLogger(can.Listener):
                                                    dict(channel_metadata))
         entry = _Topic(channel_id, topic, schema, schema_bytes)
         self._topics[topic] = entry
+        if self._live is not None:
+            self._live.add_channel(channel_id, topic, name, schema_bytes)
         return entry
 
     def _raw_topic(self, bus: str) -> _Topic:
@@ -640,6 +655,8 @@ class McapLogger(can.Listener):
             raise ConfigError("log_time_ns", f"expected integer nanoseconds >= 0, got {t!r}")
         entry.seq += 1
         self._writer.add_message(entry.id, t, payload, t, entry.seq)
+        if self._live is not None:
+            self._live.publish(entry.id, (t,), (payload,))
         self._after_add(len(payload), 1)
 
     def _after_add(self, payload_bytes: int, count: int) -> None:
