@@ -146,7 +146,7 @@ class _Client:
                     continue
                 for t, payload in zip(times, payloads):
                     send(pack(_OP_MESSAGE_DATA, sub, t) + payload)
-                self.sent += len(payloads)
+                    self.sent += 1
         except Exception:  # the connection closed under us: the handler thread ends the client
             with self.cond:
                 self.closed = True
