@@ -396,6 +396,7 @@ def cmd_node(args) -> CommandResult:
             if live is not None:
                 print(f"live view: {url} (Foxglove WebSocket)", file=sys.stderr, flush=True)
                 live = None
+        if args.name == "logger":
             import can
 
             from vsis_hil.mcaplog.decoded import log_decoder
