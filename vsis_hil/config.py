@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, Literal, Mapping, Sequence
 
 import yaml
 
@@ -32,8 +32,30 @@ from vsis_hil.task import RocTaskParams
 #: the bench's nodes (vsis_hil.bench.world.NODE_NAMES)
 NODE_NAMES = ("panel", "experimenter", "stick", "controller", "servo", "plant")
 
-SETTING_NAMES = ("CAP", "ZETA_Q", "OMEGA_P", "ZETA_P", "STICK_GAIN_PITCH", "STICK_GAIN_ROLL", "STICK_DELAY",
-                 "PCH", "ACTUATOR_MODEL", "CAPR_MODE")
+
+class _SettingNames(Sequence):
+    """The settings a scenario may change: the DBC's ``VssSetting.SettingId`` table without its
+    ``COMMIT``, read from the DBC when first asked (importing the configuration loads no DBC)."""
+
+    def _names(self) -> tuple[str, ...]:
+        names = self.__dict__.get("names")
+        if names is None:
+            from vsis_hil.protocol.contract import default_contract
+
+            names = self.__dict__["names"] = tuple(s.name for s in default_contract().SettingId if s.name != "COMMIT")
+        return names
+
+    def __getitem__(self, i):
+        return self._names()[i]
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    def __repr__(self) -> str:
+        return repr(self._names())
+
+
+SETTING_NAMES: Sequence[str] = _SettingNames()
 
 
 def _default_buses() -> dict[str, BusConfig]:

@@ -325,7 +325,7 @@ def test_lockstep_heartbeats_run_on_from_start_up_and_the_clock_beats(tmp_path, 
     from vsis_hil.mcaplog.schemas import RAW_FRAME_SCHEMA_NAME
     from vsis_hil.protocol.dbc import load_protocol
     from vsis_hil.protocol.e2e import E2EChecker
-    from vsis_hil.protocol.names import NODE_STATES
+    from vsis_hil.protocol.contract import NodeState
 
     res = run_bench(load_config(overrides=merge(SHORT, {"scenario": {"duration_s": 1.0},
                                                         "deployment": {"mode": "lockstep", "placement": placement}})),
@@ -350,5 +350,5 @@ def test_lockstep_heartbeats_run_on_from_start_up_and_the_clock_beats(tmp_path, 
     if placement == "executive":
         return
     states = [protocol.message("Heartbeat_CLOCK").decode(d)["node_state"] for d in frames["Heartbeat_CLOCK"]]
-    running = [s for s in states if s == NODE_STATES["RUNNING"]]
-    assert len(running) == 10 and states[0] == NODE_STATES["WAITING"], states  # 1 s at 100 ms
+    running = [s for s in states if s == NodeState.RUNNING]
+    assert len(running) == 10 and states[0] == NodeState.WAITING, states  # 1 s at 100 ms

@@ -6,8 +6,7 @@ import pytest
 
 from vsis_hil.control.law import ControlLaw, LawInputs
 from vsis_hil.control.params import ControlParams, StickParams, TrimInfo, VssSettings
-from vsis_hil.control.settings import (FOREIGN_SETTINGS, SETTING_FIELDS, SETTING_IDS, SettingsBuffer,
-                                      SettingStatus)
+from vsis_hil.control.settings import FOREIGN_SETTINGS, SETTING_FIELDS, SettingsBuffer, SettingStatus
 
 TRIM = TrimInfo(tas_m_s=110.0, alt_m=4000.0, k_theta=10.0, t_theta2_s=0.8)
 
@@ -31,10 +30,10 @@ def test_bad_values_are_rejected_with_a_reason(key, value, status, reason):
     assert buf.staged == {}
 
 
-def test_names_ids_and_fields_all_stage():
+def test_dbc_names_and_fields_stage():
     buf = SettingsBuffer(VssSettings())
     assert buf.stage("CAP", 0.9).status == SettingStatus.STAGED
-    assert buf.stage(2, 0.15).status == SettingStatus.STAGED           # ZETA_Q by DBC id
+    assert buf.stage("zeta_q", 0.15).status == SettingStatus.STAGED
     assert buf.stage("stick_delay_s", 0.1).status == SettingStatus.STAGED
     assert buf.stage("PCH", 0.0).status == SettingStatus.STAGED        # booleans as 0 / 1 frames
     answer, new = buf.commit()
@@ -61,7 +60,7 @@ def test_a_transaction_with_a_rejected_value_applies_nothing():
 def test_a_servo_setting_in_the_same_transaction_does_not_spoil_it():
     buf = SettingsBuffer(VssSettings())
     buf.stage("CAP", 0.9)
-    assert buf.stage(9, 1).status == SettingStatus.REJECTED_UNKNOWN     # ACTUATOR_MODEL by id
+    assert buf.stage("ACTUATOR_MODEL", 1).status == SettingStatus.REJECTED_UNKNOWN
     answer, new = buf.commit()
     assert answer.status == SettingStatus.APPLIED and new.cap == 0.9
 
@@ -97,12 +96,19 @@ def test_committed_settings_apply_at_the_next_step():
     assert law.settings.zeta_q == 0.15
 
 
-def test_codes_match_the_dbc_contract():
-    from vsis_hil.protocol.names import ACK_STATUS, SETTING_IDS as DBC_IDS
+def test_a_dbc_id_is_not_a_key_of_the_core():
+    """The numbers are the DBC's: the controller node translates an id to its name; the core
+    answers a bare number as an unknown setting."""
+    answer = SettingsBuffer(VssSettings()).stage(2, 0.15)
+    assert answer.status == SettingStatus.REJECTED_UNKNOWN and answer.reason.startswith("unknown setting 2")
 
-    assert {s.name: int(s) for s in SettingStatus} == ACK_STATUS
-    for name, setting_id in SETTING_IDS.items():
-        assert DBC_IDS[name] == setting_id
+
+def test_names_match_the_dbc_tables():
+    from vsis_hil.protocol.contract import default_contract
+
+    c = default_contract()
+    assert list(SettingStatus.__members__) == list(c.AckStatus.__members__)
     # every setting of the DBC is the law's, except the servos' actuator-model switch
-    assert set(DBC_IDS) - set(SETTING_FIELDS) == {"ACTUATOR_MODEL", "COMMIT"}
-    assert DBC_IDS["ACTUATOR_MODEL"] == FOREIGN_SETTINGS["ACTUATOR_MODEL"]
+    assert set(c.SettingId.__members__) - set(SETTING_FIELDS) == {"ACTUATOR_MODEL", "COMMIT"}
+    assert set(SETTING_FIELDS) <= set(c.SettingId.__members__)
+    assert FOREIGN_SETTINGS == ("ACTUATOR_MODEL",)

@@ -24,7 +24,7 @@ from vsis_hil.config import load_config
 from vsis_hil.mcaplog import McapLogger
 from vsis_hil.mcaplog.decoded import dbc_field, log_decoder, log_schemas, python_field
 from vsis_hil.protocol import load_protocol
-from vsis_hil.protocol.names import SIGNAL_NAMES
+from vsis_hil.protocol.names import python_name
 
 DBC_DIR = Path(__file__).resolve().parents[2] / "can_dbc"
 DBCS = {"fbw": cantools.database.load_file(DBC_DIR / "vsis_fbw.dbc"),
@@ -155,12 +155,22 @@ def test_every_message_of_both_dbcs_logged_frame_by_frame(tmp_path):
 
 
 def test_the_python_names_come_from_the_one_table():
-    """Readers translate with the one table (vsis_hil.protocol.names.SIGNAL_NAMES), both ways."""
+    """Readers translate with the one lookup (vsis_hil.protocol.names.python_name), both ways, for
+    every signal of the DBC files as cantools reads them."""
     assert dbc_field("SurfaceCmd", "de_cmd_rad") == "ElevatorCmd"
     assert python_field("SurfaceCmd", "ElevatorCmd") == "de_cmd_rad"
     assert python_field("SurfaceCmd", "Counter") == "counter"
-    for message, names in SIGNAL_NAMES.items():
-        for dbc, py in names.items():
-            assert dbc_field(message, py) == dbc and python_field(message, dbc) == py
+    assert python_field("Heartbeat_PLANT", "NodeState") == "node_state"
+    n = 0
+    for db in DBCS.values():
+        for m in db.messages:
+            protected = any(a == "E2EDataID" and v.value for a, v in m.dbc.attributes.items())
+            for s in m.signals:
+                if protected and s.name in ("Crc", "Counter"):
+                    continue
+                py = python_name(m.name, s.name, s.unit or "")
+                assert dbc_field(m.name, py) == s.name and python_field(m.name, s.name) == py
+                n += 1
+    assert n > 100
     with pytest.raises(KeyError, match="SurfaceCmd: no signal with the Python name 'elevator'"):
         dbc_field("SurfaceCmd", "elevator")

@@ -10,7 +10,10 @@ from vsis_hil.bench.world import build_world, make_logics
 from vsis_hil.config import load_config
 from vsis_hil.nodes.base import NodeLogic
 from vsis_hil.nodes.offline import OfflineRouter
-from vsis_hil.protocol.names import ACK_STATUS, SETTING_IDS
+from vsis_hil.protocol.contract import AckStatus, SettingId
+
+SETTING_IDS = {s.name: int(s) for s in SettingId}
+ACK_STATUS = {s.name: int(s) for s in AckStatus}
 
 ENGAGE = {"scenario": {"task": {"kind": "none"},
                        "engage": {"sp_triggers_s": 0.1, "exp_triggers_s": 0.1, "hands_off_s": 0.3, "hands_on_s": 0.5}}}

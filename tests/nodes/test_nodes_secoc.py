@@ -17,7 +17,7 @@ from vsis_hil.nodes.base import Inbox, NodeContext, send_schedule
 from vsis_hil.nodes.servo import ServoNode
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.codec import TxChannel
-from vsis_hil.protocol.names import NODE_STATES
+from vsis_hil.protocol.contract import NodeState
 from vsis_hil.protocol.secoc import SecOC
 
 PROTOCOL = load_protocol()
@@ -62,7 +62,7 @@ class Bench:
         if name == "Stick":
             return {"pitch_deg": 0.0, "roll_deg": 0.0, "hands_on": int(self.hands_on)}
         if name == "Heartbeat_CONTROLLER":
-            return {"node_state": NODE_STATES["RUNNING"]}
+            return {"node_state": int(NodeState.RUNNING)}
         if name == "SurfaceCmd":
             return {"de_cmd_rad": -0.0116, "da_cmd_rad": 0.0, "dr_cmd_rad": 0.0}
         if name == "MechControls":

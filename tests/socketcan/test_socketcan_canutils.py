@@ -25,7 +25,7 @@ import can
 import pytest
 
 from socketcan_rig import PROTOCOL, SOCKETCAN_CHANNELS, short_bench_config, socketcan_only
-from vsis_hil.protocol.names import NODE_STATES
+from vsis_hil.protocol.contract import NodeState
 
 ROOT = Path(__file__).resolve().parents[2]
 FBW_DBC = ROOT / "can_dbc" / "vsis_fbw.dbc"
@@ -138,7 +138,7 @@ def heartbeats(bus, node: str):
     """A BCM (kernel) periodic task sending ``node``'s heartbeat, RUNNING, counters cycling 0..14."""
     codec = PROTOCOL.message(f"Heartbeat_{node}")
     frames = [can.Message(arbitration_id=codec.frame_id, is_extended_id=False,
-                          data=bytes(codec.encode({"node_state": NODE_STATES["RUNNING"]}, counter=k)))
+                          data=bytes(codec.encode({"node_state": int(NodeState.RUNNING)}, counter=k)))
               for k in range(15)]
     return bus.send_periodic(frames, (codec.cycle_time_ms or 100) / 1000.0)
 
@@ -291,7 +291,7 @@ def test_canplayer_replays_an_exported_log_into_a_running_controller(tmp_path):
     tasks = [heartbeats(fbw, "SERVO_ELEV"), heartbeats(sim, "PLANT")]
     try:
         hb = PROTOCOL.message("Heartbeat_CONTROLLER")
-        wait_for(fbw, hb.frame_id, 120, lambda m: hb.decode(m.data)["node_state"] == NODE_STATES["RUNNING"])
+        wait_for(fbw, hb.frame_id, 120, lambda m: hb.decode(m.data)["node_state"] == int(NodeState.RUNNING))
         subprocess.run(["canplayer", "-I", str(log), "vcan0=fbw", "vcan1=sim"], check=True, timeout=120)
         time.sleep(1.0)
     finally:

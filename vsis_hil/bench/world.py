@@ -24,7 +24,6 @@ from vsis_hil.control.params import TrimInfo
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.protocol.names import SETTING_IDS
 from vsis_hil.stick import (PilotAxisDesign, PilotLoop, StickFeel, StickSource, bank_controlled_element,
                              design_axis, roc_controlled_element)
 
@@ -160,13 +159,16 @@ class CaprPlantNode(NodeLogic):
     def init(self, ctx) -> None:
         super().init(ctx)
         from vsis_hil.nodes.base import send_schedule
-        from vsis_hil.nodes.plant import SENSOR_FRAMES
+        from vsis_hil.nodes.plant import sensor_frames
 
         w = self.world
         self.model = CaprModel(w.cfg.control, w.trim_info)
         self.model.reset(theta_rad=w.trim.theta_rad)
-        self.frames = SENSOR_FRAMES
-        self.cycles = {m: send_schedule(ctx.protocol, m, ctx.dt_s) for m in (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}
+        self.frames = sensor_frames(ctx.protocol.contract)
+        self.cycles = {m: send_schedule(ctx.protocol, m, ctx.dt_s) for m in (*self.frames, "SurfaceLoads", "MechControls")}
+        setting_id = ctx.protocol.contract.SettingId
+        self._setting_names = {int(s): s.name for s in setting_id}
+        self._commit_id, self._actuator_model_id = int(setting_id["COMMIT"]), int(setting_id["ACTUATOR_MODEL"])
         self.gamma = w.trim.gamma_rad
         self.alpha = w.trim.alpha_rad
         self.alt = w.trim.alt_m
@@ -176,10 +178,10 @@ class CaprPlantNode(NodeLogic):
         w = self.world
         for s in inbox.events.get("VssSetting", ()):
             sid = int(s["setting_id"])
-            if sid == SETTING_IDS["COMMIT"]:
+            if sid == self._commit_id:
                 self.model.commit()
-            elif sid != SETTING_IDS["ACTUATOR_MODEL"]:  # the servos' setting
-                self.model.stage(sid, s["value"])
+            elif sid != self._actuator_model_id:  # the servos' setting
+                self.model.stage(self._setting_names.get(sid, sid), s["value"])
         st = inbox.get("Stick") or {}
         o = self.model.step(float(st.get("pitch_deg", 0.0)), float(st.get("roll_deg", 0.0)),
                             bool(st.get("hands_on", 0)))

@@ -24,14 +24,15 @@ from typing import Any, Callable, Mapping
 from vsis_hil.console.settings import ACK_NAMES, COMMIT_ID
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
-from vsis_hil.protocol.names import NODE_IDS, NODE_STATES, SETTING_IDS
+from vsis_hil.protocol.contract import default_contract
 
 __all__ = ["ConsoleModel", "BusMonitor", "INTERLOCK_STATES", "INTERLOCK_REASONS"]
 
 _RAD2DEG = 180.0 / math.pi
-_NODE_STATE_NAMES = {v: k for k, v in NODE_STATES.items()}
-_SETTING_NAMES = {v: k for k, v in SETTING_IDS.items()}
-_HB_NODES = {0x700 + i: n for n, i in NODE_IDS.items()}
+_CONTRACT = default_contract()
+_NODE_STATE_NAMES = {int(s): s.name for s in _CONTRACT.NodeState}
+_SETTING_NAMES = {int(s): s.name for s in _CONTRACT.SettingId}
+_HB_NODES = dict(_CONTRACT.heartbeat_nodes)
 #: reasons that end an engagement (DBC InterlockStatus.Reason): what the page lists as disengages
 _DISENGAGE = {"SP_TRIGGER_RELEASED", "EXP_TRIGGER_RELEASED", "SP_DISCONNECT", "COMMAND_STALE",
               "COMMAND_E2E_FAILED", "CONTROLLER_HEARTBEAT_LOST", "SERVO_FAULT", "OVERPOWERED",

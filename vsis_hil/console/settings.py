@@ -23,13 +23,13 @@ from typing import Any, Mapping
 from vsis_hil.control.params import VssSettings
 from vsis_hil.control.settings import FOREIGN_SETTINGS, SETTING_FIELDS, check_setting_value
 from vsis_hil.errors import ConfigError
-from vsis_hil.protocol.names import ACK_STATUS, SETTING_IDS
+from vsis_hil.protocol.contract import AckStatus, SettingId
 
 __all__ = ["SettingSpec", "setting_specs", "initial_values", "Stage", "ACK_NAMES", "COMMIT_ID"]
 
-COMMIT_ID = SETTING_IDS["COMMIT"]
+COMMIT_ID = int(SettingId.COMMIT)
 #: VssSettingAck.Status code -> name
-ACK_NAMES: dict[int, str] = {v: k for k, v in ACK_STATUS.items()}
+ACK_NAMES: dict[int, str] = {int(s): s.name for s in AckStatus}
 _FIELDS = {f.name: f for f in dataclasses.fields(VssSettings)}
 #: the page's labels of the on/off and two-way settings
 _CHOICES: dict[str, tuple[tuple[int, str], ...]] = {
@@ -63,7 +63,7 @@ class SettingSpec:
 def setting_specs() -> tuple[SettingSpec, ...]:
     """Every setting of the DBC's ``VssSetting`` (COMMIT aside), in SettingId order."""
     out = []
-    for name, sid in sorted(SETTING_IDS.items(), key=lambda kv: kv[1]):
+    for name, sid in sorted(((s.name, int(s)) for s in SettingId), key=lambda kv: kv[1]):
         if name == "COMMIT":
             continue
         if name in FOREIGN_SETTINGS:

@@ -10,7 +10,10 @@ so the following commit applies nothing (a transaction is never applied half). A
 combination the law cannot realise is rejected the same way. Either way the stage is cleared and
 the current settings stay. The law then applies a committed set bumplessly at its next step.
 
-Status codes mirror the DBC value table of ``VssSettingAck.Status``.
+Settings are named as in the DBC's ``VssSetting.SettingId`` value table (``CAP``, ``ZETA_Q``, ...) and
+answers as in ``VssSettingAck.Status``; the numbers of both live only in the DBC. The controller node
+translates (:class:`~vsis_hil.protocol.contract.Contract`) and checks at construction that every name
+here is in the DBC's tables.
 """
 
 from __future__ import annotations
@@ -18,26 +21,26 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import Enum
 from typing import Any, Callable
 
 from vsis_hil.control.params import VssSettings
 from vsis_hil.errors import ConfigError
 from vsis_hil.schema import check_constraints
 
-__all__ = ["SettingStatus", "SettingAnswer", "SettingsBuffer", "SETTING_FIELDS", "SETTING_IDS",
-           "FOREIGN_SETTINGS"]
+__all__ = ["SettingStatus", "SettingAnswer", "SettingsBuffer", "SETTING_FIELDS", "FOREIGN_SETTINGS"]
 
 
-class SettingStatus(IntEnum):
-    """Outcome of staging or committing a setting (DBC ``VssSettingAck.Status``)."""
+class SettingStatus(Enum):
+    """Outcome of staging or committing a setting, by its name in the DBC's ``VssSettingAck.Status``
+    table (the numbers are the DBC's)."""
 
-    STAGED = 0
-    APPLIED = 1
-    REJECTED_RANGE = 2
-    REJECTED_UNKNOWN = 3
-    REJECTED_STATE = 4
-    REJECTED_E2E = 5
+    STAGED = "STAGED"
+    APPLIED = "APPLIED"
+    REJECTED_RANGE = "REJECTED_RANGE"
+    REJECTED_UNKNOWN = "REJECTED_UNKNOWN"
+    REJECTED_STATE = "REJECTED_STATE"
+    REJECTED_E2E = "REJECTED_E2E"
 
 
 #: DBC setting name -> VssSettings field (ACTUATOR_MODEL belongs to the servos, not the law)
@@ -52,15 +55,9 @@ SETTING_FIELDS: dict[str, str] = {
     "PCH": "pch",
     "CAPR_MODE": "capr_mode",
 }
-#: DBC ``VssSetting.SettingId`` of each setting the law owns
-SETTING_IDS: dict[str, int] = {"CAP": 1, "ZETA_Q": 2, "OMEGA_P": 3, "ZETA_P": 4,
-                               "STICK_GAIN_PITCH": 5, "STICK_GAIN_ROLL": 6, "STICK_DELAY": 7,
-                               "PCH": 8, "CAPR_MODE": 10}
 #: settings of the same DBC message that other nodes own (the servos' actuator-model switch): the
 #: law answers them REJECTED_UNKNOWN but they do not spoil its transaction
-FOREIGN_SETTINGS: dict[str, int] = {"ACTUATOR_MODEL": 9}
-_FIELD_BY_ID = {i: SETTING_FIELDS[n] for n, i in SETTING_IDS.items()}
-_FOREIGN_IDS = {i: n for n, i in FOREIGN_SETTINGS.items()}
+FOREIGN_SETTINGS: tuple[str, ...] = ("ACTUATOR_MODEL",)
 _FIELDS = {f.name: f for f in dataclasses.fields(VssSettings)}
 
 
@@ -78,8 +75,6 @@ class SettingAnswer:
 
 
 def _field_name(key: Any) -> str | None:
-    if isinstance(key, int) and not isinstance(key, bool):
-        return _FIELD_BY_ID.get(key)
     if isinstance(key, str):
         if key in _FIELDS:
             return key
@@ -150,13 +145,12 @@ class SettingsBuffer:
         return dict(self._staged)
 
     def stage(self, key: str | int, value: Any) -> SettingAnswer:
-        """Stage one value (by DBC name, DBC id, or field name).
+        """Stage one value (by DBC setting name or field name; any other key is unknown).
 
         A rejected value is not staged and makes the next :meth:`commit` apply nothing; a setting
         another node owns (:data:`FOREIGN_SETTINGS`) is answered ``REJECTED_UNKNOWN`` and ignored.
         """
-        foreign = _FOREIGN_IDS.get(key) if isinstance(key, int) else (
-            key.upper() if isinstance(key, str) and key.upper() in FOREIGN_SETTINGS else None)
+        foreign = key.upper() if isinstance(key, str) and key.upper() in FOREIGN_SETTINGS else None
         if foreign is not None:
             return SettingAnswer(SettingStatus.REJECTED_UNKNOWN, foreign,
                                  f"{foreign} is not the control law's (the servos own it)")

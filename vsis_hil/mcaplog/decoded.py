@@ -3,8 +3,9 @@
 A user holding the DBC finds every signal under the name the DBC gives it (``ElevatorCmd``, not
 the controller's ``de_cmd_rad``), the E2E ``Crc`` and ``Counter`` of a protected message included,
 and reads the unit and the DBC's comment in the field's schema description. The Python names the
-cores use stay in one table, :data:`vsis_hil.protocol.names.SIGNAL_NAMES`; readers that want them
-back translate with :func:`python_field`. Every field is a plain number: the bench's DBC has no
+cores use come from one place, :func:`vsis_hil.protocol.names.python_name` as the compiled DBC
+carries them (:class:`~vsis_hil.protocol.contract.Contract`); readers that want them back translate
+with :func:`python_field`. Every field is a plain number: the bench's DBC has no
 "not available" raw values, so no record carries a sentinel.
 
 Both ways of writing a bench log use this module: the bench's log writer process unpacks blocks of
@@ -94,11 +95,19 @@ def decode_tables(protocol, buses: Iterable[str]) -> dict:
     return tables
 
 
+def _signal_names(message: str) -> dict[str, str]:
+    from vsis_hil.errors import ProtocolError
+    from vsis_hil.protocol.contract import default_contract
+
+    try:
+        return default_contract().signal_names(message)
+    except ProtocolError:
+        return {}
+
+
 def dbc_field(message: str, py_name: str) -> str:
     """The DBC name under which a log holds the signal the cores call ``py_name``."""
-    from vsis_hil.protocol.names import SIGNAL_NAMES
-
-    for dbc, py in SIGNAL_NAMES.get(message, {}).items():
+    for dbc, py in _signal_names(message).items():
         if py == py_name:
             return dbc
     raise KeyError(f"message {message}: no signal with the Python name {py_name!r}")
@@ -106,9 +115,7 @@ def dbc_field(message: str, py_name: str) -> str:
 
 def python_field(message: str, dbc_name: str) -> str:
     """The Python name of a decoded field (``Crc`` and ``Counter`` as ``crc`` and ``counter``)."""
-    from vsis_hil.protocol.names import SIGNAL_NAMES
-
-    names = SIGNAL_NAMES.get(message, {})
+    names = _signal_names(message)
     if dbc_name in names:
         return names[dbc_name]
     if dbc_name in ("Crc", "Counter"):

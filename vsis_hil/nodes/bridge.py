@@ -32,7 +32,6 @@ from vsis_hil.errors import NodeError
 from vsis_hil.mcaplog.recorder import FLAG_BRS, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, FLAG_RX
 from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.protocol.names import NODE_IDS
 from vsis_hil.protocol.plane import wire_fields
 
 #: events per bus and kind (send errors, rejected formats) before they are only counted
@@ -329,7 +328,7 @@ class BusBridge:
         every DBC node in ``external`` has sent a heartbeat, so the time line starts with everyone
         on the bus. What arrives meanwhile is start-up traffic: counted and recorded (at tick 0),
         not delivered."""
-        want = {0x700 + NODE_IDS[n]: n for n in external}
+        want = self.protocol.contract.heartbeats(external)
         deadline = time.monotonic() + timeout_s
         next_hb = 0.0
         while want:

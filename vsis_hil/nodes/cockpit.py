@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Mapping, Sequence
 
 from vsis_hil.nodes.base import Inbox, NodeLogic, send_schedule
-from vsis_hil.protocol.names import SETTING_IDS
 from vsis_hil.stick import StickObservation, StickSource
 from vsis_hil.task import RocTaskParams
 
@@ -108,14 +107,15 @@ class ExperimenterNode(NodeLogic):
         self.cycle, self.phase = send_schedule(ctx.protocol, "ExperimenterTriggers", ctx.dt_s)
         gap = max(1, round((ctx.protocol.message("VssSetting").min_interval_ms or 10) / (ctx.dt_s * 1000)))
         self.queue: list[tuple[int, dict]] = []
+        setting_id = ctx.protocol.contract.SettingId
         seq = 0
         for t, items in self.transactions:
             k = round(t / ctx.dt_s)
             for name, value in items:
-                self.queue.append((k, {"setting_id": SETTING_IDS[name], "value": value, "sequence": seq % 256}))
+                self.queue.append((k, {"setting_id": int(setting_id[name]), "value": value, "sequence": seq % 256}))
                 seq += 1
                 k += gap
-            self.queue.append((k, {"setting_id": SETTING_IDS["COMMIT"], "value": 0.0, "sequence": seq % 256}))
+            self.queue.append((k, {"setting_id": int(setting_id.COMMIT), "value": 0.0, "sequence": seq % 256}))
             seq += 1
         self.acks: list[dict] = []
 

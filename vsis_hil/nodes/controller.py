@@ -24,10 +24,11 @@ import numpy as np
 from vsis_hil.control import law as law_mod
 from vsis_hil.control.law import DIAG_NAMES, INPUT_NAMES, ControlLaw, LawInputs
 from vsis_hil.control.params import ControlParams, TrimInfo
-from vsis_hil.control.settings import SettingStatus
+from vsis_hil.control.settings import FOREIGN_SETTINGS, SETTING_FIELDS, SettingStatus
+from vsis_hil.errors import ProtocolError
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
+from vsis_hil.protocol.contract import Contract, default_contract
 from vsis_hil.protocol.e2e import E2EState
-from vsis_hil.protocol.names import SETTING_IDS, SIGNAL_NAMES
 
 _NODATA = E2EState.NODATA
 
@@ -36,19 +37,30 @@ def _or(v, default):
     """A record's value, or ``default`` where values delivered as a partial mapping left it out."""
     return default if v is None else v
 
-_SENSOR_MESSAGES = ("SensorRates", "SensorAngAccel", "SensorAttitude", "SensorAirData", "SensorAirData2",
-                    "SensorLoadFactor")
 _DIAG_KEYS = ("nu_p", "nu_q", "nu_r", "nu_h_p", "nu_h_q", "nu_h_r", "theta_ref_rad", "theta_dot_ref_rad_s",
               "phi_ref_rad", "phi_dot_ref_rad_s", "q_ref_rad_s", "p_ref_rad_s", "r_mod_rad_s", "u_req_q_rad",
               "u_req_p_rad_s", "qbar_pa", "mc_m_de", "mc_l_da", "de_req_rad", "da_req_rad", "de_ach_rad",
               "da_ach_rad", "du_e_rad", "du_a_rad", "engaged")
-#: per sensor message, (signal, input-array index) of the readings the law consumes
-_SENSOR_SLOTS = tuple((m, tuple((n, INPUT_NAMES.index(n)) for n in SIGNAL_NAMES[m].values() if n in law_mod.SENSOR_NAMES))
-                      for m in _SENSOR_MESSAGES)
 #: readings replaced by the trim until the air data has arrived
 _TRIM_SLOTS = ((law_mod.X_TAS, "tas_m_s"), (law_mod.X_IAS, "tas_m_s"), (law_mod.X_ALT, "alt_m"),
                (law_mod.X_THETA, "theta_rad"), (law_mod.X_ALPHA, "alpha_rad"))
 _DIAG_SLOTS = tuple((k, DIAG_NAMES.index(k)) for k in _DIAG_KEYS if k in DIAG_NAMES)
+
+
+def sensor_messages(contract: Contract) -> tuple[str, ...]:
+    """The plant's messages on the simulation bus that carry readings the law consumes
+    (:data:`vsis_hil.control.law.SENSOR_NAMES`), in DBC order. Raises
+    :class:`~vsis_hil.errors.ProtocolError` when a reading the law consumes is on none of them."""
+    out, found = [], set()
+    for m in contract.sends("PLANT", "sim"):
+        fields = set(contract.message(m, "sim").fields) & set(law_mod.SENSOR_NAMES)
+        if fields:
+            out.append(m)
+            found |= fields
+    missing = [n for n in law_mod.SENSOR_NAMES if n not in found]
+    if missing:
+        raise ProtocolError(f"the control law reads {', '.join(missing)}, which no PLANT message of the DBC carries")
+    return tuple(out)
 
 
 class ControllerNode(NodeLogic):
@@ -64,7 +76,7 @@ class ControllerNode(NodeLogic):
         self.trim_info = trim_info
         self.rudder_servo = rudder_servo
         self.diag_every = diag_every_ticks
-        consumes = {m: "sim" for m in _SENSOR_MESSAGES}
+        consumes = {m: "sim" for m in sensor_messages(default_contract())}
         consumes.update({"Stick": "fbw", "ElevatorServoStatus": "fbw", "AileronServoStatus": "fbw",
                          "InterlockStatus": "fbw", "VssSetting": "fbw"})
         if rudder_servo:
@@ -97,8 +109,21 @@ class ControllerNode(NodeLogic):
         self._diag_valid = False
         # record positions of what the law reads: the tick indexes the inbox's records, no dicts
         proto = ctx.protocol
-        self._sensor_slots = tuple((m, tuple((proto.message(m).index[n], i) for n, i in slots))
-                                   for m, slots in _SENSOR_SLOTS)
+        contract = proto.contract
+        slots = []
+        for m in sensor_messages(contract):
+            fields = proto.message(m).fields
+            slots.append((m, tuple((j, INPUT_NAMES.index(n)) for j, n in enumerate(fields)
+                                   if n in law_mod.SENSOR_NAMES)))
+        self._sensor_slots = tuple(slots)
+        # settings and answers: the law's names, the DBC's numbers
+        setting_id, ack = contract.SettingId, contract.AckStatus
+        contract.check_names("control law settings", (*SETTING_FIELDS, *FOREIGN_SETTINGS, "COMMIT"), setting_id)
+        contract.check_names("control law answers", SettingStatus.__members__, ack)
+        self._setting_names = {int(s): s.name for s in setting_id}
+        self._ack = {s: int(ack[s.name]) for s in SettingStatus}
+        self._actuator_model_id = int(setting_id["ACTUATOR_MODEL"])
+        self._commit_id = int(setting_id["COMMIT"])
         st = proto.message("Stick").index
         self._ix_stick = (st["pitch_deg"], st["roll_deg"], st["hands_on"])
         status = proto.message("ElevatorServoStatus").index
@@ -160,13 +185,13 @@ class ControllerNode(NodeLogic):
 
     def _settings(self, inbox: Inbox, out: dict) -> None:
         if inbox.errors.get("VssSetting"):
-            out["VssSettingAck"] = {"setting_id": 0, "status": int(SettingStatus.REJECTED_E2E), "sequence": 0}
+            out["VssSettingAck"] = {"setting_id": 0, "status": self._ack[SettingStatus.REJECTED_E2E], "sequence": 0}
         for s in inbox.events.get("VssSetting", ()):
             self._setting(s, out)
 
     def _setting(self, s: dict, out: dict) -> None:
         sid, seq = int(s["setting_id"]), int(s["sequence"])
-        if sid == SETTING_IDS["ACTUATOR_MODEL"]:
+        if sid == self._actuator_model_id:
             # the servos' setting: its value checked here, as the law checks its own, so that the
             # COMMIT answer (which the servos follow) decides the whole transaction
             v = float(s["value"])
@@ -176,7 +201,7 @@ class ControllerNode(NodeLogic):
             else:
                 self.foreign_rejected = True
                 status, reason = SettingStatus.REJECTED_RANGE, f"actuator_model: expected 0 or 1, got {v:g}"
-        elif sid == SETTING_IDS["COMMIT"]:
+        elif sid == self._commit_id:
             if self.foreign_rejected:
                 self.law.discard_staged()
                 status, reason = SettingStatus.REJECTED_RANGE, "transaction not applied: actuator_model rejected"
@@ -187,9 +212,9 @@ class ControllerNode(NodeLogic):
                     status, reason = SettingStatus.APPLIED, "actuator model"
             self.foreign_staged = self.foreign_rejected = False
         else:
-            ans = self.law.stage(sid, s["value"])
+            ans = self.law.stage(self._setting_names.get(sid, sid), s["value"])
             status, reason = ans.status, ans.reason
-        ev = {"setting_id": sid, "value": float(s["value"]), "status": SettingStatus(status).name,
+        ev = {"setting_id": sid, "value": float(s["value"]), "status": status.name,
               "reason": reason, "sequence": seq}
         self.setting_answers.append(ev)
         self.ctx.event("setting", ev)
@@ -197,8 +222,9 @@ class ControllerNode(NodeLogic):
         # a COMMIT's answer is never displaced by a later setting's: the servos apply their part
         # of the transaction on it
         prev = out.get("VssSettingAck")
-        if prev is None or prev["setting_id"] != SETTING_IDS["COMMIT"] or sid == SETTING_IDS["COMMIT"]:
-            out["VssSettingAck"] = {"setting_id": sid, "status": int(status), "sequence": seq}
+        commit = self._commit_id
+        if prev is None or prev["setting_id"] != commit or sid == commit:
+            out["VssSettingAck"] = {"setting_id": sid, "status": self._ack[status], "sequence": seq}
 
     def _sensors_lost(self, inbox: Inbox) -> bool:
         """The 1 kHz sensor frames timed out (after having arrived): the law flies blind."""

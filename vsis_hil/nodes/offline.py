@@ -18,7 +18,10 @@ from vsis_hil.nodes.base import (HEARTBEAT_TICKS, Inbox, NodeContext, NodeLogic,
                                   fault_logger, send_schedule)
 from vsis_hil.protocol.plane import OUTCOMES as _OUTCOMES
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.protocol.names import NODE_STATES
+from vsis_hil.protocol.contract import NodeState
+
+#: node state name -> its DBC number (Heartbeat_<node>.NodeState)
+_NODE_STATES = {s.name: int(s) for s in NodeState}
 
 FrameSink = Callable[[str, int, bytes, int], None]  # (bus, frame id, data, tick)
 
@@ -38,7 +41,7 @@ def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> di
         if tick % cycle == phase:
             if beats is _NO_BEATS:
                 beats = {}
-            beats[hb] = {"node_state": NODE_STATES[state]}
+            beats[hb] = {"node_state": _NODE_STATES[state]}
     return beats
 
 
@@ -341,7 +344,7 @@ class OfflineRouter:
         number of frames."""
         if self._txp is None:
             raise ValueError("router: announce needs the compiled send side (a recorder)")
-        values = {"node_state": NODE_STATES[state]}
+        values = {"node_state": _NODE_STATES[state]}
         for logic, _inbox, counts in self._nodes:
             self._counts = counts
             for hb in logic.heartbeat_messages():

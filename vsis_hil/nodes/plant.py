@@ -19,18 +19,46 @@ from sim_plant.kernels import O_AIR, O_LOAD, O_SENS, O_TRUTH
 from sim_plant.params import SENSOR_NAMES, PlantParams
 from sim_plant.simulator import PlantSimulator
 from sim_plant.trim import TrimResult
+from vsis_hil.errors import ProtocolError
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
+from vsis_hil.protocol.contract import Contract
 
-#: sensor frames and their Python signal names (the plant's reading names)
-SENSOR_FRAMES: dict[str, tuple[str, ...]] = {
-    "SensorRates": ("p_rad_s", "q_rad_s", "r_rad_s"),
-    "SensorAngAccel": ("p_dot_rad_s2", "q_dot_rad_s2", "r_dot_rad_s2"),
-    "SensorAttitude": ("phi_rad", "theta_rad", "psi_rad"),
-    "SensorAirData": ("tas_m_s", "alpha_rad", "beta_rad"),
-    "SensorAirData2": ("ias_m_s", "alt_m", "roc_m_s"),
-    "SensorLoadFactor": ("nx_g", "ny_g", "nz_g"),
-}
 _TWO_PI = 2.0 * math.pi
+
+
+def sensor_frames(contract: Contract) -> dict[str, tuple[str, ...]]:
+    """The plant's sensor frames, read from the DBC: every message ``PLANT`` sends on the simulation
+    bus whose signals are readings of the plant (:data:`sim_plant.params.SENSOR_NAMES`), with their
+    Python signal names in the codec's order.
+
+    Raises :class:`~vsis_hil.errors.ProtocolError` when a sensor frame has a signal the plant does not
+    compute, or a reading of the plant is on no frame."""
+    readings = set(SENSOR_NAMES)
+    out: dict[str, tuple[str, ...]] = {}
+    for m in contract.sends("PLANT", "sim"):
+        fields = contract.message(m, "sim").fields
+        if readings & set(fields):
+            unknown = [f for f in fields if f not in readings]
+            if unknown:
+                raise ProtocolError(f"{m}: the plant computes no reading {', '.join(unknown)} "
+                                    f"(its readings: {', '.join(SENSOR_NAMES)})")
+            out[m] = fields
+    sent = {f for fields in out.values() for f in fields}
+    missing = [n for n in SENSOR_NAMES if n not in sent]
+    if missing:
+        raise ProtocolError(f"the plant's readings {', '.join(missing)} are on no PLANT message of the DBC")
+    return out
+
+
+def __getattr__(name: str):
+    # SENSOR_FRAMES: the sensor frames of the shipped DBC, read when first asked for (importing
+    # this module does not load the DBC)
+    if name == "SENSOR_FRAMES":
+        from vsis_hil.protocol.contract import default_contract
+
+        frames = globals()["SENSOR_FRAMES"] = sensor_frames(default_contract())
+        return frames
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class PlantNode(NodeLogic):
@@ -56,8 +84,9 @@ class PlantNode(NodeLogic):
         # of a real-time loop, which would otherwise stall for seconds
         PlantSimulator(self.params, self.trim, ctx.dt_s).step_into()
         self.sim = PlantSimulator(self.params, self.trim, ctx.dt_s)
+        self.sensor_frames = sensor_frames(ctx.protocol.contract)
         self.cycles = {m: send_schedule(ctx.protocol, m, ctx.dt_s) for m in
-                       (*SENSOR_FRAMES, "SurfaceLoads", "MechControls")}
+                       (*self.sensor_frames, "SurfaceLoads", "MechControls")}
         self.codecs = {m: ctx.protocol.message(m) for m in self.cycles}
         u = self.trim.inputs
         self.trim_u = u
@@ -69,10 +98,8 @@ class PlantNode(NodeLogic):
         # per sensor frame: its schedule, a getter that takes its record (the codec's field order)
         # straight from the simulator's output list, its clip, and the heading's place in it
         frames = []
-        for m, names in SENSOR_FRAMES.items():
+        for m in self.sensor_frames:
             codec = self.codecs[m]
-            if set(codec.fields) != set(names):
-                raise ValueError(f"{m}: the plant sends {sorted(names)}, the DBC has {sorted(codec.fields)}")
             getter = itemgetter(*(O_SENS + SENSOR_NAMES.index(n) for n in codec.fields))
             if len(codec.fields) == 1:
                 getter = (lambda g: lambda o: (g(o),))(getter)

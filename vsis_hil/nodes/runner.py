@@ -35,13 +35,8 @@ from vsis_hil.nodes.offline import heartbeat_outputs
 from vsis_hil.protocol.buses import decode_error_frame, note_error_frame, send_frame
 from vsis_hil.protocol.codec import TxChannel
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
 
 STOP_TICK = 0xFFFFFFFF
-CLOCK_ID = 0x010
-ACK_ID = 0x011
-CLOCK_HEARTBEAT_ID = 0x700 + NODE_IDS["CLOCK"]  #: the clock's own heartbeat: never one of a tick's counted frames
-_WAITING = NODE_STATES["WAITING"]
 #: rejected frames of one reason reported as events, per node (the counts go on)
 _FORMAT_EVENTS = 20
 
@@ -63,9 +58,10 @@ def delivers_in_send(bus) -> bool:
 def start_up_heartbeat(protocol: Protocol, bus: str, frame_id: int, data) -> bool:
     """A ``WAITING`` heartbeat: a node announcing itself before its first clock frame, which may
     cross ``Clock(0)`` on the bus; no acknowledgement announces it."""
+    contract = protocol.contract
     codec = protocol.bus(bus).by_id.get(frame_id)
-    return codec is not None and codec.name.startswith("Heartbeat_") and len(data) == codec.dlc \
-        and codec.decode(data).get("node_state") == _WAITING
+    return codec is not None and frame_id in contract.heartbeat_nodes and len(data) == codec.dlc \
+        and codec.decode(data).get("node_state") == contract.NodeState.WAITING
 
 
 def _as_message(frame_id: int, data: bytes, kind: int):
@@ -86,7 +82,8 @@ class TickTally:
     ``ClockAck``, and (when ``count``) the frames their acknowledgements announce against the
     frames that arrived. :attr:`done` once every node acknowledged and every announced frame came."""
 
-    __slots__ = ("protocol", "bus", "tick", "pending", "count", "announced", "received", "rejected", "_ack")
+    __slots__ = ("protocol", "bus", "tick", "pending", "count", "announced", "received", "rejected", "_ack",
+                 "_ack_id", "_clock_ids")
 
     def __init__(self, protocol: Protocol, bus: str, tick: int, expected, count: bool) -> None:
         self.protocol = protocol
@@ -98,6 +95,11 @@ class TickTally:
         self.received = 0
         self.rejected = 0
         self._ack = protocol.message("ClockAck", bus)
+        contract = protocol.contract
+        self._ack_id = contract.clock_ack_id
+        # the clock's own frames (Clock, Heartbeat_CLOCK): never one of a tick's counted frames
+        hb = contract.heartbeat_ids.get("CLOCK")
+        self._clock_ids = (contract.clock_id,) if hb is None else (contract.clock_id, hb)
         if self._ack.fields != ("node_id", "tick", "frames"):
             raise ValueError(f"ClockAck: expected the signals NodeId, Tick, Frames, got {self._ack.fields}")
 
@@ -118,7 +120,7 @@ class TickTally:
     def take_data(self, frame_id: int, data) -> bool:
         """:meth:`take` for a classic data frame given by its id and bytes. An acknowledgement of
         the wrong length counts in :attr:`rejected` (and is one, so True)."""
-        if frame_id == ACK_ID:
+        if frame_id == self._ack_id:
             if len(data) != self._ack.dlc:
                 self.rejected += 1
                 return True
@@ -128,7 +130,7 @@ class TickTally:
                 if self.count:
                     self.announced += frames
             return True
-        if (self.count and frame_id != CLOCK_ID and frame_id != CLOCK_HEARTBEAT_ID
+        if (self.count and frame_id not in self._clock_ids
                 and not start_up_heartbeat(self.protocol, self.bus, frame_id, data)):
             self.received += 1
         return False
@@ -453,12 +455,15 @@ class BusRunner:
             bus = logic.consumes[name]
             if bus in self._dispatch:
                 self._dispatch[bus][protocol.message(auth, bus).frame_id] = auth
-        self._node_id = NODE_IDS[logic.dbc_nodes[0]] if logic.dbc_nodes else 0
+        contract = protocol.contract
+        self._node_id = contract.node_id(logic.dbc_nodes[0]) if logic.dbc_nodes else 0
+        self._clock_id, self._ack_id = contract.clock_id, contract.clock_ack_id
+        self._node_state = contract.NodeState
         # receive only what this node consumes, the clock, and its peers' heartbeats (kernel filters
         # on SocketCAN; send-side on vsis_local; read-side elsewhere)
-        peer_hb = [0x700 + NODE_IDS[p] for p in logic.peers]
+        peer_hb = list(contract.heartbeats(logic.peers))
         for b, bus in self.buses.items():
-            ids = sorted({*self._dispatch[b], CLOCK_ID, *peer_hb})
+            ids = sorted({*self._dispatch[b], self._clock_id, *peer_hb})
             set_receive_filters(bus, ids)
         logic.init(NodeContext(protocol=protocol, dt_s=dt_s, mode=mode, log=self._diag, event=self._event))
 
@@ -603,7 +608,7 @@ class BusRunner:
     def _heartbeat(self, state: str) -> None:
         for hb in self.logic.heartbeat_messages():
             if self.protocol.message(hb).bus in self.buses:
-                self._send(hb, {"node_state": NODE_STATES[state]})
+                self._send(hb, {"node_state": int(self._node_state[state])})
 
     # -- lock-step -------------------------------------------------------------------------------------
     def _read_until_clock(self, bus_name: str, deadline: float) -> int | None:
@@ -622,7 +627,7 @@ class BusRunner:
                     tick = self._clock_tick(bus_name, entry)
                     if tick is not None:
                         return tick
-                elif entry[1] == CLOCK_ID:
+                elif entry[1] == self._clock_id:
                     if len(entry[2]) == clock_codec.dlc:
                         return int(clock_codec.decode_record(entry[2])[0])
                     self._malformed_clock(bus_name, entry[2])
@@ -644,7 +649,7 @@ class BusRunner:
     def _clock_tick(self, bus_name: str, msg) -> int | None:
         """The tick of a clock frame; any other frame (and a malformed clock frame, which is
         counted and reported) is handled as received, and gives None."""
-        if msg.arbitration_id != CLOCK_ID or msg.is_error_frame:
+        if msg.arbitration_id != self._clock_id or msg.is_error_frame:
             self._handle(bus_name, msg)
             return None
         if self._wrong_format(bus_name, msg):
@@ -659,7 +664,7 @@ class BusRunner:
         stats = self.inbox.stats
         stats.malformed_clock += 1
         if stats.malformed_clock <= _FORMAT_EVENTS:
-            self._event("frame_rejected", {"bus": bus_name, "reason": "malformed_clock", "id": CLOCK_ID,
+            self._event("frame_rejected", {"bus": bus_name, "reason": "malformed_clock", "id": self._clock_id,
                                            "dlc": len(data), "capped": stats.malformed_clock == _FORMAT_EVENTS})
 
     def _run_lockstep(self) -> None:
@@ -744,7 +749,7 @@ class BusRunner:
                     raise NodeError(f"node {self.logic.name}: {n} frames on bus {b} in tick {k}; "
                                     f"an acknowledgement announces at most 255")
                 payload = payloads[n] = encode((self._node_id, k, n))
-            self._send_raw(b, ACK_ID, payload, "ClockAck")
+            self._send_raw(b, self._ack_id, payload, "ClockAck")
         if self._poll is not None:
             self._poll()
         return True
@@ -820,7 +825,7 @@ class BusRunner:
     def wait_for_peers(self) -> None:
         peers = set(self.logic.peers)
         seen: set[str] = set()
-        hb_ids = {0x700 + NODE_IDS[p]: p for p in peers}
+        hb_ids = self.protocol.contract.heartbeats(peers)
         deadline = time.monotonic() + self.startup_timeout_s
         next_hb = 0.0
         while not peers <= seen:
@@ -1197,13 +1202,17 @@ class ClockNode:
         #: frames sent, per bus and message name
         self.tx_frames: dict[str, dict[str, int]] = {b: {} for b in buses}
         self.buses = dict(buses)
-        self.expected = {b: {NODE_IDS[n] for n in nodes} for b, nodes in expected.items()}
+        contract = protocol.contract
+        self._clock_id, self._ack_id, self._node_state = contract.clock_id, contract.clock_ack_id, contract.NodeState
+        self.expected = {b: {contract.node_id(n) for n in nodes} for b, nodes in expected.items()}
         self.startup_timeout_s = startup_timeout_s
         self.tick_timeout_s = tick_timeout_s
         self.stop = stop or threading.Event()
         self.progress = progress
         self.ticks_done = 0
-        self._names = {v: k for k, v in NODE_IDS.items()}
+        self._names = dict(contract.node_names)
+        #: heartbeat frame id -> node id, of the nodes the clock waits for
+        self._hb_node_ids = {contract.heartbeat_id(n): contract.node_id(n) for nodes in expected.values() for n in nodes}
         #: per bus: whether each tick waits for the frames the acknowledgements announce
         self.count_frames = {b: (not delivers_in_send(bus)) if count_frames is None else bool(count_frames)
                              for b, bus in self.buses.items()}
@@ -1213,7 +1222,7 @@ class ClockNode:
         #: per bus: frames the clock rejected (a malformed acknowledgement, a frame in a format no
         #: DBC message has)
         self.rejected_frames = {b: 0 for b in self.buses}
-        wanted = sorted({ACK_ID, *(0x700 + i for i in set().union(*self.expected.values()))})
+        wanted = sorted({self._ack_id, *self._hb_node_ids})
         for b, bus in self.buses.items():
             if not self.count_frames[b]:  # counting needs every frame
                 set_receive_filters(bus, wanted)
@@ -1236,13 +1245,13 @@ class ClockNode:
         for b, bus in self.buses.items():
             data = self.protocol.message("Clock", b).encode_record((tick,))
             if isinstance(bus, LocalBus):
-                bus.send_data(CLOCK_ID, data)
+                bus.send_data(self._clock_id, data)
             else:
-                send_frame(bus, can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
+                send_frame(bus, can.Message(arbitration_id=self._clock_id, data=data, is_extended_id=False))
             counts = self.tx_frames[b]
             counts["Clock"] = counts.get("Clock", 0) + 1
             if self._rec is not None:
-                self._rec.frame(self._rec.bus_index[b], CLOCK_ID, data, at, self.t0_ns + at * self.dt_ns)
+                self._rec.frame(self._rec.bus_index[b], self._clock_id, data, at, self.t0_ns + at * self.dt_ns)
         if self._hb is not None and tick != STOP_TICK and tick % self._hb[2] == self._hb[3]:
             self._heartbeat("RUNNING", at)
         if self._rec is not None:
@@ -1255,7 +1264,7 @@ class ClockNode:
         from vsis_hil.protocol.localbus import LocalBus
 
         b, ch = self._hb[0], self._hb[1]
-        data = ch.encode_record((NODE_STATES[state],))
+        data = ch.encode_record((int(self._node_state[state]),))
         bus = self.buses[b]
         if isinstance(bus, LocalBus):
             bus.send_data(ch.codec.frame_id, data)
@@ -1283,7 +1292,7 @@ class ClockNode:
             for b, bus in self.buses.items():
                 msg = bus.recv(timeout=0.01)
                 while msg is not None:
-                    want.discard(msg.arbitration_id - 0x700)
+                    want.discard(self._hb_node_ids.get(msg.arbitration_id))
                     msg = bus.recv(timeout=0.0)
 
     def _wait_acks(self, tick: int) -> None:

@@ -28,14 +28,11 @@ from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H
 from servo_emulator.params import InterlockParams, ServoParams
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
 from vsis_hil.protocol.e2e import E2EOutcome, E2EState
-from vsis_hil.protocol.names import ACK_STATUS, NODE_STATES, SETTING_IDS
 
 _NODATA = E2EState.NODATA
 _INIT = E2EState.INIT
 _VALID = E2EState.VALID
 _TIMEOUT = E2EOutcome.TIMEOUT
-_RUNNING = NODE_STATES["RUNNING"]
-_ACK_NAMES = {v: k for k, v in ACK_STATUS.items()}
 #: the order in which the tick builds each frame's values (the codec's order comes from the DBC)
 _STATUS_FIELDS = ("surface_rad", "servo_rad", "current_a", "engaged", "active", "saturated", "torque_limited",
                   "fault", "reduction_active")
@@ -93,6 +90,13 @@ class ServoNode(NodeLogic):
         self.staged_model: str | None = None
         #: (COMMIT sequence, model) waiting for the controller's answer to that COMMIT
         self._pending_model: tuple[int, str] | None = None
+        # the DBC's numbers of the node state, settings and answers this node reads
+        contract = proto.contract
+        self._running = int(contract.NodeState.RUNNING)
+        self._actuator_model_id = int(contract.SettingId.ACTUATOR_MODEL)
+        self._commit_id = int(contract.SettingId.COMMIT)
+        self._applied = int(contract.AckStatus.APPLIED)
+        self._ack_names = {int(s): s.name for s in contract.AckStatus}
         # (cycle, phase) of each axis's status and auxiliary frames, and of the interlock status
         self._status_sched: dict[str, tuple[int, int]] = {}
         self._aux_sched: dict[str, tuple[int, int]] = {}
@@ -216,7 +220,7 @@ class ServoNode(NodeLogic):
             flags |= F_CMD_E2E_ERROR
         if fresh.get("Heartbeat_CONTROLLER", 0) > 0:
             hb = inbox.record("Heartbeat_CONTROLLER")
-            if hb is not None and hb[self._ix_state] == _RUNNING:
+            if hb is not None and hb[self._ix_state] == self._running:
                 flags |= F_HEARTBEAT_OK
         return flags, pitch, roll
 
@@ -227,21 +231,21 @@ class ServoNode(NodeLogic):
         discarded on any other answer, so a COMMIT applies all or nothing across the nodes."""
         for s in inbox.events.get("VssSetting", ()):
             sid = int(s["setting_id"])
-            if sid == SETTING_IDS["ACTUATOR_MODEL"]:
+            if sid == self._actuator_model_id:
                 self.staged_model = "first_order" if round(s["value"]) == 1 else "nonlinear"
-            elif sid == SETTING_IDS["COMMIT"]:
+            elif sid == self._commit_id:
                 # a newer COMMIT supersedes one whose answer never came
                 model, self.staged_model = self.staged_model, None
                 self._pending_model = None if model is None else (int(s["sequence"]), model)
         pending = self._pending_model
         for a in inbox.events.get("VssSettingAck", ()):
-            if pending is None or int(a["setting_id"]) != SETTING_IDS["COMMIT"] or int(a["sequence"]) != pending[0]:
+            if pending is None or int(a["setting_id"]) != self._commit_id or int(a["sequence"]) != pending[0]:
                 continue
             self._pending_model = None
             model = pending[1]
-            if int(a["status"]) != ACK_STATUS["APPLIED"]:
+            if int(a["status"]) != self._applied:
                 self.ctx.event("actuator_model", {"model": model, "applied": False,
-                                                  "status": _ACK_NAMES.get(int(a["status"]), str(a["status"]))})
+                                                  "status": self._ack_names.get(int(a["status"]), str(a["status"]))})
             elif model != self.bank.model:
                 self.bank.set_model(model)
                 self.ctx.event("actuator_model", {"model": model, "applied": True})

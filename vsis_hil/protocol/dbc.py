@@ -2,10 +2,12 @@
 
 :func:`load_protocol` reads one DBC file per bus (default: the files shipped in :mod:`can_dbc`),
 with cantools in strict mode, then checks what cantools does not: duplicate frame ids (cantools only
-warns), every signal mapped in :data:`~vsis_hil.protocol.names.SIGNAL_NAMES`, the E2E layout of
-protected messages, ranges representable in the signal's bits, the required messages present, and
-the codec's supported subset (little endian, integer, not multiplexed). Any finding stops the bench
-with a :class:`~vsis_hil.errors.ProtocolError` listing them.
+warns), every signal's Python name (:func:`~vsis_hil.protocol.names.python_name`) unique in its
+message, the E2E layout of protected messages, ranges representable in the signal's bits, the
+required messages and signals present, the codec's supported subset (little endian, integer, not
+multiplexed) and what :class:`~vsis_hil.protocol.contract.Contract` reads from the DBC (node ids,
+heartbeats, the clock). Any finding stops the bench with a :class:`~vsis_hil.errors.ProtocolError`
+listing them.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Iterable, Mapping
 
 from vsis_hil.errors import ProtocolError
 from vsis_hil.protocol.codec import MessageCodec, SignalCodec
-from vsis_hil.protocol.names import REQUIRED_MESSAGES, SIGNAL_NAMES
+from vsis_hil.protocol.names import REQUIRED_MESSAGES, python_name, signal_table
 
 DEFAULT_DBC_FILES: dict[str, str] = {"fbw": "vsis_fbw.dbc", "sim": "vsis_sim.dbc"}
 
@@ -82,6 +84,16 @@ class Protocol:
     def bus_of(self, name: str) -> str:
         return self.message(name).bus
 
+    @property
+    def contract(self):
+        """What the bus defines, read from these DBC files (:class:`~vsis_hil.protocol.contract.Contract`), built once."""
+        c = self.__dict__.get("_contract")
+        if c is None:
+            from vsis_hil.protocol.contract import Contract
+
+            c = self.__dict__["_contract"] = Contract(self)
+        return c
+
     def all_messages(self) -> Iterable[MessageCodec]:
         for b in self.buses.values():
             yield from b.messages.values()
@@ -114,10 +126,6 @@ def _compile_bus(bus: str, path: Path, findings: list[str]) -> BusProtocol:
         if m.name in bp.messages:
             findings.append(f"{where}: duplicate message name")
             continue
-        names = SIGNAL_NAMES.get(m.name)
-        if names is None:
-            findings.append(f"{where}: message has no entry in the signal-name table")
-            continue
         data_id = _attr(m, "E2EDataID", 0) or None
         sigs = []
         for s in m.signals:
@@ -147,9 +155,13 @@ def _compile_bus(bus: str, path: Path, findings: list[str]) -> BusProtocol:
             if data_id is not None and s.name in ("Crc", "Counter"):
                 py = s.name.lower()
             else:
-                py = names.get(s.name)
-                if py is None:
-                    findings.append(f"{swhere}: signal has no entry in the signal-name table")
+                py = python_name(m.name, s.name, s.unit or "")
+                if not py.isidentifier():
+                    findings.append(f"{swhere}: Python name {py!r} is not an identifier")
+                    continue
+                twin = next((o.dbc_name for o in sigs if o.py_name == py), None)
+                if twin is not None:
+                    findings.append(f"{swhere}: Python name {py!r} also names {twin}")
                     continue
             sigs.append(SignalCodec(
                 dbc_name=s.name, py_name=py, start=s.start, length=s.length, signed=s.is_signed,
@@ -202,12 +214,14 @@ def check_protocol(paths: Mapping[str, os.PathLike | str] | None = None,
                 findings.append(f"{buses[bus].path.name}: required message {name} missing")
     for bus in buses.values():
         for m in bus.messages.values():
-            expected = SIGNAL_NAMES.get(m.name, {})
+            expected = signal_table(m.name)
             have = {s.dbc_name for s in m.signals}
             for dbc_name in expected:
                 if dbc_name not in have:
                     findings.append(f"{bus.path.name}: {m.name}: required signal {dbc_name} missing")
-    return Protocol(buses=buses), findings
+    protocol = Protocol(buses=buses)
+    findings.extend(protocol.contract.findings)
+    return protocol, findings
 
 
 def load_protocol(paths: Mapping[str, os.PathLike | str] | None = None,

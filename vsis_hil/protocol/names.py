@@ -1,7 +1,14 @@
 """The one table that maps DBC signal names to the Python names the cores use.
 
 DBC names stay in the DBC (CamelCase, as CAN tools show them); the cores speak snake_case with units.
-``Crc`` and ``Counter`` of protected messages are handled by the E2E layer and never appear here.
+:func:`python_name` is the one lookup: the bench's chosen name from :data:`SIGNAL_NAMES` (the
+message's own table, or its family's: every ``Heartbeat_<node>``, every ``<message>Auth``), else the
+DBC name in snake case with its unit (``PitchTrim`` in ``rad`` is ``pitch_trim_rad``), so a signal
+added to the DBC has a Python name without an edit here. ``Crc`` and ``Counter`` of protected
+messages are handled by the E2E layer and never appear here.
+
+Everything else the bus defines (ids, nodes, cycles, value tables) is read from the DBC by
+:mod:`vsis_hil.protocol.contract`.
 """
 
 from __future__ import annotations
@@ -46,24 +53,57 @@ _SERVO_AUX = {
     "CurrentLimit": "i_max_a", "ActuatorModel": "actuator_model",
 }
 _HEARTBEAT = {"NodeState": "node_state"}
-
-#: bench node names as in the DBC (BU_), with their numeric node ids (heartbeat id = 0x700 + id)
-NODE_IDS: dict[str, int] = {
-    "CONTROLLER": 1, "SERVO_ELEV": 2, "SERVO_AIL": 3, "SERVO_RUD": 4, "PLANT": 5,
-    "STICK": 6, "SP_PANEL": 7, "EXP_STATION": 8, "CLOCK": 9,
-}
+_AUTH = {"Freshness": "freshness", "Mac": "mac"}
 
 #: the SecOC authenticator frames (:mod:`vsis_hil.protocol.secoc`): ``<message>Auth`` follows each frame of ``<message>``
 AUTHENTICATED_MESSAGES = ("SafetyPilotPanel", "ExperimenterTriggers", "SurfaceCmd", "VssSetting")
 for _name in AUTHENTICATED_MESSAGES:
-    SIGNAL_NAMES[f"{_name}Auth"] = {"Freshness": "freshness", "Mac": "mac"}
+    SIGNAL_NAMES[f"{_name}Auth"] = dict(_AUTH)
 
 AXES = ("Elevator", "Aileron", "Rudder")
 for _axis in AXES:
     SIGNAL_NAMES[f"{_axis}ServoStatus"] = dict(_SERVO_STATUS)
     SIGNAL_NAMES[f"{_axis}ServoAux"] = dict(_SERVO_AUX)
-for _node in NODE_IDS:
-    SIGNAL_NAMES[f"Heartbeat_{_node}"] = dict(_HEARTBEAT)
+
+#: the table of a family of messages, by name prefix (one heartbeat message per DBC node)
+FAMILY_NAMES: dict[str, dict[str, str]] = {"Heartbeat_": _HEARTBEAT}
+
+
+def signal_table(message: str) -> dict[str, str]:
+    """The chosen Python names of ``message``'s signals (DBC name -> Python name), possibly empty."""
+    table = SIGNAL_NAMES.get(message)
+    if table is not None:
+        return table
+    for prefix, family in FAMILY_NAMES.items():
+        if message.startswith(prefix):
+            return family
+    return {}
+
+
+def _snake(name: str) -> str:
+    out = []
+    for i, ch in enumerate(name):
+        if ch.isupper() and i and (not name[i - 1].isupper() or (i + 1 < len(name) and name[i + 1].islower())):
+            out.append("_")
+        out.append(ch.lower())
+    return "".join(out).replace("__", "_")
+
+
+def _unit_suffix(unit: str) -> str:
+    text = unit.strip().lower().replace("/", "_").replace("^", "").replace(".", "").replace(" ", "_")
+    return "".join(ch for ch in text if ch.isalnum() or ch == "_").strip("_")
+
+
+def python_name(message: str, signal: str, unit: str = "") -> str:
+    """The Python name of DBC signal ``message.signal``: the table's, else ``snake_case`` of the
+    DBC name with the unit appended (``rad/s^2`` as ``rad_s2``, ``N.m`` as ``nm``)."""
+    chosen = signal_table(message).get(signal)
+    if chosen is not None:
+        return chosen
+    name = _snake(signal)
+    suffix = _unit_suffix(unit)
+    return f"{name}_{suffix}" if suffix and not name.endswith(f"_{suffix}") else name
+
 
 #: messages every deployment needs, per bus (the bench refuses to start without them)
 REQUIRED_MESSAGES: dict[str, tuple[str, ...]] = {
@@ -73,16 +113,3 @@ REQUIRED_MESSAGES: dict[str, tuple[str, ...]] = {
     "sim": ("Clock", "SurfaceLoads", "MechControls", "SensorRates", "SensorAngAccel",
             "SensorAttitude", "SensorAirData", "SensorAirData2", "SensorLoadFactor", "Heartbeat_PLANT"),
 }
-
-#: VssSetting.SettingId values (mirrors the DBC value table)
-SETTING_IDS: dict[str, int] = {
-    "CAP": 1, "ZETA_Q": 2, "OMEGA_P": 3, "ZETA_P": 4, "STICK_GAIN_PITCH": 5, "STICK_GAIN_ROLL": 6,
-    "STICK_DELAY": 7, "PCH": 8, "ACTUATOR_MODEL": 9, "CAPR_MODE": 10, "COMMIT": 255,
-}
-#: VssSettingAck.Status values
-ACK_STATUS: dict[str, int] = {
-    "STAGED": 0, "APPLIED": 1, "REJECTED_RANGE": 2, "REJECTED_UNKNOWN": 3, "REJECTED_STATE": 4,
-    "REJECTED_E2E": 5,
-}
-#: Heartbeat NodeState values
-NODE_STATES: dict[str, int] = {"INIT": 0, "WAITING": 1, "RUNNING": 2, "STOPPING": 3, "FAULT": 4}

@@ -66,7 +66,6 @@ COMMANDS_COMPARED: dict[str, tuple[str, ...]] = {
     "SensorRates": ("p_rad_s", "q_rad_s"),
     "SensorAttitude": ("phi_rad", "theta_rad"),
 }
-_CLOCK_ID = 0x010
 _STOP_TICK = 0xFFFFFFFF
 
 
@@ -79,7 +78,8 @@ def emit_ticks(frames: Sequence, protocol: Protocol, dt_s: float, t0_s: float | 
                ) -> tuple[np.ndarray, str]:
     """The tick each recorded frame was sent at, and how it was found (``clock``, ``t0``,
     ``time``); see the module docstring."""
-    clock_buses = {m.channel for m in frames if m.arbitration_id == _CLOCK_ID
+    clock_id = protocol.contract.clock_id
+    clock_buses = {m.channel for m in frames if m.arbitration_id == clock_id
                    and m.channel in protocol.buses and not m.is_extended_id}
     out = np.empty(len(frames), dtype=np.int64)
     if clock_buses:
@@ -88,7 +88,7 @@ def emit_ticks(frames: Sequence, protocol: Protocol, dt_s: float, t0_s: float | 
         pending: dict[str, list[int]] = {b: [] for b in protocol.buses}
         for i, m in enumerate(frames):
             b = m.channel
-            if b in codecs and m.arbitration_id == _CLOCK_ID:
+            if b in codecs and m.arbitration_id == clock_id:
                 tick = int(codecs[b].decode(m.data)["tick"])
                 if tick == _STOP_TICK:  # the clock node's end-of-run frame
                     tick = last[b] if last[b] is not None else 0
@@ -117,9 +117,9 @@ def emit_ticks(frames: Sequence, protocol: Protocol, dt_s: float, t0_s: float | 
     return out, "time"
 
 
-def _starts_early(frames, ticks) -> bool:
+def _starts_early(frames, ticks, clock_id: int) -> bool:
     """Some frame precedes the first clock frame of the log (its tick is one below)."""
-    first_clock = next((k for m, k in zip(frames, ticks.tolist()) if m.arbitration_id == _CLOCK_ID), None)
+    first_clock = next((k for m, k in zip(frames, ticks.tolist()) if m.arbitration_id == clock_id), None)
     return first_clock is not None and int(ticks.min()) < first_clock
 
 
@@ -167,7 +167,7 @@ def run_open_loop(frames: Sequence, protocol: Protocol, logics: Sequence, dt_s: 
     by_id = {b: protocol.bus(b).by_id for b in protocol.buses}
     # clock-stamped logs: frames before a bus's first clock frame are start-up traffic (tick
     # first - 1), which the lock-step runner discards; the run starts at the first clock tick
-    k_first = (int(ticks.min()) + (1 if source == "clock" and _starts_early(frames, ticks) else 0)
+    k_first = (int(ticks.min()) + (1 if source == "clock" and _starts_early(frames, ticks, protocol.contract.clock_id) else 0)
                if ticks.size else 0)
     k0 = k_first + (int(math.floor(start_s / dt_s + 1e-9)) if start_s is not None else 0)
     k_last = int(ticks.max()) + 1 if ticks.size else 0

@@ -30,7 +30,7 @@ from vsis_hil.protocol.busload import classic_frame_bits
 from vsis_hil.protocol.codec import MessageCodec
 from vsis_hil.protocol.dbc import Protocol, load_protocol
 from vsis_hil.protocol.e2e import COUNTER_MODULO, frame_crc
-from vsis_hil.protocol.names import NODE_STATES
+from vsis_hil.protocol.contract import NodeState
 
 __all__ = ["scripted_frames", "noisy_copy", "write_formats", "SYNTH_FORMATS", "SENSOR_NOISE",
            "FLIGHT_COLUMNS"]
@@ -162,7 +162,7 @@ def _values(codec: MessageCodec, st: Mapping[str, float], tick: int) -> dict[str
         v = {"state": 3, "reason": 0, "armed_pitch": 1, "armed_roll": 1, "fault_latched": 0,
              "event_count": 2}
     elif n.startswith("Heartbeat_"):
-        v = {"node_state": NODE_STATES["RUNNING"]}
+        v = {"node_state": int(NodeState.RUNNING)}
     else:
         v = {}
     for s in codec.signals:  # panel forces, triggers and anything not scripted: 0 in range

@@ -18,7 +18,7 @@ from __future__ import annotations
 from servo_emulator.interlock import Reason, State
 from vsis_hil.protocol.codec import TxChannel
 from vsis_hil.protocol.e2e import COUNTER_MODULO, E2EChecker
-from vsis_hil.protocol.names import NODE_STATES
+from vsis_hil.protocol.contract import NodeState
 from vsis_hil.verify.faults import FaultRule, RogueSource
 from vsis_hil.verify.scenarios import _armed
 from vsis_hil.verify.suite import Ctx, scenario, state_text
@@ -261,7 +261,7 @@ def at04(ctx: Ctx) -> None:
     t = ctx.t
     hb = "Heartbeat_CONTROLLER"
     fid = t.protocol.message(hb).frame_id
-    running = {"node_state": NODE_STATES["RUNNING"]}
+    running = {"node_state": int(NodeState.RUNNING)}
     ctx.engage("IL-11")
     start = t.now_ms()
     rule = t.bus_of(hb).add(FaultRule("follow", fid, amount=7, forge=_forge(ctx, hb, running)))

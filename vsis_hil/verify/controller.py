@@ -87,10 +87,10 @@ class ControllerProcess:
         s = self.tester.stim
         cmd = proto.message("SurfaceCmd")
         hb = proto.message("Heartbeat_CONTROLLER")
-        from vsis_hil.protocol.names import NODE_STATES
+        from vsis_hil.protocol.contract import NodeState
 
         cmd_data = cmd.encode({"de_cmd_rad": s.de_cmd_rad, "da_cmd_rad": s.da_cmd_rad, "dr_cmd_rad": s.dr_cmd_rad}, 0)
-        hb_data = hb.encode({"node_state": NODE_STATES["RUNNING"]}, 0)
+        hb_data = hb.encode({"node_state": int(NodeState.RUNNING)}, 0)
         return [{"id": cmd.frame_id, "data_id": cmd.data_id, "payload": bytes(cmd_data).hex(), "period_ms": 1},
                 {"id": hb.frame_id, "data_id": hb.data_id, "payload": bytes(hb_data).hex(),
                  "period_ms": hb.cycle_time_ms or 100}]

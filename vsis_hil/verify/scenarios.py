@@ -787,7 +787,7 @@ def fi09(ctx: Ctx) -> None:
 @scenario("FI-10", "controller heartbeat replaced by an impostor, or reporting FAULT", ("IL-11",))
 def fi10(ctx: Ctx) -> None:
     from vsis_hil.protocol.codec import TxChannel
-    from vsis_hil.protocol.names import NODE_STATES
+    from vsis_hil.protocol.contract import NodeState
 
     t = ctx.t
     proto = t.protocol
@@ -797,7 +797,7 @@ def fi10(ctx: Ctx) -> None:
     e = t.set(heartbeat=False)
     last = ctx.last_sent_before("Heartbeat_CONTROLLER", e + 1e-6)
     rogue = t.bus_of("Heartbeat_CONTROLLER").add_rogue(RogueSource(
-        hb.frame_id, lambda: bytes(plant_hb.encode({"node_state": NODE_STATES["RUNNING"]})), period_ms=20.0))
+        hb.frame_id, lambda: bytes(plant_hb.encode({"node_state": int(NodeState.RUNNING)})), period_ms=20.0))
     ctx.expect_disengage("IL-11", "Heartbeat_PLANT frames on the controller's heartbeat id (from its last own)",
                          last if last is not None else e, Reason.CONTROLLER_HEARTBEAT_LOST, latched=True,
                          nominal_ms=ctx.p.heartbeat_timeout_ticks + 1, applied=e)

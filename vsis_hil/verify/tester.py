@@ -35,14 +35,17 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Mapping
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.runner import ACK_ID, CLOCK_ID, STOP_TICK, TickTally, delivers_in_send
+from vsis_hil.nodes.runner import STOP_TICK, TickTally, delivers_in_send
+from vsis_hil.protocol.contract import NodeState
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
-from vsis_hil.protocol.names import NODE_IDS, NODE_STATES
 from vsis_hil.verify.buswrap import ReadFilteredBus
 from vsis_hil.verify.faults import FaultInjectingBus
 
-__all__ = ["Stimulus", "Obs", "Edge", "BusTester", "OBSERVED", "CLOCK_ID", "ACK_ID"]
+__all__ = ["Stimulus", "Obs", "Edge", "BusTester", "OBSERVED"]
+
+#: node state name -> its DBC number (Heartbeat_<node>.NodeState)
+NODE_STATES = {s.name: int(s) for s in NodeState}
 
 #: what the tester records from the target
 OBSERVED = ("ElevatorServoStatus", "AileronServoStatus", "InterlockStatus", "Heartbeat_SERVO_ELEV")
@@ -236,11 +239,13 @@ class BusTester:
                           for n in OBSERVED if protocol.message(n).protected}
         self.target_e2e_errors: dict[str, int] = {n: 0 for n in self._checkers}
         self.error_frames_seen = 0
-        self._ack_ids = {NODE_IDS[n] for n in target_nodes}
+        contract = protocol.contract
+        self._ack_ids = {contract.node_id(n) for n in target_nodes}
+        self._clock_id = contract.clock_id
         for b, bus in self.buses.items():
             if mode == "lockstep" and self._count[b]:
                 continue  # counting needs every frame
-            wanted = sorted({*self._rx[b], ACK_ID})
+            wanted = sorted({*self._rx[b], contract.clock_ack_id})
             try:
                 bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in wanted])
             except (AttributeError, NotImplementedError):
@@ -263,7 +268,7 @@ class BusTester:
         return self.secoc is not None and message in self.secoc.pairs
 
     def _cycle_ticks(self, name: str) -> int:
-        return max(1, round(self.protocol.message(name).cycle_time_ms or 1))
+        return self.protocol.contract.cycle_ticks(name)[0]
 
     # -- life cycle -------------------------------------------------------------------------------
     def start(self) -> None:
@@ -487,7 +492,7 @@ class BusTester:
 
         for b, bus in self.buses.items():
             data = bytes(self.protocol.message("Clock", b).encode({"tick": tick}))
-            bus.bus.send(can.Message(arbitration_id=CLOCK_ID, data=data, is_extended_id=False))
+            bus.bus.send(can.Message(arbitration_id=self._clock_id, data=data, is_extended_id=False))
 
     def pause_clock(self) -> None:
         """Lock-step: stop the target's runner (clock stop frame); :meth:`wait_target_ready` resumes."""
