@@ -45,9 +45,9 @@ HEARTBEAT_PREFIX = "Heartbeat_"
 #: the DBC node attribute holding a node's numeric id (``ClockAck.NodeId``)
 NODE_ID_ATTRIBUTE = "VsisNodeId"
 
-#: value tables the bench names, as (message, signal) of the table
+#: value tables the bench names, as (message, signal) of the table (``None``: any heartbeat's)
 _NAMED_TABLES = {"SettingId": ("VssSetting", "SettingId"), "AckStatus": ("VssSettingAck", "Status"),
-                 "NodeState": (f"{HEARTBEAT_PREFIX}CONTROLLER", "NodeState")}
+                 "NodeState": (None, "NodeState")}
 
 
 def _node_id_of(node) -> int | None:
@@ -101,6 +101,7 @@ class Contract:
         #: node id -> DBC node
         self.node_names: dict[int, str] = {v: k for k, v in self.node_ids.items()}
         self.heartbeat_ids: dict[str, int] = {}
+        node_states: dict[str, dict] = {}
         for codec in protocol.all_messages():
             if codec.name.startswith(HEARTBEAT_PREFIX):
                 node = codec.name[len(HEARTBEAT_PREFIX):]
@@ -111,12 +112,18 @@ class Contract:
                 elif self.heartbeat_ids.setdefault(node, codec.frame_id) != codec.frame_id:
                     self.findings.append(f"{codec.name}: frame id 0x{codec.frame_id:03X} on one bus, "
                                          f"0x{self.heartbeat_ids[node]:03X} on another")
+                sig = next((s for s in codec.signals if s.dbc_name == "NodeState"), None)
+                node_states[codec.name] = {int(v): str(n) for v, n in (sig.choices or {}).items()} if sig else {}
+        if len({tuple(sorted(v.items())) for v in node_states.values()}) > 1:
+            self.findings.append(f"the heartbeats' NodeState value tables differ ({', '.join(sorted(node_states))})")
         #: heartbeat frame id -> DBC node
         self.heartbeat_nodes: dict[int, str] = {v: k for k, v in self.heartbeat_ids.items()}
         self.clock_id = self._one_id("Clock")
         self.clock_ack_id = self._one_id("ClockAck")
         self._enums: dict[tuple[str, str], type[IntEnum]] = {}
         for attr, (message, signal) in _NAMED_TABLES.items():
+            if message is None:
+                message = next((f"{HEARTBEAT_PREFIX}{n}" for n in self.heartbeat_ids), f"{HEARTBEAT_PREFIX}CONTROLLER")
             try:
                 setattr(self, attr, self.enum(message, signal, attr))
             except ProtocolError as err:
