@@ -556,7 +556,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
                 if not ids:
                     continue
                 tap = BusTap(log.recorder(), name, ids=ids, lockstep=mode == "lockstep", t0_ns=t0_ns,
-                             dt_ns=round(dt * 1e9))
+                             dt_ns=round(dt * 1e9), clock_id=world.protocol.contract.clock_id)
                 taps.append(tap)
                 notifiers.append(can.Notifier(bus(name), [tap.listener], timeout=0.05))
         from vsis_hil.protocol.secoc import SecOC
@@ -677,7 +677,7 @@ def _run_processes(world, log, sim, n_ticks, bar, t0_ns, out: Path):
             lb = open_bus(name, cfg.buses[name])
             opened.append(lb)
             tap = BusTap(log.recorder(), name, lockstep=mode == "lockstep", t0_ns=t0_ns,
-                         dt_ns=round(cfg.control.dt_s * 1e9))
+                         dt_ns=round(cfg.control.dt_s * 1e9), clock_id=world.protocol.contract.clock_id)
             taps.append(tap)
             notifiers.append(can.Notifier(lb, [tap.listener], timeout=0.05))
         # more real-time loops than CPUs cannot all keep time, and SCHED_FIFO loops that cannot

@@ -23,11 +23,9 @@ HEARTBEAT_TICKS = 100
 
 def send_schedule(protocol: Protocol, name: str, dt_s: float = TICK_S) -> tuple[int, int]:
     """``(cycle, phase)`` in ticks of cyclic message ``name``: sent on the ticks ``k`` with
-    ``k % cycle == phase`` (DBC ``GenMsgCycleTime`` and ``GenMsgStartDelayTime``)."""
-    codec = protocol.message(name)
-    tick_ms = dt_s * 1000.0
-    cycle = max(1, round((codec.cycle_time_ms or 1) / tick_ms))
-    return cycle, round(codec.start_delay_ms / tick_ms) % cycle
+    ``k % cycle == phase`` (DBC ``GenMsgCycleTime`` and ``GenMsgStartDelayTime``, read by
+    :meth:`~vsis_hil.protocol.contract.Contract.cycle_ticks`)."""
+    return protocol.contract.cycle_ticks(name, dt_s)
 
 
 def diag_due(tick: int, every: int) -> bool:

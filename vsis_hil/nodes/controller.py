@@ -111,7 +111,12 @@ class ControllerNode(NodeLogic):
         proto = ctx.protocol
         contract = proto.contract
         slots = []
-        for m in sensor_messages(contract):
+        sensors = sensor_messages(contract)
+        unread = [m for m in sensors if m not in self.consumes]
+        if unread:  # consumes (read before init, from the shipped DBC) must cover this protocol's
+            raise ProtocolError(f"controller: sensor messages {', '.join(unread)} of this DBC are not in the "
+                                f"shipped DBC the node subscribed from")
+        for m in sensors:
             fields = proto.message(m).fields
             slots.append((m, tuple((j, INPUT_NAMES.index(n)) for j, n in enumerate(fields)
                                    if n in law_mod.SENSOR_NAMES)))
