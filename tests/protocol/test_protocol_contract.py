@@ -236,3 +236,55 @@ def test_the_bench_runs_an_added_signal_with_an_edit_only_in_its_sender(tmp_path
     assert added.commands == shipped.commands
     assert added.sticks and all(s["trim_switch"] == 1 for s in added.sticks)
     assert [{k: v for k, v in s.items() if k != "trim_switch"} for s in added.sticks] == shipped.sticks
+
+
+# -- the cores' own sensor order, held to the DBC ---------------------------------------------------
+
+def test_the_cores_sensor_readings_are_the_dbc_s():
+    """The plant's output order and the law's input order stay core constants (their kernels index
+    them); the node adapters take the frames from the DBC and hold both to it."""
+    from sim_plant.params import SENSOR_NAMES as PLANT_READINGS
+    from vsis_hil.control.law import SENSOR_NAMES as LAW_READINGS
+    from vsis_hil.nodes.controller import sensor_messages
+    from vsis_hil.nodes.plant import sensor_frames
+
+    c = default_contract()
+    frames = sensor_frames(c)
+    db = DBCS["sim"]
+    for m, fields in frames.items():
+        msg = db.get_message_by_name(m)
+        assert msg.senders == ["PLANT"]
+        assert fields == tuple(c.signal_names(m)[s.name] for s in msg.signals if s.name not in ("Crc", "Counter"))
+    assert sorted(f for fs in frames.values() for f in fs) == sorted(PLANT_READINGS)
+    assert set(sensor_messages(c)) == set(frames)
+    assert set(LAW_READINGS) <= set(PLANT_READINGS)
+
+
+def test_a_reading_the_dbc_drops_is_refused_by_the_plant_and_the_controller(tmp_path):
+    from vsis_hil.nodes.controller import sensor_messages
+    from vsis_hil.nodes.plant import sensor_frames
+
+    paths = dict(PATHS)
+    text = TEXT["sim"]
+    line = next(l for l in text.splitlines(keepends=True) if l.startswith(" SG_ Nz :"))
+    paths["sim"] = tmp_path / "vsis_sim.dbc"
+    paths["sim"].write_text(text.replace(line, ""))
+    protocol, findings = check_protocol(paths)
+    assert "vsis_sim.dbc: SensorLoadFactor: required signal Nz missing" in findings
+    with pytest.raises(ProtocolError, match="the plant's readings nz_g are on no PLANT message of the DBC"):
+        sensor_frames(protocol.contract)
+    with pytest.raises(ProtocolError, match="the control law reads nz_g, which no PLANT message of the DBC carries"):
+        sensor_messages(protocol.contract)
+
+
+def test_a_sensor_signal_the_plant_does_not_compute_is_refused_by_name(tmp_path):
+    from vsis_hil.nodes.plant import sensor_frames
+
+    paths = dict(PATHS)
+    anchor = next(l for l in TEXT["sim"].splitlines(keepends=True) if l.startswith(" SG_ Beta :"))
+    paths["sim"] = tmp_path / "vsis_sim.dbc"
+    paths["sim"].write_text(TEXT["sim"].replace(anchor, anchor + ' SG_ VaneHeat : 60|1@1+ (1,0) [0|1] "" CONTROLLER\n'))
+    protocol = load_protocol(paths)
+    assert protocol.message("SensorAirData").fields[-1] == "vane_heat"
+    with pytest.raises(ProtocolError, match=r"SensorAirData: the plant computes no reading vane_heat \(its readings: p_rad_s, "):
+        sensor_frames(protocol.contract)
