@@ -124,6 +124,20 @@ def test_emit_ticks_from_clock_frames(protocol):
     assert ticks.tolist() == [-1, 0, 0, 1, 1, 1]
 
 
+@pytest.mark.parametrize("t0_ns", [1798121348250954600, 1798121346679349500, 1798121342112534500])
+def test_emit_ticks_from_microsecond_times_of_a_tick_exact_log(protocol, t0_ns):
+    """A lock-step log's frames sit at t0 + k ms exactly (integer ns); a candump or ASC export keeps
+    their times to the microsecond, which moves a difference of two times by up to about 1 us.
+    Each frame still gets its own tick (with a margin of a thousandth of a tick, about one run in
+    six had frames a tick early)."""
+    n = 3000
+    frames = [can.Message(arbitration_id=0x40, data=bytes(8), channel="fbw", is_extended_id=False,
+                          timestamp=float(f"{(t0_ns + k * 1_000_000) * 1e-9:.6f}")) for k in range(n)]
+    ticks, source = emit_ticks(frames, protocol, 0.001)
+    assert source == "time"
+    assert ticks.tolist() == list(range(n))
+
+
 def test_cli_sensors_json_and_plot(offline_run, tmp_path, capsys):
     png = tmp_path / "s.png"
     assert main(["replay", "sensors", str(offline_run), "--open-loop", "--plot", str(png), "--end", "1.0",

@@ -24,8 +24,10 @@ The tick a recorded frame was sent at is read from the log:
 * lock-step runs log the clock frames: a frame after ``Clock(k)`` on its bus was sent at tick
   ``k``, exactly;
 * offline runs log every frame at ``t0 + k dt`` (``t0`` in the ``run`` metadata record): exact;
-* real-time runs and foreign logs: ``floor((t - t_first) / dt)``, which only approximates what a
-  real-time node saw.
+* real-time runs and foreign logs: ``floor((t - t_first) / dt + 0.01)``, which only
+  approximates what a real-time node saw; the hundredth of a tick (10 us at 1 kHz) keeps a
+  tick-exact log written with microsecond times (candump, ASC) on its ticks, where rounding each
+  time to the microsecond moves a difference by up to 1 us either way.
 
 The control law, the servo models and the plant are deterministic given their inputs, so the
 replay of a whole lock-step or offline bench run reproduces the recorded commands (and, in
@@ -74,6 +76,11 @@ class ReplayRouter(OfflineRouter):
     tick (like the frames its own logics send): :meth:`OfflineRouter.inject`."""
 
 
+#: a frame whose log time lies this little (in ticks) before a tick's start counts as sent at that
+#: tick (the ``time`` method): microsecond times of a tick-exact log are off by up to 1e-3 tick
+_TIME_MARGIN_TICKS = 0.01
+
+
 def emit_ticks(frames: Sequence, protocol: Protocol, dt_s: float, t0_s: float | None = None
                ) -> tuple[np.ndarray, str]:
     """The tick each recorded frame was sent at, and how it was found (``clock``, ``t0``,
@@ -113,7 +120,7 @@ def emit_ticks(frames: Sequence, protocol: Protocol, dt_s: float, t0_s: float | 
         out[:] = np.round((t - t0_s) / dt_s).astype(np.int64)
         return out, "t0"
     ref = t[0] if t.size else 0.0
-    out[:] = np.floor((t - ref) / dt_s + 1e-3).astype(np.int64)
+    out[:] = np.floor((t - ref) / dt_s + _TIME_MARGIN_TICKS).astype(np.int64)
     return out, "time"
 
 
