@@ -27,9 +27,9 @@ def bench_kernels() -> list:
 
 def batch_kernels() -> list:
     """The kernels of the batch path (:mod:`vsis_hil.hq.kernel`: the closed loop over runs)."""
-    from vsis_hil.hq.kernel import fly_chunk, fly_chunk_serial
+    from vsis_hil.hq.kernel import fly_chunk
 
-    return [fly_chunk, fly_chunk_serial]
+    return [fly_chunk]
 
 
 def kernels_cached(kernels: list | None = None) -> bool | None:

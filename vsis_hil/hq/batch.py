@@ -483,7 +483,7 @@ class BatchBench:
 
             bar = tqdm(total=nt, desc=desc, unit="tick", unit_scale=True, leave=False)
         a = self._pack()
-        fly = K.fly_chunk if n >= pk.PARALLEL_MIN_RUNS else K.fly_chunk_serial
+        fly = K.fly_chunk
         if kernels_cached([fly]) is False:
             print("compiling the batch's closed loop (numba, first run on this machine; cached for later runs) ...",
                   file=sys.stderr, flush=True)

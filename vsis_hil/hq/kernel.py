@@ -28,7 +28,7 @@ from sim_plant.params import SENSOR_NAMES
 from vsis_hil.control import law as L
 from vsis_hil.stick import pilot_axis_step
 
-__all__ = ["fly_chunk", "fly_chunk_serial", "STAT_NAMES", "HOLD_NAMES", "RECORDABLE", "C_NAMES"]
+__all__ = ["fly_chunk", "STAT_NAMES", "HOLD_NAMES", "RECORDABLE", "C_NAMES"]
 
 #: signals the batch can record, in the record array's order (see :mod:`vsis_hil.hq.batch`)
 RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "phi_rad", "beta_rad", "alt_m",
@@ -359,24 +359,9 @@ def fly_chunk(k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_nom
               X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,
               fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops,
               sens, H, ST, rec, rec_sig):
-    """Ticks ``k0 .. k1 - 1`` of every run, the runs in parallel (:func:`fly_run`)."""
+    """Ticks ``k0 .. k1 - 1`` of every run, the runs in parallel (:func:`fly_run`); one parallel
+    launch a chunk, so even a batch of one run pays it only once per thousand ticks."""
     for i in prange(X.shape[0]):
-        fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_nominal, program, roc_offset,
-                prm, nd, lens, pbuf, pst, pnoise, prem, feel, lc, ls, lbuf, lhist, lx, lout, ldiag,
-                sc, ss, su, so, snl, X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,
-                fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops, sens, H, ST, rec, rec_sig)
-
-
-@njit(cache=True)
-def fly_chunk_serial(k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_nominal, program, roc_offset,
-                     prm, nd, lens, pbuf, pst, pnoise, prem, feel,
-                     lc, ls, lbuf, lhist, lx, lout, ldiag,
-                     sc, ss, su, so, snl,
-                     X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,
-                     fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops,
-                     sens, H, ST, rec, rec_sig):
-    """:func:`fly_chunk` in one thread, for small batches."""
-    for i in range(X.shape[0]):
         fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_nominal, program, roc_offset,
                 prm, nd, lens, pbuf, pst, pnoise, prem, feel, lc, ls, lbuf, lhist, lx, lout, ldiag,
                 sc, ss, su, so, snl, X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,

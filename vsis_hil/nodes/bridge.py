@@ -189,11 +189,7 @@ class BusBridge:
             try:
                 tx["send_retries"] += send(fid, raw[8 * j:8 * j + dlc])
             except _can_error() as err:
-                tx["send_retries"] += getattr(err, "retries", 0)
-                tx["send_errors"] += 1
-                if tx["send_errors"] <= _EVENTS:
-                    self._emit("send_error", {"bus": self._bus_names[bi], "id": fid, "error": str(err),
-                                              "capped": tx["send_errors"] == _EVENTS})
+                self._send_failed(bi, fid, err, tx)
                 continue
             tx["frames"] += 1
             sent += 1
@@ -204,17 +200,21 @@ class BusBridge:
                     sent += self._send_auth(bi, name, raw[8 * j:8 * j + dlc], send, tx)
         return sent
 
+    def _send_failed(self, bi: int, fid: int, err: Exception, tx: dict) -> None:
+        """A frame the interface refused: counted, and an event for the first few of a bus."""
+        tx["send_retries"] += getattr(err, "retries", 0)
+        tx["send_errors"] += 1
+        if tx["send_errors"] <= _EVENTS:
+            self._emit("send_error", {"bus": self._bus_names[bi], "id": fid, "error": str(err),
+                                      "capped": tx["send_errors"] == _EVENTS})
+
     def _send_auth(self, bi: int, name: str, data: bytes, send, tx: dict) -> int:
         """The authenticator of the frame ``data`` of ``name`` just sent: on the bus and in the log."""
         _n, fid, auth = self._auth.auth_frame(name, data)
         try:
             tx["send_retries"] += send(fid, auth)
         except _can_error() as err:
-            tx["send_retries"] += getattr(err, "retries", 0)
-            tx["send_errors"] += 1
-            if tx["send_errors"] <= _EVENTS:
-                self._emit("send_error", {"bus": self._bus_names[bi], "id": fid, "error": str(err),
-                                          "capped": tx["send_errors"] == _EVENTS})
+            self._send_failed(bi, fid, err, tx)
             return 0
         tick = max(0, self.router.tick - 1)  # the router's step has moved on to the next tick
         self.recorder.frame(bi, fid, auth, tick, self.log_ns(tick))

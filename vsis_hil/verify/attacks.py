@@ -66,6 +66,15 @@ def _settle(ctx: Ctx, name: str) -> None:
     ctx.t.sleep((1 + chk.sync_frames + chk.min_ok + 2) * cycle)
 
 
+def _expect_released_after(ctx: Ctx, what: str) -> None:
+    """After a replay on the panel's bus: once the checker follows the genuine sender again, both
+    axes are disarmed and the servos declutched."""
+    _settle(ctx, "SafetyPilotPanel")
+    ctx.expect_il("IL-01", f"{what}: after it, released", ctx.t.now_ms(),
+                  lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
+                  periodic=True)
+
+
 def _action_times(ctx: Ctx, message: str, action: str, since: float) -> list[float]:
     fid = ctx.t.protocol.message(message).frame_id
     return [f.t_ms for f in list(ctx.t.bus_of(message).sent) if f.frame_id == fid and f.action == action
@@ -242,11 +251,7 @@ def at03(ctx: Ctx) -> None:
             ctx.check("IL-05", f"{what}: engaged by the replay, disengaged naming a crew stream",
                       "SP/EXP lost or released", state_text(drop),
                       drop is not None and Reason(int(drop["reason"])) in crew_lost)
-        _settle(ctx, "SafetyPilotPanel")
-        e = t.now_ms()
-        ctx.expect_il("IL-01", f"{what}: after it, released", e,
-                      lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
-                      periodic=True)
+        _expect_released_after(ctx, what)
 
 
 @scenario("AT-04", "masquerade of the controller's heartbeat by another sender", ("IL-11", "IL-09"))
@@ -483,11 +488,7 @@ def at07(ctx: Ctx) -> None:
         want = int((0.9 if t.mode == "lockstep" else 0.5) * 300 / period)
         ctx.check("IL-05", f"replay every {period:g} ms: frames on the bus", f">= {want} units",
                   f"{rogue.sent} units", rogue.sent >= want)
-        _settle(ctx, "SafetyPilotPanel")
-        e = t.now_ms()
-        ctx.expect_il("IL-01", f"replay every {period:g} ms: after it, released", e,
-                      lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
-                      periodic=True)
+        _expect_released_after(ctx, f"replay every {period:g} ms")
 
 
 @scenario("AT-08", "masquerade without the key: a stream continued by another sender", ("IL-06", "IL-09"))
