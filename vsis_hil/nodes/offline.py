@@ -26,9 +26,9 @@ _NODE_STATES = {s.name: int(s) for s in NodeState}
 FrameSink = Callable[[str, int, bytes, int], None]  # (bus, frame id, data, tick)
 
 
-def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> dict[str, dict]:
-    """The heartbeats ``logic`` sends at ``tick``, each on its DBC cycle and phase (a logic not yet
-    initialised: every ``HEARTBEAT_TICKS``, phase 0)."""
+def heartbeat_schedule(logic: NodeLogic) -> tuple[tuple[str, int, int], ...]:
+    """(heartbeat, cycle, phase) of each heartbeat ``logic`` sends, on its DBC cycle and phase (a
+    logic not yet initialised: every ``HEARTBEAT_TICKS``, phase 0)."""
     sched = logic.__dict__.get("_heartbeat_schedule")
     if sched is None:
         ctx = getattr(logic, "ctx", None)
@@ -36,6 +36,12 @@ def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> di
                       for hb in logic.heartbeat_messages())
         if ctx is not None:
             logic.__dict__["_heartbeat_schedule"] = sched
+    return sched
+
+
+def heartbeat_outputs(logic: NodeLogic, tick: int, state: str = "RUNNING") -> dict[str, dict]:
+    """The heartbeats ``logic`` sends at ``tick`` (:func:`heartbeat_schedule`)."""
+    sched = heartbeat_schedule(logic)
     beats = _NO_BEATS
     for hb, cycle, phase in sched:
         if tick % cycle == phase:
@@ -148,6 +154,8 @@ class OfflineRouter:
         # message -> its receivers' deliver methods, for unquantised values
         self._to_values = {n: [self._inboxes[i].deliver_values for i in r] for n, r in self._routes.items()}
         self._nodes = list(zip(self.logics, self._inboxes, self._tx_counts))
+        #: per logic, the (cycle, phase) of its heartbeats: the tick asks for them only when one is due
+        self._beat_ticks = [tuple((c, p) for _hb, c, p in heartbeat_schedule(lg)) for lg in self.logics]
         self._plane = None
         #: this tick's frames for the plane: message indices and bytes
         self._pm: list[int] = []
@@ -263,6 +271,7 @@ class OfflineRouter:
         emit = self._emit
         if marks is not None:
             marks[0] = clock()
+        beat_ticks = self._beat_ticks
         for i, (logic, inbox, counts) in enumerate(self._nodes):
             self._counts = counts
             try:
@@ -270,7 +279,11 @@ class OfflineRouter:
                 items = out.items()
             except Exception as err:
                 raise NodeError(f"node {logic.name} failed at tick {tick}: {err}") from err
-            beat = heartbeat_outputs(logic, tick)
+            beat = None
+            for cycle, phase in beat_ticks[i]:
+                if tick % cycle == phase:
+                    beat = heartbeat_outputs(logic, tick)
+                    break
             if beat:
                 # a heartbeat the logic also returned is sent once, with the heartbeat's values
                 out = dict(out)

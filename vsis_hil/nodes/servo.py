@@ -27,11 +27,10 @@ from servo_emulator.model import (I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H
                                    O_SAT, O_SERVO, O_SURFACE, O_TL, O_UP_A, O_UP_RAD, AxisOutputs, outputs_from_array)
 from servo_emulator.params import InterlockParams, ServoParams
 from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due, send_schedule
-from vsis_hil.protocol.e2e import E2EOutcome, E2EState
+from vsis_hil.protocol.e2e import STREAM_INIT, STREAM_LOST, STREAM_NODATA, STREAM_OK, E2EOutcome
 
-_NODATA = E2EState.NODATA
-_INIT = E2EState.INIT
-_VALID = E2EState.VALID
+_NODATA, _INIT, _OK, _LOST = STREAM_NODATA, STREAM_INIT, STREAM_OK, STREAM_LOST
+_STARTING_OR_LOST = (_INIT, _LOST)
 _TIMEOUT = E2EOutcome.TIMEOUT
 #: the order in which the tick builds each frame's values (the codec's order comes from the DBC)
 _STATUS_FIELDS = ("surface_rad", "servo_rad", "current_a", "engaged", "active", "saturated", "torque_limited",
@@ -132,6 +131,11 @@ class ServoNode(NodeLogic):
                                  for a in self.axes)
         self._aux_out = tuple(self._record_layout(proto, f"{_AXES[a][0]}ServoAux", _AUX_FIELDS) for a in self.axes)
         self._il_out_layout = self._record_layout(proto, "InterlockStatus", _IL_FIELDS)
+        # per axis, what the tick's send loop reads: the status frame's cycle, phase and layout, the
+        # auxiliary frame's
+        self._axis_out = tuple((*self._status_sched[a], self._status_out[j], *self._aux_sched[a], self._aux_out[j])
+                               for j, a in enumerate(self.axes))
+        self._rows_are_bank = self._rows == tuple(range(len(self.bank.names)))
         self._sat = [0] * len(self.axes)
         self.active_ticks = 0
         self._steps = 0
@@ -177,16 +181,15 @@ class ServoNode(NodeLogic):
             return False, False, True
         chk = inbox.checker(name)
         # (a checker that never saw a frame: values delivered unchecked, offline without the codec)
-        if chk is not None and chk.state is not _NODATA:
-            state = chk.state
-            if state is _INIT:
-                return True, True, False
-            if state is not _VALID or not chk.fresh:
+        code = chk.stream() if chk is not None else _NODATA
+        if code == _INIT:
+            return True, True, False
+        if code == _LOST:
+            return False, False, True
+        if code == _OK and name == "SafetyPilotPanel":
+            errors = inbox.errors.get(name)
+            if errors and any(o is not _TIMEOUT for o in errors):
                 return False, False, True
-            if name == "SafetyPilotPanel":
-                errors = inbox.errors.get(name)
-                if errors and any(o is not _TIMEOUT for o in errors):
-                    return False, False, True
         ip, ir = self._ix_trig[name]
         return bool(rec[ip]), bool(rec[ir]), False
 
@@ -196,7 +199,7 @@ class ServoNode(NodeLogic):
         ex_p, ex_r, ex_lost = self._trigger_bits(inbox, "ExperimenterTriggers", ex)
         st = inbox.record("Stick")
         chk = inbox.checker("Stick")
-        if chk is not None and chk.state is not _NODATA and (chk.state is not _VALID or not chk.fresh):
+        if chk is not None and chk.stream() in _STARTING_OR_LOST:
             st = None  # a stick stream not (or no longer) valid cannot initiate: hands read as on (IL-05)
         hands_on, pitch, roll = True, 0.0, 0.0
         if st is not None:
@@ -278,9 +281,13 @@ class ServoNode(NodeLogic):
         self.bank.step_arrays()
         o = self.bank.outputs
         every = o.tolist()
-        rows = [every[k] for k in self._rows]
-        faults = any(r[O_FAULT] != 0.0 for r in rows)
-        overpowered = any(r[O_OVERPOWERED] != 0.0 for r in rows)
+        rows = every if self._rows_are_bank else [every[k] for k in self._rows]
+        faults = overpowered = False
+        for r in rows:
+            if r[O_FAULT] != 0.0:
+                faults = True
+            if r[O_OVERPOWERED] != 0.0:
+                overpowered = True
         flags, pitch, roll = self._interlock_flags(inbox, sp, ex, faults, overpowered)
         prev_state = int(row[Q_STATE]) if self._il_stepped else int(State.DECLUTCHED)
         if self._compiled_il:
@@ -308,16 +315,15 @@ class ServoNode(NodeLogic):
         sat = self._sat
         for j, r in enumerate(rows):
             sat_k = r[O_SAT] != 0.0
-            sat[j] += sat_k
-            cycle, phase = self._status_sched[self.axes[j]]
+            if sat_k:
+                sat[j] += 1
+            cycle, phase, (name, clip, order), a_cycle, a_phase, aux = self._axis_out[j]
             if tick % cycle == phase:
-                name, clip, order = self._status_out[j]
                 out[name] = clip(order((r[O_SURFACE], r[O_SERVO], r[O_CURRENT], int(r[O_ENGAGED] != 0.0), active,
                                         int(sat_k), int(r[O_TL] != 0.0), int(r[O_FAULT] != 0.0),
                                         int(r[O_RED] != 0.0))))
-            cycle, phase = self._aux_sched[self.axes[j]]
-            if tick % cycle == phase:
-                name, clip, order = self._aux_out[j]
+            if tick % a_cycle == a_phase:
+                name, clip, order = aux
                 out[name] = clip(order((r[O_UP_A], r[O_DOWN_A], r[O_UP_RAD], r[O_DOWN_RAD], r[O_I_MAX], model_code)))
         if tick % self._il_cycle == self._il_phase or event != 0:
             name, _clip, order = self._il_out_layout

@@ -111,6 +111,11 @@ class E2EState(enum.Enum):
 
 _OK = E2EOutcome.OK
 _VALID = E2EState.VALID
+_NODATA_STATE = E2EState.NODATA
+_INIT_STATE = E2EState.INIT
+
+#: a checker's :meth:`~E2EChecker.stream` codes: no frame yet, starting up, valid and fresh, lost
+STREAM_NODATA, STREAM_INIT, STREAM_OK, STREAM_LOST = range(4)
 
 
 @dataclass
@@ -228,6 +233,19 @@ class E2EChecker:
     def fresh(self) -> bool:
         """A valid frame arrived within the timeout (as of the last check or poll)."""
         return self._last_ok_time is not None and not self._timed_out
+
+    def stream(self) -> int:
+        """What a receiver may make of the stream, in one call: :data:`STREAM_NODATA` (no frame
+        yet), :data:`STREAM_INIT` (starting up), :data:`STREAM_OK` (VALID and fresh) or
+        :data:`STREAM_LOST` (INVALID, or timed out)."""
+        state = self.state
+        if state is _NODATA_STATE:
+            return STREAM_NODATA
+        if state is _INIT_STATE:
+            return STREAM_INIT
+        if state is _VALID and self._last_ok_time is not None and not self._timed_out:
+            return STREAM_OK
+        return STREAM_LOST
 
     def _record(self, outcome: E2EOutcome, now: float) -> E2EOutcome:
         self.counts[outcome.name] += 1

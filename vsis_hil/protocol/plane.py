@@ -26,7 +26,8 @@ import numpy as np
 from numba import njit
 
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.protocol.e2e import _TABLE, COUNTER_MODULO, E2EChecker, E2EOutcome, E2EState, crc_prefix
+from vsis_hil.protocol.e2e import (_TABLE, COUNTER_MODULO, STREAM_INIT, STREAM_LOST, STREAM_NODATA, STREAM_OK, E2EChecker,
+                                   E2EOutcome, E2EState, crc_prefix)
 
 #: outcome codes of the kernel, in :class:`E2EOutcome` order
 OUTCOMES = (E2EOutcome.OK, E2EOutcome.WRONG_CRC, E2EOutcome.REPEATED, E2EOutcome.LOST, E2EOutcome.WRONG_SEQUENCE,
@@ -423,6 +424,18 @@ class PlaneChecker:
     @property
     def fresh(self) -> bool:
         return self._st.item(self._s, S_HAS_OK) != 0 and self._st.item(self._s, S_TIMED_OUT) == 0
+
+    def stream(self) -> int:
+        """:meth:`vsis_hil.protocol.e2e.E2EChecker.stream` (the state's number indexes :data:`STATES`)."""
+        st, s = self._st, self._s
+        state = st.item(s, S_STATE)
+        if state == _NODATA:
+            return STREAM_NODATA
+        if state == _INIT:
+            return STREAM_INIT
+        if state == _VALID and st.item(s, S_HAS_OK) != 0 and st.item(s, S_TIMED_OUT) == 0:
+            return STREAM_OK
+        return STREAM_LOST
 
     @property
     def counts(self) -> dict[str, int]:
