@@ -27,7 +27,8 @@ import can
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from vsis_hil.nodes.base import NodeLogic  # noqa: E402
-from vsis_hil.nodes.runner import BusRunner, ClockNode  # noqa: E402
+from vsis_hil.runtime.busrunner import BusRunner  # noqa: E402
+from vsis_hil.runtime.lockstep import STOP_TICK, ClockNode, NodeThreads  # noqa: E402
 from vsis_hil.protocol import load_protocol  # noqa: E402
 
 PROTOCOL = load_protocol()
@@ -107,18 +108,14 @@ def lockstep(interface: str, n_ticks: int) -> float:
     cb = can.Bus(**ch["fbw"])
     opened.append(cb)
     clock = ClockNode(PROTOCOL, {"fbw": cb}, {"fbw": {"CONTROLLER", "SERVO_ELEV"}})
-    threads = [threading.Thread(target=r.run) for r in runners]
-    for t in threads:
-        t.start()
-    clock._wait_heartbeats()
-    t0 = time.perf_counter()
-    for k in range(n_ticks):
-        clock._send_clock(k)
-        clock._wait_acks(k)
-    dt = time.perf_counter() - t0
-    clock._send_clock(0xFFFFFFFF)
-    for t in threads:
-        t.join()
+    with NodeThreads(runners, also_stop=(clock.stop,)):
+        clock.wait_heartbeats()
+        t0 = time.perf_counter()
+        for k in range(n_ticks):
+            clock.send_clock(k)
+            clock.wait_acks(k)
+        dt = time.perf_counter() - t0
+        clock.send_clock(STOP_TICK)
     for b in opened:
         b.shutdown()
     return n_ticks / dt

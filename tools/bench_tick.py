@@ -42,7 +42,12 @@ mode, duration = sys.argv[1], float(sys.argv[2])
 from vsis_hil.config import load_config
 from vsis_hil.bench import run as runmod
 import vsis_hil.nodes.offline as off
-import vsis_hil.nodes.runner as rn
+try:  # the schedulers' room; a baseline revision may keep them in vsis_hil.nodes.runner
+    import vsis_hil.runtime.lockstep as ls
+    import vsis_hil.runtime.realtime as rt
+except ImportError:
+    import vsis_hil.nodes.runner as ls
+    rt = ls
 loop = {}
 def timed(cls, name):
     orig = getattr(cls, name)
@@ -55,7 +60,7 @@ def timed(cls, name):
             loop["wall_s"] = time.perf_counter() - w0
     setattr(cls, name, wrapper)
 timed(off.OfflineRouter, "run")
-timed(rn.LockstepExecutive, "run")
+timed(ls.LockstepExecutive, "run")
 executive = {}
 def keep(cls):
     orig = cls.run
@@ -64,7 +69,7 @@ def keep(cls):
         return orig(self, *a, **k)
     cls.run = ex_run
 # the real-time executive over the buses, and (where the tree has it) the one that routes the frames itself
-for cls in (getattr(rn, "Executive", None), getattr(rn, "RoutedExecutive", None)):
+for cls in (getattr(rt, "Executive", None), getattr(rt, "RoutedExecutive", None)):
     if cls is not None:
         keep(cls)
 steps = {}

@@ -17,7 +17,8 @@ from vsis_hil.errors import NodeError
 from vsis_hil.mcaplog.recorder import _DTYPE, FLAG_ERROR, FLAG_EXTENDED, FLAG_FD, FLAG_RX, FrameRecorder
 from vsis_hil.nodes.bridge import BusBridge
 from vsis_hil.nodes.offline import OfflineRouter
-from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RoutedExecutive
+from vsis_hil.runtime.busrunner import BusRunner
+from vsis_hil.runtime.realtime import RealtimeSettings, RoutedExecutive
 
 SHORT = {"scenario": {"duration_s": 1.5, "task": {"start_s": 1.0},
                       "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}},

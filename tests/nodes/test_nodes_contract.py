@@ -10,7 +10,8 @@ import pytest
 
 from vsis_hil.nodes.base import NodeLogic
 from vsis_hil.nodes.offline import OfflineRouter
-from vsis_hil.nodes.runner import BusRunner, ClockNode
+from vsis_hil.runtime.busrunner import BusRunner
+from vsis_hil.runtime.lockstep import ClockNode, run_threads
 from vsis_hil.protocol import load_protocol
 
 PROTOCOL = load_protocol()
@@ -66,25 +67,11 @@ def run_lockstep(interface, channels, n_ticks):
     cbuses = {b: _open(channels[b]) for b in ("fbw", "sim")}
     buses += cbuses.values()
     clock = ClockNode(PROTOCOL, cbuses, {"fbw": {"CONTROLLER", "SERVO_ELEV"}, "sim": {"CONTROLLER", "SERVO_ELEV"}})
-    errors = []
-
-    def target(r):
-        try:
-            r.run()
-        except Exception as err:  # surfaced below
-            errors.append(err)
-
-    threads = [threading.Thread(target=target, args=(r,), name=f"node-{r.logic.name}") for r in runners]
     try:
-        for t in threads:
-            t.start()
-        done = clock.run(n_ticks)
+        done = run_threads(clock, runners, n_ticks, join_timeout_s=10)
     finally:
-        for t in threads:
-            t.join(timeout=10)
         for b in buses:
             b.shutdown()
-    assert not errors, errors
     return done, logics, runners
 
 
@@ -220,7 +207,7 @@ def test_lockstep_counts_only_where_delivery_is_not_in_send():
 
 def test_timing_groups_compute_by_the_tick_it_ran_not_the_loop_index():
     """A loop that skipped ticks keeps its figures on the right phase of the message schedule."""
-    from vsis_hil.nodes.runner import TimingStats
+    from vsis_hil.runtime.realtime import TimingStats
 
     t = TimingStats(period_s=0.001, expected_loops=4)
     ticks = [0, 1, 2, 3, 20, 21, 40, 45]  # ticks 4..19 and 22..39 skipped

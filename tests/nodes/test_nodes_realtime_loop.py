@@ -1,4 +1,4 @@
-"""A node's own real-time loop (:class:`~vsis_hil.nodes.runner.BusRunner`, as ``vsis-hil node`` runs
+"""A node's own real-time loop (:class:`~vsis_hil.runtime.busrunner.BusRunner`, as ``vsis-hil node`` runs
 a servo box): after a stall of its loop, the frames that queued up are spread over the ticks that
 catch up, so the servo interlock's command watchdog sees the controller's stream as it was sent;
 and the loop's settings reach the process's other threads (python-can ``virtual``)."""
@@ -15,7 +15,8 @@ import pytest
 from vsis_hil.bench.world import build_world, make_logics
 from vsis_hil.config import load_config
 from vsis_hil.nodes.bridge import catch_up_split
-from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RealtimeThread
+from vsis_hil.runtime.busrunner import BusRunner
+from vsis_hil.runtime.realtime import RealtimeSettings, RealtimeThread
 
 SHORT = {"scenario": {"duration_s": 1.0}, "deployment": {"mode": "realtime"}}
 

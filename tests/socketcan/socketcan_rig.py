@@ -3,7 +3,6 @@ configurations on the tier's buses, and reading surface commands back from a run
 
 from __future__ import annotations
 
-import threading
 from typing import Mapping, Sequence
 
 import can
@@ -11,7 +10,8 @@ import pytest
 
 from vsis_hil.config import load_config
 from vsis_hil.nodes.base import NodeLogic
-from vsis_hil.nodes.runner import BusRunner, ClockNode
+from vsis_hil.runtime.busrunner import BusRunner
+from vsis_hil.runtime.lockstep import ClockNode, run_threads
 from vsis_hil.protocol import load_protocol
 
 PROTOCOL = load_protocol()
@@ -46,26 +46,11 @@ def run_lockstep(channels: Mapping[str, dict], logics: Mapping[NodeLogic, Sequen
     clock = ClockNode(PROTOCOL, cbuses, expected)
     if before_start is not None:
         before_start(runners)
-    errors: list[BaseException] = []
-
-    def target(r):
-        try:
-            r.run()
-        except BaseException as err:  # re-raised by the test thread
-            errors.append(err)
-
-    threads = [threading.Thread(target=target, args=(r,), name=f"node-{r.logic.name}") for r in runners]
     try:
-        for t in threads:
-            t.start()
-        done = clock.run(n_ticks)
+        done = run_threads(clock, runners, n_ticks)
     finally:
-        for t in threads:
-            t.join(timeout=20)
         for b in opened:
             b.shutdown()
-    if errors:
-        raise errors[0]
     return done, runners
 
 

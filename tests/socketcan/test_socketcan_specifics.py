@@ -236,7 +236,7 @@ def _kernel_filters(bus) -> list[tuple[int, int]]:
 def test_node_filters_are_kernel_filters():
     """BusRunner's per-node filters land in the kernel: the socket's CAN_RAW_FILTER lists exactly the
     ids the node consumes, the clock and its peers' heartbeats."""
-    from vsis_hil.nodes.runner import BusRunner
+    from vsis_hil.runtime.busrunner import BusRunner
     from socketcan_rig import PROTOCOL
 
     buses = open_buses(SOCKETCAN_CHANNELS, ["fbw"])

@@ -346,7 +346,8 @@ def cmd_node(args) -> CommandResult:
     from vsis_hil.bench.run import NODE_BUSES
     from vsis_hil.bench.world import build_world, make_logics
     from vsis_hil.config import effective_config
-    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings
+    from vsis_hil.runtime.busrunner import BusRunner
+    from vsis_hil.runtime.realtime import RealtimeSettings
     from vsis_hil.protocol.buses import open_bus
 
     extra = {}

@@ -37,7 +37,8 @@ from vsis_hil.config import BenchConfig, effective_config
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.base import send_schedule
 from vsis_hil.nodes.offline import OfflineRouter
-from vsis_hil.nodes.runner import BusRunner, ClockNode
+from vsis_hil.runtime.busrunner import BusRunner
+from vsis_hil.runtime.lockstep import ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
 from vsis_hil.protocol.busload import check_budget
 
@@ -466,12 +467,12 @@ def _in_process_only(cfg: BenchConfig) -> bool:
 
 def _run_routed_realtime(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     """Real time on the executive: the executive routes the frames of the nodes in this process
-    (:class:`~vsis_hil.nodes.runner.RoutedExecutive`). Buses that others can reach (any interface
+    (:class:`~vsis_hil.runtime.realtime.RoutedExecutive`). Buses that others can reach (any interface
     but the run's private ``vsis_local`` / ``virtual`` channels), and with an external node every
     bus, are joined to the routing by a :class:`~vsis_hil.nodes.bridge.BusBridge`: the nodes'
     frames go on them, and what the external nodes send comes in."""
     from vsis_hil.nodes.bridge import BusBridge
-    from vsis_hil.nodes.runner import RealtimeSettings, RoutedExecutive
+    from vsis_hil.runtime.realtime import RealtimeSettings, RoutedExecutive
 
     cfg = world.cfg
     dt = cfg.control.dt_s
@@ -524,6 +525,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     import can
 
     from vsis_hil.mcaplog.recorder import BusTap
+    from vsis_hil.runtime.lockstep import LockstepExecutive, NodeThreads, run_threads
 
     cfg = world.cfg
     dt = cfg.control.dt_s
@@ -535,21 +537,18 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     buses_cfg = _private_buses(cfg.buses, uuid.uuid4().hex[:8])
     external = set(cfg.deployment.external)
     logics = {n: lg for n, lg in make_logics(world).items() if n not in external}
-    opened: list = []
     stop = threading.Event()
-    errors: list[tuple[str, BaseException]] = []
-    lock = threading.Lock()
     one_thread = cfg.deployment.placement == "executive"
     shared = log.recorder() if one_thread else None
-
-    def bus(name: str):
-        b = open_bus(name, buses_cfg[name])
-        opened.append(b)
-        return b
-
-    notifiers = []
+    join_s = cfg.deployment.tick_timeout_s + 5
     taps: list = []
-    try:
+    # on the way out, last in first out: the taps drained, their notifiers stopped, then the buses closed
+    with contextlib.ExitStack() as buses_open, contextlib.ExitStack() as stack:
+        def bus(name: str):
+            b = open_bus(name, buses_cfg[name])
+            buses_open.callback(b.shutdown)
+            return b
+
         # frames of nodes outside this process (a real device) are recorded as they arrive
         if external:
             for name, ids in _external_ids(cfg, world.protocol).items():
@@ -557,8 +556,10 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
                     continue
                 tap = BusTap(log.recorder(), name, ids=ids, lockstep=mode == "lockstep", t0_ns=t0_ns,
                              dt_ns=round(dt * 1e9), clock_id=world.protocol.contract.clock_id)
+                notifier = can.Notifier(bus(name), [tap.listener], timeout=0.05)
+                stack.callback(notifier.stop, timeout=1.0)
                 taps.append(tap)
-                notifiers.append(can.Notifier(bus(name), [tap.listener], timeout=0.05))
+        stack.callback(_drain_taps, taps, lockstep=mode == "lockstep", limit_s=cfg.deployment.tick_timeout_s)
         from vsis_hil.protocol.secoc import SecOC
 
         secoc = SecOC.from_config(world.protocol, cfg.security)
@@ -572,71 +573,34 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
                                       duration_s=cfg.scenario.duration_s if mode == "realtime" else None, dt_s=dt,
                                       recorder=rec, secoc=secoc)
 
-        def target(name, runner):
-            try:
-                runner.run()
-            except BaseException as err:  # reported by the main thread
-                with lock:
-                    errors.append((name, err))
-                stop.set()
-
         def clock_for():
             return make_clock(world, {b: bus(b) for b in cfg.buses}, runners, stop, sim, bar,
                               recorder=shared or log.recorder(), t0_ns=t0_ns)
 
-        if mode == "lockstep" and one_thread:
-            from vsis_hil.nodes.runner import LockstepExecutive
-
-            clock = clock_for()
-            try:
-                return _with_tx(LockstepExecutive(clock, list(runners.values())).run(n_ticks), clock)
-            except KeyboardInterrupt:
-                stop.set()
-                raise
-        threads = [threading.Thread(target=target, args=(n, r), name=f"node-{n}", daemon=True)
-                   for n, r in runners.items()]
-        switch = sys.getswitchinterval()
-        if mode == "realtime":
-            sys.setswitchinterval(0.0005)
-        clock_error: NodeError | None = None
-        clock = None
-        for t in threads:
-            t.start()
         try:
             if mode == "lockstep":
                 clock = clock_for()
-                try:
-                    clock.run(n_ticks)
-                except NodeError as err:
-                    # the clock sees the whole bench: its error names the node that is missing
-                    clock_error = err
-                    stop.set()
-            else:
-                t_start = time.monotonic()
-                while any(t.is_alive() for t in threads):
-                    for t in threads:
-                        t.join(timeout=0.2)
-                    bar(time.monotonic() - t_start)
+                if one_thread:
+                    return _with_tx(LockstepExecutive(clock, list(runners.values())).run(n_ticks), clock)
+                run_threads(clock, list(runners.values()), n_ticks, join_timeout_s=join_s)
+                return _with_tx({n: r.summary for n, r in runners.items()}, clock)
+            switch = sys.getswitchinterval()
+            sys.setswitchinterval(0.0005)
+            try:
+                threads = NodeThreads(list(runners.values()), join_timeout_s=join_s)
+                with threads:
+                    t_start = time.monotonic()
+                    while threads.alive():
+                        for t in threads.threads:
+                            t.join(timeout=0.2)
+                        bar(time.monotonic() - t_start)
+                threads.raise_first()
+            finally:
+                sys.setswitchinterval(switch)
+            return {n: r.summary for n, r in runners.items()}
         except KeyboardInterrupt:
             stop.set()
             raise
-        finally:
-            stop.set()
-            for t in threads:
-                t.join(timeout=cfg.deployment.tick_timeout_s + 5)
-            sys.setswitchinterval(switch)
-        if errors:  # a node's own failure is the cause; the clock's timeout only follows from it
-            name, err = errors[0]
-            raise NodeError(f"node {name} failed: {err}") from err
-        if clock_error is not None:
-            raise clock_error
-        return _with_tx({n: r.summary for n, r in runners.items()}, clock)
-    finally:
-        _drain_taps(taps, lockstep=mode == "lockstep", limit_s=cfg.deployment.tick_timeout_s)
-        for n in notifiers:
-            n.stop(timeout=1.0)
-        for b in opened:
-            b.shutdown()
 
 
 def _with_tx(summaries: dict, clock) -> dict:

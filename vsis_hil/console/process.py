@@ -4,7 +4,7 @@ The page's server and the bus monitor are Python threads that hold the interpret
 while at a time (a page update, a burst of frames); on a loaded machine a thread of the same
 process that waits for the lock can wait far longer than the 60 ms after which the servos drop an
 experimenter station whose triggers stopped. So the station (:class:`ConsoleStation` on the bench's
-:class:`~vsis_hil.nodes.runner.BusRunner`) runs in a child process with its own interpreter lock,
+:class:`~vsis_hil.runtime.busrunner.BusRunner`) runs in a child process with its own interpreter lock,
 and the two sides share only the triggers (three floats in shared memory, the hold deadlines on the
 system-wide monotonic clock) and two queues (the frames of each transaction out, what went on the
 bus back).
@@ -30,7 +30,8 @@ REALTIME_STATION_DT_S = 0.005
 def _station_main(bus_cfg, mode: str, dt_s: float, startup_timeout_s: float, tick_timeout_s: float,
                   priority: int, storage, frames, sent, stop, results, parent_pid: int, security=None) -> None:
     from vsis_hil.errors import NodeError
-    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings, RealtimeThread
+    from vsis_hil.runtime.busrunner import BusRunner
+    from vsis_hil.runtime.realtime import RealtimeSettings, RealtimeThread
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
     from vsis_hil.protocol.secoc import SecOC

@@ -1,7 +1,7 @@
 """The console's bus side: the experimenter station's node logic (DBC node EXP_STATION).
 
 :class:`ConsoleStation` is a :class:`~vsis_hil.nodes.base.NodeLogic`, so the bench's own
-:class:`~vsis_hil.nodes.runner.BusRunner` drives it: heartbeats, the lock-step clock's
+:class:`~vsis_hil.runtime.busrunner.BusRunner` drives it: heartbeats, the lock-step clock's
 acknowledgements or the real-time loop, and the E2E counters and CRCs of every frame it sends, as
 for every other node. It sends ``ExperimenterTriggers`` on the DBC's cycle with the page's triggers
 (:class:`Triggers`), and each submitted transaction as ``VssSetting`` frames, one per the DBC's

@@ -1,7 +1,7 @@
 """The routed executive's link to real buses: the in-process nodes' frames out, the others' in.
 
 A real-time bench whose nodes all run in this process routes their frames itself
-(:class:`~vsis_hil.nodes.runner.RoutedExecutive`). When some node sits outside (a servo box in its
+(:class:`~vsis_hil.runtime.realtime.RoutedExecutive`). When some node sits outside (a servo box in its
 own process, the HIL placement, or a real device) or a bus is one others can reach (SocketCAN,
 udp_multicast, a CAN adapter), a :class:`BusBridge` joins that routing to the buses, one bus
 object per bus:

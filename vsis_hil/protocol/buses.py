@@ -313,3 +313,20 @@ def _validated(cfg: BusConfig, changes: Mapping[str, Any], flag: str) -> BusConf
         return from_dict(BusConfig, data)
     except ConfigError as err:
         raise ConfigError(flag, err.detail if err.path in changes else str(err)) from None
+
+
+def set_receive_filters(bus, ids) -> bool:
+    """Receive only ``ids`` where the interface filters before the reader (SocketCAN's kernel
+    filters, vsis_local's send-side filters). Where python-can would filter in ``recv`` itself the
+    filters are left off: ``recv(timeout=0)`` returns None at the first rejected frame even with
+    accepted frames queued behind it, which would leave frames waiting a tick; the node's own
+    dispatch ignores what it does not consume anyway. Returns whether filters were set."""
+    import can
+
+    if isinstance(bus, can.BusABC) and type(bus)._apply_filters is can.BusABC._apply_filters:
+        return False
+    set_filters = getattr(bus, "set_filters", None)  # wrappers around a bus filter as they see fit
+    if set_filters is None:
+        return False
+    set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(ids)])
+    return True

@@ -4,7 +4,7 @@ python-can applies ``can_filters`` in ``BusABC.recv`` for interfaces that cannot
 (``virtual``, ``udp_multicast``, most hardware drivers). With ``timeout=0`` that ``recv`` returns
 ``None`` as soon as the first queued frame fails the filter, although more frames may be waiting.
 A loop that drains "until None" each tick (the real-time loop of
-:class:`vsis_hil.nodes.runner.BusRunner`, the tester's own) then leaves frames behind; on UDP
+:class:`vsis_hil.runtime.busrunner.BusRunner`, the tester's own) then leaves frames behind; on UDP
 multicast, where a node also reads back every frame it sends, the backlog grows tick by tick and a
 servo reacts tens of milliseconds late (measured: a trigger release seen after 61 ms).
 

@@ -139,7 +139,7 @@ def cmd_verify(args) -> CommandResult:
     from dataclasses import replace
 
     from vsis_hil.errors import ConfigError
-    from vsis_hil.nodes.runner import RealtimeSettings, RealtimeThread
+    from vsis_hil.runtime.realtime import RealtimeSettings, RealtimeThread
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
     from vsis_hil.verify import report

@@ -1,7 +1,7 @@
 """The servo emulator as a child process of the verification (``python -m vsis_hil.verify.emulator``).
 
 The same node as ``vsis-hil node servo`` (:class:`vsis_hil.nodes.servo.ServoNode` under
-:class:`~vsis_hil.nodes.runner.BusRunner`), with three additions the verification needs: the bus
+:class:`~vsis_hil.runtime.busrunner.BusRunner`), with three additions the verification needs: the bus
 keyword arguments and the servo/interlock parameters (and the authentication settings: the key
 file's path) come as JSON (so every python-can option,
 e.g. a multicast port, passes through exactly; the buses are read through
@@ -34,7 +34,8 @@ def main(argv=None) -> int:
     from servo_emulator import mutants
     from servo_emulator.interlock import INTERLOCK
     from servo_emulator.params import InterlockParams, ServoParams
-    from vsis_hil.nodes.runner import BusRunner, RealtimeSettings
+    from vsis_hil.runtime.busrunner import BusRunner
+    from vsis_hil.runtime.realtime import RealtimeSettings
     from vsis_hil.protocol import load_protocol
     from vsis_hil.schema import from_dict
     from vsis_hil.verify.buswrap import ReadFilteredBus

@@ -12,7 +12,7 @@ requirement cannot be driven from the bus alone:
     those checks as skipped, with the reason.
 
 :class:`EmulatorThread` runs :class:`vsis_hil.nodes.servo.ServoNode` under
-:class:`vsis_hil.nodes.runner.BusRunner` in this process, on its own bus objects of the same
+:class:`vsis_hil.runtime.busrunner.BusRunner` in this process, on its own bus objects of the same
 channels (the in-process interfaces ``virtual`` and ``vsis_local`` need that). :class:`EmulatorProcess`
 runs the same node in a child process (``python -m vsis_hil.verify.emulator``), for cross-process
 interfaces (SocketCAN, UDP multicast); its fault port is the child's stdin. Both read their buses
@@ -172,7 +172,7 @@ class EmulatorThread(Target):
     def start(self) -> None:
         import can
 
-        from vsis_hil.nodes.runner import BusRunner
+        from vsis_hil.runtime.busrunner import BusRunner
         from vsis_hil.verify.buswrap import ReadFilteredBus
 
         if self._thread is not None:
@@ -339,7 +339,7 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
                     servo: ServoParams | None = None, interlock: InterlockParams | None = None,
                     mutant: str | None = None, realtime=None, security=None) -> Target:
     """The emulator as a thread (in-process interfaces) or a process (cross-process ones);
-    ``realtime``: the thread's loop settings (:class:`~vsis_hil.nodes.runner.RealtimeSettings`);
+    ``realtime``: the thread's loop settings (:class:`~vsis_hil.runtime.realtime.RealtimeSettings`);
     ``security``: the configuration's :class:`~vsis_hil.config.SecurityConfig` (authentication)."""
     from servo_emulator import mutants
 

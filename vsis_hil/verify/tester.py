@@ -19,7 +19,7 @@ Two clocks, one scenario code:
     a 1 kHz loop thread sends and receives on the wall clock; times are wall-clock ms (frame
     timestamps where the interface gives them); the scenario thread waits on what arrives.
 ``lockstep``
-    the tester is the bench clock (``Clock`` / ``ClockAck``, see :mod:`vsis_hil.nodes.runner`): a
+    the tester is the bench clock (``Clock`` / ``ClockAck``, see :mod:`vsis_hil.runtime.lockstep`): a
     tick sends the stimulus of that tick, then ``Clock(k)``, and collects the target's frames up to
     its ``ClockAck(k)``. Times are ticks (1 ms each), exactly reproducible. The target sees the
     tester's tick-k frames in its tick k and answers in the same tick, so a "same tick" reaction
@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Callable, Mapping
 
 from vsis_hil.errors import NodeError
-from vsis_hil.nodes.runner import STOP_TICK, TickTally, delivers_in_send
+from vsis_hil.runtime.lockstep import STOP_TICK, TickTally, delivers_in_send
 from vsis_hil.protocol.contract import NodeState
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
@@ -448,7 +448,7 @@ class BusTester:
     def _loop(self) -> None:
         import contextlib
 
-        from vsis_hil.nodes.runner import RealtimeThread
+        from vsis_hil.runtime.realtime import RealtimeThread
 
         rt = self.realtime
         spin = rt.spin_s if rt is not None else 0.0
