@@ -13,7 +13,7 @@ reason.
 from __future__ import annotations
 
 from operator import itemgetter
-from typing import Mapping
+from typing import Mapping, NamedTuple
 
 from servo_emulator.first_order import ServoBank
 from servo_emulator.interlock import (F_CMD_E2E_ERROR, F_CMD_OK, F_DISCONNECT, F_EXP_LOST, F_EXP_PITCH, F_EXP_ROLL,
@@ -44,7 +44,22 @@ def _value(v, default):
     """A record's value, or ``default`` where values delivered as a partial mapping left it out."""
     return default if v is None else v
 
-_AXES = {"elevator": ("Elevator", "de"), "aileron": ("Aileron", "da"), "rudder": ("Rudder", "dr")}
+class _AxisNames(NamedTuple):
+    """Where one servo axis is on the bus: its messages and signals (the DBC's names)."""
+
+    status: str  #: its status message
+    aux: str  #: its headroom message
+    short: str  #: the surface's short name (diagnostics' prefix)
+    mech: str  #: its mechanical position in MechControls
+    cmd: str  #: its command in SurfaceCmd
+    hinge: str  #: its hinge moment in SurfaceLoads
+
+
+_AXES = {
+    "elevator": _AxisNames("ElevatorServoStatus", "ElevatorServoAux", "de", "de_mech_rad", "de_cmd_rad", "he_nm"),
+    "aileron": _AxisNames("AileronServoStatus", "AileronServoAux", "da", "da_mech_rad", "da_cmd_rad", "ha_nm"),
+    "rudder": _AxisNames("RudderServoStatus", "RudderServoAux", "dr", "dr_mech_rad", "dr_cmd_rad", "hr_nm"),
+}
 _DBC_NODE = {"elevator": "SERVO_ELEV", "aileron": "SERVO_AIL", "rudder": "SERVO_RUD"}
 
 
@@ -100,10 +115,10 @@ class ServoNode(NodeLogic):
         self._status_sched: dict[str, tuple[int, int]] = {}
         self._aux_sched: dict[str, tuple[int, int]] = {}
         for a in self.axes:
-            cycle, phase = send_schedule(proto, f"{_AXES[a][0]}ServoStatus", ctx.dt_s)
+            cycle, phase = send_schedule(proto, _AXES[a].status, ctx.dt_s)
             cycle = self._status_cycle.setdefault(a, cycle)
             self._status_sched[a] = (cycle, phase % cycle)
-            self._aux_sched[a] = send_schedule(proto, f"{_AXES[a][0]}ServoAux", ctx.dt_s)
+            self._aux_sched[a] = send_schedule(proto, _AXES[a].aux, ctx.dt_s)
         self._il_cycle, self._il_phase = send_schedule(proto, "InterlockStatus", ctx.dt_s)
         self.events: list[dict] = []
         # per-axis rows of the bank's arrays and record positions, resolved once: the tick reads the
@@ -121,15 +136,14 @@ class ServoNode(NodeLogic):
         # per axis: bank row, positions of its mechanical position, command, hinge moment and crew
         # force in their messages (None: the axis has no crew force), its trim
         self._axis_ix = tuple(
-            (k, ix["MechControls"][f"{_AXES[a][1]}_mech_rad"], ix["SurfaceCmd"][f"{_AXES[a][1]}_cmd_rad"],
-             ix["SurfaceLoads"][f"h{_AXES[a][1][1]}_nm"],
+            (k, ix["MechControls"][_AXES[a].mech], ix["SurfaceCmd"][_AXES[a].cmd], ix["SurfaceLoads"][_AXES[a].hinge],
              ix["SafetyPilotPanel"][force[a]] if a in force else None, self.trim_rad.get(a, 0.0))
             for a, k in zip(self.axes, self._rows))
         # per axis: (status name, its codec's clip_record, the order of its fields from the row this
         # node builds), the same for the auxiliary frame
-        self._status_out = tuple(self._record_layout(proto, f"{_AXES[a][0]}ServoStatus", _STATUS_FIELDS)
+        self._status_out = tuple(self._record_layout(proto, _AXES[a].status, _STATUS_FIELDS)
                                  for a in self.axes)
-        self._aux_out = tuple(self._record_layout(proto, f"{_AXES[a][0]}ServoAux", _AUX_FIELDS) for a in self.axes)
+        self._aux_out = tuple(self._record_layout(proto, _AXES[a].aux, _AUX_FIELDS) for a in self.axes)
         self._il_out_layout = self._record_layout(proto, "InterlockStatus", _IL_FIELDS)
         # per axis, what the tick's send loop reads: the status frame's cycle, phase and layout, the
         # auxiliary frame's
@@ -332,7 +346,7 @@ class ServoNode(NodeLogic):
             diag = {"interlock_state": il_state, "cmd_age_ticks": cmd_age, "e2e_errors": e2e_errors,
                     "hands_off": hands_off}
             for a, k in zip(self.axes, self._rows):
-                _, short = _AXES[a]
+                short = _AXES[a].short
                 diag.update({f"{short}_surface_rad": o.item(k, O_SURFACE), f"{short}_servo_rad": o.item(k, O_SERVO),
                              f"{short}_cmd_rad": u.item(k, I_CMD), f"{short}_cmd_delayed_rad": o.item(k, O_CMD_DELAYED),
                              f"{short}_current_a": o.item(k, O_CURRENT), f"{short}_i_max_a": o.item(k, O_I_MAX),
