@@ -76,8 +76,8 @@ class Inbox:
     """
 
     __slots__ = ("fresh", "errors", "last_tick", "_checkers", "_codecs", "stats", "_clock",
-                 "_timeouts", "on_fault", "events", "_event_names", "_latest", "_views", "_rx", "_polls",
-                 "verifier", "_secured", "_auth_of", "auth_failures", "on_auth_fault")
+                 "_timeouts", "on_fault", "events", "_event_names", "_latest", "_views", "_rx", "_polls", "_poll_all",
+                 "_unarmed", "verifier", "_secured", "_auth_of", "auth_failures", "on_auth_fault")
 
     def __init__(self, protocol: Protocol, consumes: Mapping[str, str], clock: Callable[[], float],
                  timeout_cycles: float = 3.0, secoc=None, auth_window_ms: float | None = None) -> None:
@@ -110,9 +110,13 @@ class Inbox:
                 timeout = timeout_cycles * period if codec.send_type == "Cyclic" else float("inf")
                 checker = self._checkers[name] = E2EChecker(codec.data_id, timeout_s=timeout, clock=clock)
             self._rx[name] = (codec.dlc, checker, codec.decode_record, name in self._event_names, codec)
-        # an event message's checker has no timeout (inf): polling it can never give TIMEOUT
-        self._polls = tuple((name, chk.poll) for name, chk in self._checkers.items()
-                            if chk.timeout_s != float("inf"))
+        # an event message's checker has no timeout (inf): polling it can never give TIMEOUT; nor
+        # can polling a checker before its first frame: the polls are those of the messages that
+        # have arrived, in the checkers' order (values delivered unquantised never arm one)
+        self._poll_all = tuple((name, chk.poll) for name, chk in self._checkers.items()
+                               if chk.timeout_s != float("inf"))
+        self._polls: tuple = ()
+        self._unarmed = {name for name, _poll in self._poll_all}
         #: authenticated messages this tick whose frames failed their authenticator: message -> count
         self.auth_failures: dict[str, int] = {}
         self.on_auth_fault: Callable[[str, str], None] | None = None
@@ -182,6 +186,9 @@ class Inbox:
             self._error(name, E2EOutcome.WRONG_CRC if checker is not None else None)
             return
         if checker is not None:
+            if name in self._unarmed:
+                self._unarmed.discard(name)
+                self._polls = tuple(e for e in self._poll_all if e[0] not in self._unarmed)
             outcome = checker.check(data, now)
             if outcome is not _OK and outcome is not _LOST:
                 if outcome is _SYNC:  # following a new counter: not data yet, not an error
