@@ -276,6 +276,12 @@ def compare(runs: list[dict]) -> list[Row]:
     pms = {cap: min(r["pilot_phase_margin_deg"] for r in sel(group="pitch", cap=cap)) for cap in CAPS}
     rows.append(Row("pilot phase margin at the crossover, CAP 0.9 / 0.45 / 0.25 [deg]",
                     " / ".join(f"{pms[c]:.1f}" for c in CAPS), "-", ">= 30 deg", min(pms.values()) >= 30.0))
+    # a run whose law diverged ends latched out with a servo fault; its measures (requests of
+    # 1e300 deg) would otherwise pass every ratio row
+    full_runs = [r for r in runs if r["label"]["model"] == "FULL"]
+    faults = [r for r in full_runs if r["metrics"].get("servo_fault")]
+    rows.append(Row("FULL runs that latched a servo fault", f"{len(faults)} of {len(full_runs)}", "-", "none",
+                    not faults))
     return rows
 
 
@@ -294,6 +300,8 @@ ROWS = (
     ("elevator saturation, trimmed", "> 0 s at the default condition"),
     ("pilot at a stick stop", "< 5 % of task time in every run (the stick must not cap the demand)"),
     ("pilot phase margin", ">= 30 deg at every CAP (a pilot that would not fly a limit cycle)"),
+    ("servo faults", "no FULL run latched out (a run that did, a diverged law or a tripped watchdog, measures "
+                     "nothing the other rows may use)"),
 )
 
 

@@ -40,7 +40,7 @@ def _paper_like(change=None):
 
 def test_paper_like_runs_pass_every_row():
     rows = compare(_paper_like())
-    assert len(rows) == 12 and all(r.ok for r in rows), [r for r in rows if not r.ok]
+    assert len(rows) == 13 and all(r.ok for r in rows), [r for r in rows if not r.ok]
     assert all(r.paper for r in rows) and all(r.band for r in rows)
 
 
@@ -54,6 +54,19 @@ def test_a_row_out_of_its_band_fails_it(change, row):
     rows = {r.name: r for r in compare(_paper_like(change))}
     assert not rows[row].ok
     assert sum(not r.ok for r in rows.values()) <= 2          # the ordering row may follow a combined-flag row
+
+
+def test_a_run_that_latched_a_servo_fault_fails_the_comparison():
+    """A law that diverges ends latched out; its huge requests would pass every ratio row, so the
+    fault row fails and names how many runs latched out."""
+    runs = _paper_like({0.45: {"req": 1e284}})
+    for r in runs:
+        if r["label"]["model"] == "FULL" and r["label"]["cap"] == 0.45:
+            r["metrics"]["servo_fault"] = True
+    rows = {r.name: r for r in compare(runs)}
+    row = rows["FULL runs that latched a servo fault"]
+    assert not row.ok and row.ours == "1 of 6"
+    assert sum(not r.ok for r in rows.values()) == 1
 
 
 def test_requested_over_achieved_compares_each_direction():
@@ -111,7 +124,7 @@ def test_reproduce_command_writes_the_report_and_fails_a_row_out_of_band(tmp_pat
                      "--out", str(tmp_path)])
     doc = json.loads(capsys.readouterr().out)
     assert code == (0 if doc["passed"] else 1)
-    assert len(doc["rows"]) == 12 and len(doc["runs"]) == 3 * 2 + 2 + 1
+    assert len(doc["rows"]) == 13 and len(doc["runs"]) == 3 * 2 + 2 + 1
     md = (tmp_path / "reproduce.md").read_text()
     assert "| row | ours | paper | band |" in md and "## Bands" in md
     assert (tmp_path / "deflection.png").stat().st_size > 10_000

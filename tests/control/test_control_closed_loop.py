@@ -9,6 +9,8 @@ and a doublet's stick steps are all acceleration (docs/control.md discusses it).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -122,8 +124,16 @@ def test_engaging_during_a_manoeuvre_is_bumpless(cond):
         assert at_engage < 1e-5, surface
 
 
-def test_settings_switch_mid_manoeuvre_is_bumpless(cond):
-    """Every run-time setting changed at once while the pilot holds pitch and roll stick."""
+def _form(pch_form: str) -> ControlParams:
+    p = ControlParams()
+    return replace(p, indi=replace(p.indi, pch_form=pch_form))
+
+
+@pytest.mark.parametrize("pch_form", ["actuator_model", "eq13"])
+def test_settings_switch_mid_manoeuvre_is_bumpless(cond, pch_form):
+    """Every run-time setting changed at once while the pilot holds pitch and roll stick (PCH
+    switched off too: with eq13 the hedge moves only the reference states, so the acceleration fed
+    forward is kept continuous)."""
     switch_k = 2500
     answers = []
 
@@ -134,7 +144,7 @@ def test_settings_switch_mid_manoeuvre_is_bumpless(cond):
                                               stick_delay_s=0.1, pch=False))
 
     stick = lambda t: (10.0 if t > 1.0 else 0.0, 5.0 if t > 1.5 else 0.0)
-    log = run(cond, law_for(cond, cap=0.9, zeta_q=0.15), stick, 4.0, on_tick=commit)
+    log = run(cond, law_for(cond, _form(pch_form), cap=0.9, zeta_q=0.15), stick, 4.0, on_tick=commit)
     assert answers and answers[0].ok
     for surface in ("de", "da", "dr"):
         step = np.abs(np.diff(log[surface]))
@@ -147,15 +157,19 @@ def test_settings_switch_mid_manoeuvre_is_bumpless(cond):
     assert np.any(np.diff(log["theta_dot_ref"][1000:switch_k]) < 0.0)
 
 
-def test_pch_slows_the_reference_under_saturation(cond):
+@pytest.mark.parametrize("pch_form", ["actuator_model", "eq13"])
+def test_pch_slows_the_reference_under_saturation(cond, pch_form):
     """Elevator authority of +-1 deg around trim (the flight test's figure), full-stick doublet at
     CAP 0.25, zeta_q 0.15: with PCH the reference model is hedged by what the elevator could not
-    deliver, so it asks for less, the aircraft stays closer to it and saturates for less time."""
+    deliver, so it asks for less, the aircraft stays closer to it and saturates for less time.
+    Either hedge form (eq13: the command against the filtered deflection, hedging the reference
+    states only)."""
     authority = (1.0 * DEG, 5.6 * DEG, 5.0 * DEG)
     stick = lambda t: (doublet(t, start_s=1.0, width_s=1.0, amp=20.0), 0.0)
     results = {}
     for pch in (True, False):
-        log = run(cond, law_for(cond, cap=0.25, zeta_q=0.15, pch=pch), stick, 10.0, authority_rad=authority)
+        log = run(cond, law_for(cond, _form(pch_form), cap=0.25, zeta_q=0.15, pch=pch), stick, 10.0,
+                  authority_rad=authority)
         saturated = np.abs(log["de_applied"] - cond.trim.inputs.de_rad) >= authority[0] - 1e-12
         results[pch] = dict(ref_peak=np.max(np.abs(log["theta_dot_ref"])), error=nrmse(log["q"], log["theta_dot_ref"]),
                             sat_s=saturated.sum() * DT, asked=np.ptp(log["de"]), log=log, saturated=saturated)
@@ -168,7 +182,11 @@ def test_pch_slows_the_reference_under_saturation(cond):
     assert on["error"] < 0.7 * off["error"]
     assert on["sat_s"] < off["sat_s"]
     assert on["asked"] < off["asked"]
-    # the hedge acts only where the servo falls short: nothing before the doublet
+    # the actuator-model hedge acts only where the servo falls short: nothing before the doublet;
+    # eq. 13 hedges the synchronisation filter's lag as well, here of the sensor noise's increments
     hedge = on["log"]["nu_h_q"]
-    assert np.max(np.abs(hedge[:900])) < 1e-9
-    assert np.max(np.abs(hedge[on["saturated"]])) > 0.05
+    saturated_peak = np.max(np.abs(hedge[on["saturated"]]))
+    quiet = 1e-9 if pch_form == "actuator_model" else 0.05 * saturated_peak
+    print(f"  hedge before the doublet {np.max(np.abs(hedge[:900])):.2e}, while saturated {saturated_peak:.3f} rad/s^2")
+    assert np.max(np.abs(hedge[:900])) < quiet
+    assert saturated_peak > 0.05

@@ -216,6 +216,8 @@ def test_capr_mode_runs_the_reference_alone():
     ({"model": {"mismatch": {"iyy": 0}}}, "control.model.mismatch.iyy: expected > 0, got 0.0"),
     ({"settings": {"stick_delay_s": 0.8}}, "control.settings.stick_delay_s: expected <= stick.max_delay_s (0.5), got 0.8"),
     ({"gain": {}}, "control.gain: unknown key"),
+    ({"indi": {"pch_form": "eq13", "pch_feedforward": "hedged"}},
+     "control.indi.pch_feedforward: expected unhedged or by_form with pch_form eq13"),
 ])
 def test_configuration_errors_name_the_key(data, message):
     with pytest.raises(ConfigError) as info:
@@ -295,3 +297,50 @@ def test_pch_with_a_lagging_servo_does_not_oscillate():
     assert np.abs(np.diff(good, axis=0)).max() < 1e-3  # rad per tick
     raw = _lagging_servo_run(replace(p, indi=replace(p.indi, **IDEAL)))
     assert np.abs(np.diff(raw[:, 0])).max() > 1e-2 or not np.all(np.isfinite(raw))
+
+
+def test_eq13_with_a_lagging_servo_stays_bounded():
+    """pch_form eq13 against the bench's lagging servo (no aircraft). Eq. 13's hedge holds last
+    tick's command itself (delta_0 is filtered and cannot cancel it); subtracted from the
+    acceleration fed forward it came back the next tick times -K_ddot, and K_phi_ddot = 1.05 made
+    the aileron command alternate and diverge within a second. The hedge moves the reference
+    models' states only: the commands stay smooth, and they do not alternate tick by tick."""
+    p = ControlParams()
+    out = _lagging_servo_run(replace(p, indi=replace(p.indi, pch_form="eq13")), n=3000)
+    assert np.all(np.isfinite(out))
+    step = np.diff(out, axis=0)
+    assert np.abs(step).max() < 1e-3        # rad per tick
+    reversals = np.mean(np.sign(step[1:, 0]) != np.sign(step[:-1, 0]))
+    assert reversals < 0.05
+
+
+@pytest.mark.parametrize("form, feedforward, hedged", [
+    ("eq13", "by_form", False), ("actuator_model", "by_form", True), ("actuator_model", "unhedged", False)])
+def test_where_the_hedge_enters_the_reference_model(form, feedforward, hedged):
+    """The same inputs to a law with PCH on and one with PCH off, the elevator stuck at trim. At
+    the first tick with a hedge, a hedged feed-forward lowers the virtual control by
+    K_theta_ddot times the hedge at once; an unhedged one (eq13's, Johnson & Calise) leaves this
+    tick's virtual control alone and moves the reference states, so the two differ from the next
+    tick on."""
+    p = ControlParams()
+    laws = {}
+    for pch in (True, False):
+        prm = replace(p, indi=replace(p.indi, pch_form=form, pch_feedforward=feedforward),
+                      settings=replace(p.settings, pch=pch))
+        laws[pch] = law_at(prm)
+    first = None
+    for k in range(20):
+        d = {}
+        for pch, (law, x) in laws.items():
+            _, d[pch] = law.step(replace(x, servo_active=True, hands_on=True, stick_pitch=10.0), DT)
+        if first is None and abs(d[True]["nu_h_q"]) > 1e-6:
+            first = k
+            h = d[True]["nu_h_q"]                       # level flight: the Euler hedge is nu_h_q
+            diff = d[True]["nu_theta"] - d[False]["nu_theta"]
+            want = -p.gains.k_theta_ddot * h if hedged else 0.0
+            assert diff == pytest.approx(want, rel=1e-9, abs=1e-12)
+        elif first is not None and k == first + 1 and not hedged:
+            # the states moved by about dt times the hedge: the rate error and the attitude's
+            # next sample carry it into the virtual control
+            assert abs(d[True]["nu_theta"] - d[False]["nu_theta"]) > 1e-3 * abs(h)
+    assert first is not None

@@ -22,13 +22,16 @@ from vsis_hil.hq.vservo import BatchServoAxis
 
 SHORT = {"scenario": {"duration_s": 3.0, "task": {"start_s": 1.0},
                       "engage": {"sp_triggers_s": 0.2, "exp_triggers_s": 0.3, "hands_off_s": 0.5, "hands_on_s": 0.7}}}
-#: three runs: two settings at the paper's authority (one with the pilot's seeded remnant), one
-#: with a weak elevator servo that saturates under a purely compensatory pilot (no command shaping)
+#: four runs: two settings at the paper's authority (one with the pilot's seeded remnant), one
+#: with a weak elevator servo that saturates under a purely compensatory pilot (no command shaping),
+#: and the same weak servo hedged by the paper's eq. 13 form
 RUNS = [{"control": {"settings": {"cap": 0.9, "zeta_q": 0.5}}},
         {"control": {"settings": {"cap": 0.45, "zeta_q": 0.25, "stick_delay_s": 0.05}},
          "scenario": {"stick": {"seed": 7, "pitch": {"remnant": 0.5}, "roll": {"remnant": 0.2}}}},
         {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}, "servo": {"elevator": {"i_max_a": 0.5}},
-         "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}}]
+         "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}},
+        {"control": {"settings": {"cap": 0.45, "zeta_q": 0.5}, "indi": {"pch_form": "eq13"}},
+         "servo": {"elevator": {"i_max_a": 0.5}}, "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}}]
 
 
 def _cfg(extra, **more):
@@ -113,9 +116,10 @@ def bench_vs_batch(tmp_path_factory):
     return batch, bench
 
 
-@pytest.mark.slow  # three offline benches beside the batch (about 6 s)
+@pytest.mark.slow  # four offline benches beside the batch (about 8 s)
 def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
-    """Same scenario (the default preset: three servo axes), N = 3: surface commands within 1e-9 rad,
+    """Same scenario (the default preset: three servo axes), N = 4 (one with PCH per eq. 13):
+    surface commands within 1e-9 rad,
     rate of climb within 1e-6 of its range, the servo model's saturation flag sample for sample; the
     weak servo does saturate; the rudder is commanded (the sideslip controller acts)."""
     batch, bench = bench_vs_batch
@@ -146,8 +150,12 @@ def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
         for axis in ("pitch", "roll"):
             assert bm["stick"][axis]["max_abs_deg"] == pytest.approx(metrics["stick"][axis]["max_abs_deg"],
                                                                      rel=1e-6, abs=1e-9)
-    assert bench[2][0]["saturation"]["elevator"]["total_s"] > 0.1
-    assert batch.metrics[2]["saturation"]["elevator"]["max_continuous_s"] > 0.1
+        # the rudder's largest achieved increment (the bench's 100 Hz log has no direction for it)
+        assert bm["increment"]["rudder"]["max_achieved_deg"] == pytest.approx(
+            metrics["increment"]["rudder"]["max_achieved_deg"], rel=0.02, abs=1e-4)
+    for j in (2, 3):
+        assert bench[j][0]["saturation"]["elevator"]["total_s"] > 0.1
+        assert batch.metrics[j]["saturation"]["elevator"]["max_continuous_s"] > 0.1
     assert batch.metrics[0]["saturation"]["elevator"]["total_s"] == 0.0
 
 
@@ -201,6 +209,24 @@ def test_combined_flag_counts_a_reversal_against_the_saturated_servo():
         assert s["combined_total_s"] <= s["total_s"]
 
 
+def test_the_paper_hedge_form_flies_the_default_scenario():
+    """``control.indi.pch_form: eq13`` over the whole default scenario (60 s, CAP 0.9, the adapting
+    pilot, the torque-limited servos): engaged to the end, no servo fault, requests within the
+    servos' reach. Its hedge once fed back into the acceleration fed forward, and every run
+    diverged (requests of 1e284 deg, a latched fault)."""
+    cfg = load_config(overrides={"control": {"indi": {"pch_form": "eq13"}}})
+    res = run_batch([cfg], record=("engaged", "da_cmd_rad", "de_cmd_rad"), record_every=100)
+    m = res.metrics[0]
+    assert not m["servo_fault"]
+    assert res.records["engaged"][-1, 0] == 1.0
+    assert np.all(np.isfinite(res.records["de_cmd_rad"])) and np.all(np.isfinite(res.records["da_cmd_rad"]))
+    for axis in ("elevator", "aileron"):
+        assert abs(m["increment"][axis]["max_requested_deg"]) < 5.0, axis
+    # it still flies the task: saturating at the task's switches like the default form
+    assert m["saturation"]["elevator"]["total_s"] > 0.5
+    assert m["performance_ratio"] > 0.1
+
+
 def test_batch_refuses_mixed_servo_axes():
     with pytest.raises(ConfigError, match=r"servo\.rudder: run 1: expected the same servo axes"):
         BatchBench([_cfg({}), _cfg({"servo": {"rudder": None}})])
@@ -238,3 +264,12 @@ def test_frame_rate_measures_match_the_batch_tick_for_tick(tmp_path):
         # each way too (the requested/achieved ratio is taken per direction)
         for key in ("requested_up_deg", "requested_down_deg", "achieved_up_deg", "achieved_down_deg"):
             assert m["increment"][axis][key] == pytest.approx(bm["increment"][axis][key], abs=math.degrees(1e-5)), key
+    # the rudder: the same keys in both paths; its status frame comes every 10 ticks, the batch
+    # measures every tick, so a peak may fall between two frames (the rudder moves slowly: the
+    # sideslip controller flies it)
+    rud, brud = m["increment"]["rudder"], bm["increment"]["rudder"]
+    assert set(brud) == set(rud)
+    for key in ("max_achieved_deg", "achieved_up_deg", "achieved_down_deg", "max_requested_deg"):
+        assert brud[key] == pytest.approx(rud[key], rel=0.02, abs=1e-4), key
+    assert brud["achieved_up_deg"] >= 0.0 >= brud["achieved_down_deg"]
+    assert max(brud["achieved_up_deg"], -brud["achieved_down_deg"]) == pytest.approx(brud["max_achieved_deg"], abs=1e-12)

@@ -8,8 +8,10 @@ Stages of one 1 kHz step (paper section III; the numbers are the stages in :func
 2. **Allocation** at the measured dynamic pressure (inverse cached, recomputed past a threshold).
 3. **Stick** shaping: normalise, gate by hands-on, delay, scale by Kq / Kp: the requested input.
 4. **Hedge** (eq. 13): ``nu_h`` from the previous command and the achieved deflection.
-5. **Reference models** (eq. 14-17) advanced with the requested input and the hedge; while the
-   servos are not active they track the aircraft instead (bumpless engage).
+5. **Reference models** (eq. 14-17) advanced with the requested input and the hedge, which enters
+   their states and, unless ``indi.pch_feedforward`` makes it unhedged (eq. 13's form), the
+   acceleration fed forward; while the servos are not active they track the aircraft instead
+   (bumpless engage).
 6. **Sideslip controller** (eq. 12): the yaw-rate demand ``r_mod``.
 7. **Linear controller** (eq. 18-20): virtual control ``nu`` in Euler accelerations and body yaw
    acceleration, mapped to body accelerations.
@@ -350,7 +352,8 @@ C_PCH_DELAY = C_PCH_TAU + 1       # samples
 C_PITCH_TRAVEL = C_PCH_DELAY + 1  # stick travel to the stop, stick unit
 C_ROLL_TRAVEL = C_PITCH_TRAVEL + 1
 C_PCH_EQ13 = C_ROLL_TRAVEL + 1    # 1.0: PCH per eq. 13, u_k-1 - delta_0 (filtered)
-N_COEFFS = C_PCH_EQ13 + 1
+C_PCH_FF_UNHEDGED = C_PCH_EQ13 + 1  # 1.0: the hedge moves the reference states only, not the feed-forward
+N_COEFFS = C_PCH_FF_UNHEDGED + 1
 
 #: the law's state as one float64 array (:func:`law_tick`'s ``s``), beside the stick delay buffer
 #: ``buf`` (buffer_len, 2) and the actuator model's delay line ``hist`` (max(pch delay, 1), 3)
@@ -425,6 +428,7 @@ def pack_coefficients(c: "LawCoefficients") -> np.ndarray:
     out[C_PITCH_TRAVEL] = c.pitch_travel
     out[C_ROLL_TRAVEL] = c.roll_travel
     out[C_PCH_EQ13] = float(prm.indi.pch_form == "eq13")
+    out[C_PCH_FF_UNHEDGED] = float(prm.indi.pch_feedforward_unhedged)
     return out
 
 
@@ -652,6 +656,14 @@ def law_tick(c, s, buf, hist, x, dt: float, out, diag) -> None:
         rate_model_track(roll_m, roll_s, phi, phi_dot, phi_dd_m, u_p, phi_h)
     theta_ref, theta_dot_ref, theta_dd_ref = rate_model_step(pitch_m, pitch_s, u_q, theta_h)
     phi_ref, phi_dot_ref, phi_dd_ref = rate_model_step(roll_m, roll_s, u_p, phi_h)
+    if c[C_PCH_FF_UNHEDGED] != 0.0:
+        # the hedge moves the reference models' states only and the acceleration fed forward is the
+        # model's own (Johnson & Calise): eq. 13's hedge holds last tick's command itself (delta_0 is
+        # filtered and cannot cancel it), so a hedge in the fed-forward acceleration would close a
+        # one-tick loop of gain -K_ddot (nu_h,k+1 = -K_ddot nu_h,k + ...), which diverges at the
+        # Nyquist frequency with K_phi_ddot = 1.05 and rings with K_theta_ddot = 0.70
+        theta_dd_ref = theta_dd_ref + theta_h
+        phi_dd_ref = phi_dd_ref + phi_h
 
     # 6. sideslip controller (eq. 12)
     beta_err = x[X_BETA_CMD] - beta
@@ -1035,12 +1047,18 @@ def rebase_references(old: LawCoefficients, new: LawCoefficients, pitch: tuple, 
     stick delay, PCH switch), and the reference models' coefficients change; the hidden states are
     moved so both models' outputs at this sample equal what the old settings would have given.
     ``h_euler`` is the (pitch, roll) hedge of the previous sample, applied or not by each setting's
-    PCH switch. Returns the new ``(pitch, roll)`` reference states.
+    PCH switch. With an unhedged feed-forward (``indi.pch_feedforward``) the acceleration kept
+    continuous is the model's own, which the hedge does not enter. Returns the new ``(pitch, roll)``
+    reference states.
     """
     sp_o, sr_o, *_ = stick_requests(old, stick_buf, stick_idx, stick_pitch, stick_roll, hands_on)
     sp_n, sr_n, *_ = stick_requests(new, stick_buf, stick_idx, stick_pitch, stick_roll, hands_on)
     th_h, ph_h = h_euler
     on_o, on_n = old.settings.pch, new.settings.pch
+    if old.params.indi.pch_feedforward_unhedged:
+        # the acceleration fed forward is the model's own: keep that one continuous (the hedge
+        # then moves only the states' derivative at the switch)
+        on_o = on_n = False
     pitch = reference.rebase(old.pitch, new.pitch, pitch, old.settings.stick_gain_pitch * sp_o,
                              new.settings.stick_gain_pitch * sp_n, th_h if on_o else 0.0,
                              th_h if on_n else 0.0)

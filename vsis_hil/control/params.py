@@ -146,6 +146,28 @@ class IndiParams:
         "doc": "transport delay of the actuator model: command frame to the servo, the servo's "
                "command delay, status frame back (4 ticks on the bench); an unmodelled lag makes PCH "
                "hedge deflection that is merely late (the paper's caveat)"})
+    pch_feedforward: str = field(default="by_form", metadata={
+        "choices": ("by_form", "hedged", "unhedged"),
+        "doc": "where the hedge enters the reference models: hedged, their states and the acceleration "
+               "fed forward (K_ddot times the hedged model acceleration); unhedged, their states only, "
+               "the acceleration fed forward being the model's own (Johnson & Calise); by_form, "
+               "hedged for actuator_model, unhedged for eq13. eq13 with hedged is refused: its hedge "
+               "holds last tick's command, so a hedged feed-forward closes a one-tick loop of gain "
+               "-K_ddot, which Table 1's K_phi_ddot 1.05 makes diverge"})
+
+    def __post_init__(self) -> None:
+        if self.pch_form == "eq13" and self.pch_feedforward == "hedged":
+            raise ConfigError("pch_feedforward", "expected unhedged or by_form with pch_form eq13 (eq. 13's "
+                                                 "hedge holds last tick's command: a hedged feed-forward "
+                                                 "closes a one-tick loop of gain -K_ddot, which diverges "
+                                                 "at K_phi_ddot 1.05), got hedged")
+
+    @property
+    def pch_feedforward_unhedged(self) -> bool:
+        """Whether the acceleration fed forward is the reference model's own, unhedged."""
+        if self.pch_feedforward == "by_form":
+            return self.pch_form == "eq13"
+        return self.pch_feedforward == "unhedged"
 
 
 @dataclass(frozen=True)

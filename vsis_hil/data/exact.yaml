@@ -4,8 +4,10 @@
 # of the reference's acceleration (alone: CAP at 0.72-0.82 of the request), and pseudo-control
 # hedging against the actuator model hedges the cable stretch of the torque-limited servos (about 6
 # points more); the paper's eq. 13 form (indi.pch_form: eq13) hedges the synchronisation filter's
-# lag as well and over-corrects. No hedging form keeps CAP on this bench, so the preset flies
-# without it: K_theta_ddot 1.0 and PCH off (vsis-hil hq verify, CAP 0.9, 0.45, 0.25 at zeta 0.5 and
+# lag as well and over-corrects (CAP 23-41 % low with K_theta_ddot 1.0). The actuator-model hedge
+# through the reference states only (indi.pch_feedforward: unhedged) keeps CAP within 5 % but
+# raises zeta 11-24 % below zeta 1. No hedging form keeps both, so the preset flies without it:
+# K_theta_ddot 1.0 and PCH off (vsis-hil hq verify, CAP 0.9, 0.45, 0.25 at zeta 0.5 and
 # 0.45 at zeta 0.15: CAP -2 to +6 %, zeta within 8 %;
 # docs/hq.md). Without PCH the reference runs away from a saturated aircraft.
 #

@@ -120,7 +120,9 @@ class BatchResult:
     measured rate against the logged ``u_req``, as the bench), and for a fitted rudder servo
     ``max_continuous_s``, ``total_s``; ``increment`` per axis with ``max_achieved_deg`` and
     ``max_requested_deg``, each way ``achieved_up_deg``, ``achieved_down_deg``,
-    ``requested_up_deg``, ``requested_down_deg``, the rudder's achieved only; ``max_beta_deg``;
+    ``requested_up_deg``, ``requested_down_deg`` (the rudder: ``max_achieved_deg``,
+    ``max_requested_deg`` and the achieved each way, as the bench's frame measures give it; the yaw
+    channel has no pilot request to split by direction); ``max_beta_deg``;
     the performance ratio of the bank task is the bank's time in its band), measured at every
     tick (the bench's summary takes its servo measures from the logged frames, the others from its
     100 Hz diagnostics). ``records`` maps each recorded signal to an array
@@ -530,7 +532,10 @@ class BatchBench:
                                         "requested_up_deg": math.degrees(stat[f"req_{x}_up"][i]),
                                         "requested_down_deg": math.degrees(stat[f"req_{x}_down"][i])}
                                  for axis, x in (("elevator", "e"), ("aileron", "a"))},
-                              **({"rudder": {"max_achieved_deg": math.degrees(stat["inc_r"][i])}}
+                              **({"rudder": {"max_achieved_deg": math.degrees(stat["inc_r"][i]),
+                                             "max_requested_deg": math.degrees(stat["req_r"][i]),
+                                             "achieved_up_deg": math.degrees(stat["inc_r_up"][i]),
+                                             "achieved_down_deg": math.degrees(stat["inc_r_down"][i])}}
                                  if self.rudder else {})},
                 "max_beta_deg": math.degrees(stat["beta"][i]),
                 "stick": {"pitch": {"at_stop_frac": float(stat["stop_q"][i] / n_task) if n_task else None,

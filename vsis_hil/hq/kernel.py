@@ -41,11 +41,11 @@ RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "p
 STAT_NAMES = ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca", "max_r", "tot_r",
               "inside", "stick_s1", "stick_s2", "inc_e", "inc_a", "inc_r", "req_e", "req_a", "stop_q", "stop_p",
               "stick_max_q", "stick_max_p", "beta", "inc_e_up", "inc_e_down", "req_e_up", "req_e_down", "inc_a_up",
-              "inc_a_down", "req_a_up", "req_a_down")
+              "inc_a_down", "req_a_up", "req_a_down", "inc_r_up", "inc_r_down", "req_r")
 (ST_MAX_E, ST_MAX_A, ST_MAX_CE, ST_MAX_CA, ST_TOT_E, ST_TOT_A, ST_TOT_CE, ST_TOT_CA, ST_MAX_R, ST_TOT_R, ST_INSIDE,
  ST_S1, ST_S2, ST_INC_E, ST_INC_A, ST_INC_R, ST_REQ_E, ST_REQ_A, ST_STOP_Q, ST_STOP_P, ST_SMAX_Q, ST_SMAX_P,
  ST_BETA, ST_INC_E_UP, ST_INC_E_DN, ST_REQ_E_UP, ST_REQ_E_DN, ST_INC_A_UP, ST_INC_A_DN, ST_REQ_A_UP,
- ST_REQ_A_DN) = range(len(STAT_NAMES))
+ ST_REQ_A_DN, ST_INC_R_UP, ST_INC_R_DN, ST_REQ_R) = range(len(STAT_NAMES))
 
 #: what each run's nodes hold between ticks: the messages last received, the run lengths of the flags
 HOLD_NAMES = ("roc_seen", "phi_seen", "alt_seen", "he_prev", "ha_prev", "hr_prev", "stick_q_seen", "stick_p_seen",
@@ -77,6 +77,7 @@ _D_THDREF = L.DIAG_NAMES.index("theta_dot_ref_rad_s")
 _D_PHDREF = L.DIAG_NAMES.index("phi_dot_ref_rad_s")
 _D_DE_REQ = L.DIAG_NAMES.index("de_req_rad")
 _D_DA_REQ = L.DIAG_NAMES.index("da_req_rad")
+_D_DR_REQ = L.DIAG_NAMES.index("dr_req_rad")
 _D_ENGAGED = L.D_ENGAGED
 
 # the plant's output rows (measured and true readings, hinge moments) and the readings used below
@@ -263,7 +264,11 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
             st[ST_INC_A] = max(st[ST_INC_A], abs(ia))
             st[ST_REQ_E] = max(st[ST_REQ_E], abs(re_))
             st[ST_REQ_A] = max(st[ST_REQ_A], abs(ra))
-            st[ST_INC_R] = max(st[ST_INC_R], abs(h[H_SDR] - tdr))
+            ir = h[H_SDR] - tdr
+            st[ST_INC_R] = max(st[ST_INC_R], abs(ir))
+            st[ST_INC_R_UP] = max(st[ST_INC_R_UP], ir)
+            st[ST_INC_R_DN] = min(st[ST_INC_R_DN], ir)
+            st[ST_REQ_R] = max(st[ST_REQ_R], abs(d[_D_DR_REQ] - tdr))
             st[ST_INC_E_UP] = max(st[ST_INC_E_UP], ie)
             st[ST_INC_E_DN] = min(st[ST_INC_E_DN], ie)
             st[ST_REQ_E_UP] = max(st[ST_REQ_E_UP], re_)
