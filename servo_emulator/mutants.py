@@ -1,6 +1,6 @@
 """Deliberately broken interlocks, for proving that the interlock verification can fail.
 
-Issue 9 runs its requirement checks against a mutated emulator and must see them fail. Each mutant
+The interlock verification runs its requirement checks against a mutated emulator and must see them fail. Each mutant
 is a subclass of :class:`servo_emulator.interlock.Interlock` that overrides exactly one condition
 method, so it breaks exactly the requirements that rest on that condition and nothing else. The
 default interlock never imports this module.
@@ -14,10 +14,8 @@ default interlock never imports this module.
 Each mutant names the requirement ids (``docs/servo.md``) it is expected to violate, so a
 verification report can say which check caught which mutant.
 
-:data:`RECEIVER_MUTANTS` break the servo node's receive path instead of the interlock
-(:class:`ReceiverMutant`: the interlock stays the shipped one, the node is changed once it has
-started), so that the attack scenarios (AT-xx) are shown to fail when the protection they rest on
-is missing. :data:`NAMES` lists both kinds; :func:`build` builds interlock mutants only.
+The mutants of the servo node's receive path (the attack scenarios' counterpart) change the node,
+not this pure core, and live with the verification: :mod:`vsis_hil.verify.receiver_mutants`.
 """
 
 from __future__ import annotations
@@ -25,7 +23,7 @@ from __future__ import annotations
 from servo_emulator.interlock import Interlock, InterlockInputs, Reason
 from servo_emulator.params import InterlockParams
 
-__all__ = ["MUTANTS", "RECEIVER_MUTANTS", "NAMES", "build", "Mutant", "ReceiverMutant"]
+__all__ = ["MUTANTS", "build", "Mutant"]
 
 
 class Mutant(Interlock):
@@ -134,76 +132,10 @@ MUTANTS: dict[str, type[Mutant]] = {cls.name: cls for cls in (
     IgnoreOverpower, IgnoreServoFault, NoFaultLatch)}
 
 
-class ReceiverMutant:
-    """Base of the broken receive paths of the servo node (:class:`vsis_hil.nodes.servo.ServoNode`).
-
-    :meth:`apply` changes a started node (after its ``init``); ``breaks`` lists the requirement ids
-    whose attack scenarios must fail.
-    """
-
-    name = ""
-    description = ""
-    breaks: tuple[str, ...] = ()
-
-    def apply(self, node) -> None:
-        raise NotImplementedError
-
-
-class AcceptInvalidTriggerStream(ReceiverMutant):
-    name = "accept_invalid_trigger_stream"
-    description = ("a crew trigger stream counts while it is fresh, whatever its E2E checker's state, and E2E "
-                   "failures of the safety pilot's panel are ignored (the node before its fail-safe reading)")
-    breaks = ("IL-06", "IL-07")
-
-    def apply(self, node) -> None:
-        from vsis_hil.protocol.e2e import E2EState
-
-        def trigger_bits(inbox, name, rec):
-            if rec is None:
-                return True, True, False
-            chk = inbox.checker(name)
-            if chk is not None and chk.state is not E2EState.NODATA and not chk.fresh:
-                return False, False, True
-            ip, ir = node._ix_trig[name]
-            return bool(rec[ip]), bool(rec[ir]), False
-        node._trigger_bits = trigger_bits
-
-
-class AdoptRejectedCounter(ReceiverMutant):
-    name = "adopt_rejected_counter"
-    description = ("the E2E checkers take the counter of a frame they rejected as out of sequence and accept the "
-                   "next frame in sequence with it (no SYNC frames): a second sender takes a stream over with two "
-                   "frames")
-    breaks = ("IL-01",)
-
-    def apply(self, node) -> None:
-        step = node.step
-        done = []
-
-        def first_step(tick, inbox):
-            if not done:
-                for name in node.consumes:
-                    chk = inbox.checker(name)
-                    if chk is not None:
-                        chk.sync_frames = 0
-                done.append(True)
-            return step(tick, inbox)
-        node.step = first_step
-
-
-#: receive-path mutant name -> class
-RECEIVER_MUTANTS: dict[str, type[ReceiverMutant]] = {cls.name: cls for cls in (
-    AcceptInvalidTriggerStream, AdoptRejectedCounter)}
-#: every mutant's name, both kinds
-NAMES: tuple[str, ...] = tuple(sorted({*MUTANTS, *RECEIVER_MUTANTS}))
-
-
 def build(name: str) -> Mutant:
     """The mutant interlock called ``name`` (one of :data:`MUTANTS`)."""
     try:
         return MUTANTS[name]()
     except KeyError:
-        extra = (f" ({name} is a receive-path mutant of the servo node, see RECEIVER_MUTANTS)"
-                 if name in RECEIVER_MUTANTS else "")
-        raise KeyError(f"no mutant {name!r}; expected one of {', '.join(sorted(MUTANTS))}{extra}") \
-            from None
+        raise KeyError(f"no mutant {name!r}; expected one of {', '.join(sorted(MUTANTS))} (the servo node's "
+                       f"receive-path mutants are vsis_hil.verify.receiver_mutants)") from None

@@ -12,7 +12,7 @@ assumption except the mechanical stops, the rate limits and the 13 rad/s first-o
 which are the public Citation model values, and the calibration targets of ``i_max_a`` (elevator
 about 1.0 deg and aileron about 5.6 deg of increment, flown at FL130 and 175/190 kt IAS; the
 calibration point is the simulator condition 4000 m / 110 m/s TAS = 90.4 m/s IAS), which
-``servo_emulator.authority`` derives (``vsis-hil servo calibrate``). ``docs/servo.md`` lists them.
+``vsis_hil.authority`` derives (``vsis-hil servo calibrate``). ``docs/servo.md`` lists them.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class ServoAxisParams:
     i_max_a: float = field(default=1.86, metadata={
         "gt": 0, "unit": "A",
         "doc": "edge of the torque-limited current band [-i_max_a, +i_max_a] below the reduction "
-               "altitude; calibrated (servo_emulator.authority) to the flight-test increments"})
+               "altitude; calibrated (vsis_hil.authority) to the flight-test increments"})
     kt_nm_a: float = field(default=10.0, metadata={
         "gt": 0, "unit": "N m/A", "doc": "servo output torque per motor ampere (assumption)"})
     gear_ratio: float = field(default=5.0, metadata={
@@ -148,11 +148,6 @@ class ServoAxisParams:
     def torque_per_amp_nm_a(self) -> float:
         """Hinge-referred torque per motor ampere, ``kt_nm_a * gear_ratio``, N m/A."""
         return self.kt_nm_a * self.gear_ratio
-
-    @property
-    def first_order_tau_s(self) -> float:
-        """Time constant of the first-order approximation, s."""
-        return 1.0 / self.first_order_rad_s
 
 
 def _axis_class(name: str, doc: str, **defaults) -> type:

@@ -56,9 +56,6 @@ class PlantOutputs:
     alpha_rad: float
     beta_rad: float
 
-    def state_dict(self) -> dict:
-        return dict(zip(STATE_NAMES, self.state))
-
 
 def true_readings(model: PlantModel, x: Sequence[float], xdot: Sequence[float], aux: Sequence[float],
                   accel_location_m: Sequence[float] = (0.0, 0.0, 0.0)) -> tuple:

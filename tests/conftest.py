@@ -1,4 +1,4 @@
-"""Shared fixtures: the bus interface tiers and a leak check for virtual buses and threads.
+"""Shared fixtures: the bus interface tiers and a check that no test leaves a thread running.
 
 The ``bus_interface`` fixture runs a test once per available python-can interface, as python-can's
 own back-to-back suite does: ``virtual`` always; ``udp_multicast`` only inside a loopback-only
@@ -32,7 +32,7 @@ def pytest_configure(config):
             f"them first, as README's test command does: pip install -c constraints.txt -e '.[test]'")
 
 
-from tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY  # noqa: E402
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY  # noqa: E402
 
 
 INTERFACE_PARAMS = [

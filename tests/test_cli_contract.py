@@ -147,5 +147,5 @@ def test_each_command_is_run_with_its_own_module_only():
         importlib.import_module(name).register_cli(p.add_subparsers())
         registered.update({command: name for command in _subparsers(p)})
     assert cli.COMMAND_MODULES == registered
-    assert cli._command_module(["--json", "log", "info", "x.mcap"]) == "vsis_hil.mcaplog.cli"
+    assert cli._command_module(["--json", "log", "info", "x.mcap"]) == "vsis_hil.cli.log"
     assert cli._command_module(["--help"]) is None and cli._command_module(["nonsense"]) is None

@@ -39,7 +39,7 @@ t0 = time.perf_counter()
 c0 = time.process_time()
 import numba
 from servo_emulator import model
-from servo_emulator.first_order import ServoBank, ServoAxis
+from servo_emulator.bank import ServoAxis, ServoBank
 from servo_emulator.params import ServoParams, ElevatorServoParams
 from vsis_hil.hq.vservo import BatchServoAxis
 t1 = time.perf_counter()
@@ -69,7 +69,7 @@ def _best_us(fn, n: int, repeat: int) -> float:
 def measure(steps: int, repeat: int) -> dict[str, tuple[float, int]]:
     """{row: (us per call, axes per call)} for every benchmark row."""
     from servo_emulator import interlock, model
-    from servo_emulator.first_order import ServoAxis, ServoBank
+    from servo_emulator.bank import ServoAxis, ServoBank
     from servo_emulator.interlock import InterlockInputs
     from servo_emulator.model import I_ALT, I_CMD, I_ENGAGED, I_FAULT, I_FORCE, I_H, I_MECH, AxisInputs
     from servo_emulator.params import ElevatorServoParams, InterlockParams, RudderServoParams, ServoParams

@@ -29,7 +29,8 @@ from vsis_hil.schema import from_dict, merge, to_dict
 from vsis_hil.stick import StickParams
 from vsis_hil.task import RocTaskParams
 
-#: the bench's nodes (vsis_hil.bench.world.NODE_NAMES)
+#: the bench's node logics by the names a configuration uses (deployment.external, ``vsis-hil node``),
+#: in the order a run builds them (:func:`vsis_hil.bench.world.make_logics`)
 NODE_NAMES = ("panel", "experimenter", "stick", "controller", "servo", "plant")
 
 

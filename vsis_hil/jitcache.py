@@ -20,7 +20,7 @@ import json
 import os
 import types
 
-__all__ = ["batch_kernels", "bench_kernels", "kernels_cached", "refresh_stale"]
+__all__ = ["bench_kernels", "kernels_cached", "refresh_stale"]
 
 
 def bench_kernels() -> list:
@@ -33,13 +33,6 @@ def bench_kernels() -> list:
     from vsis_hil.stick import pilot_tick
 
     return [plant_sim_tick, servo_step, law_tick, interlock_tick, deliver_tick, encode_tick, pilot_tick]
-
-
-def batch_kernels() -> list:
-    """The kernels of the batch path (:mod:`vsis_hil.hq.kernel`: the closed loop over runs)."""
-    from vsis_hil.hq.kernel import fly_chunk
-
-    return [fly_chunk]
 
 
 def _is_kernel(obj) -> bool:

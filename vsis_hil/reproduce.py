@@ -440,7 +440,7 @@ EPILOG = """examples:
 def register_cli(sub) -> None:
     import argparse
 
-    from vsis_hil.cliutil import add_json_flag
+    from vsis_hil.cli.common import add_json_flag
 
     p = sub.add_parser("reproduce", help="the paper's experiment matrix against the paper's numbers",
                        description="Fly the paper's matrix (CAP 0.9/0.45/0.25 x zeta 0.5 x FULL/CAPR x pilot seeds, "
@@ -462,8 +462,7 @@ def register_cli(sub) -> None:
 
 
 def cmd_reproduce(args):
-    from vsis_hil.bench.cli import parse_sets
-    from vsis_hil.cliutil import CommandResult, table
+    from vsis_hil.cli.common import CommandResult, parse_sets, table
 
     base = load_config(args.config, parse_sets(args.set))
     if args.duration is not None and not 10.0 <= args.duration <= 600.0:

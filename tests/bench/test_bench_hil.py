@@ -9,7 +9,7 @@ import sys
 import pytest
 import yaml
 
-from tiers import MULTICAST_OK, MULTICAST_WHY
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config, resolve_config_path
 

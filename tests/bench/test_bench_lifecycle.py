@@ -11,7 +11,7 @@ import time
 import pytest
 from mcap.reader import make_reader
 
-from tiers import MULTICAST_OK, MULTICAST_WHY
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
 from vsis_hil.errors import NodeError

@@ -15,7 +15,7 @@ from vsis_hil.mcaplog.reader import iter_decoded
 from vsis_hil.protocol.secoc import generate_key_file, unpack_auth
 from vsis_hil.schema import merge
 
-from tiers import MULTICAST_OK, MULTICAST_WHY
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY
 
 SHORT = {
     "scenario": {"duration_s": 3.0, "task": {"start_s": 1.0},

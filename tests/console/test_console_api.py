@@ -13,7 +13,7 @@ import urllib.request
 import pytest
 
 from vsis_hil.config import load_config
-from vsis_hil.console.cli import build_meta
+from vsis_hil.console.server import build_meta
 from vsis_hil.console.monitor import ConsoleModel
 from vsis_hil.console.server import ConsoleApp, ConsoleServer
 from vsis_hil.console.settings import COMMIT_ID, initial_values, setting_specs

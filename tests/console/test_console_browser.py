@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tiers import BROWSER_OK, BROWSER_WHY, MULTICAST_OK, MULTICAST_WHY
+from tests.helpers.tiers import BROWSER_OK, BROWSER_WHY, MULTICAST_OK, MULTICAST_WHY
 
 pytestmark = [pytest.mark.browser,
               pytest.mark.skipif(not BROWSER_OK, reason=BROWSER_WHY),

@@ -12,8 +12,8 @@ import vsis_hil.cli
 @pytest.fixture(autouse=True)
 def control_cli(monkeypatch):
     modules = vsis_hil.cli.SUBCOMMAND_MODULES
-    if "vsis_hil.control.cli" not in modules:
-        monkeypatch.setattr(vsis_hil.cli, "SUBCOMMAND_MODULES", (*modules, "vsis_hil.control.cli"))
+    if "vsis_hil.cli.control" not in modules:
+        monkeypatch.setattr(vsis_hil.cli, "SUBCOMMAND_MODULES", (*modules, "vsis_hil.cli.control"))
 
 
 def test_design_json_has_the_loes_and_the_reference_models(capsys):

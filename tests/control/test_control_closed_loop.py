@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from control_loop import CONDITIONS, DT, doublet, law_for, make_condition, nrmse, pulse, rms_ratio, run
+from tests.helpers.control_loop import CONDITIONS, DT, doublet, law_for, make_condition, nrmse, pulse, rms_ratio, run
 from vsis_hil.control.params import AircraftModelParams, ControlParams, ModelMismatch, SideslipGains
 
 DEG = math.pi / 180.0

@@ -15,7 +15,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from tiers import MULTICAST_OK, MULTICAST_WHY
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
 from vsis_hil.mcaplog.reader import McapLog, read_metadata

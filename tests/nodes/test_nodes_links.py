@@ -10,7 +10,7 @@ import time
 import can
 import pytest
 
-from tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY, SOCKETCAN_OK, SOCKETCAN_WHY
 from vsis_hil.mcaplog.recorder import FLAG_EXTENDED
 from vsis_hil.nodes.bridge import ECHO, DatagramPacker, raw_link
 

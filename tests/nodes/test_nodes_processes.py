@@ -9,7 +9,7 @@ import textwrap
 import can
 import pytest
 
-from tiers import MULTICAST_OK, MULTICAST_WHY
+from tests.helpers.tiers import MULTICAST_OK, MULTICAST_WHY
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 

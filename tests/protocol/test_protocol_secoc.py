@@ -15,7 +15,7 @@ from vsis_hil.config import load_config
 from vsis_hil.errors import ConfigError
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.busload import bus_load
-from vsis_hil.protocol.cli import busload_reports
+from vsis_hil.protocol.busload import busload_reports
 from vsis_hil.protocol.dbc import default_dbc_paths
 from vsis_hil.protocol.secoc import (FRESHNESS_EPOCH_MS, Cmac, SecOC, auth_pairs, generate_key_file, pack_auth,
                                      read_key_file, unpack_auth)

@@ -11,7 +11,7 @@ import uuid
 import can
 import pytest
 
-from replay_helpers import frame_keys
+from tests.helpers.replay import frame_keys
 from vsis_hil.mcaplog import read_topics
 from vsis_hil.replay.inputs import load_recording
 

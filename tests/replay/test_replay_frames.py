@@ -8,7 +8,7 @@ import can
 import numpy as np
 import pytest
 
-from replay_helpers import frame_keys
+from tests.helpers.replay import frame_keys
 from vsis_hil.cli import main
 from vsis_hil.errors import BusError, ConfigError
 from vsis_hil.replay.inputs import load_recording

@@ -154,7 +154,7 @@ def test_bench_run_exported_and_read_back_is_the_same_frame_sequence(lockstep_fi
                                                                      tmp_path, fmt):
     """The first second of a lock-step bench run (clock, acknowledgements, every node's frames)
     through each export format."""
-    from replay_helpers import frame_keys
+    from tests.helpers.replay import frame_keys
     from vsis_hil.replay.export import EXPORT_FORMATS
 
     frames = lockstep_first_second

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from replay_helpers import frame_keys, relative_times
+from tests.helpers.replay import frame_keys, relative_times
 from vsis_hil.cli import main
 from vsis_hil.replay.export import write_frames
 from vsis_hil.replay.frames import decode_frames

@@ -1,7 +1,7 @@
 """``replay sensors`` as a bench run with the plant replaced by the recording.
 
 The flight-test engineer's workflow from docs/replay.md alone: a recording made by another
-simulator (JSBSim's business jet, ``tests/replay/other_sim.py``; the ``jsbsim`` extra, skipped
+simulator (JSBSim's business jet, ``tests/helpers/other_sim.py``; the ``jsbsim`` extra, skipped
 without it), its sensor columns mapped as the docs say, replayed with ``vsis-hil replay sensors
 FLIGHT.csv --mapping M.yaml``: the live controller, servos and crew stations engage by the
 scenario's sequence, bumplessly from the recorded state, and their commands answer the recorded
@@ -143,14 +143,14 @@ def test_sensors_replay_refuses_the_processes_placement(protocol, tmp_path):
 @pytest.fixture(scope="module")
 def jsbsim_flight():
     pytest.importorskip("jsbsim", reason="the jsbsim extra (pip install -e '.[jsbsim]')")
-    import other_sim
+    from tests.helpers import other_sim
 
     return other_sim.fly(11.0)
 
 
 @pytest.fixture(scope="module")
 def jsbsim_files(jsbsim_flight, tmp_path_factory):
-    import other_sim
+    from tests.helpers import other_sim
 
     d = tmp_path_factory.mktemp("jsbsim")
     return {"1kHz": other_sim.write_recording(jsbsim_flight, d, stem="flight"),
@@ -180,7 +180,7 @@ def _assert_answers_the_doublets(r, flight):
     """Engaged by the scenario (2 s) for the rest; bumpless; the commands flat until each doublet
     and then opposing it: nose down (the elevator doublet starts with a positive command) ->
     trailing edge up, right wing down -> right aileron down (positive: rolls left)."""
-    import other_sim
+    from tests.helpers import other_sim
 
     dt = r["dt_s"]
     eng = r["engage"]

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from replay_helpers import frame_keys
+from tests.helpers.replay import frame_keys
 from vsis_hil.cli import main
 from vsis_hil.errors import ConfigError
 from vsis_hil.replay.frames import decode_frames

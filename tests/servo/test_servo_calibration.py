@@ -3,7 +3,7 @@
 The flight tests flew FL130 at 175 or 190 kt *indicated* (90.0 / 97.7 m/s IAS); the simulator
 condition is 4000 m at 110 m/s *true* airspeed (90.4 m/s IAS). There the elevator reaches about
 +-1.0 deg and the aileron about +-5.6 deg of increment before the current band saturates
-(tolerance 15 %); a 10 m/s IAS mistrim makes the elevator headroom visibly asymmetric. The static numbers of ``servo_emulator.authority`` are
+(tolerance 15 %); a 10 m/s IAS mistrim makes the elevator headroom visibly asymmetric. The static numbers of ``vsis_hil.authority`` are
 checked against the non-linear model itself, driven by the plant's hinge-moment function.
 """
 
@@ -14,7 +14,7 @@ import math
 
 import pytest
 
-from servo_emulator import authority as auth
+from vsis_hil import authority as auth
 from servo_emulator import model
 from servo_emulator.model import AxisInputs
 from servo_emulator.params import ServoParams
@@ -66,7 +66,7 @@ def test_flight_test_increments_within_15_percent(alt_m, ias):
 
 
 def test_default_band_edges_are_the_calibrated_ones():
-    """The defaults follow from the derivation in servo_emulator.authority (to 1 %)."""
+    """The defaults follow from the derivation in vsis_hil.authority (to 1 %)."""
     for axis in ("elevator", "aileron"):
         p = getattr(SERVO, axis)
         assert auth.calibrate_i_max(axis, p) == pytest.approx(p.i_max_a, rel=0.01), axis

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from servo_rig import DT, linear_hinge
+from tests.helpers.servo_rig import DT, linear_hinge
 from servo_emulator import first_order, model
-from servo_emulator.first_order import ServoAxis, ServoBank
+from servo_emulator.bank import ServoAxis, ServoBank
 from servo_emulator.model import AxisInputs
 from servo_emulator.params import ElevatorServoParams, RudderServoParams, ServoParams
 from vsis_hil.errors import ConfigError

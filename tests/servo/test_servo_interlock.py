@@ -1,6 +1,6 @@
 """The engage interlock against its requirement table (docs/servo.md, IL-01 ... IL-18).
 
-Each requirement has a scenario in ``interlock_rig``; the scenario docstrings state the timing in
+Each requirement has a scenario in ``tests.helpers.interlock_rig``; the scenario docstrings state the timing in
 ticks that the requirement table promises. The same scenarios run against every mutant of
 ``servo_emulator.mutants``: each mutant must fail at least one of the requirements it breaks, which
 shows the scenarios can fail.
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from interlock_rig import SCENARIOS, Rig, ALL_HELD
+from tests.helpers.interlock_rig import SCENARIOS, Rig, ALL_HELD
 from servo_emulator import interlock, mutants
 from servo_emulator.interlock import INTERLOCK, Reason, State
 from servo_emulator.params import InterlockParams

@@ -18,7 +18,7 @@ from servo_emulator.interlock import (INTERLOCK, CompiledInterlock, InterlockInp
                                       initial_state, input_flags)
 from servo_emulator.params import InterlockParams
 
-from tests.servo.interlock_rig import SCENARIOS
+from tests.helpers.interlock_rig import SCENARIOS
 
 
 class KernelLock:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from servo_emulator import model
-from servo_emulator.first_order import ServoAxis, ServoBank
+from servo_emulator.bank import ServoAxis, ServoBank
 from servo_emulator.model import AxisInputs
 from servo_emulator.params import ElevatorServoParams, AileronServoParams, RudderServoParams, ServoParams
 from vsis_hil.hq.vservo import BatchServoAxis

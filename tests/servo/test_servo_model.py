@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from servo_rig import DT, linear_hinge, simulate, step_at, time_to_fraction
+from tests.helpers.servo_rig import DT, linear_hinge, simulate, step_at, time_to_fraction
 from servo_emulator import model
 from servo_emulator.model import AxisInputs
 from servo_emulator.params import (AileronServoParams, ElevatorServoParams, RudderServoParams,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from socketcan_rig import (SOCKETCAN_CHANNELS, SURFACE_LSB_RAD, interlock_states, short_bench_config,
+from tests.helpers.socketcan_rig import (SOCKETCAN_CHANNELS, SURFACE_LSB_RAD, interlock_states, short_bench_config,
                            socketcan_only, surface_commands)
 
 

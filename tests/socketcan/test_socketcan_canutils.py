@@ -24,7 +24,7 @@ from pathlib import Path
 import can
 import pytest
 
-from socketcan_rig import PROTOCOL, SOCKETCAN_CHANNELS, short_bench_config, socketcan_only
+from tests.helpers.socketcan_rig import PROTOCOL, SOCKETCAN_CHANNELS, short_bench_config, socketcan_only
 from vsis_hil.protocol.contract import NodeState
 
 ROOT = Path(__file__).resolve().parents[2]

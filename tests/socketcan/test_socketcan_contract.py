@@ -15,7 +15,7 @@ import pytest
 
 from servo_emulator.interlock import Reason, State
 from servo_emulator.params import InterlockParams, ServoParams
-from socketcan_rig import (PROTOCOL, SURFACE_LSB_RAD, interlock_states, open_buses, run_lockstep,
+from tests.helpers.socketcan_rig import (PROTOCOL, SURFACE_LSB_RAD, interlock_states, open_buses, run_lockstep,
                            short_bench_config, surface_commands)
 from vsis_hil.nodes.base import NodeLogic
 from vsis_hil.nodes.cockpit import ExperimenterNode, PanelNode

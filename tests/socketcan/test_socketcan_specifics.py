@@ -10,7 +10,7 @@ import socket
 import can
 import pytest
 
-from socketcan_rig import SOCKETCAN_CHANNELS, open_buses, run_lockstep, socketcan_only
+from tests.helpers.socketcan_rig import SOCKETCAN_CHANNELS, open_buses, run_lockstep, socketcan_only
 from vsis_hil.config import load_config
 from vsis_hil.errors import ConfigError
 from vsis_hil.nodes.base import NodeLogic
@@ -237,7 +237,7 @@ def test_node_filters_are_kernel_filters():
     """BusRunner's per-node filters land in the kernel: the socket's CAN_RAW_FILTER lists exactly the
     ids the node consumes, the clock and its peers' heartbeats."""
     from vsis_hil.runtime.busrunner import BusRunner
-    from socketcan_rig import PROTOCOL
+    from tests.helpers.socketcan_rig import PROTOCOL
 
     buses = open_buses(SOCKETCAN_CHANNELS, ["fbw"])
     try:

@@ -9,7 +9,7 @@ import subprocess
 
 import pytest
 
-from socketcan_rig import VCAN_PRESENT, socketcan_only
+from tests.helpers.socketcan_rig import VCAN_PRESENT, socketcan_only
 from vsis_hil.cli import main
 from vsis_hil.errors import BusError
 from vsis_hil.vcan import Link, module_loaded, parse_ifaces, plan_down, plan_up, vcan_up

@@ -2,7 +2,7 @@
 
 Lock-step runs are exact; every attack ends released or disengaged with the reason its requirement
 names, and what E2E does not claim to stop is reported as ``measured`` (never as a pass). The two
-receive-path mutants (servo_emulator.mutants.RECEIVER_MUTANTS) must fail the attack scenarios, in
+receive-path mutants (vsis_hil.verify.receiver_mutants.RECEIVER_MUTANTS) must fail the attack scenarios, in
 lock-step and in real time.
 """
 
@@ -13,11 +13,11 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from servo_emulator import mutants
+from vsis_hil.verify import receiver_mutants
 from servo_emulator.params import InterlockParams
 from vsis_hil.verify import report
 
-from verify_helpers import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
+from tests.helpers.verify import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
 
 ATTACKS = ["AT-01", "AT-02", "AT-03", "AT-04", "AT-05"]
 #: the attacks each receive-path mutant must fail (the scenario that rests on what it breaks)
@@ -72,7 +72,7 @@ def test_free_running_rogue_in_sequence_with_the_station_arms(bus_channels):
     assert row.observed.split(";")[0] == "armed after 0 ms", row.observed
 
 
-@pytest.mark.parametrize("name", sorted(mutants.RECEIVER_MUTANTS))
+@pytest.mark.parametrize("name", sorted(receiver_mutants.RECEIVER_MUTANTS))
 def test_receiver_mutant_fails_its_attack_in_lockstep(name):
     tag = name[:12]
     ch = {"fbw": {"interface": "vsis_local", "channel": f"atm_fbw_{tag}"},
@@ -82,7 +82,7 @@ def test_receiver_mutant_fails_its_attack_in_lockstep(name):
     res = run(ch, mode="lockstep", ids=ATTACKS, mutant=name, power_cycle=False)
     failed = {c.scenario for c in res.checks if c.status == "fail"}
     assert CAUGHT_BY[name] in failed, failures(res)
-    assert set(mutants.RECEIVER_MUTANTS[name].breaks) <= set(res.failed_requirements())
+    assert set(receiver_mutants.RECEIVER_MUTANTS[name].breaks) <= set(res.failed_requirements())
     assert "receive path " + name in res.target
 
 
@@ -101,7 +101,7 @@ def test_attacks_in_real_time(bus_interface, bus_channels):
 
 @pytest.mark.realtime
 @pytest.mark.skipif(not REALTIME_OK, reason=REALTIME_WHY)
-@pytest.mark.parametrize("name", sorted(mutants.RECEIVER_MUTANTS))
+@pytest.mark.parametrize("name", sorted(receiver_mutants.RECEIVER_MUTANTS))
 def test_receiver_mutant_fails_its_attack_in_real_time(bus_interface, bus_channels, name):
     _inprocess_realtime(bus_interface)
     res = run(bus_channels, mode="realtime", ids=[CAUGHT_BY[name]], params=REALTIME_INTERLOCK,

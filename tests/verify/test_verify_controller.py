@@ -16,7 +16,7 @@ from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.verify.suite import VerifyParams
 from vsis_hil.verify.targets import IN_PROCESS_INTERFACES
 
-from verify_helpers import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
+from tests.helpers.verify import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
 
 PROTOCOL = load_protocol()
 

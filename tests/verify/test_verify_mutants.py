@@ -1,7 +1,7 @@
 """Each deliberately broken interlock (servo_emulator.mutants) makes the bus suite fail.
 
 The emulator runs in lock-step (exact, fast) without its power control, so the known power-up
-defect (verify_helpers.KNOWN_DEFECTS, the one check that needs the power control) does not show;
+defect (tests.helpers.verify.KNOWN_DEFECTS, the one check that needs the power control) does not show;
 the unbroken emulator passes every other check (test_verify_requirements), so any failure below is
 the mutant's.
 """
@@ -11,10 +11,11 @@ from __future__ import annotations
 import pytest
 
 from servo_emulator import mutants
+from vsis_hil.verify import receiver_mutants
 
-from verify_helpers import failures, run
+from tests.helpers.verify import failures, run
 
-NAMES = list(mutants.NAMES)
+NAMES = list(receiver_mutants.NAMES)
 
 
 def _channels(tag: str) -> dict:
@@ -44,5 +45,5 @@ def test_full_suite_catches_every_requirement_the_mutant_breaks(name):
     """The whole suite against each mutant: every requirement it claims to break fails."""
     res = run(_channels(f"full_{name}"), mutant=name, power_cycle=False)
     failed = set(res.failed_requirements())
-    cls = mutants.MUTANTS.get(name) or mutants.RECEIVER_MUTANTS[name]
+    cls = mutants.MUTANTS.get(name) or receiver_mutants.RECEIVER_MUTANTS[name]
     assert set(cls.breaks) <= failed, (sorted(failed), cls.breaks)

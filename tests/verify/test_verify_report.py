@@ -12,7 +12,7 @@ from vsis_hil.protocol import load_protocol
 from vsis_hil.verify import report
 from vsis_hil.verify.targets import EmulatorThread
 
-from verify_helpers import REALTIME_INTERLOCK, run
+from tests.helpers.verify import REALTIME_INTERLOCK, run
 
 
 def _ch(tag):

@@ -1,7 +1,7 @@
 """Every requirement of the interlock table passes against the servo emulator, over every bus tier.
 
 Lock-step runs use the emulator's default thresholds and are exact to the tick; real-time runs
-measure wall-clock reaction times (with the relaxed command timeout of verify_helpers, see there).
+measure wall-clock reaction times (with the relaxed command timeout of tests.helpers.verify, see there).
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import os
 import pytest
 
 from servo_emulator.params import InterlockParams
-from vsis_hil.verify.suite import SCENARIOS, select
+from vsis_hil.verify.registry import SCENARIOS, select
 
-from verify_helpers import (KNOWN_DEFECTS, REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures,
-                            measured, requirement_ids, run)
+from tests.helpers.verify import (REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured,
+                                  requirement_ids, run)
 
 
 def test_every_requirement_of_the_table_has_a_scenario():
@@ -89,7 +89,7 @@ def test_a_target_that_stops_answering_fails_the_run_and_ends_it():
     from vsis_hil.verify.targets import emulator_target
     from vsis_hil.verify.tester import BusTester
 
-    from verify_helpers import PROTOCOL
+    from tests.helpers.verify import PROTOCOL
 
     ch = {"fbw": {"interface": "vsis_local", "channel": "dead_fbw"},
           "sim": {"interface": "vsis_local", "channel": "dead_sim"}}
@@ -130,7 +130,7 @@ def test_the_shipped_servo_node_process_as_an_external_target(bus_interface, bus
     from vsis_hil.verify.targets import IN_PROCESS_INTERFACES, ExternalTarget
     from vsis_hil.verify.tester import BusTester
 
-    from verify_helpers import PROTOCOL
+    from tests.helpers.verify import PROTOCOL
 
     if bus_interface in IN_PROCESS_INTERFACES:
         pytest.skip(f"vsis-hil node servo cannot join an in-process {bus_interface} bus")

@@ -18,7 +18,7 @@ from vsis_hil.config import SecurityConfig
 from vsis_hil.protocol.secoc import generate_key_file
 from vsis_hil.verify import report
 
-from verify_helpers import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
+from tests.helpers.verify import REALTIME_INTERLOCK, REALTIME_OK, REALTIME_VERIFY, REALTIME_WHY, failures, measured, run
 
 SECURED = ["AT-06", "AT-07", "AT-08"]
 EVERY = ("SafetyPilotPanel", "ExperimenterTriggers", "VssSetting", "SurfaceCmd")

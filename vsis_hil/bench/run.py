@@ -146,7 +146,7 @@ def _drain_taps(taps, *, lockstep: bool, limit_s: float, settle_s: float = 0.1) 
 
 
 def check_bus_budget(cfg: BenchConfig, protocol) -> list:
-    from vsis_hil.protocol.cli import busload_reports
+    from vsis_hil.protocol.busload import busload_reports
 
     reports = busload_reports(cfg, cfg.buses, protocol)
     check_budget(reports)

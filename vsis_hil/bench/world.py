@@ -10,18 +10,15 @@ so the nodes agree without exchanging anything but frames.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
-
 from sim_plant.trim import TrimResult, mistrim, trim
 from vsis_hil.config import NODE_NAMES, BenchConfig
-from vsis_hil.control.capr import CaprModel
 from vsis_hil.control.design import trim_info_from_plant
 from vsis_hil.control.law import design_coefficients
 from vsis_hil.control.params import TrimInfo
-from vsis_hil.nodes.base import Inbox, NodeLogic, diag_due
+from vsis_hil.nodes.base import NodeLogic
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.stick import (PilotAxisDesign, PilotLoop, StickFeel, StickSource, bank_controlled_element,
@@ -138,83 +135,9 @@ def build_world(cfg: BenchConfig, protocol: Protocol | None = None) -> World:
                  roll_gain=loops[1].design.gain, pilot_loops=loops)
 
 
-class CaprPlantNode(NodeLogic):
-    """CAPR: the reference model alone drives the motion the pilot sees (paper section IV).
-
-    Replaces the 6-DOF: the stick goes through the same stick shaping and reference models as the
-    law (:class:`~vsis_hil.control.capr.CaprModel`); the pitch attitude is the reference's, the flight
-    path follows it with the lag ``T_theta2`` (``gamma_dot = (theta - alpha_trim - gamma)/T_theta2``),
-    and rate of climb is ``V sin(gamma)``. Settings frames reach it as they reach the controller.
-    """
-
-    name = "plant"
-    dbc_nodes = ("PLANT",)
-    peers = ("CONTROLLER", "SERVO_ELEV")
-
-    def __init__(self, world: World, *, diag_every_ticks: int = 10) -> None:
-        self.world = world
-        self.diag_every = diag_every_ticks
-        self.consumes = {"Stick": "fbw", "VssSetting": "fbw"}
-
-    def init(self, ctx) -> None:
-        super().init(ctx)
-        from vsis_hil.nodes.base import send_schedule
-        from vsis_hil.nodes.plant import sensor_frames
-
-        w = self.world
-        self.model = CaprModel(w.cfg.control, w.trim_info)
-        self.model.reset(theta_rad=w.trim.theta_rad)
-        self.frames = sensor_frames(ctx.protocol.contract)
-        self.cycles = {m: send_schedule(ctx.protocol, m, ctx.dt_s) for m in (*self.frames, "SurfaceLoads", "MechControls")}
-        setting_id = ctx.protocol.contract.SettingId
-        self._setting_names = {int(s): s.name for s in setting_id}
-        self._commit_id, self._actuator_model_id = int(setting_id["COMMIT"]), int(setting_id["ACTUATOR_MODEL"])
-        self.gamma = w.trim.gamma_rad
-        self.alpha = w.trim.alpha_rad
-        self.alt = w.trim.alt_m
-        self.t2 = w.trim_info.t_theta2_s
-
-    def step(self, tick: int, inbox: Inbox):
-        w = self.world
-        for s in inbox.events.get("VssSetting", ()):
-            sid = int(s["setting_id"])
-            if sid == self._commit_id:
-                self.model.commit()
-            elif sid != self._actuator_model_id:  # the servos' setting
-                self.model.stage(self._setting_names.get(sid, sid), s["value"])
-        st = inbox.get("Stick") or {}
-        o = self.model.step(float(st.get("pitch_deg", 0.0)), float(st.get("roll_deg", 0.0)),
-                            bool(st.get("hands_on", 0)))
-        dt = self.ctx.dt_s
-        v = w.trim.tas_m_s
-        theta = o.theta_rad
-        self.gamma += dt * ((theta - self.alpha) - self.gamma) / self.t2
-        roc = v * math.sin(self.gamma)
-        self.alt += roc * dt
-        vals = {"p_rad_s": o.phi_dot_rad_s, "q_rad_s": o.theta_dot_rad_s, "r_rad_s": 0.0,
-                "p_dot_rad_s2": o.phi_ddot_rad_s2, "q_dot_rad_s2": o.theta_ddot_rad_s2, "r_dot_rad_s2": 0.0,
-                "phi_rad": o.phi_rad, "theta_rad": theta, "psi_rad": 0.0,
-                "tas_m_s": v, "alpha_rad": self.alpha, "beta_rad": 0.0,
-                "ias_m_s": w.trim.ias_m_s, "alt_m": self.alt, "roc_m_s": roc,
-                "nx_g": 0.0, "ny_g": 0.0, "nz_g": 1.0 + v * (o.theta_dot_rad_s) / 9.80665}
-        out = {}
-        for m, names in self.frames.items():
-            cycle, phase = self.cycles[m]
-            if tick % cycle == phase:
-                out[m] = self.ctx.protocol.message(m).clip({n: vals[n] for n in names})
-        out["SurfaceLoads"] = {"he_nm": 0.0, "ha_nm": 0.0, "hr_nm": 0.0}
-        cycle, phase = self.cycles["MechControls"]
-        if tick % cycle == phase:
-            u = w.trim.inputs
-            out["MechControls"] = {"de_mech_rad": u.de_rad, "da_mech_rad": u.da_rad, "dr_mech_rad": u.dr_rad}
-        if diag_due(tick, self.diag_every):
-            self.ctx.log("/plant/truth", {**vals, "qbar_pa": w.trim.qbar_pa, "he_nm": 0.0, "ha_nm": 0.0,
-                                          "hr_nm": 0.0, "de_rad": w.trim.de_rad, "da_rad": 0.0, "dr_rad": 0.0})
-        return out
-
-
 def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
     """The bench's node logics for ``world`` (only those in ``names``)."""
+    from vsis_hil.nodes.capr import CaprPlantNode
     from vsis_hil.nodes.cockpit import ExperimenterNode, PanelNode, StickNode
     from vsis_hil.nodes.controller import ControllerNode
     from vsis_hil.nodes.plant import PlantNode
@@ -246,7 +169,8 @@ def make_logics(world: World, names=NODE_NAMES) -> dict[str, NodeLogic]:
                                   trim_rad={"elevator": u.de_rad, "aileron": u.da_rad, "rudder": u.dr_rad},
                                   diag_every_ticks=cfg.logging.diag_every_ticks)
         elif name == "plant":
-            out[name] = (CaprPlantNode(world, diag_every_ticks=cfg.logging.diag_every_ticks) if sc.model == "CAPR"
+            out[name] = (CaprPlantNode(cfg.control, world.trim_info, world.trim,
+                                       diag_every_ticks=cfg.logging.diag_every_ticks) if sc.model == "CAPR"
                          else PlantNode(cfg.plant, world.trim, rudder_servo=rudder,
                                         truth_every_ticks=cfg.logging.diag_every_ticks))
         else:

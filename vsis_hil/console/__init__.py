@@ -4,6 +4,6 @@
 :class:`~vsis_hil.control.params.VssSettings`, ids from the DBC) and the staged transaction;
 :mod:`.monitor` listens to every frame of the DBC on the buses and keeps what the page shows;
 :mod:`.station` is the node logic that sends the experimenter's triggers and setting frames;
-:mod:`.server` serves the page and its JSON/Server-Sent-Events API; :mod:`.cli` is
+:mod:`.server` serves the page and its JSON/Server-Sent-Events API; :mod:`vsis_hil.cli.console` is
 ``vsis-hil console``.
 """

@@ -26,7 +26,7 @@ from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.protocol.e2e import E2EChecker, E2EOutcome
 from vsis_hil.protocol.contract import default_contract
 
-__all__ = ["ConsoleModel", "BusMonitor", "INTERLOCK_STATES", "INTERLOCK_REASONS"]
+__all__ = ["ConsoleModel", "BusMonitor", "INTERLOCK_STATES", "INTERLOCK_REASONS", "other_station"]
 
 _RAD2DEG = 180.0 / math.pi
 _CONTRACT = default_contract()
@@ -511,3 +511,13 @@ class BusMonitor:
         for link in self._links.values():
             if link is not None:
                 link.close()
+
+
+def other_station(model, seconds: float) -> bool:
+    """Whether another experimenter station is on the bus: its heartbeat or triggers within ``seconds``."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if model.heard("Heartbeat_EXP_STATION") or model.heard("ExperimenterTriggers"):
+            return True
+        time.sleep(0.02)
+    return False

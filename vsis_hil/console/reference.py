@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import collections
 import math
+import threading
 
 from vsis_hil.control.reference import cap_coefficients, RateModel, track
 
-__all__ = ["PitchReference"]
+__all__ = ["PitchReference", "start_pitch_reference"]
 
 
 class PitchReference:
@@ -68,3 +69,32 @@ class PitchReference:
         self._u_prev = u
         rate = self.state[1]
         return rate if math.isfinite(rate) else None
+
+
+def start_pitch_reference(model, cfg) -> None:
+    """Give ``model`` the pitch-rate reference (:mod:`vsis_hil.console.reference`): K_theta and
+    T_theta2 from the configuration when it sets them (``vsis-hil bench --console`` passes the
+    run's), else from the trim's LOES fit, computed in a thread (the page shows q alone until then)."""
+    stick = cfg.control.stick
+    ref = cfg.control.reference
+
+    def make(k_theta: float, t2: float) -> None:
+        model.pitch_reference = PitchReference(k_theta, t2, pitch_full_travel=stick.pitch_full_travel,
+                                               hands_required=stick.requires_hands_on, g_m_s2=ref.g_m_s2)
+
+    if ref.k_theta is not None and ref.t_theta2_s is not None:
+        make(ref.k_theta, ref.t_theta2_s)
+        return
+
+    def fit() -> None:
+        try:
+            from vsis_hil.bench.world import seeded, trim_for
+            from vsis_hil.control.design import trim_info_from_plant
+
+            c = seeded(cfg)
+            info, _ = trim_info_from_plant(c.plant, trim_for(c), c.control.reference)
+            make(ref.k_theta if ref.k_theta is not None else info.k_theta,
+                 ref.t_theta2_s if ref.t_theta2_s is not None else info.t_theta2_s)
+        except Exception as err:  # the strips go on without the reference
+            model.note("run", f"no pitch-rate reference: {type(err).__name__}: {err}")
+    threading.Thread(target=fit, name="console-loes", daemon=True).start()

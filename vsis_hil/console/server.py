@@ -39,7 +39,7 @@ from vsis_hil.console.settings import Stage
 from vsis_hil.console.station import AXES, Transactions, Triggers
 from vsis_hil.errors import ConfigError
 
-__all__ = ["ConsoleApp", "ConsoleServer"]
+__all__ = ["ConsoleApp", "ConsoleServer", "build_meta"]
 
 _STATIC = {"/": ("console.html", "text/html; charset=utf-8"),
            "/console.html": ("console.html", "text/html; charset=utf-8"),
@@ -366,3 +366,16 @@ class ConsoleServer(ThreadingHTTPServer):
         for t in self._workers:
             t.join(timeout=2.0)
 
+
+def build_meta(cfg, mode: str, category: str, specs) -> dict:
+    """What the page needs to draw itself (GET /api/meta)."""
+    from dataclasses import asdict
+
+    from vsis_hil.hq.levels import CAP_ZETA_LIMITS, LEVEL3_ZETA_MIN
+
+    return {"settings": [s.as_dict() for s in specs], "task": asdict(cfg.scenario.task),
+            "roc_offset_m_s": cfg.condition.roc_m_s, "mode": mode, "dt_s": cfg.control.dt_s,
+            "category": category,
+            "levels": {c: {str(k): [list(a), list(b)] for k, (a, b) in lim.items()} for c, lim in CAP_ZETA_LIMITS.items()},
+            "level3_zeta_min": LEVEL3_ZETA_MIN,
+            "buses": {b: f"{c.interface} {c.channel or ''}".strip() for b, c in cfg.buses.items()}}

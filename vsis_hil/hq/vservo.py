@@ -15,7 +15,8 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from servo_emulator import model as nl
-from servo_emulator.first_order import MODELS, N_AXIS_COEFF, _check_model, pack_axis, servo_step_rows
+from servo_emulator.bank import check_model
+from servo_emulator.first_order import MODELS, N_AXIS_COEFF, pack_axis, servo_step_rows
 from servo_emulator.params import ServoAxisParams
 
 __all__ = ["BatchServoAxis", "BatchServoOutputs"]
@@ -65,7 +66,7 @@ class BatchServoAxis:
     surface_rad, hinge_moment_nm : array_like, shape (N,) or scalar
         Initial state as :func:`servo_emulator.model.initial_state`: declutched, at rest.
     model : {"nonlinear", "first_order"} or sequence of N
-        The reported model per run, as :class:`servo_emulator.first_order.ServoAxis`.
+        The reported model per run, as :class:`servo_emulator.bank.ServoAxis`.
     """
 
     def __init__(self, params: ServoAxisParams | Sequence[ServoAxisParams], n: int, dt: float = 1e-3,
@@ -104,7 +105,7 @@ class BatchServoAxis:
         names = [model] * self.n if isinstance(model, str) else list(model)
         if len(names) != self.n:
             raise ValueError(f"model: expected {self.n} (one per run), got {len(names)}")
-        on = np.array([MODELS.index(_check_model(m)) for m in names], dtype=float)
+        on = np.array([MODELS.index(check_model(m)) for m in names], dtype=float)
         if self._stepped:
             # the first order starts from the present surface, as ServoAxis.set_model
             start = (on != 0.0) & (self.state_rows[:, nl.S_FO_ON] == 0.0)

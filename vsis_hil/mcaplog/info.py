@@ -25,7 +25,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from vsis_hil.mcaplog.reader import McapLog, TopicSummary, _schema_dict
 from vsis_hil.mcaplog.schemas import E2E_STATUS_FIELD, e2e_fault_key, e2e_fault_list
 
-__all__ = ["summarize", "format_summary", "iso_utc"]
+__all__ = ["summarize", "iso_utc"]
 
 
 def iso_utc(t_ns: int | None) -> str | None:
@@ -245,54 +245,3 @@ def _logger_stats(record: dict[str, str] | None) -> dict[str, Any] | None:
                 parsed = value
         out[key] = parsed
     return out
-
-
-def format_summary(info: dict[str, Any]) -> str:
-    """The readable form of :func:`summarize`'s result."""
-    from vsis_hil.cliutil import table
-
-    if info.get("corrupt_at") is not None:
-        state = (f"CORRUPT at byte {info['corrupt_at']} (the file has its footer: damaged, not cut); "
-                 f"shown: the {info['recovered_bytes']} of {info['file_bytes']} bytes before the damage")
-    elif info["truncated"]:
-        state = (f"TRUNCATED (no footer: writer killed or still writing); recovered "
-                 f"{info['recovered_bytes']} of {info['file_bytes']} bytes")
-    else:
-        state = "complete"
-    lines = [
-        f"file:      {info['file']}",
-        f"status:    {state}",
-        f"start:     {info['start_time'] or '-'}",
-        f"end:       {info['end_time'] or '-'}",
-        f"duration:  {info['duration_s']:.3f} s",
-        f"messages:  {info['messages']}",
-    ]
-    stats = info.get("logger_stats")
-    if stats:
-        undecodable = stats.get("undecodable_frames") or {}
-        if isinstance(undecodable, dict):
-            lines.append(f"undecodable frames: {sum(undecodable.values())}"
-                         + (f" ({', '.join(f'{k}: {v}' for k, v in undecodable.items())})"
-                            if undecodable else ""))
-        dropped = stats.get("dropped_frames")
-        if isinstance(dropped, dict):
-            lines.append(f"dropped frames: {sum(dropped.values())}"
-                         + (f" ({', '.join(f'{k}: {v}' for k, v in dropped.items())})" if dropped else ""))
-        lines.append(f"logger status: {stats.get('status', '-')}")
-    lines.append("")
-    def fixed(v, digits):  # one format per column: rates to 0.01 Hz, times to the millisecond
-        return "-" if v is None else f"{v:.{digits}f}"
-
-    lines.append(table(["topic", "schema", "count", "rate_hz", "first_s", "last_s"],
-                       [[t["topic"], t["schema"], t["count"], fixed(t["rate_hz"], 2), fixed(t["first_s"], 3),
-                         fixed(t["last_s"], 3)] for t in info["topics"]]))
-    lines.append("")
-    faults = info["e2e_faults"]
-    if faults["total"] == 0:
-        lines.append("E2E faults: none")
-    else:
-        lines.append(f"E2E faults: {faults['total']}")
-        lines.append(table(["topic", "name", "message", "outcome", "count"],
-                           [[f["topic"], f["name"], f["message"], f["outcome"], f["count"]]
-                            for f in faults["faults"]]))
-    return "\n".join(lines)

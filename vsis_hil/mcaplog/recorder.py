@@ -392,11 +392,13 @@ class BusTap:
     recorder : the tap's own :class:`FrameRecorder` (the listener runs on the notifier's thread).
     bus : bus name.
     ids : frame ids to record (None: all).
-    lockstep, t0_ns, dt_ns, clock_id : the lock-step clock, as above.
+    lockstep, t0_ns, dt_ns : the lock-step clock, as above.
+    clock_id : the ``Clock`` frame's id (:attr:`vsis_hil.protocol.contract.Contract.clock_id`; no default, so
+        that the id is the DBC's, never a copy).
     """
 
     def __init__(self, recorder: FrameRecorder, bus: str, *, ids: Iterable[int] | None = None, lockstep: bool,
-                 t0_ns: int, dt_ns: int, clock_id: int = 0x010, stop_tick: int = 0xFFFFFFFF) -> None:
+                 t0_ns: int, dt_ns: int, clock_id: int, stop_tick: int = 0xFFFFFFFF) -> None:
         self.recorder = recorder
         self.bus_i = recorder.bus_index[bus]
         self.ids = None if ids is None else frozenset(ids)

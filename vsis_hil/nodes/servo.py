@@ -15,7 +15,7 @@ from __future__ import annotations
 from operator import itemgetter
 from typing import Mapping, NamedTuple
 
-from servo_emulator.first_order import ServoBank
+from servo_emulator.bank import ServoBank
 from servo_emulator.interlock import (F_CMD_E2E_ERROR, F_CMD_OK, F_DISCONNECT, F_EXP_LOST, F_EXP_PITCH, F_EXP_ROLL,
                                       F_HANDS_ON, F_HEARTBEAT_OK, F_OVERPOWERED, F_RESET, F_SERVO_FAULT, F_SP_LOST,
                                       F_SP_PITCH, F_SP_ROLL,

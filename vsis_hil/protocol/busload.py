@@ -148,3 +148,17 @@ def check_budget(reports: Iterable[BusLoadReport]) -> None:
                            f"budget {r.budget_pct:g} %" for r in over)
         raise BusLoadError(f"bus load over budget: {detail} (lower cycle rates, split the bus, "
                            f"or use CAN FD)")
+
+
+def busload_reports(cfg, buses, protocol=None):
+    """Worst-case load of each of ``buses`` (name: :class:`~vsis_hil.protocol.buses.BusConfig`) with
+    the nodes of the bench configuration ``cfg`` sending (its present nodes, its authenticated
+    messages)."""
+    from vsis_hil.protocol import load_protocol
+
+    protocol = protocol or load_protocol()
+    present = cfg.present_nodes()
+    return [bus_load(protocol.bus(name), bitrate=b.bitrate, fd=b.fd, data_bitrate=b.data_bitrate,
+                     budget_pct=b.budget_pct, present_nodes=present,
+                     authenticated=cfg.security.messages if cfg.security.authentication else ())
+            for name, b in buses.items() if name in protocol.buses]

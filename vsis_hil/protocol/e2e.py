@@ -85,13 +85,6 @@ def frame_crc(data_id: int, frame: bytes | bytearray) -> int:
     return crc_tail(crc_prefix(data_id), frame)
 
 
-def protect(data_id: int, frame: bytearray, counter: int) -> bytearray:
-    """Write ``counter`` into the low nibble of byte 1 and the CRC into byte 0, in place."""
-    frame[1] = (frame[1] & 0xF0) | (counter & 0x0F)
-    frame[0] = frame_crc(data_id, frame)
-    return frame
-
-
 class E2EOutcome(enum.Enum):
     OK = "OK"
     WRONG_CRC = "WRONG_CRC"

@@ -39,7 +39,7 @@ from vsis_hil.nodes.recorded import RecordedPlantNode, WithoutMessages
 from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.replay.frames import Recording
 
-__all__ = ["prepare_schedule", "replay_sensors_run", "format_run_report", "plot_run_report",
+__all__ = ["prepare_schedule", "replay_sensors_run", "plot_run_report",
            "RecordedSchedule"]
 
 #: messages the live controller sends: their recorded frames are compared, never sent
@@ -501,64 +501,3 @@ def plot_run_report(report: Mapping[str, Any], series: Mapping[str, np.ndarray],
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return os.fspath(path)
-
-
-def _num(v, fmt=".3g") -> str:
-    return "-" if v is None else format(v, fmt)
-
-
-def format_run_report(r: Mapping[str, Any]) -> str:
-    from vsis_hil.cliutil import table
-
-    eng = r["engage"]
-    rows = [("run", f"{r['run_mode']} ({r['placement']}), buses "
-                    + ", ".join(f"{b}: {i}" for b, i in r["buses"].items())
-                    + f"; {r['ticks']} ticks of {r['dt_s'] * 1e3:g} ms (recording's ticks from {r['tick_source']})"),
-            ("configuration", r["config"])]
-    cond = r["taken"].get("condition")
-    if cond:
-        rows.append(("trim condition", f"{cond['alt_m']:g} m, {cond['tas_m_s']:g} m/s TAS ({cond['from']})"))
-    rows.append(("engage sequence", r["taken"]["engage"]))
-    if "stick" in r["taken"]:
-        rows.append(("stick", r["taken"]["stick"]))
-    if eng["engaged"]:
-        segs = ", ".join(f"{a:.3f}-{b:.3f} s" for a, b in eng["segments_s"][:4])
-        more = f" (+{len(eng['segments_s']) - 4} more)" if len(eng["segments_s"]) > 4 else ""
-        rows.append(("engaged", f"at {eng['first_s']:.3f} s, {eng['engaged_s']:.3f} s in all ({segs}{more})"))
-    else:
-        rows.append(("engaged", "never: the servos never became active (see the interlock events; the "
-                                "engage sequence needs both crews' triggers and the pilot's hands-off)"))
-    for ev in eng["interlock_events"][:6]:
-        rows.append(("interlock", f"{ev['t_s']:.3f} s {ev.get('from')} -> {ev.get('to')} ({ev.get('reason')})"))
-    fs = r["fail_silent"]
-    rows.append(("fail-silent ticks", f"{fs['ticks']} of {r['ticks']} ({fs['fraction']:.2%})"))
-    sa = r["sensor_age"]
-    for m, s in sa["messages"].items():
-        rows.append((f"sensor age {m}", "never sent" if s is None else
-                     f"p50 {_num(s['p50_ms'])} / p99 {_num(s['p99_ms'])} / max {_num(s['max_ms'])} ms "
-                     f"({sa['window']})"))
-    rows.append(("E2E errors", f"{r['e2e_errors']['total']} (all nodes)"))
-    c = r["comparison"]
-    if c["samples"]:
-        for sig, v in c["signals"].items():
-            rows.append((f"{sig} live - recorded", f"rms {v['rms_error']:.3g}, max {v['max_error']:.3g} rad "
-                                                   f"({v['max_error_counts']:.3g} counts)"))
-        verdict = (f"over the engaged window ({c['samples']} ticks): "
-                   + ("the commands reproduce the recording within the DBC quantisation"
-                      if c["within_quantisation"] else "the commands differ from the recording by more than "
-                                                       "the DBC quantisation"))
-    else:
-        verdict = f"no comparison: {c['why_none']}"
-    for axis, v in r["response"].items():
-        rows.append((f"{axis} command", f"largest increment {v['max_increment_deg']:.3g} deg; correlation with the "
-                                        f"recorded rate {_num(v['correlation_with_rate'], '.2f')}, attitude "
-                                        f"{_num(v['correlation_with_attitude'], '.2f')}"))
-    if r["unknown_ids"]:
-        rows.append(("unknown ids (not sent)", ", ".join(f"{k} ({n})" for k, n in sorted(r["unknown_ids"].items()))))
-    if r["moved_frames"]:
-        rows.append(("frames moved a tick later", str(r["moved_frames"])))
-    rows.append(("outputs", r["out_dir"]))
-    if r.get("plot"):
-        rows.append(("plot", r["plot"]))
-    head = f"replay sensors (bench run, the plant replaced by the recording): {r['recording']['path']}"
-    return head + "\n" + table(("", ""), rows) + "\n" + verdict

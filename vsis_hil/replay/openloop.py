@@ -55,7 +55,7 @@ from vsis_hil.protocol.dbc import Protocol
 from vsis_hil.replay.frames import Recording
 
 __all__ = ["replay_sensors", "replay_commands", "run_open_loop", "emit_ticks", "compare",
-           "format_comparison", "SENSORS_COMPARED", "COMMANDS_COMPARED", "ReplayRouter"]
+           "SENSORS_COMPARED", "COMMANDS_COMPARED", "ReplayRouter"]
 
 #: sensors mode: message -> signals compared (live controller against the recording)
 SENSORS_COMPARED: dict[str, tuple[str, ...]] = {
@@ -371,14 +371,16 @@ def _replay(rec: Recording, mode: str, *, config=None, start_s=None, end_s=None,
                             metadata={"replay": {"mode": mode, "source": rec.path}})
         decoders = {b: protocol_decoder(protocol, b) for b in protocol.buses}
 
-        def frame_sink(bus, frame_id, data, tick):
+        def log_frame(bus, frame_id, data, tick):
             now[0] = base_ns + round(tick * dt * 1e9)
             logger.log_frame(bus, can.Message(arbitration_id=frame_id, data=data, channel=bus,
                                               is_extended_id=False, timestamp=now[0] * 1e-9),
                              decoders[bus])
 
-        def diag(topic, data, tick):
+        def log_diag(topic, data, tick):
             logger.log(topic, data, base_ns + round(tick * dt * 1e9))
+
+        frame_sink, diag = log_frame, log_diag
     try:
         run = run_open_loop(rec.frames, protocol, logics, dt, t0_s=t0_s, start_s=start_s,
                             end_s=end_s, watch=compared, frame_sink=frame_sink, log=diag)
@@ -414,31 +416,3 @@ def replay_commands(rec: Recording, *, config=None, start_s=None, end_s=None, pl
                     out=None) -> dict[str, Any]:
     """``commands`` mode on a loaded recording; returns the comparison (see :func:`compare`)."""
     return _replay(rec, "commands", config=config, start_s=start_s, end_s=end_s, plot=plot, out=out)
-
-
-def format_comparison(result: Mapping[str, Any]) -> str:
-    from vsis_hil.cliutil import table
-
-    rows = []
-    for key, v in result["signals"].items():
-        rows.append((key, v["samples"], v["rms_error"], v["max_error"], v["quantum"],
-                     v["max_error_counts"], v["unit"]))
-    head = (f"replay {result['mode']}: {result['recording']['path']} "
-            f"(live: {', '.join(result['live_nodes'])}; ticks {result['ticks'][0]}..{result['ticks'][1]} "
-            f"from {result['tick_source']}; configuration: {result['config']})")
-    if not result.get("compared_samples", 1):
-        verdict = nothing_compared(result)
-    elif result["within_quantisation"]:
-        verdict = "reproduces the recording within the DBC quantisation"
-    else:
-        verdict = "differs from the recording by more than the DBC quantisation"
-    text = head + "\n" + table(("signal", "samples", "rms error", "max error", "quantum",
-                                "max [counts]", "unit"), rows) + f"\n{verdict}"
-    ctrl = result.get("nodes", {}).get("controller")
-    if ctrl is not None:
-        n = result["ticks"][1] - result["ticks"][0] + 1
-        text += (f"\ncontroller: fail-silent (no fresh sensor frames, no command sent) on "
-                 f"{ctrl.get('fail_silent_ticks', 0)} of {n} ticks; E2E errors {ctrl.get('rx', {}).get('e2e_errors', 0)}")
-    if result.get("plot"):
-        text += f"\nplot: {result['plot']}"
-    return text

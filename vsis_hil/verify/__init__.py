@@ -13,6 +13,6 @@ verifies the servo emulator and, later, a real servo box:
 * :mod:`~vsis_hil.verify.reference` (the table as an executable model) and
   :mod:`~vsis_hil.verify.mcdc` cover the decision logic itself.
 
-``vsis-hil verify-interlocks`` (:mod:`~vsis_hil.verify.cli`) runs it; ``docs/verify.md`` describes
+``vsis-hil verify-interlocks`` (:mod:`vsis_hil.cli.verify_interlocks`) runs it; ``docs/verify.md`` describes
 the scenarios, the timing windows and the measured times.
 """

@@ -39,10 +39,11 @@ def main(argv=None) -> int:
     from vsis_hil.protocol import load_protocol
     from vsis_hil.schema import from_dict
     from vsis_hil.verify.buswrap import ReadFilteredBus
+    from vsis_hil.verify.receiver_mutants import RECEIVER_MUTANTS
     from vsis_hil.verify.targets import FaultableServoNode
 
     cfg = json.loads(args.config_json)
-    receiver = args.mutant if args.mutant in mutants.RECEIVER_MUTANTS else None
+    receiver = args.mutant if args.mutant in RECEIVER_MUTANTS else None
     factory = FaultableServoNode(from_dict(ServoParams, cfg.get("servo"), "servo"),
                                  from_dict(InterlockParams, cfg.get("interlock"), "interlock"),
                                  interlock_logic=mutants.build(args.mutant) if args.mutant and not receiver else INTERLOCK,

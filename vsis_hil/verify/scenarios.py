@@ -808,7 +808,3 @@ def fi10(ctx: Ctx) -> None:
     ctx.expect_disengage("IL-11", "heartbeat reports FAULT (from its last RUNNING heartbeat)", last if last is not None else e,
                          Reason.CONTROLLER_HEARTBEAT_LOST, latched=True, nominal_ms=ctx.p.heartbeat_timeout_ticks + 1,
                          applied=e)
-
-
-# the attack scenarios (AT-xx) register after the fault-injection cases
-from vsis_hil.verify import attacks as _attacks  # noqa: E402,F401

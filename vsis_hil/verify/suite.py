@@ -27,7 +27,7 @@ from servo_emulator.params import InterlockParams
 from vsis_hil.errors import NodeError
 
 __all__ = ["VerifyParams", "Timing", "Check", "ScenarioResult", "SuiteResult", "Scenario", "Ctx",
-           "Abort", "Inconclusive", "SCENARIOS", "scenario", "run_suite", "select"]
+           "Abort", "Inconclusive", "scenario", "run_suite"]
 
 
 @dataclass(frozen=True)
@@ -183,14 +183,11 @@ class Scenario:
     doc: str = ""
 
 
-#: scenario id -> scenario, in the order they run
-SCENARIOS: dict[str, Scenario] = {}
-
-
 def scenario(sid: str, title: str, requirements: Sequence[str] | None = None, needs: Sequence[str] = ()):
-    """Register a scenario function ``f(ctx)``."""
+    """Mark a scenario function ``f(ctx)``: the decorated function carries its :class:`Scenario`
+    as ``f.scenario``; :mod:`vsis_hil.verify.registry` collects them from the modules it lists."""
     def deco(fn):
-        SCENARIOS[sid] = Scenario(sid, title, tuple(requirements or (sid,)), fn, tuple(needs), (fn.__doc__ or "").strip())
+        fn.scenario = Scenario(sid, title, tuple(requirements or (sid,)), fn, tuple(needs), (fn.__doc__ or "").strip())
         return fn
     return deco
 
@@ -450,20 +447,6 @@ class Ctx:
         return self.check(requirement, what, f"{expected} for {for_ms:.0f} ms", obs if n else "no frames", ok)
 
 
-def select(ids: Iterable[str] | None = None) -> list[Scenario]:
-    """Scenarios by id or requirement id (all when ``ids`` is empty), in registry order."""
-    from vsis_hil.verify import scenarios as _s  # noqa: F401  (registers the scenarios)
-
-    if not ids:
-        return list(SCENARIOS.values())
-    want = {i.strip().upper() for i in ids if i.strip()}
-    unknown = sorted(w for w in want if w not in SCENARIOS and not any(w in s.requirements for s in SCENARIOS.values()))
-    if unknown:
-        from vsis_hil.errors import ConfigError
-        raise ConfigError("--only", f"expected scenario or requirement ids ({', '.join(SCENARIOS)}), got {unknown[0]!r}")
-    return [s for s in SCENARIOS.values() if s.id in want or want & set(s.requirements)]
-
-
 #: real time: a stall of the tester's loop or of the target's status stream longer than this makes a
 #: failed attempt untrustworthy (two 1 ms ticks: the command timeout is a few ticks)
 STALL_MS = 2.0
@@ -530,11 +513,12 @@ def run_scenario(sc: Scenario, tester, target, params: InterlockParams, verify: 
     return res
 
 
-def run_suite(tester, target, params: InterlockParams, *, verify: VerifyParams | None = None,
-              scenarios: Sequence[Scenario] | None = None, fail_fast: bool = False,
+def run_suite(tester, target, params: InterlockParams, *, scenarios: Sequence[Scenario],
+              verify: VerifyParams | None = None, fail_fast: bool = False,
               interface: str = "", progress: Callable[[ScenarioResult], None] | None = None,
               extra_capabilities: Iterable[str] = ()) -> SuiteResult:
-    """Run ``scenarios`` (default: all) against ``target`` through ``tester`` (both started).
+    """Run ``scenarios`` (:func:`vsis_hil.verify.registry.select`) against ``target`` through
+    ``tester`` (both started).
 
     The tester must be started and the target answering; the caller stops them. ``fail_fast``
     stops at the first failing scenario (mutation runs need only one).
@@ -547,7 +531,7 @@ def run_suite(tester, target, params: InterlockParams, *, verify: VerifyParams |
     result = SuiteResult(target=target.describe(), mode=tester.mode, interface=interface, interlock=params,
                          verify=verify, latency_ms=timing.latency_ms)
     t0 = time.perf_counter()
-    for sc in (scenarios if scenarios is not None else select()):
+    for sc in scenarios:
         r = run_scenario(sc, tester, target, params, verify, timing, caps)
         result.scenarios.append(r)
         if progress is not None:

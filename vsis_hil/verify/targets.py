@@ -70,7 +70,7 @@ class ExternalTarget(Target):
 
 
 class _FaultBank:
-    """A :class:`~servo_emulator.first_order.ServoBank` whose axes can be given a built-in-test fault."""
+    """A :class:`~servo_emulator.bank.ServoBank` whose axes can be given a built-in-test fault."""
 
     def __init__(self, bank, faults: Mapping[str, bool]) -> None:
         self._bank = bank
@@ -104,7 +104,7 @@ class FaultableServoNode:
         self.servo = servo
         self.interlock = interlock
         self.interlock_logic = interlock_logic
-        #: a broken receive path (servo_emulator.mutants.RECEIVER_MUTANTS) applied to every node built
+        #: a broken receive path (vsis_hil.verify.receiver_mutants.RECEIVER_MUTANTS) applied to every node built
         self.receiver_mutant = receiver_mutant
         self.trim_rad = dict(trim_rad or {"elevator": 0.0, "aileron": 0.0, "rudder": 0.0})
         self.faults: dict[str, bool] = {}
@@ -115,7 +115,7 @@ class FaultableServoNode:
         faults = self.faults
         broken = None
         if self.receiver_mutant:
-            from servo_emulator.mutants import RECEIVER_MUTANTS
+            from vsis_hil.verify.receiver_mutants import RECEIVER_MUTANTS
 
             broken = RECEIVER_MUTANTS[self.receiver_mutant]()
 
@@ -264,7 +264,7 @@ class EmulatorProcess(Target):
         self.summaries: list[dict] = []
 
     def describe(self) -> str:
-        from servo_emulator.mutants import RECEIVER_MUTANTS
+        from vsis_hil.verify.receiver_mutants import RECEIVER_MUTANTS
 
         if self.mutant in RECEIVER_MUTANTS:
             return f"servo emulator (process), interlock default, receive path {self.mutant}"
@@ -342,6 +342,7 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
     ``realtime``: the thread's loop settings (:class:`~vsis_hil.runtime.realtime.RealtimeSettings`);
     ``security``: the configuration's :class:`~vsis_hil.config.SecurityConfig` (authentication)."""
     from servo_emulator import mutants
+    from vsis_hil.verify.receiver_mutants import RECEIVER_MUTANTS
 
     interfaces = {kw.get("interface") for kw in bus_kwargs.values()}
     if placement is None:
@@ -355,7 +356,7 @@ def emulator_target(protocol, bus_kwargs: Mapping[str, Mapping], *, mode: str, p
                                              f"{', '.join(sorted(i for i in interfaces if i))}")
         return EmulatorProcess(bus_kwargs, mode=mode, servo=servo, interlock=interlock, mutant=mutant,
                                realtime=realtime, security=security)
-    receiver = mutant if mutant in mutants.RECEIVER_MUTANTS else None
+    receiver = mutant if mutant in RECEIVER_MUTANTS else None
     logic = mutants.build(mutant) if mutant and receiver is None else INTERLOCK
     from vsis_hil.protocol.secoc import SecOC
 

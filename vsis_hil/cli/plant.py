@@ -6,7 +6,7 @@ import argparse
 import math
 from dataclasses import replace
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 from vsis_hil.errors import ConfigError
 
 _DEG = 180.0 / math.pi

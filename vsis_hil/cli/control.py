@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 
 _DEG = 180.0 / math.pi
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 
 EPILOG = """examples:
   sudo vsis-hil vcan up                    vcan0 and vcan1, classic CAN (MTU 16)

@@ -1,11 +1,12 @@
-"""``vsis-hil replay frames|sensors|commands|synth`` and the ``log export`` handler."""
+"""``vsis-hil replay frames|sensors|commands|synth``: recorded flight data through the bus protocol."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any, Mapping
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 from vsis_hil.errors import ConfigError
 
 EXAMPLES = """examples:
@@ -22,13 +23,6 @@ EXAMPLES = """examples:
   vsis-hil replay synth --out data/                      synthetic recording in every input format
   vsis-hil replay synth --from run.mcap --noise 2 --out data/
 """
-
-EXPORT_EXAMPLES = """examples:
-  vsis-hil log export run.mcap --to candump             run.log (decodes with cantools decode)
-  vsis-hil log export run.mcap --to asc --bus fbw --out fbw.asc
-  vsis-hil log export run.mcap --to csv                 run_csv/<bus>.<Message>.csv + index.yaml
-"""
-
 
 def register_cli(subparsers) -> None:
     rp = subparsers.add_parser("replay", help="replay recorded flight data through the bus protocol",
@@ -106,26 +100,6 @@ def register_cli(subparsers) -> None:
     sy.set_defaults(func=cmd_synth)
 
 
-def register_export(log_sub) -> None:
-    """``vsis-hil log export`` (called by :mod:`vsis_hil.mcaplog.cli`)."""
-    from vsis_hil.replay.export import EXPORT_FORMATS
-
-    ex = log_sub.add_parser("export", help="write a log's frames as candump, asc, blf, trc, csv, mat",
-                            epilog=EXPORT_EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ex.add_argument("file", metavar="FILE", help="bench MCAP log (or any recording replay reads)")
-    ex.add_argument("--to", required=True, choices=list(EXPORT_FORMATS), help="output format")
-    ex.add_argument("--out", metavar="FILE", help="output file (csv: directory); default next to FILE")
-    ex.add_argument("--bus", metavar="NAME", help="export this bus only")
-    ex.add_argument("--mapping", metavar="YAML", help="column mapping of a CSV or .mat FILE (as replay takes it)")
-    ex.add_argument("--clip", action="store_true",
-                    help="CSV/.mat: clamp values outside a signal's DBC range to it (counted) instead of refusing")
-    ex.add_argument("--no-resample", action="store_true",
-                    help="CSV/.mat: one frame per recorded row (default: a message recorded less often than its "
-                         "DBC cycle is resampled to the cycle)")
-    add_json_flag(ex)
-    ex.set_defaults(func=cmd_export)
-
-
 def _input_arguments(p) -> None:
     p.add_argument("file", metavar="FILE", help="recording: .log .asc .blf .trc .mcap .csv .mat .yaml")
     p.add_argument("--mapping", metavar="YAML", help="column mapping of a CSV or .mat file")
@@ -171,11 +145,11 @@ def _load(args):
     rec = load_recording(args.file, mapping=args.mapping, channel_map=_channel_map(args.map),
                          mcap_source=args.mcap_source, salvage=getattr(args, "salvage", False),
                          clip=getattr(args, "clip", False), resample=not getattr(args, "no_resample", False))
-    _warn_recording(rec.path, rec.resampled, rec.clipped)
+    warn_recording(rec.path, rec.resampled, rec.clipped)
     return rec
 
 
-def _warn_recording(path, resampled, clipped) -> None:
+def warn_recording(path, resampled, clipped) -> None:
     for name, r in resampled.items():
         print(f"warning: {path}: {name} recorded every {r['recorded_ms']:g} ms, its DBC cycle is "
               f"{r['cycle_ms']:g} ms: resampled by linear interpolation ({r['rows']} rows -> {r['frames']} "
@@ -256,29 +230,6 @@ def _load_plain(path):
     return load_recording(path)
 
 
-def cmd_export(args) -> CommandResult:
-    from vsis_hil.replay.export import export_log
-
-    rep = export_log(args.file, args.to, args.out, args.bus, mapping=args.mapping, clip=args.clip,
-                     resample=not args.no_resample)
-    _warn_recording(args.file, rep["recording"]["resampled"], rep["recording"]["clipped"])
-    if rep["unknown_ids"]:
-        from vsis_hil.replay.frames import unknown_ids_warning
-
-        what = ("not in the CSV/.mat tables (they cannot be decoded)" if args.to in ("csv", "mat")
-                else "exported as they are")
-        print(unknown_ids_warning(args.file, rep["unknown_ids"], what), file=sys.stderr)
-    rows = [("source", rep["source"]), ("format", rep["format"]), ("written", rep["path"]),
-            ("frames", rep["frames"])]
-    if rep["unknown_ids"]:
-        rows.append(("unknown ids", ", ".join(f"{k} ({n})" for k, n in sorted(rep["unknown_ids"].items()))))
-    if rep["skipped_frames"]:
-        rows.append(("skipped (not in the DBC)", rep["skipped_frames"]))
-    if rep["files"]:
-        rows.append(("files", len(rep["files"])))
-    return CommandResult(data=rep, text=table(("log export", ""), rows))
-
-
 def _plausible(rec, args) -> dict:
     """The recording's air data checked against the standard atmosphere and itself; a failure is
     an error naming the likely unit mistake unless ``--no-plausibility`` (then a warning)."""
@@ -296,7 +247,7 @@ def _plausible(rec, args) -> dict:
 
 
 def cmd_sensors(args) -> CommandResult:
-    from vsis_hil.replay.openloop import format_comparison, replay_sensors
+    from vsis_hil.replay.openloop import replay_sensors
 
     rec = _load(args)
     plausibility = _plausible(rec, args)
@@ -310,7 +261,7 @@ def cmd_sensors(args) -> CommandResult:
                                 plot=args.plot, out=args.out)
         result["plausibility"] = plausibility
         return CommandResult(data=result, text=format_comparison(result))
-    from vsis_hil.replay.benchrun import format_run_report, replay_sensors_run
+    from vsis_hil.replay.benchrun import replay_sensors_run
 
     cfg, t0_s, source = _bench_config(rec, args)
     keys = [s.split("=", 1)[0].strip() for s in args.set]
@@ -331,7 +282,7 @@ def _bench_config(rec, args):
     ``--mode``, ``--placement``, ``--set`` and the bus flags."""
     from dataclasses import replace
 
-    from vsis_hil.bench.cli import parse_sets
+    from vsis_hil.cli.common import parse_sets
     from vsis_hil.config import BenchConfig, load_config
     from vsis_hil.protocol.buses import apply_bus_arguments
     from vsis_hil.replay.openloop import _run_config
@@ -359,7 +310,7 @@ def _bench_config(rec, args):
 
 
 def cmd_commands(args) -> CommandResult:
-    from vsis_hil.replay.openloop import format_comparison, replay_commands
+    from vsis_hil.replay.openloop import replay_commands
 
     rec = _load(args)
     plausibility = _plausible(rec, args)
@@ -367,3 +318,90 @@ def cmd_commands(args) -> CommandResult:
                              plot=args.plot, out=args.out)
     result["plausibility"] = plausibility
     return CommandResult(data=result, text=format_comparison(result))
+
+
+def _num(v, fmt=".3g") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def format_run_report(r: Mapping[str, Any]) -> str:
+    eng = r["engage"]
+    rows = [("run", f"{r['run_mode']} ({r['placement']}), buses "
+                    + ", ".join(f"{b}: {i}" for b, i in r["buses"].items())
+                    + f"; {r['ticks']} ticks of {r['dt_s'] * 1e3:g} ms (recording's ticks from {r['tick_source']})"),
+            ("configuration", r["config"])]
+    cond = r["taken"].get("condition")
+    if cond:
+        rows.append(("trim condition", f"{cond['alt_m']:g} m, {cond['tas_m_s']:g} m/s TAS ({cond['from']})"))
+    rows.append(("engage sequence", r["taken"]["engage"]))
+    if "stick" in r["taken"]:
+        rows.append(("stick", r["taken"]["stick"]))
+    if eng["engaged"]:
+        segs = ", ".join(f"{a:.3f}-{b:.3f} s" for a, b in eng["segments_s"][:4])
+        more = f" (+{len(eng['segments_s']) - 4} more)" if len(eng["segments_s"]) > 4 else ""
+        rows.append(("engaged", f"at {eng['first_s']:.3f} s, {eng['engaged_s']:.3f} s in all ({segs}{more})"))
+    else:
+        rows.append(("engaged", "never: the servos never became active (see the interlock events; the "
+                                "engage sequence needs both crews' triggers and the pilot's hands-off)"))
+    for ev in eng["interlock_events"][:6]:
+        rows.append(("interlock", f"{ev['t_s']:.3f} s {ev.get('from')} -> {ev.get('to')} ({ev.get('reason')})"))
+    fs = r["fail_silent"]
+    rows.append(("fail-silent ticks", f"{fs['ticks']} of {r['ticks']} ({fs['fraction']:.2%})"))
+    sa = r["sensor_age"]
+    for m, s in sa["messages"].items():
+        rows.append((f"sensor age {m}", "never sent" if s is None else
+                     f"p50 {_num(s['p50_ms'])} / p99 {_num(s['p99_ms'])} / max {_num(s['max_ms'])} ms "
+                     f"({sa['window']})"))
+    rows.append(("E2E errors", f"{r['e2e_errors']['total']} (all nodes)"))
+    c = r["comparison"]
+    if c["samples"]:
+        for sig, v in c["signals"].items():
+            rows.append((f"{sig} live - recorded", f"rms {v['rms_error']:.3g}, max {v['max_error']:.3g} rad "
+                                                   f"({v['max_error_counts']:.3g} counts)"))
+        verdict = (f"over the engaged window ({c['samples']} ticks): "
+                   + ("the commands reproduce the recording within the DBC quantisation"
+                      if c["within_quantisation"] else "the commands differ from the recording by more than "
+                                                       "the DBC quantisation"))
+    else:
+        verdict = f"no comparison: {c['why_none']}"
+    for axis, v in r["response"].items():
+        rows.append((f"{axis} command", f"largest increment {v['max_increment_deg']:.3g} deg; correlation with the "
+                                        f"recorded rate {_num(v['correlation_with_rate'], '.2f')}, attitude "
+                                        f"{_num(v['correlation_with_attitude'], '.2f')}"))
+    if r["unknown_ids"]:
+        rows.append(("unknown ids (not sent)", ", ".join(f"{k} ({n})" for k, n in sorted(r["unknown_ids"].items()))))
+    if r["moved_frames"]:
+        rows.append(("frames moved a tick later", str(r["moved_frames"])))
+    rows.append(("outputs", r["out_dir"]))
+    if r.get("plot"):
+        rows.append(("plot", r["plot"]))
+    head = f"replay sensors (bench run, the plant replaced by the recording): {r['recording']['path']}"
+    return head + "\n" + table(("", ""), rows) + "\n" + verdict
+
+
+def format_comparison(result: Mapping[str, Any]) -> str:
+    rows = []
+    for key, v in result["signals"].items():
+        rows.append((key, v["samples"], v["rms_error"], v["max_error"], v["quantum"],
+                     v["max_error_counts"], v["unit"]))
+    head = (f"replay {result['mode']}: {result['recording']['path']} "
+            f"(live: {', '.join(result['live_nodes'])}; ticks {result['ticks'][0]}..{result['ticks'][1]} "
+            f"from {result['tick_source']}; configuration: {result['config']})")
+    if not result.get("compared_samples", 1):
+        from vsis_hil.replay.openloop import nothing_compared
+
+        verdict = nothing_compared(result)
+    elif result["within_quantisation"]:
+        verdict = "reproduces the recording within the DBC quantisation"
+    else:
+        verdict = "differs from the recording by more than the DBC quantisation"
+    text = head + "\n" + table(("signal", "samples", "rms error", "max error", "quantum",
+                                "max [counts]", "unit"), rows) + f"\n{verdict}"
+    ctrl = result.get("nodes", {}).get("controller")
+    if ctrl is not None:
+        n = result["ticks"][1] - result["ticks"][0] + 1
+        text += (f"\ncontroller: fail-silent (no fresh sensor frames, no command sent) on "
+                 f"{ctrl.get('fail_silent_ticks', 0)} of {n} ticks; E2E errors {ctrl.get('rx', {}).get('e2e_errors', 0)}")
+    if result.get("plot"):
+        text += f"\nplot: {result['plot']}"
+    return text

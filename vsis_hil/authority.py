@@ -34,6 +34,9 @@ flight-test figures are quoted to.
 **Mistrim**: with the tab trimmed at one IAS and the aircraft flown ``mistrim_ias_m_s`` faster,
 the elevator trims at another deflection and angle of attack, the hinge moment is no longer zero,
 the hold current moves off zero and the headroom becomes asymmetric.
+
+It needs the plant (trim, hinge moments: :mod:`sim_plant`) and the servo parameters
+(:mod:`servo_emulator.params`), so it lives above both packages, which know nothing of each other.
 """
 
 from __future__ import annotations

@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import threading
-import time
 
-from vsis_hil.cliutil import CommandResult
+from vsis_hil.cli.common import CommandResult
 from vsis_hil.protocol.buses import add_bus_arguments
 
 EPILOG = """examples:
@@ -45,65 +43,11 @@ def register_cli(sub) -> None:
     p.set_defaults(func=cmd_console)
 
 
-def build_meta(cfg, mode: str, category: str, specs) -> dict:
-    """What the page needs to draw itself (GET /api/meta)."""
-    from dataclasses import asdict
-
-    from vsis_hil.hq.levels import CAP_ZETA_LIMITS, LEVEL3_ZETA_MIN
-
-    return {"settings": [s.as_dict() for s in specs], "task": asdict(cfg.scenario.task),
-            "roc_offset_m_s": cfg.condition.roc_m_s, "mode": mode, "dt_s": cfg.control.dt_s,
-            "category": category,
-            "levels": {c: {str(k): [list(a), list(b)] for k, (a, b) in lim.items()} for c, lim in CAP_ZETA_LIMITS.items()},
-            "level3_zeta_min": LEVEL3_ZETA_MIN,
-            "buses": {b: f"{c.interface} {c.channel or ''}".strip() for b, c in cfg.buses.items()}}
-
-
-def start_pitch_reference(model, cfg) -> None:
-    """Give ``model`` the pitch-rate reference (:mod:`vsis_hil.console.reference`): K_theta and
-    T_theta2 from the configuration when it sets them (``vsis-hil bench --console`` passes the
-    run's), else from the trim's LOES fit, computed in a thread (the page shows q alone until then)."""
-    from vsis_hil.console.reference import PitchReference
-
-    stick = cfg.control.stick
-    ref = cfg.control.reference
-
-    def make(k_theta: float, t2: float) -> None:
-        model.pitch_reference = PitchReference(k_theta, t2, pitch_full_travel=stick.pitch_full_travel,
-                                               hands_required=stick.requires_hands_on, g_m_s2=ref.g_m_s2)
-
-    if ref.k_theta is not None and ref.t_theta2_s is not None:
-        make(ref.k_theta, ref.t_theta2_s)
-        return
-
-    def fit() -> None:
-        try:
-            from vsis_hil.bench.world import seeded, trim_for
-            from vsis_hil.control.design import trim_info_from_plant
-
-            c = seeded(cfg)
-            info, _ = trim_info_from_plant(c.plant, trim_for(c), c.control.reference)
-            make(ref.k_theta if ref.k_theta is not None else info.k_theta,
-                 ref.t_theta2_s if ref.t_theta2_s is not None else info.t_theta2_s)
-        except Exception as err:  # the strips go on without the reference
-            model.note("run", f"no pitch-rate reference: {type(err).__name__}: {err}")
-    threading.Thread(target=fit, name="console-loes", daemon=True).start()
-
-
-def other_station(model, seconds: float) -> bool:
-    """Whether another experimenter station is on the bus: its heartbeat or triggers within ``seconds``."""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        if model.heard("Heartbeat_EXP_STATION") or model.heard("ExperimenterTriggers"):
-            return True
-        time.sleep(0.02)
-    return False
-
-
 def cmd_console(args) -> CommandResult:
-    from vsis_hil.bench.cli import load_with_overrides, stop_on_signals
-    from vsis_hil.console.monitor import BusMonitor, ConsoleModel
-    from vsis_hil.console.server import ConsoleApp, ConsoleServer
+    from vsis_hil.cli.common import load_with_overrides, stop_on_signals
+    from vsis_hil.console.monitor import BusMonitor, ConsoleModel, other_station
+    from vsis_hil.console.reference import start_pitch_reference
+    from vsis_hil.console.server import ConsoleApp, ConsoleServer, build_meta
     from vsis_hil.console.settings import initial_values, setting_specs
     from vsis_hil.console.process import StationProcess
     from vsis_hil.console.station import Transactions, Triggers

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 
 EPILOG = """examples:
   vsis-hil servo authority --alt-m 4000 --tas 110                the paper's simulator condition
@@ -95,7 +95,7 @@ def _servo_and_plant(args):
 
 
 def cmd_authority(args) -> CommandResult:
-    from servo_emulator.authority import authority
+    from vsis_hil.authority import authority
     from servo_emulator.params import RudderServoParams
 
     servo, plant = _servo_and_plant(args)
@@ -120,7 +120,7 @@ def cmd_authority(args) -> CommandResult:
 
 
 def cmd_calibrate(args) -> CommandResult:
-    from servo_emulator.authority import calibrate
+    from vsis_hil.authority import calibrate
 
     servo, plant = _servo_and_plant(args)
     cal = calibrate(servo, plant, alt_m=args.alt_m, tas_m_s=args.tas, ias_m_s=args.ias)

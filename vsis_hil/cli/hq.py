@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 from vsis_hil.errors import ConfigError
 
 EPILOG = """examples:
@@ -91,7 +91,7 @@ def register_cli(sub) -> None:
 
 
 def _config(args):
-    from vsis_hil.bench.cli import parse_sets
+    from vsis_hil.cli.common import parse_sets
     from vsis_hil.config import load_config
 
     return load_config(args.config, parse_sets(args.set))

@@ -1,8 +1,10 @@
-"""The ``vsis-hil`` command line: one console script, a subcommand module each.
+"""The ``vsis-hil`` command line: one console script, a module of this package per command.
 
-Each part of the bench contributes its subcommands through a ``register_cli(subparsers)`` function
-listed in :data:`SUBCOMMAND_MODULES`; modules are imported lazily so ``vsis-hil --help`` stays fast
-and an optional part that fails to import names itself instead of breaking every command.
+Each module listed in :data:`SUBCOMMAND_MODULES` registers its command through a
+``register_cli(subparsers)`` function; the conventions they share (results, tables, ``--json``,
+``--set`` overrides) are in :mod:`vsis_hil.cli.common`. ``main`` imports only the module of the
+command it runs (:data:`COMMAND_MODULES`), every module for ``--help``; a module that does not
+import is an error, never a command left out.
 """
 
 from __future__ import annotations
@@ -14,36 +16,40 @@ import sys
 import traceback
 from typing import Sequence
 
-from vsis_hil.cliutil import CommandResult
+from vsis_hil.cli.common import CommandResult
 from vsis_hil.errors import VsisError
 
-#: modules providing ``register_cli(subparsers)``
+#: modules providing ``register_cli(subparsers)``, in the order of ``vsis-hil --help``
 SUBCOMMAND_MODULES: tuple[str, ...] = (
-    "vsis_hil.protocol.cli",
-    "sim_plant.cli",
-    "servo_emulator.cli",
-    "vsis_hil.mcaplog.cli",
-    "vsis_hil.replay.cli",
-    "vsis_hil.control.cli",
-    "vsis_hil.vcan_cli",
-    "vsis_hil.verify.cli",
-    "vsis_hil.hq.cli",
-    "vsis_hil.bench.cli",
-    "vsis_hil.console.cli",
+    "vsis_hil.cli.busload",
+    "vsis_hil.cli.dbc",
+    "vsis_hil.cli.keygen",
+    "vsis_hil.cli.plant",
+    "vsis_hil.cli.servo",
+    "vsis_hil.cli.log",
+    "vsis_hil.cli.replay",
+    "vsis_hil.cli.control",
+    "vsis_hil.cli.vcan",
+    "vsis_hil.cli.verify_interlocks",
+    "vsis_hil.cli.hq",
+    "vsis_hil.cli.bench",
+    "vsis_hil.cli.node",
+    "vsis_hil.cli.config",
+    "vsis_hil.cli.console",
     "vsis_hil.reproduce",
 )
 
-#: the top-level commands each module of :data:`SUBCOMMAND_MODULES` registers, so that ``main``
+#: the top-level command each module of :data:`SUBCOMMAND_MODULES` registers, so that ``main``
 #: imports only the module of the command it runs (the whole tree imports the control law, numba
 #: and scipy: most of a second before ``vsis-hil log info`` could start);
 #: ``tests/test_cli_contract.py`` checks it against what the modules register
 COMMAND_MODULES: dict[str, str] = {
-    "busload": "vsis_hil.protocol.cli", "dbc": "vsis_hil.protocol.cli", "keygen": "vsis_hil.protocol.cli",
-    "plant": "sim_plant.cli",
-    "servo": "servo_emulator.cli", "log": "vsis_hil.mcaplog.cli", "replay": "vsis_hil.replay.cli",
-    "control": "vsis_hil.control.cli", "vcan": "vsis_hil.vcan_cli", "verify-interlocks": "vsis_hil.verify.cli",
-    "hq": "vsis_hil.hq.cli", "bench": "vsis_hil.bench.cli", "config": "vsis_hil.bench.cli",
-    "node": "vsis_hil.bench.cli", "console": "vsis_hil.console.cli", "reproduce": "vsis_hil.reproduce",
+    "busload": "vsis_hil.cli.busload", "dbc": "vsis_hil.cli.dbc", "keygen": "vsis_hil.cli.keygen",
+    "plant": "vsis_hil.cli.plant", "servo": "vsis_hil.cli.servo", "log": "vsis_hil.cli.log",
+    "replay": "vsis_hil.cli.replay", "control": "vsis_hil.cli.control", "vcan": "vsis_hil.cli.vcan",
+    "verify-interlocks": "vsis_hil.cli.verify_interlocks", "hq": "vsis_hil.cli.hq",
+    "bench": "vsis_hil.cli.bench", "node": "vsis_hil.cli.node", "config": "vsis_hil.cli.config",
+    "console": "vsis_hil.cli.console", "reproduce": "vsis_hil.reproduce",
 }
 
 EPILOG = """examples:
@@ -158,13 +164,7 @@ def build_parser(modules: Sequence[str] | None = None) -> argparse.ArgumentParse
                         help="print the result as one JSON document (commands that have a result)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMAND_MODULES if modules is None else modules:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name and name.startswith(err.name):
-                continue  # part not installed in this build
-            raise
-        module.register_cli(sub)
+        importlib.import_module(name).register_cli(sub)
     _finish_subcommands(parser)
     return parser
 

@@ -1,7 +1,8 @@
-"""Which test tiers this environment can run (imported by conftest and by tests that need it)."""
+"""Which test tiers this environment can run (imported by the conftest and by the tests that need it)."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 
 
@@ -20,9 +21,7 @@ def multicast_available() -> tuple[bool, str]:
         return False, "udp_multicast runs only inside a loopback-only namespace (VSIS_LOOPBACK_NS=1, see .ci/run)"
     if _interfaces() != ["lo"]:
         return False, f"udp_multicast needs lo as the only interface, found {_interfaces()}"
-    try:
-        import msgpack  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("msgpack") is None:
         return False, "udp_multicast needs msgpack (python-can[multicast])"
     return True, ""
 
@@ -40,9 +39,7 @@ def browser_available() -> tuple[bool, str]:
     missing = [exe for exe in ("chromium", "chromedriver") if shutil.which(exe) is None]
     if missing:
         return False, f"no {' or '.join(missing)} on PATH (apt-get install chromium chromium-driver; .ci/run does)"
-    try:
-        import selenium  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("selenium") is None:
         return False, "no selenium (pip install -e '.[browser]'; .ci/run does)"
     return True, ""
 

@@ -7,7 +7,7 @@ import contextlib
 import sys
 from pathlib import Path
 
-from vsis_hil.cliutil import CommandResult, add_json_flag, table
+from vsis_hil.cli.common import CommandResult, add_json_flag, table
 from vsis_hil.protocol.buses import add_bus_arguments
 
 EPILOG = """examples:
@@ -57,13 +57,13 @@ def register_cli(sub) -> None:
 
 
 def _params(args):
-    from vsis_hil.bench.cli import load_with_overrides
+    from vsis_hil.cli.common import load_with_overrides
 
     return load_with_overrides(args)
 
 
 def cmd_list(args) -> CommandResult:
-    from vsis_hil.verify.suite import select
+    from vsis_hil.verify.registry import select
 
     scs = select(args.only.split(",") if args.only else None)
     rows = [[s.id, ", ".join(s.requirements), s.title, ", ".join(s.needs)] for s in scs]
@@ -73,21 +73,22 @@ def cmd_list(args) -> CommandResult:
 
 
 def _check_mutant(name: str | None) -> None:
-    from servo_emulator import mutants
     from vsis_hil.errors import ConfigError
+    from vsis_hil.verify.receiver_mutants import NAMES
 
-    if name and name not in mutants.NAMES:
-        raise ConfigError("--mutant", f"expected one of {', '.join(mutants.NAMES)}, got {name!r}")
+    if name and name not in NAMES:
+        raise ConfigError("--mutant", f"expected one of {', '.join(NAMES)}, got {name!r}")
 
 
 def cmd_mcdc(args) -> CommandResult:
     from servo_emulator import mutants
     from servo_emulator.interlock import INTERLOCK
     from vsis_hil.verify import mcdc
+    from vsis_hil.verify.receiver_mutants import RECEIVER_MUTANTS
 
     cfg = _params(args)
     _check_mutant(args.mutant)
-    if args.mutant in mutants.RECEIVER_MUTANTS:
+    if args.mutant in RECEIVER_MUTANTS:
         from vsis_hil.errors import ConfigError
 
         raise ConfigError("--mutant", f"expected an interlock mutant with --mcdc ({', '.join(sorted(mutants.MUTANTS))}), "
@@ -143,7 +144,8 @@ def cmd_verify(args) -> CommandResult:
     from vsis_hil.protocol import load_protocol
     from vsis_hil.protocol.buses import open_bus
     from vsis_hil.verify import report
-    from vsis_hil.verify.suite import VerifyParams, run_suite, select
+    from vsis_hil.verify.registry import select
+    from vsis_hil.verify.suite import VerifyParams, run_suite
     from vsis_hil.verify.targets import ExternalTarget, emulator_target
     from vsis_hil.verify.tester import BusTester
 

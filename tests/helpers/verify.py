@@ -10,8 +10,8 @@ import can
 
 from servo_emulator.params import InterlockParams
 from vsis_hil.protocol import load_protocol
-from vsis_hil.verify import scenarios as _registered  # noqa: F401  (fills SCENARIOS)
-from vsis_hil.verify.suite import SCENARIOS, VerifyParams, run_suite, select
+from vsis_hil.verify.registry import SCENARIOS, select
+from vsis_hil.verify.suite import VerifyParams, run_suite
 from vsis_hil.verify.targets import emulator_target
 from vsis_hil.verify.tester import BusTester
 
