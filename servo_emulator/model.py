@@ -551,7 +551,7 @@ def step(coeffs: ServoAxisCoeffs | ServoAxisParams, state: AxisState, inputs: Ax
     """Advance one axis by one sample ``dt`` (s).
 
     The pure, tuple-in tuple-out face of :func:`axis_step` (a hot loop keeps its state in an array
-    and calls the kernel itself, see :class:`servo_emulator.first_order.ServoBank`).
+    and calls the kernel itself, see :class:`servo_emulator.bank.ServoBank`).
 
     Parameters
     ----------

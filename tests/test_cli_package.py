@@ -15,8 +15,8 @@ from vsis_hil import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: modules outside vsis_hil/cli/ that still register a command, with the reason
-OUTSIDE_CLI = {"vsis_hil.reproduce": "its command-line part belongs in vsis_hil/cli/ (vsis-hil reproduce)"}
+#: modules outside vsis_hil/cli/ that register a command, with the reason (none: every command is there)
+OUTSIDE_CLI: dict[str, str] = {}
 
 
 def _defines_register_cli(path: Path) -> bool:

@@ -50,10 +50,7 @@ LAYERS: dict[str, int] = {
 }
 
 #: (importer, imported) pairs allowed against the order, each with its reason
-UPWARD_ALLOWED: dict[tuple[str, str], str] = {
-    ("vsis_hil.reproduce", "vsis_hil.cli.common"):
-        "vsis_hil.reproduce still registers its own subcommand; its command-line part belongs in vsis_hil/cli/",
-}
+UPWARD_ALLOWED: dict[tuple[str, str], str] = {}
 
 
 def _modules() -> dict[str, Path]:

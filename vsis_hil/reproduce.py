@@ -4,7 +4,7 @@ The matrix (Scholten et al. 2020, sections VI and VII): CAP 0.9 / 0.45 / 0.25 at
 CAPR, several pilot seeds (the crossover pilot with a seeded remnant), trimmed; the CAP 0.9 FULL run
 mistrimmed by 5 and 10 m/s IAS; the roll task (bank captures, the ``bank`` preset) at CAP 0.9. FULL
 runs fly the batch path (:mod:`vsis_hil.hq.batch`, measured every tick); CAPR runs fly the
-reference model alone (:func:`capr_batch`, the :class:`~vsis_hil.bench.world.CaprPlantNode`'s
+reference model alone (:func:`capr_batch`, the :class:`~vsis_hil.nodes.capr.CaprPlantNode`'s
 motion with the same pilot and the same frame timing). Every row prints the paper's number beside
 ours and the band ours must fall in (:data:`ROWS`); the command exits non-zero when a row leaves
 its band. The report (``reproduce.md``) and its figures (``deflection.png``: requested, commanded
@@ -116,7 +116,7 @@ def matrix(base: BenchConfig, seeds: Sequence[int], duration_s: float | None = N
 
 def capr_batch(cfgs: Sequence[BenchConfig]) -> list[dict]:
     """CAPR runs: the reference model alone flown by the crossover pilot, with the frame timing of
-    the node path (:class:`~vsis_hil.bench.world.CaprPlantNode`): the pilot sees the rate of climb and
+    the node path (:class:`~vsis_hil.nodes.capr.CaprPlantNode`): the pilot sees the rate of climb and
     the bank at their sensor frames' rates, the model the stick at its frame's. Returns per run the
     task measures (``performance_ratio``, ``pitch_control_activity_deg2``, ``stick``)."""
     from vsis_hil.bench.metrics import STOP_TOLERANCE_DEG
@@ -428,56 +428,3 @@ def write_report(res: ReproduceResult, out: Path, *, base: BenchConfig, seeds: S
     res.files.update({"report": str(path), "json": str(out / "reproduce.json"), "figures": [str(f) for f in figs]})
     (out / "reproduce.json").write_text(json.dumps(res.as_dict(), indent=2, default=float) + "\n")
     return path
-
-
-EPILOG = """examples:
-  vsis-hil reproduce                                  the matrix, three pilot seeds, report in ./vsis-reproduce
-  vsis-hil reproduce --seeds 1 --duration 35 --no-limits   a quick look (one seed, shorter runs)
-  vsis-hil reproduce --config two_axis --json         without the rudder servo; one JSON document
-"""
-
-
-def register_cli(sub) -> None:
-    import argparse
-
-    from vsis_hil.cli.common import add_json_flag
-
-    p = sub.add_parser("reproduce", help="the paper's experiment matrix against the paper's numbers",
-                       description="Fly the paper's matrix (CAP 0.9/0.45/0.25 x zeta 0.5 x FULL/CAPR x pilot seeds, "
-                                   "trimmed and mistrimmed by 5 and 10 m/s, the roll task) on the batch path, print "
-                                   "the paper's number beside ours per row, write reproduce.md with figures; exit "
-                                   "status 1 when a row leaves its band.",
-                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", help="bench configuration YAML or preset (default: the shipped default scenario)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one configuration value, e.g. servo.elevator.i_max_a=1.5")
-    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], metavar="SEED",
-                   help="pilot seeds (the remnant's), one run per seed and condition (default 1 2 3)")
-    p.add_argument("--duration", type=float, metavar="S", help="run duration, s (default the scenario's, 60)")
-    p.add_argument("--out", default="vsis-reproduce", metavar="DIR", help="output folder (default ./vsis-reproduce)")
-    p.add_argument("--no-limits", action="store_true", help="skip the CAP x zeta system-limit map and its figure")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_json_flag(p)
-    p.set_defaults(func=cmd_reproduce)
-
-
-def cmd_reproduce(args):
-    from vsis_hil.cli.common import CommandResult, parse_sets, table
-
-    base = load_config(args.config, parse_sets(args.set))
-    if args.duration is not None and not 10.0 <= args.duration <= 600.0:
-        raise ConfigError("--duration", f"expected 10..600 s (the task starts at 5 s), got {args.duration}")
-    res = reproduce(base, args.seeds, duration_s=args.duration, progress=not (args.quiet or args.json))
-    limit_map = None
-    if not args.no_limits:
-        from vsis_hil.hq.limits import settings_map
-
-        limit_map = settings_map(base, [0.2, 0.35, 0.6, 1.0], [0.15, 0.3, 0.5, 0.8], crossovers=(2.0,),
-                                 duration_s=35.0, progress=not (args.quiet or args.json))
-    report = write_report(res, Path(args.out), base=base, seeds=args.seeds, limit_map=limit_map)
-    text = table(["row", "ours", "paper", "band", ""], [[r.name, r.ours, r.paper, r.band, "ok" if r.ok else "OUT"]
-                                                         for r in res.rows], floatfmt=".3g")
-    n_out = sum(not r.ok for r in res.rows)
-    text += (f"\n{'passed' if res.passed else f'{n_out} of {len(res.rows)} rows out of their band'}; "
-             f"{len(res.runs)} runs in {res.wall_s:.0f} s; report: {report}")
-    return CommandResult(data=res.as_dict(), text=text, exit_code=0 if res.passed else 1)

@@ -36,7 +36,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "vsis_hil.cli.node",
     "vsis_hil.cli.config",
     "vsis_hil.cli.console",
-    "vsis_hil.reproduce",
+    "vsis_hil.cli.reproduce",
 )
 
 #: the top-level command each module of :data:`SUBCOMMAND_MODULES` registers, so that ``main``
@@ -49,7 +49,7 @@ COMMAND_MODULES: dict[str, str] = {
     "replay": "vsis_hil.cli.replay", "control": "vsis_hil.cli.control", "vcan": "vsis_hil.cli.vcan",
     "verify-interlocks": "vsis_hil.cli.verify_interlocks", "hq": "vsis_hil.cli.hq",
     "bench": "vsis_hil.cli.bench", "node": "vsis_hil.cli.node", "config": "vsis_hil.cli.config",
-    "console": "vsis_hil.cli.console", "reproduce": "vsis_hil.reproduce",
+    "console": "vsis_hil.cli.console", "reproduce": "vsis_hil.cli.reproduce",
 }
 
 EPILOG = """examples:

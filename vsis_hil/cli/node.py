@@ -133,6 +133,12 @@ def cmd_node(args) -> CommandResult:
                                dt_s=cfg.control.dt_s, poll=rec.poll if rec is not None else None,
                                realtime=RealtimeSettings.from_config(cfg.deployment) if mode == "realtime" else None,
                                secoc=SecOC.from_config(world.protocol, cfg.security))
+            # a node alone on its buses waits for the others: say for whom and how long, rather than seem to hang
+            waits_for = ("the clock frame" if mode == "lockstep"
+                         else "the heartbeats of " + ", ".join(sorted(logic.peers)) if logic.peers else "")
+            if waits_for:
+                print(f"node {args.name}: waiting up to {cfg.deployment.startup_timeout_s:g} s for {waits_for}",
+                      file=sys.stderr, flush=True)
             summary = runner.run()
     finally:
         if logger is not None:

@@ -9,7 +9,7 @@ values unquantised and skips encoding for speed (batch studies).
 from __future__ import annotations
 
 import time
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -456,9 +456,3 @@ class OfflineRouter:
             summary["tx"] = tx
             out[logic.name] = summary
         return out
-
-
-def run_offline(protocol: Protocol, logics: Iterable[NodeLogic], n_ticks: int, **kw) -> dict[str, dict]:
-    router = OfflineRouter(protocol, list(logics), **kw)
-    router.run(n_ticks)
-    return router.finish()
