@@ -109,12 +109,7 @@ def cap_zeta_chart(path: str | Path, requested: Sequence[tuple[float, float]],
                   fontsize=7, framealpha=0.9)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path)
 
 
 def _band_legend(clear_none: bool = False):
@@ -180,12 +175,7 @@ def limits_chart(path: str | Path, m: LimitMap, *, category: str = "A", title: s
         ax.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.9)
     fig.suptitle(title or f"Elevator saturation, ROC task, {m.fixed.get('alt_m', 0):.0f} m, "
                           f"{m.fixed.get('tas_m_s') or 0:.0f} m/s TAS ({m.task_s:.0f} s of task)", fontsize=10)
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path)
 
 
 def conditions_chart(path: str | Path, m: LimitMap, *, title: str = "",
@@ -215,6 +205,13 @@ def conditions_chart(path: str | Path, m: LimitMap, *, title: str = "",
                   loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, framealpha=0.9)
     fig.suptitle(title or f"Elevator saturation, ROC task, over the flight envelope ({m.task_s:.0f} s of task)",
                  fontsize=10)
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (its folder made) and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)

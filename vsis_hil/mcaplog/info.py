@@ -64,14 +64,9 @@ def summarize(path: str | os.PathLike, *, salvage: bool = False, full: bool = Fa
     total = 0
     for record in log.records():
         if isinstance(record, Message):
-            summary = by_channel[record.channel_id]
             t = record.log_time
-            if summary.count == 0:
-                summary.first_log_time_ns = summary.last_log_time_ns = t
-            else:
-                summary.first_log_time_ns = min(summary.first_log_time_ns, t)
-                summary.last_log_time_ns = max(summary.last_log_time_ns, t)
-            summary.count += 1
+            summary = by_channel[record.channel_id]
+            summary.add(t)
             total += 1
             start = t if start is None else min(start, t)
             end = t if end is None else max(end, t)

@@ -84,6 +84,17 @@ class TopicSummary:
     last_log_time_ns: int | None = None
     schema: dict[str, Any] = field(default_factory=dict)
 
+    def add(self, log_time_ns: int) -> None:
+        """Count one message logged at ``log_time_ns``."""
+        if self.count == 0:
+            self.first_log_time_ns = self.last_log_time_ns = log_time_ns
+        else:
+            if log_time_ns < self.first_log_time_ns:
+                self.first_log_time_ns = log_time_ns
+            if log_time_ns > self.last_log_time_ns:
+                self.last_log_time_ns = log_time_ns
+        self.count += 1
+
     @property
     def rate_hz(self) -> float | None:
         """Mean message rate between the first and the last message."""
@@ -361,16 +372,7 @@ class McapLog:
         schemas: dict[int, Schema] = {}
         for record in self.records():
             if isinstance(record, Message):
-                summary = by_channel[record.channel_id]
-                t = record.log_time
-                if summary.count == 0:
-                    summary.first_log_time_ns = summary.last_log_time_ns = t
-                else:
-                    if t < summary.first_log_time_ns:
-                        summary.first_log_time_ns = t
-                    if t > summary.last_log_time_ns:
-                        summary.last_log_time_ns = t
-                summary.count += 1
+                by_channel[record.channel_id].add(record.log_time)
             elif isinstance(record, Channel):
                 if record.topic not in out:
                     schema = schemas.get(record.schema_id)

@@ -66,13 +66,21 @@ def _settle(ctx: Ctx, name: str) -> None:
     ctx.t.sleep((1 + chk.sync_frames + chk.min_ok + 2) * cycle)
 
 
+def _released(x) -> bool:
+    """Nothing armed, the servos declutched (an interlock status as the tester decodes it)."""
+    return _armed(0, 0)(x) and x["state"] == State.DECLUTCHED
+
+
+def _expect_released(ctx: Ctx, title: str, at_ms: float) -> None:
+    """IL-01: from ``at_ms`` on, both axes disarmed and the servos declutched."""
+    ctx.expect_il("IL-01", title, at_ms, _released, "armed 0/0, DECLUTCHED", periodic=True)
+
+
 def _expect_released_after(ctx: Ctx, what: str) -> None:
     """After a replay on the panel's bus: once the checker follows the genuine sender again, both
     axes are disarmed and the servos declutched."""
     _settle(ctx, "SafetyPilotPanel")
-    ctx.expect_il("IL-01", f"{what}: after it, released", ctx.t.now_ms(),
-                  lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
-                  periodic=True)
+    _expect_released(ctx, f"{what}: after it, released", ctx.t.now_ms())
 
 
 def _action_times(ctx: Ctx, message: str, action: str, since: float) -> list[float]:
@@ -162,7 +170,7 @@ def at02(ctx: Ctx) -> None:
         start = t.now_ms()
         rule = bus.add(FaultRule("follow", fid, amount=amount, burst=2, forge=_forge(ctx, name, _EXP_HELD)))
         ctx.hold_il("IL-01", f"two 'held' frames after each genuine one, counters +{amount}, +{amount + 1}: "
-                    f"nothing armed", start, lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED,
+                    f"nothing armed", start, _released,
                     "armed 0/0, DECLUTCHED", for_ms=5 * cycle)
         bus.remove(rule)
         sent = len(_action_times(ctx, name, "follow", start))
@@ -182,9 +190,7 @@ def at02(ctx: Ctx) -> None:
                 _limitation(ctx, name),
                 "; ".join(outcomes))
     e = t.set(sp_pitch=False, sp_roll=False)
-    ctx.expect_il("IL-01", "attack removed, safety pilot released: nothing armed", e,
-                  lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
-                  periodic=True)
+    _expect_released(ctx, "attack removed, safety pilot released: nothing armed", e)
 
 
 @scenario("AT-03", "replay of captured crew frames at 1, 5 and 20 ms", ("IL-01", "IL-05"))
@@ -417,15 +423,13 @@ def at06(ctx: Ctx) -> None:
     rogue = t.bus_of(name).add_rogue(RogueSource(codec.frame_id, lambda: forge(_next_counter(ctx, name)),
                                                  period_ms=5.0))
     ctx.hold_il("IL-01", "'held' station frames with a wrong MAC every 5 ms, the station's next counter: "
-                "nothing armed", start, lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED,
+                "nothing armed", start, _released,
                 "armed 0/0, DECLUTCHED", for_ms=15 * cycle)
     t.bus_of(name).remove(rogue)
     ctx.check("IL-01", "forged station frames on the bus", ">= 50 frames", f"{rogue.sent} frames", rogue.sent >= 50)
     _settle(ctx, name)
     e = t.set(sp_pitch=False, sp_roll=False)
-    ctx.expect_il("IL-01", "attack removed, safety pilot released: nothing armed", e,
-                  lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
-                  periodic=True)
+    _expect_released(ctx, "attack removed, safety pilot released: nothing armed", e)
 
 
 @scenario("AT-07", "replay of authenticated crew frames (stale freshness) at 1, 5 and 20 ms", ("IL-01", "IL-05"))
@@ -479,7 +483,7 @@ def at07(ctx: Ctx) -> None:
         start = t.now_ms()
         rogue = t.bus_of("SafetyPilotPanel").add_rogue(RogueSource(0, replay, period_ms=period))
         ctx.hold_il("IL-01", f"replay with authenticators every {period:g} ms: nothing armed", start,
-                    lambda x: _armed(0, 0)(x) and x["state"] == State.DECLUTCHED, "armed 0/0, DECLUTCHED",
+                    _released, "armed 0/0, DECLUTCHED",
                     for_ms=300.0)
         t.bus_of("SafetyPilotPanel").remove(rogue)
         # in lock-step the replay keeps the tester's clock exactly (90 % of the nominal count); in
