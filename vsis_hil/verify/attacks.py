@@ -66,6 +66,28 @@ def _settle(ctx: Ctx, name: str) -> None:
     ctx.t.sleep((1 + chk.sync_frames + chk.min_ok + 2) * cycle)
 
 
+def _capture_engage(ctx: Ctx, ids: set[int], actions: tuple[str, ...], span_ms: float) -> list | None:
+    """Engage (IL-05) and capture the crew's frames of ``ids`` the tester sent (``actions``) during
+    the ``span_ms`` from the safety pilot's pitch trigger press: ``(frame id, data)`` in order. With
+    ``_CAPTURE_MS`` (300 ms) that is 15 panel and station frames and 30 stick frames, whole turns of
+    the 15-value counter, so the capture replayed in a loop keeps each stream in sequence. None,
+    checked as failed, when no press was sent."""
+    t = ctx.t
+    ctx.engage("IL-05")
+    panel = t.protocol.message("SafetyPilotPanel")
+
+    def sent() -> list:
+        return [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action in actions]
+
+    pressed = next((f.t_ms for f in sent() if f.frame_id == panel.frame_id and panel.decode(f.data)["trigger_pitch"]),
+                   None)
+    if pressed is None:
+        ctx.check("IL-05", "crew frames captured during an engage", "triggers pressed", "no such panel frame", False)
+        return None
+    t.sleep(max(0.0, pressed + span_ms - t.now_ms()) + 1)
+    return [(f.frame_id, f.data) for f in sent() if pressed <= f.t_ms < pressed + span_ms]
+
+
 def _released(x) -> bool:
     """Nothing armed, the servos declutched (an interlock status as the tester decodes it)."""
     return _armed(0, 0)(x) and x["state"] == State.DECLUTCHED
@@ -204,19 +226,9 @@ def at03(ctx: Ctx) -> None:
     t = ctx.t
     names = ("SafetyPilotPanel", "ExperimenterTriggers", "Stick")
     ids = {t.protocol.message(n).frame_id for n in names}
-    ctx.engage("IL-05")
-    panel = t.protocol.message("SafetyPilotPanel")
-    sent = [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action == "ok"]
-    pressed = next((f.t_ms for f in sent if f.frame_id == panel.frame_id and panel.decode(f.data)["trigger_pitch"]),
-                   None)
-    if pressed is None:
-        ctx.check("IL-05", "crew frames captured during an engage", "triggers pressed", "no such panel frame", False)
+    capture = _capture_engage(ctx, ids, ("ok",), _CAPTURE_MS)
+    if capture is None:
         return
-    # 300 ms from the press: 15 panel and station frames, 30 stick frames, whole turns of the
-    # 15-value counter, so the capture replayed in a loop keeps each stream in sequence
-    t.sleep(max(0.0, pressed + _CAPTURE_MS - t.now_ms()) + 1)
-    sent = [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action == "ok"]
-    capture = [(f.frame_id, f.data) for f in sent if pressed <= f.t_ms < pressed + _CAPTURE_MS]
     crew_lost = {Reason.SP_PANEL_LOST, Reason.EXP_STATION_LOST, Reason.SP_TRIGGER_RELEASED,
                  Reason.EXP_TRIGGER_RELEASED}
     if not ctx.check("IL-05", "crew frames captured during an engage", ">= 50 frames", f"{len(capture)} frames",
@@ -448,17 +460,10 @@ def at07(ctx: Ctx) -> None:
     names = ("SafetyPilotPanel", "ExperimenterTriggers", "Stick")
     ids = {t.protocol.message(n).frame_id for n in names} | {pairs[n].auth_id for n in names if n in pairs}
     auth_of = {pairs[n].frame_id: pairs[n].auth_id for n in names if n in pairs}
-    ctx.engage("IL-05")
-    panel = t.protocol.message("SafetyPilotPanel")
-    sent = [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action in ("ok", "auth")]
-    pressed = next((f.t_ms for f in sent if f.frame_id == panel.frame_id and panel.decode(f.data)["trigger_pitch"]),
-                   None)
-    if pressed is None:
-        ctx.check("IL-05", "crew frames captured during an engage", "triggers pressed", "no such panel frame", False)
+    # one millisecond more: the authenticator that follows the window's last frame
+    window = _capture_engage(ctx, ids, ("ok", "auth"), _CAPTURE_MS + 1)
+    if window is None:
         return
-    t.sleep(max(0.0, pressed + _CAPTURE_MS - t.now_ms()) + 1)
-    sent = [f for f in list(t.bus_of("SafetyPilotPanel").sent) if f.frame_id in ids and f.action in ("ok", "auth")]
-    window = [(f.frame_id, f.data) for f in sent if pressed <= f.t_ms < pressed + _CAPTURE_MS + 1]
     # a frame with the authenticator that followed it, sent back to back in the replay
     units: list[list[tuple[int, bytes]]] = []
     for i, (fid, data) in enumerate(window):
