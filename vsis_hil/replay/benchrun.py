@@ -37,7 +37,7 @@ from vsis_hil.errors import ConfigError, InputFileError
 from vsis_hil.nodes.plant import SENSOR_FRAMES
 from vsis_hil.nodes.recorded import RecordedPlantNode, WithoutMessages
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.replay.frames import Recording
+from vsis_hil.replay.frames import FrameCodecs, Recording
 
 __all__ = ["prepare_schedule", "replay_sensors_run", "plot_run_report",
            "RecordedSchedule"]
@@ -104,22 +104,20 @@ def prepare_schedule(frames, protocol: Protocol, dt_s: float, *, t0_s: float | N
         raise ConfigError("--start", f"expected a window inside the recording "
                                      f"({(int(ticks.max()) - k_first) * dt_s:g} s), got start {start_s} s")
     n = k_last - k0 + 1
-    by_id = {b: protocol.bus(b).by_id for b in protocol.buses}
+    codecs = FrameCodecs(protocol)
     out: dict[int, list[tuple[str, tuple]]] = {}
     busy: dict[str, set[int]] = {}
     recorded_cmd: dict[int, tuple[float, float, float]] = {}
     left_out: dict[str, int] = {}
-    unknown: dict[str, int] = {}
+    unknown = codecs.unknown
     moved = 0
     names_of = {m: protocol.message(m).fields for m in SENSOR_FRAMES}
     raw: dict[str, tuple[list[int], list[tuple]]] = {m: ([], []) for m in SENSOR_FRAMES}
     cmd_codec = protocol.message("SurfaceCmd")
     ci = cmd_codec.index
     for m, k in zip(frames, ticks.tolist()):
-        codec = by_id.get(m.channel, {}).get(m.arbitration_id)
+        codec = codecs.of(m)
         if codec is None:
-            key = f"{m.channel} 0x{m.arbitration_id:03X}"
-            unknown[key] = unknown.get(key, 0) + 1
             continue
         if not k0 <= k <= k_last:
             continue

@@ -209,6 +209,23 @@ def unknown_ids(frames: Iterable[can.Message], protocol: Protocol) -> dict[str, 
     return out
 
 
+class FrameCodecs:
+    """Each recorded frame's DBC message on its bus (:meth:`of`), counting the frames of an id no
+    message of their bus has in :attr:`unknown` (``"bus 0xID"`` -> frames)."""
+
+    def __init__(self, protocol: Protocol) -> None:
+        self._by_id = {b: protocol.bus(b).by_id for b in protocol.buses}
+        self.unknown: dict[str, int] = {}
+
+    def of(self, m: can.Message):
+        """``m``'s message codec, or None (counted) for an id its bus does not have."""
+        codec = self._by_id.get(m.channel, {}).get(m.arbitration_id)
+        if codec is None:
+            key = f"{m.channel} 0x{m.arbitration_id:03X}"
+            self.unknown[key] = self.unknown.get(key, 0) + 1
+        return codec
+
+
 def unknown_ids_warning(path: str, counts: Mapping[str, int], what: str) -> str:
     """One warning line naming the unknown ids and what happened to their frames."""
     return (f"warning: {path}: {sum(counts.values())} frames of ids no DBC message has, {what}: "

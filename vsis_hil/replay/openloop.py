@@ -52,7 +52,7 @@ import numpy as np
 from vsis_hil.errors import ConfigError, InputFileError
 from vsis_hil.nodes.offline import OfflineRouter
 from vsis_hil.protocol.dbc import Protocol
-from vsis_hil.replay.frames import Recording
+from vsis_hil.replay.frames import FrameCodecs, Recording, unknown_ids_warning
 
 __all__ = ["replay_sensors", "replay_commands", "run_open_loop", "emit_ticks", "compare",
            "SENSORS_COMPARED", "COMMANDS_COMPARED", "ReplayRouter"]
@@ -171,7 +171,6 @@ def run_open_loop(frames: Sequence, protocol: Protocol, logics: Sequence, dt_s: 
     consumed = {name: bus for lg in logics for name, bus in lg.consumes.items()}
     feed = {(bus, name) for name, bus in consumed.items() if name not in produced}
     watch = set(watch)
-    by_id = {b: protocol.bus(b).by_id for b in protocol.buses}
     # clock-stamped logs: frames before a bus's first clock frame are start-up traffic (tick
     # first - 1), which the lock-step runner discards; the run starts at the first clock tick
     k_first = (int(ticks.min()) + (1 if source == "clock" and _starts_early(frames, ticks, protocol.contract.clock_id) else 0)
@@ -186,13 +185,12 @@ def run_open_loop(frames: Sequence, protocol: Protocol, logics: Sequence, dt_s: 
     # deliveries[k]: recorded frames to deliver at tick k (sent at k - 1)
     deliveries: dict[int, list[tuple[str, bytes]]] = {}
     recorded: dict[str, tuple[list, list]] = {n: ([], []) for n in watch}
-    #: "bus 0xID" -> frames of an id no DBC message of that bus has (counted, not delivered)
-    unknown: dict[str, int] = {}
+    # frames of an id no DBC message of their bus has are counted, not delivered
+    codecs = FrameCodecs(protocol)
+    unknown = codecs.unknown
     for m, k in zip(frames, ticks.tolist()):
-        codec = by_id.get(m.channel, {}).get(m.arbitration_id)
+        codec = codecs.of(m)
         if codec is None:
-            key = f"{m.channel} 0x{m.arbitration_id:03X}"
-            unknown[key] = unknown.get(key, 0) + 1
             continue
         if codec.name in watch and codec.bus == protocol.message(codec.name).bus:
             recorded[codec.name][0].append(k)
@@ -393,9 +391,7 @@ def _replay(rec: Recording, mode: str, *, config=None, start_s=None, end_s=None,
                   fed_messages=run["fed_messages"], live_nodes=names, nodes=run["nodes"],
                   unknown_ids=run["unknown_ids"])
     if run["unknown_ids"]:
-        print(f"warning: {rec.path}: {sum(run['unknown_ids'].values())} frames of ids no DBC message has, "
-              f"not replayed: " + ", ".join(f"{k} ({n})" for k, n in sorted(run["unknown_ids"].items())),
-              file=sys.stderr)
+        print(unknown_ids_warning(rec.path, run["unknown_ids"], "not replayed"), file=sys.stderr)
     if plot is not None:
         result["plot"] = plot_comparison(result, plot, f"replay {mode}: {os.path.basename(rec.path)}")
     if out is not None:
