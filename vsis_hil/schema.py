@@ -27,7 +27,8 @@ import functools
 import math
 import types
 import typing
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from vsis_hil.errors import ConfigError
 
@@ -66,8 +67,10 @@ def check_constraints(path: str, value: Any, meta: Mapping[str, Any]) -> None:
 
 
 def _convert(tp: Any, value: Any, path: str) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
+    try:
+        origin, args = _type_parts(tp)
+    except TypeError:  # a type that cannot be a cache key
+        origin, args = typing.get_origin(tp), typing.get_args(tp)
     if tp is Any:
         return value
     if origin in (typing.Union, types.UnionType):
@@ -140,6 +143,30 @@ def _type_hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+@functools.lru_cache(maxsize=None)
+def _init_fields(cls: type) -> dict[str, dataclasses.Field]:
+    """Dataclass ``cls``'s fields set by its ``__init__``, by name (they do not change either)."""
+    return {f.name: f for f in dataclasses.fields(cls) if f.init}
+
+
+@functools.lru_cache(maxsize=None)
+def _default_dict(cls: type, name: str) -> dict | None:
+    """The plain-data form of field ``name``'s ``default_factory()`` value (a section's own
+    defaults), None where it is no dataclass or dict. Kept per field: a factory builds the same
+    default every time, and building it runs its validation. Callers only read it (:func:`merge`
+    copies what it changes; :func:`from_dict` builds new values from it)."""
+    default = _init_fields(cls)[name].default_factory()
+    if dataclasses.is_dataclass(default) or isinstance(default, dict):
+        return to_dict(default)
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def _type_parts(tp: Any) -> tuple[Any, tuple]:
+    """``typing.get_origin`` and ``typing.get_args`` of a field type."""
+    return typing.get_origin(tp), typing.get_args(tp)
+
+
 def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     """Build dataclass ``cls`` from ``data``; missing keys take their defaults.
 
@@ -151,7 +178,7 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
     hints = _type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = _init_fields(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
         known = ", ".join(sorted(fields))
@@ -164,9 +191,9 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
             # a partial mapping for a nested section keeps the section's own defaults (a
             # default_factory can set other values than the nested class's field defaults)
             if isinstance(given, Mapping) and f.default_factory is not dataclasses.MISSING:
-                default = f.default_factory()
-                if dataclasses.is_dataclass(default) or isinstance(default, dict):
-                    given = merge(to_dict(default), given)
+                default = _default_dict(cls, name)
+                if default is not None:
+                    given = merge(default, given)
             value = _convert(hints[name], given, sub)
             check_constraints(sub, value, f.metadata)
             kwargs[name] = value
@@ -182,10 +209,22 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
         raise ConfigError(path, str(err)) from None
 
 
+#: type -> its dataclass field names, or None: :func:`to_dict`'s one lookup per value
+_FIELD_NAMES: dict[type, tuple[str, ...] | None] = {}
+_UNSEEN = object()
+
+
 def to_dict(obj: Any) -> Any:
     """Plain-data (YAML/JSON-ready) form of a configuration dataclass."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    cls = type(obj)
+    names = _FIELD_NAMES.get(cls, _UNSEEN)
+    if names is _UNSEEN:
+        # a dataclass instance's field names, None for anything else (a class object's type is
+        # its metaclass, never a dataclass)
+        names = _FIELD_NAMES[cls] = (tuple(f.name for f in dataclasses.fields(cls))
+                                     if dataclasses.is_dataclass(cls) else None)
+    if names is not None:
+        return {n: to_dict(getattr(obj, n)) for n in names}
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     if isinstance(obj, dict):

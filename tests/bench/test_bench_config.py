@@ -27,6 +27,19 @@ def test_partial_sections_keep_their_own_defaults():
     assert cfg.buses["sim"].channel == "vsis_sim"
 
 
+
+def test_a_section_default_kept_between_loads_is_never_changed_by_one():
+    """The sections' defaults are computed once per field; one load's overrides must not reach the
+    next load, nor a value shared with another configuration."""
+    a = load_config(overrides={"scenario": {"stick": {"roll": {"remnant": 0.1}}},
+                               "buses": {"fbw": {"kwargs": {"port": 43401}}}})
+    b = load_config()
+    assert a.scenario.stick.roll.remnant == 0.1 and b.scenario.stick.roll.remnant != 0.1
+    assert a.buses["fbw"].kwargs == {"port": 43401} and b.buses["fbw"].kwargs == {}
+    a.buses["fbw"].kwargs["port"] = 1  # a caller changing its own copy
+    assert load_config().buses["fbw"].kwargs == {} and b.buses["fbw"].kwargs == {}
+    assert load_config() == b
+
 def test_yaml_then_overrides(tmp_path):
     f = tmp_path / "bench.yaml"
     f.write_text("plant:\n  aircraft:\n    mass_kg: 5500\nscenario:\n  duration_s: 10\n")
