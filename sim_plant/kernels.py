@@ -410,7 +410,11 @@ def sensor_sample(truth, noise_bias, sp, sbuf, sstate, meas):
     for i in range(nch):
         sbuf[w, i] = truth[i]
     for i in range(nch):
-        v = sbuf[(kk - int(sp[S_DELAY, i])) % n_len, i] + noise_bias[i]
+        # the sample ``delay`` ticks back in the ring (0 <= delay < n_len): index w - delay, wrapped
+        r = w - int(sp[S_DELAY, i])
+        if r < 0:
+            r += n_len
+        v = sbuf[r, i] + noise_bias[i]
         if sp[S_HAS_Q, i] != 0.0:
             v = np.rint(v * sp[S_INV_Q, i]) * sp[S_QUANTUM, i]
         meas[i] = v

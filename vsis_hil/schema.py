@@ -185,22 +185,49 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
         raise ConfigError(_join(path, unknown[0]), f"unknown key (expected one of: {known})")
     kwargs = {}
     for name, f in fields.items():
-        sub = _join(path, name)
         if name in data:
-            given = data[name]
-            # a partial mapping for a nested section keeps the section's own defaults (a
-            # default_factory can set other values than the nested class's field defaults)
-            if isinstance(given, Mapping) and f.default_factory is not dataclasses.MISSING:
-                default = _default_dict(cls, name)
-                if default is not None:
-                    given = merge(default, given)
-            value = _convert(hints[name], given, sub)
-            check_constraints(sub, value, f.metadata)
-            kwargs[name] = value
+            kwargs[name] = _field_value(cls, hints, f, data[name], _join(path, name))
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            raise ConfigError(sub, "required key missing")
+            raise ConfigError(_join(path, name), "required key missing")
+    return _build(cls, kwargs, path)
+
+
+def updated(obj: Any, data: Mapping[str, Any], path: str = "") -> Any:
+    """Dataclass ``obj`` with the fields ``data`` names converted and checked as :func:`from_dict`
+    converts them, the others kept: ``updated(from_dict(C, a), b) == from_dict(C, {**a, **b})``
+    for top-level keys ``b``. A grid of configurations that differ in a few sections builds each
+    from the first this way."""
+    cls = type(obj)
+    if not isinstance(data, Mapping):
+        raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
+    hints = _type_hints(cls)
+    fields = _init_fields(cls)
+    kwargs = {}
+    for name, given in data.items():
+        f = fields.get(name)
+        if f is None:
+            raise ConfigError(_join(path, name), f"unknown key (expected one of: {', '.join(sorted(fields))})")
+        kwargs[name] = _field_value(cls, hints, f, given, _join(path, name))
+    return _build(lambda **kw: dataclasses.replace(obj, **kw), kwargs, path)
+
+
+def _field_value(cls: type, hints: Mapping[str, Any], f: dataclasses.Field, given: Any, path: str) -> Any:
+    """Field ``f`` of ``cls`` from its given value, converted and checked."""
+    # a partial mapping for a nested section keeps the section's own defaults (a default_factory
+    # can set other values than the nested class's field defaults)
+    if isinstance(given, Mapping) and f.default_factory is not dataclasses.MISSING:
+        default = _default_dict(cls, f.name)
+        if default is not None:
+            given = merge(default, given)
+    value = _convert(hints[f.name], given, path)
+    check_constraints(path, value, f.metadata)
+    return value
+
+
+def _build(make: Any, kwargs: dict[str, Any], path: str) -> Any:
+    """``make(**kwargs)``, its validation's errors named by their key path."""
     try:
-        return cls(**kwargs)
+        return make(**kwargs)
     except ConfigError as err:
         if path and not err.path.startswith(path):
             raise ConfigError(_join(path, err.path), err.detail) from None

@@ -148,3 +148,19 @@ def test_scenario_presets_differ_from_the_default_only_where_they_say():
     ta, tb = to_dict(paper)["scenario"], to_dict(bank)["scenario"]
     assert [k for k in ta if ta[k] != tb[k]] == ["task", "stick"]
     assert to_dict(paper)["scenario"]["stick"]["pitch"] == tb["stick"]["pitch"]
+
+
+def test_updated_converts_the_named_sections_as_a_whole_load_does():
+    from vsis_hil.schema import from_dict, merge, to_dict, updated
+
+    base = to_dict(load_config())
+    change = {"control": {"settings": {"cap": 0.25, "zeta_q": 1.0}}, "scenario": {"stick": {"pitch": {"remnant": 0.2}}}}
+    whole = from_dict(BenchConfig, merge(base, change))
+    first = from_dict(BenchConfig, base)
+    assert updated(first, {k: merge(base[k], v) for k, v in change.items()}) == whole
+    # a partial section keeps the section's own defaults, as in from_dict
+    assert updated(first, {"buses": {"fbw": {"budget_pct": 70}}}).buses["fbw"].channel == "vsis_fbw"
+    with pytest.raises(ConfigError, match=r"^control.settings.cap: expected >= "):
+        updated(first, {"control": merge(base["control"], {"settings": {"cap": -1.0}})})
+    with pytest.raises(ConfigError, match=r"^contrl: unknown key \(expected one of: .*control"):
+        updated(first, {"contrl": {}})

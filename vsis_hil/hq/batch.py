@@ -37,8 +37,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from servo_emulator.interlock import INTERLOCK, InterlockInputs
-from servo_emulator.interlock import initial_state as interlock_initial_state
+from servo_emulator.interlock import (F_CMD_OK, F_DISCONNECT, F_EXP_PITCH, F_EXP_ROLL, F_HANDS_ON, F_HEARTBEAT_OK,
+                                      F_SP_PITCH, F_SP_ROLL, Q_ACTIVE, CompiledInterlock)
 from sim_plant import kernels as pk
 from sim_plant.batch import batch_from_trims
 from sim_plant.params import SENSOR_NAMES
@@ -311,8 +311,8 @@ class BatchBench:
         def held(t, on, off):
             return on is not None and t >= on and (off is None or t < off)
 
-        state = interlock_initial_state()
-        params = c.interlock
+        il = CompiledInterlock(c.interlock)
+        row = il.out
         out = np.zeros(self.n_ticks, dtype=bool)
         sp = ex = None
         st_hands = None
@@ -327,14 +327,21 @@ class BatchBench:
                     ex = held(tj, eng.exp_triggers_s, None)
                 if j % self.stick_cycle == self.stick_phase:
                     st_hands = bool(hands[j])
-            trig_sp = bool(sp and sp[0])
-            trig_ex = bool(ex)
-            inp = InterlockInputs(sp_trig_pitch=trig_sp, sp_trig_roll=trig_sp, exp_trig_pitch=trig_ex,
-                                  exp_trig_roll=trig_ex, sp_disconnect=bool(sp and sp[1]),
-                                  hands_on=True if st_hands is None else st_hands,
-                                  cmd_ok=k >= 1, heartbeat_ok=k >= 1 and (k - 1) % hb_cyc == hb_ph)
-            o, state = INTERLOCK.step(params, state, inp)
-            out[k] = o.active
+            flags = 0
+            if sp and sp[0]:
+                flags |= F_SP_PITCH | F_SP_ROLL
+            if ex:
+                flags |= F_EXP_PITCH | F_EXP_ROLL
+            if sp and sp[1]:
+                flags |= F_DISCONNECT
+            if st_hands is None or st_hands:
+                flags |= F_HANDS_ON
+            if k >= 1:
+                flags |= F_CMD_OK
+                if (k - 1) % hb_cyc == hb_ph:
+                    flags |= F_HEARTBEAT_OK
+            il.tick(flags)
+            out[k] = row[Q_ACTIVE] != 0
         return out
 
     def _hands_schedule(self) -> np.ndarray:

@@ -37,7 +37,7 @@ import numpy as np
 
 from vsis_hil.config import BenchConfig
 from vsis_hil.errors import ConfigError, TrimError
-from vsis_hil.schema import from_dict, merge, to_dict
+from vsis_hil.schema import from_dict, merge, to_dict, updated
 
 __all__ = ["BAND_NAMES", "CH_DIFFERENCE", "LIMIT_S", "band_index", "LimitMap", "settings_map",
            "conditions_map", "fly_batch", "CACHE_VERSION", "grid_values"]
@@ -137,6 +137,23 @@ _NAN_RESULT = {"longest_s": math.nan, "total_s": math.nan, "combined_longest_s":
                "performance_ratio": math.nan, "max_requested_deg": math.nan, "task_s": math.nan}
 
 
+def _configs(dicts: Sequence[dict]) -> list[BenchConfig]:
+    """The batch's configurations: the first from its dict, each other from the first with the
+    sections its dict changes (a grid changes one or two; converting all of them is most of a
+    batch's set-up)."""
+    if not dicts:
+        return []
+    first_d = dicts[0]
+    first = from_dict(BenchConfig, first_d)
+    out = [first]
+    for d in dicts[1:]:
+        if d.keys() != first_d.keys():
+            out.append(from_dict(BenchConfig, d))
+        else:
+            out.append(updated(first, {k: v for k, v in d.items() if first_d[k] != v}))
+    return out
+
+
 def fly_batch(payload: dict) -> list[dict]:
     """Fly one batch: ``payload["configs"]`` (BenchConfig dicts) -> one result dict per run.
 
@@ -144,7 +161,7 @@ def fly_batch(payload: dict) -> list[dict]:
     """
     from vsis_hil.hq.batch import build_worlds, run_batch
 
-    cfgs = [from_dict(BenchConfig, c) for c in payload["configs"]]
+    cfgs = _configs(payload["configs"])
     cache: dict = {}
     worlds: list = []
     errors: list[str | None] = []
