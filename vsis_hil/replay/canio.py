@@ -17,7 +17,9 @@ writer (:class:`McapWriter`)
     ``/can/<bus>/<Message>`` topics; ``decode=False`` turns that off.
 reader (:class:`McapReader`)
     ``bus_name``: replay only that bus's raw frames (default: every bus). Frames come in file
-    order with ``timestamp`` = log time in seconds and ``channel`` = bus name.
+    order with ``timestamp`` = log time in seconds and ``channel`` = bus name. (python-can's ASC
+    and BLF writers take numbered channels only: ``can.logconvert`` from a two-bus log puts both
+    buses on channel 1; ``vsis-hil log export --to asc`` numbers them.)
 
 The file written is an ordinary bench log (:class:`~vsis_hil.mcaplog.McapLogger`): ``vsis-hil
 log info`` summarises it and ``vsis-hil replay frames`` replays it.
