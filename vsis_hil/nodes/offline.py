@@ -74,7 +74,8 @@ class PlaneInbox(Inbox):
         self._one_route: dict[int, tuple] = {}
         for name, chk in list(self._checkers.items()):
             self._checkers[name] = PlaneChecker(plane, self._slot_of[name], chk.data_id)
-        self._polls = ()
+        self._polls = self._poll_all = ()  # the plane polls its own checkers
+        self._unarmed = set()
 
     @property
     def stats(self) -> RxStats:
