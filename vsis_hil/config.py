@@ -30,8 +30,14 @@ from vsis_hil.stick import StickParams
 from vsis_hil.task import RocTaskParams
 
 #: the bench's node logics by the names a configuration uses (deployment.external, ``vsis-hil node``),
-#: in the order a run builds them (:func:`vsis_hil.bench.world.make_logics`)
-NODE_NAMES = ("panel", "experimenter", "stick", "controller", "servo", "plant")
+#: in the order a run builds them (:func:`vsis_hil.bench.world.make_logics`), each with the DBC
+#: nodes it speaks for (the first acknowledges the lock-step clock's ticks); the buses each is on
+#: are the DBC's (:func:`vsis_hil.bench.run.node_buses`)
+BENCH_NODES: dict[str, tuple[str, ...]] = {
+    "panel": ("SP_PANEL",), "experimenter": ("EXP_STATION",), "stick": ("STICK",), "controller": ("CONTROLLER",),
+    "servo": ("SERVO_ELEV", "SERVO_AIL", "SERVO_RUD"), "plant": ("PLANT",),
+}
+NODE_NAMES = tuple(BENCH_NODES)
 
 
 class _SettingNames(Sequence):

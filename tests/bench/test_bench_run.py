@@ -111,3 +111,23 @@ def test_in_process_lockstep_is_routed_and_measures_from_memory(tmp_path):
                          frame_series([ls.mcap_path], t0_ns=t0))
     assert json.loads(json.dumps(again, default=float)) == json.loads(json.dumps(ls.summary["metrics"], default=float))
     assert [e["reason"] for e in ls.summary["metrics"]["interlock_events"]] == ["ARMED", "ENGAGED"]
+
+
+def test_each_bench_node_is_on_the_buses_its_dbc_nodes_use_and_speaks_for_them():
+    """A bench node is named once (config.BENCH_NODES, with its DBC nodes); its buses come from
+    the DBC: every message its logic consumes or sends is on one of them, and none is left idle."""
+    from vsis_hil.bench.run import NODE_DBC, node_buses
+    from vsis_hil.bench.world import build_world, make_logics
+    from vsis_hil.config import BENCH_NODES, NODE_NAMES
+
+    world = build_world(load_config(overrides={"scenario": {"duration_s": 1.0}}))
+    proto = world.protocol
+    assert tuple(BENCH_NODES) == NODE_NAMES
+    assert {n: node_buses(proto, n) for n in NODE_NAMES} == {
+        "panel": ("fbw",), "experimenter": ("fbw",), "stick": ("fbw", "sim"), "controller": ("fbw", "sim"),
+        "servo": ("fbw", "sim"), "plant": ("fbw", "sim")}
+    for name, logic in make_logics(world).items():
+        assert logic.dbc_nodes[0] == NODE_DBC[name] and set(logic.dbc_nodes) <= set(BENCH_NODES[name])
+        used = set(logic.consumes.values()) | {b for b in proto.buses for d in logic.dbc_nodes
+                                               if proto.contract.sends(d, b)}
+        assert used == set(node_buses(proto, name)), name

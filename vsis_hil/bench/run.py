@@ -33,7 +33,7 @@ import yaml
 
 from vsis_hil.bench.metrics import SeriesTee, aligned, compute_metrics, frame_series, series_from_mcap
 from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics, stick_feels
-from vsis_hil.config import BenchConfig, effective_config
+from vsis_hil.config import BENCH_NODES, BenchConfig, effective_config
 from vsis_hil.errors import NodeError
 from vsis_hil.nodes.base import send_schedule
 from vsis_hil.nodes.offline import OfflineRouter
@@ -42,22 +42,23 @@ from vsis_hil.runtime.lockstep import ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
 from vsis_hil.protocol.busload import check_budget
 
-#: buses each node is attached to
-NODE_BUSES: dict[str, tuple[str, ...]] = {
-    "panel": ("fbw",), "experimenter": ("fbw",), "stick": ("fbw", "sim"),
-    "controller": ("fbw", "sim"), "servo": ("fbw", "sim"), "plant": ("fbw", "sim"),
-}
-#: the DBC node each node acknowledges clock ticks as
-NODE_DBC = {"panel": "SP_PANEL", "experimenter": "EXP_STATION", "stick": "STICK", "controller": "CONTROLLER",
-            "servo": "SERVO_ELEV", "plant": "PLANT"}
-#: every DBC node a bench node speaks for, where it is more than its acknowledging one
-NODE_DBC_ALL = {"servo": ("SERVO_ELEV", "SERVO_AIL", "SERVO_RUD")}
+#: the DBC node each bench node acknowledges clock ticks as
+NODE_DBC = {n: dbc[0] for n, dbc in BENCH_NODES.items()}
 
 
-def clock_expected(cfg: BenchConfig, running) -> dict[str, set[str]]:
+def node_buses(protocol, name: str) -> tuple[str, ...]:
+    """The buses bench node ``name`` is attached to: those on which the DBC has one of its DBC
+    nodes send or receive a message, in the DBC's bus order."""
+    contract = protocol.contract
+    return tuple(b for b in protocol.buses
+                 if any(contract.sends(d, b) or contract.receives(d, b) for d in BENCH_NODES[name]))
+
+
+def clock_expected(cfg: BenchConfig, running, protocol) -> dict[str, set[str]]:
     """DBC nodes the lock-step clock waits for on each bus: the bench's own and the external ones."""
     nodes = [n for n in running] + [n for n in cfg.deployment.external if n not in running]
-    return {b: {NODE_DBC[n] for n in nodes if b in NODE_BUSES[n]} for b in cfg.buses}
+    on = {n: node_buses(protocol, n) for n in nodes}
+    return {b: {NODE_DBC[n] for n in nodes if b in on[n]} for b in cfg.buses}
 
 
 class Pacer:
@@ -101,7 +102,7 @@ def make_clock(world: World, buses: dict, running, stop: threading.Event, sim: d
         if pacer is not None:
             pacer(k)
 
-    return ClockNode(world.protocol, buses, clock_expected(cfg, running), stop=stop, progress=progress,
+    return ClockNode(world.protocol, buses, clock_expected(cfg, running, world.protocol), stop=stop, progress=progress,
                      startup_timeout_s=cfg.deployment.startup_timeout_s,
                      tick_timeout_s=cfg.deployment.tick_timeout_s, recorder=recorder, t0_ns=t0_ns, dt_s=dt)
 
@@ -406,7 +407,7 @@ def _external_ids(cfg: BenchConfig, protocol) -> dict[str, set[int]]:
     """Frame ids sent by the configured external nodes, per bus."""
     dbc_nodes = set()
     for n in cfg.deployment.external:
-        dbc_nodes |= set(NODE_DBC_ALL.get(n, (NODE_DBC[n],)))
+        dbc_nodes |= set(BENCH_NODES[n])
     out: dict[str, set[int]] = {}
     for b in cfg.buses:
         ids = set()
@@ -565,7 +566,7 @@ def _run_threads(world, log, sim, n_ticks, bar, t0_ns) -> dict:
         secoc = SecOC.from_config(world.protocol, cfg.security)
         runners = {}
         for name, logic in logics.items():
-            nb = {b: bus(b) for b in NODE_BUSES[name]}
+            nb = {b: bus(b) for b in node_buses(world.protocol, name)}
             rec = shared or log.recorder()
             runners[name] = BusRunner(logic, world.protocol, nb, mode=mode, log=rec.record, t0_ns=t0_ns, stop=stop,
                                       startup_timeout_s=cfg.deployment.startup_timeout_s + cfg.deployment.tick_timeout_s,

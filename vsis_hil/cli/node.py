@@ -40,7 +40,7 @@ def register_cli(sub) -> None:
 
 
 def cmd_node(args) -> CommandResult:
-    from vsis_hil.bench.run import NODE_BUSES
+    from vsis_hil.bench.run import node_buses
     from vsis_hil.bench.world import build_world, make_logics
     from vsis_hil.config import effective_config
     from vsis_hil.runtime.busrunner import BusRunner
@@ -85,7 +85,7 @@ def cmd_node(args) -> CommandResult:
             # process, as the bench's own log: no file, lock or JSON on the node's tick
             from vsis_hil.mcaplog.recorder import LogWriterProcess
 
-            writer = LogWriterProcess(args.log, list(NODE_BUSES[args.name]), {},
+            writer = LogWriterProcess(args.log, list(node_buses(world.protocol, args.name)), {},
                                       logger_kwargs={"config": effective_config(cfg),
                                                      "chunk_seconds": cfg.logging.chunk_seconds,
                                                      "metadata": {"node": {"name": args.name, "mode": mode}}},
@@ -118,7 +118,7 @@ def cmd_node(args) -> CommandResult:
 
             logic = make_logics(world, [args.name])[args.name]
             buses = {}
-            for b in NODE_BUSES[args.name]:
+            for b in node_buses(world.protocol, args.name):
                 buses[b] = open_bus(b, cfg.buses[b])
                 opened.append(buses[b])
 
