@@ -11,7 +11,7 @@ from vsis_hil import cli
 from vsis_hil.bench.metrics import request_ratio
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
-from vsis_hil.reproduce import CAPS, PAPER, capr_batch, compare, matrix, reproduce, write_report
+from vsis_hil.reproduce import CAPS, PAPER, capr_batch, compare, matrix, reproduce
 
 
 def _run(group, model, cap, *, perf=0.3, comb=1.0, req=2.2, ach=1.0, stop=0.0, pm=45.0, mis=0.0, axis="elevator"):

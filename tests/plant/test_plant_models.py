@@ -10,7 +10,7 @@ import yaml
 
 from sim_plant.coefficients import DATA_DIR, available_sets, load_coefficient_set
 from sim_plant.hinge import hinge_moments, hinge_moments_array
-from sim_plant.params import SENSOR_NAMES, HingeParams, PlantParams, SensorParams, plant_params_from_dict
+from sim_plant.params import SENSOR_NAMES, HingeParams, SensorParams, plant_params_from_dict
 from sim_plant.sensors import SensorModel
 from sim_plant.simulator import PlantSimulator
 from sim_plant.turbulence import DrydenTurbulence
