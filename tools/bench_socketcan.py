@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from vsis_hil.nodes.base import NodeLogic  # noqa: E402
 from vsis_hil.runtime.busrunner import BusRunner  # noqa: E402
+from vsis_hil.errors import NodeError  # noqa: E402
 from vsis_hil.runtime.lockstep import STOP_TICK, ClockNode, NodeThreads  # noqa: E402
 from vsis_hil.protocol import load_protocol  # noqa: E402
 
@@ -108,16 +109,25 @@ def lockstep(interface: str, n_ticks: int) -> float:
     cb = can.Bus(**ch["fbw"])
     opened.append(cb)
     clock = ClockNode(PROTOCOL, {"fbw": cb}, {"fbw": {"CONTROLLER", "SERVO_ELEV"}})
-    with NodeThreads(runners, also_stop=(clock.stop,)):
-        clock.wait_heartbeats()
-        t0 = time.perf_counter()
-        for k in range(n_ticks):
-            clock.send_clock(k)
-            clock.wait_acks(k)
-        dt = time.perf_counter() - t0
-        clock.send_clock(STOP_TICK)
-    for b in opened:
-        b.shutdown()
+    threads = NodeThreads(runners, also_stop=(clock.stop,))
+    try:
+        with threads:
+            try:
+                clock.wait_heartbeats()
+                t0 = time.perf_counter()
+                for k in range(n_ticks):
+                    clock.send_clock(k)
+                    clock.wait_acks(k)
+                dt = time.perf_counter() - t0
+            finally:
+                clock.send_clock(STOP_TICK)
+        threads.raise_first()  # a node's failure, not the clock's stop that follows from it
+    except NodeError:
+        threads.raise_first()
+        raise
+    finally:
+        for b in opened:
+            b.shutdown()
     return n_ticks / dt
 
 

@@ -198,16 +198,16 @@ def updated(obj: Any, data: Mapping[str, Any], path: str = "") -> Any:
     for top-level keys ``b``. A grid of configurations that differ in a few sections builds each
     from the first this way."""
     cls = type(obj)
+    if data is None:
+        data = {}
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
     hints = _type_hints(cls)
     fields = _init_fields(cls)
-    kwargs = {}
-    for name, given in data.items():
-        f = fields.get(name)
-        if f is None:
-            raise ConfigError(_join(path, name), f"unknown key (expected one of: {', '.join(sorted(fields))})")
-        kwargs[name] = _field_value(cls, hints, f, given, _join(path, name))
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        raise ConfigError(_join(path, unknown[0]), f"unknown key (expected one of: {', '.join(sorted(fields))})")
+    kwargs = {name: _field_value(cls, hints, fields[name], given, _join(path, name)) for name, given in data.items()}
     return _build(lambda **kw: dataclasses.replace(obj, **kw), kwargs, path)
 
 

@@ -164,3 +164,21 @@ def test_updated_converts_the_named_sections_as_a_whole_load_does():
         updated(first, {"control": merge(base["control"], {"settings": {"cap": -1.0}})})
     with pytest.raises(ConfigError, match=r"^contrl: unknown key \(expected one of: .*control"):
         updated(first, {"contrl": {}})
+
+
+def test_updated_reports_as_from_dict_does_and_a_grid_refuses_what_a_load_refuses():
+    from vsis_hil.hq.limits import _configs
+    from vsis_hil.schema import from_dict, merge, to_dict, updated
+
+    base = to_dict(load_config())
+    first = from_dict(BenchConfig, base)
+    # an unknown key is named before any value is checked, as from_dict names it
+    with pytest.raises(ConfigError, match=r"^contrl: unknown key"):
+        updated(first, {"control": merge(base["control"], {"settings": {"cap": -1.0}}), "contrl": {}})
+    assert updated(first, None) == first
+    # 50.0 == 50, but an integer setting refuses a float in a grid as in a load
+    bad = merge(base, {"deployment": {"rt_priority": 50.0}})
+    with pytest.raises(ConfigError, match=r"^deployment.rt_priority: expected an integer, got 50.0$"):
+        from_dict(BenchConfig, bad)
+    with pytest.raises(ConfigError, match=r"^deployment.rt_priority: expected an integer, got 50.0$"):
+        _configs([base, bad])

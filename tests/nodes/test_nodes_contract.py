@@ -160,14 +160,9 @@ def _late_lockstep(n_ticks, *, count_frames, drop_tick=None, tick_timeout_s=10.0
     buses += cbuses.values()
     clock = ClockNode(PROTOCOL, cbuses, {b: {"CONTROLLER", "SERVO_ELEV"} for b in ch}, count_frames=count_frames,
                       tick_timeout_s=tick_timeout_s)
-    threads = [threading.Thread(target=r.run, daemon=True) for r in runners]
     try:
-        for t in threads:
-            t.start()
-        clock.run(n_ticks)
+        run_threads(clock, runners, n_ticks, join_timeout_s=10)
     finally:
-        for t in threads:
-            t.join(timeout=10)
         for b in buses:
             b.shutdown()
     return logics, clock
@@ -249,15 +244,12 @@ def test_lockstep_refuses_frames_in_formats_the_dbc_does_not_have_and_malformed_
         for m in bad:
             intruder.send(m)
 
-    threads = [threading.Thread(target=r.run, daemon=True) for r in runners]
-    threads.append(threading.Thread(target=intrude, daemon=True))
+    intruding = threading.Thread(target=intrude, daemon=True)
+    intruding.start()
     try:
-        for t in threads:
-            t.start()
-        done = clock.run(n)
+        done = run_threads(clock, runners, n, join_timeout_s=10)
     finally:
-        for t in threads:
-            t.join(timeout=10)
+        intruding.join(timeout=10)
         for b in buses:
             b.shutdown()
     assert done == n

@@ -10,17 +10,19 @@ from pathlib import Path
 
 from vsis_hil.cli.common import (DEFAULT_LIVE_PORT, CommandResult, bind_live, load_with_overrides,
                                  stop_on_signals)
+from vsis_hil.config import BENCH_NODES
 from vsis_hil.protocol.buses import add_bus_arguments
 
 
 def register_cli(sub) -> None:
     n = sub.add_parser("node", help="run one bench node alone on the configured buses",
-                       description="Run one node (controller, servo, plant, stick, panel, experimenter) on the "
-                                   "buses of the configuration, so a real device can replace any other.",
+                       description=f"Run one node ({', '.join(BENCH_NODES)}; or the logger, which records every "
+                                   "frame) on the buses of the configuration, so a real device can replace any "
+                                   "other.",
                        epilog="examples:\n  vsis-hil node servo --config bench.yaml -i socketcan -c vcan0,vcan1\n"
                               "  vsis-hil node controller --mode realtime --duration 30",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    n.add_argument("name", choices=("controller", "servo", "plant", "stick", "panel", "experimenter", "logger"))
+    n.add_argument("name", choices=(*BENCH_NODES, "logger"))
     n.add_argument("--config", help="bench configuration YAML")
     n.add_argument("--mode", choices=("lockstep", "realtime"), help="time mode (default from the configuration)")
     n.add_argument("--duration", type=float, metavar="S", help="real-time duration, s (default: the configuration's scenario.duration_s)")

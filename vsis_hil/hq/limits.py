@@ -150,8 +150,21 @@ def _configs(dicts: Sequence[dict]) -> list[BenchConfig]:
         if d.keys() != first_d.keys():
             out.append(from_dict(BenchConfig, d))
         else:
-            out.append(updated(first, {k: v for k, v in d.items() if first_d[k] != v}))
+            out.append(updated(first, {k: v for k, v in d.items() if not _same(first_d[k], v)}))
     return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Plain data equal and of the same types throughout (``1 == 1.0 == True`` for ``==``, but a
+    configuration checks the type: a section that differs only so is converted, and refused, as
+    from_dict would)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(v, b[k]) for k, v in a.items())
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b
 
 
 def fly_batch(payload: dict) -> list[dict]:

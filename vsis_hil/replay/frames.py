@@ -211,7 +211,9 @@ def unknown_ids(frames: Iterable[can.Message], protocol: Protocol) -> dict[str, 
 
 class FrameCodecs:
     """Each recorded frame's DBC message on its bus (:meth:`of`), counting the frames of an id no
-    message of their bus has in :attr:`unknown` (``"bus 0xID"`` -> frames)."""
+    message of their bus has in :attr:`unknown` (``"bus 0xID"`` -> frames). Unlike
+    :func:`unknown_ids` it counts every frame it cannot deliver, error frames and frames of a
+    channel that is no bus included: a replay says what it left out."""
 
     def __init__(self, protocol: Protocol) -> None:
         self._by_id = {b: protocol.bus(b).by_id for b in protocol.buses}

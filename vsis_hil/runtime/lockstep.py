@@ -400,9 +400,13 @@ class NodeThreads:
             t.join(timeout=self.join_timeout_s)
 
     def raise_first(self) -> None:
+        """The first failure: a runner's :class:`~vsis_hil.errors.NodeError` (which names its node)
+        as it was, any other exception as a NodeError naming the node."""
         if self.errors:
             name, err = self.errors[0]
-            raise NodeError(f"node {name} failed: {err}") from err
+            if isinstance(err, NodeError):
+                raise err
+            raise NodeError(f"node {name} failed: {type(err).__name__}: {err}") from err
 
 
 def run_threads(clock: ClockNode, runners: Sequence, n_ticks: int, *, join_timeout_s: float = 20.0) -> int:
