@@ -173,16 +173,8 @@ def from_dict(cls: type, data: Mapping[str, Any] | None, path: str = "") -> Any:
     Raises :class:`ConfigError` naming the key path for an unknown key, a wrong type, a
     constraint broken, or a required key missing.
     """
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
+    data, fields = _given(cls, data, path)
     hints = _type_hints(cls)
-    fields = _init_fields(cls)
-    unknown = [k for k in data if k not in fields]
-    if unknown:
-        known = ", ".join(sorted(fields))
-        raise ConfigError(_join(path, unknown[0]), f"unknown key (expected one of: {known})")
     kwargs = {}
     for name, f in fields.items():
         if name in data:
@@ -198,17 +190,24 @@ def updated(obj: Any, data: Mapping[str, Any], path: str = "") -> Any:
     for top-level keys ``b``. A grid of configurations that differ in a few sections builds each
     from the first this way."""
     cls = type(obj)
+    data, fields = _given(cls, data, path)
+    hints = _type_hints(cls)
+    kwargs = {name: _field_value(cls, hints, fields[name], given, _join(path, name)) for name, given in data.items()}
+    return _build(lambda **kw: dataclasses.replace(obj, **kw), kwargs, path)
+
+
+def _given(cls: type, data: Mapping[str, Any] | None, path: str) -> tuple[Mapping[str, Any], dict]:
+    """``data`` for dataclass ``cls`` (None: empty) and ``cls``'s fields; a value that is no mapping,
+    or an unknown key, is refused before anything is converted."""
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
         raise ConfigError(path, f"expected a mapping, got {_fmt(data)}")
-    hints = _type_hints(cls)
     fields = _init_fields(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
         raise ConfigError(_join(path, unknown[0]), f"unknown key (expected one of: {', '.join(sorted(fields))})")
-    kwargs = {name: _field_value(cls, hints, fields[name], given, _join(path, name)) for name, given in data.items()}
-    return _build(lambda **kw: dataclasses.replace(obj, **kw), kwargs, path)
+    return data, fields
 
 
 def _field_value(cls: type, hints: Mapping[str, Any], f: dataclasses.Field, given: Any, path: str) -> Any:
