@@ -16,7 +16,7 @@ from vsis_hil.nodes.base import Inbox, NodeContext, send_schedule
 from vsis_hil.nodes.servo import ServoNode
 from vsis_hil.protocol import load_protocol
 from vsis_hil.protocol.codec import TxChannel
-from vsis_hil.protocol.contract import NodeState
+from tests.helpers.servo_node import servo_node_values
 
 PROTOCOL = load_protocol()
 DT = 0.001
@@ -41,24 +41,7 @@ class Bench:
         self.preempt: dict[str, dict] = {}
 
     def values(self, name: str) -> dict:
-        if name == "SafetyPilotPanel":
-            h = int(self.sp_held)
-            return {"trigger_pitch": h, "trigger_roll": h, "disconnect": 0, "column_force_n": 0.0,
-                    "wheel_force_n": 0.0}
-        if name == "ExperimenterTriggers":
-            h = int(self.exp_held)
-            return {"trigger_pitch": h, "trigger_roll": h, "fault_reset": 0}
-        if name == "Stick":
-            return {"pitch_deg": 0.0, "roll_deg": 0.0, "hands_on": int(self.hands_on)}
-        if name == "Heartbeat_CONTROLLER":
-            return {"node_state": int(NodeState.RUNNING)}
-        if name == "SurfaceCmd":
-            return {"de_cmd_rad": -0.0116, "da_cmd_rad": 0.0, "dr_cmd_rad": 0.0}
-        if name == "MechControls":
-            return {"de_mech_rad": -0.0116, "da_mech_rad": 0.0, "dr_mech_rad": 0.0}
-        if name == "SensorAirData2":
-            return {"ias_m_s": 90.5, "alt_m": 4000.0, "roc_m_s": 0.0}
-        return {"he_nm": 0.0, "ha_nm": 0.0, "hr_nm": 0.0}
+        return servo_node_values(name, sp_held=self.sp_held, exp_held=self.exp_held, hands_on=self.hands_on)
 
     def tick(self):
         k = self.k
