@@ -538,6 +538,14 @@ def inputs_from_flags(flags: int, stick_pitch_deg: float = 0.0, stick_roll_deg: 
         exp_stream_lost=bool(flags & F_EXP_LOST))
 
 
+@njit(cache=True)
+def interlock_run(p, deadband_deg, s, flags, rows):
+    """Ticks of :func:`interlock_tick` with the stick centred: ``flags[k]`` the inputs of tick
+    ``k``, ``rows[k]`` its outputs (``Q_*``); ``s`` is updated in place."""
+    for k in range(flags.shape[0]):
+        interlock_tick(p, deadband_deg, s, flags[k], 0.0, 0.0, rows[k])
+
+
 class CompiledInterlock:
     """One interlock's state on the compiled kernel: :meth:`tick` per 1 kHz tick.
 
@@ -573,6 +581,16 @@ class CompiledInterlock:
 
     def tick(self, flags: int, stick_pitch_deg: float = 0.0, stick_roll_deg: float = 0.0) -> None:
         interlock_tick(self.p, self.deadband, self.s, flags, stick_pitch_deg, stick_roll_deg, self.out)
+
+    def run(self, flags: np.ndarray) -> np.ndarray:
+        """Many ticks with the stick centred, one per entry of ``flags`` (``F_*`` bits): their
+        output rows, shape (ticks, ``Q_SIZE``); :attr:`out` holds the last."""
+        flags = np.ascontiguousarray(flags, dtype=np.int64)
+        rows = np.zeros((flags.shape[0], Q_SIZE), dtype=np.int64)
+        interlock_run(self.p, self.deadband, self.s, flags, rows)
+        if flags.shape[0]:
+            self.out[:] = rows[-1]
+        return rows
 
     def state(self) -> InterlockState:
         s = self.s.tolist()

@@ -76,3 +76,15 @@ def test_normalised_rms():
     assert normalised_rms(0.1 * ref, ref) == pytest.approx(0.1, rel=1e-12)
     assert normalised_rms(np.zeros_like(ref), ref) == 0.0
     assert math.isnan(normalised_rms(ref, np.zeros_like(ref)))
+
+
+@pytest.mark.parametrize("params", [RocTaskParams(), RocTaskParams(first="descent", start_s=2.5, switch_s=7.0),
+                                    RocTaskParams(kind="bank", bank_deg=20.0), RocTaskParams(kind="none")])
+def test_the_time_line_is_the_per_tick_commands(params):
+    """The batch and the compiled engine take the task's commands for a whole run at once: the same
+    values as asking tick by tick, to the bit, over a minute at 1 kHz."""
+    t = np.arange(60_000) * 1e-3
+    active, roc, bank = params.time_line(t)
+    assert active.tolist() == [params.active(x) for x in t]
+    assert roc.tolist() == [params.command_m_s(x) for x in t]
+    assert bank.tolist() == [params.bank_command_rad(x) for x in t]

@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Benchmark of the bench's time modes on the default scenario.
 
-Prints simulated seconds per wall second for offline (frames through the codec and logged; and
-unquantised without frame logging), lock-step (threads on vsis_local and on python-can virtual),
+Prints simulated seconds per wall second (the run's own figure, log writer's start to the log
+closed, and the whole ``run_bench`` call with the world's build) for offline (frames through the
+codec and logged; unquantised without frame logging, on the nodes and on the compiled engine), lock-step (threads on vsis_local and on python-can virtual),
 and the real-time loop figures (deadline-miss rate, p99 jitter per node) for the executive and
 thread placements. Inside a loopback-only namespace (``loopback-ns``, ``VSIS_LOOPBACK_NS=1``) it
 adds lock-step and real time over udp_multicast with one process per node.
@@ -18,7 +19,9 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
+import time
 
+import vsis_hil.hq.offline  # noqa: F401  (deployment.engine: compiled)
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
 
@@ -28,13 +31,17 @@ MC = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.1", "kwargs":
 
 def run(label: str, overrides: dict, out_root: str) -> dict:
     cfg = load_config(overrides=overrides)
+    t0 = time.perf_counter()
     res = run_bench(cfg, os.path.join(out_root, label.replace(" ", "_")), figures=False)
+    res.summary["call_s"] = time.perf_counter() - t0
     return res.summary
 
 
 def show_speed(label: str, s: dict) -> None:
     m = s["metrics"]
-    print(f"{label:44s} {s['speed_x_realtime']:7.2f}x real time   perf ratio {m['performance_ratio']:.3f}")
+    whole = s["scenario"]["duration_s"] / s["call_s"]
+    print(f"{label:44s} {s['speed_x_realtime']:7.2f}x real time ({whole:6.2f}x with the build)   "
+          f"perf ratio {m['performance_ratio']:.3f}")
 
 
 def show_rt(label: str, s: dict) -> None:
@@ -62,6 +69,9 @@ def main() -> None:
                        "deployment": {"mode": "offline"}}, tmp))
             show_speed("offline, unquantised, no frame log", run("off raw", {"scenario": {"duration_s": d},
                        "deployment": {"mode": "offline", "quantise_offline": False}, "logging": {"raw_frames": False}}, tmp))
+            show_speed("offline, unquantised, no frame log, compiled", run("off compiled", {"scenario": {"duration_s": d},
+                       "deployment": {"mode": "offline", "quantise_offline": False, "engine": "compiled"},
+                       "logging": {"raw_frames": False}}, tmp))
         if "lockstep" in parts:
             show_speed("lockstep, executive on vsis_local (default)", run("ls exec", {"scenario": {"duration_s": d},
                        "deployment": {"mode": "lockstep", "placement": "executive"}}, tmp))

@@ -153,6 +153,11 @@ class DeploymentConfig:
                "when a node or a bus is outside the process); processes: one "
                "process per node over a cross-process interface"})
     quantise_offline: bool = field(default=True, metadata={"doc": "offline mode passes values through the frame codec, as on the bus"})
+    engine: Literal["nodes", "compiled"] = field(default="nodes", metadata={
+        "choices": ("nodes", "compiled"),
+        "doc": "offline: nodes steps each node's logic in Python; compiled flies the same closed loop as one "
+               "compiled kernel (the batch path's: about 10x faster), unquantised and without frames "
+               "(quantise_offline and logging.raw_frames false), in the batch path's scope"})
     external: tuple[str, ...] = field(default=(), metadata={
         "doc": "nodes not started by the bench (a real device answers on the bus): controller, servo, plant, stick, panel, experimenter"})
     startup_timeout_s: float = field(default=60.0, metadata={

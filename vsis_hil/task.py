@@ -57,6 +57,18 @@ class RocTaskParams:
     def active(self, t_s: float) -> bool:
         return self.kind != "none" and t_s >= self.start_s
 
+    def time_line(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`active`, :meth:`command_m_s` and :meth:`bank_command_rad` at every time of
+        ``t_s`` at once (the same values)."""
+        t = np.asarray(t_s, dtype=float)
+        started = t >= self.start_s
+        n = np.floor_divide(t - self.start_s, self.switch_s)
+        sign = np.where((np.mod(n, 2) == 0) == (self.first == "climb"), 1.0, -1.0)
+        zero = np.zeros_like(t)
+        roc = np.where(started, sign * (self.roc_ft_min * FT_MIN_TO_M_S), 0.0) if self.kind == "roc" else zero
+        bank = np.where(started, sign * math.radians(self.bank_deg), 0.0) if self.kind == "bank" else zero.copy()
+        return started & (self.kind != "none"), roc, bank
+
 
 def longest_run_s(flag: np.ndarray, dt_s: float) -> float:
     """Longest continuous stretch of True in ``flag``, in seconds."""

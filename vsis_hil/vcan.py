@@ -175,7 +175,15 @@ def _require_root(action: str, geteuid: Callable[[], int]) -> None:
 
 def _execute(steps: Sequence[Step], run) -> None:
     for step in steps:
-        res = run(step.argv)
+        try:
+            res = run(step.argv)
+        except FileNotFoundError:
+            if step.argv[0] == "modprobe":
+                raise BusError(f"the kernel has no vcan module loaded ({step.command}: the modprobe command is not "
+                               f"installed, package kmod, to load it). Install kmod and retry; a kernel built "
+                               f"without virtual CAN (CONFIG_CAN_VCAN) needs linux-modules-extra-$(uname -r) on "
+                               f"Debian/Ubuntu cloud kernels, or a kernel that has it") from None
+            raise BusError(f"{step.command}: the {step.argv[0]} command is not installed") from None
         if res.returncode == 0:
             continue
         detail = (res.stderr or res.stdout or "").strip() or f"exit {res.returncode}"

@@ -255,3 +255,63 @@ def test_notifier_threads_of_two_buses_log_concurrently(tmp_path, bus_interface,
     assert rates == pytest.approx([i * 3e-4 for i in range(n)], abs=1e-12)
     assert cmds == pytest.approx([(i * 100 - 5000) * 1e-6 for i in range(n)], abs=1e-12)
     assert len(raw_frames(path, "fbw")) == n and len(raw_frames(path, "sim")) == n
+
+
+def _messages(path):
+    return [(m.topic, m.log_time_ns, m.publish_time_ns, m.sequence, m.schema_name, m.data,
+             {k: type(v).__name__ for k, v in m.data.items()}) for m in McapLog(path).messages()]
+
+
+def test_log_rows_writes_what_log_writes_record_by_record(tmp_path):
+    """The compiled engine logs its diagnostics a table at a time: every record, its time, sequence,
+    schema and value types are those :meth:`McapLogger.log` writes for the same values one by one
+    (non-finite values null, the integer fields integers), and the plain reader validates them."""
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    names = ["alpha_rad", "state", "q_rad_s", "count"]
+    table = rng.standard_normal((250, 4))
+    table[:, 1] = rng.integers(0, 5, 250)
+    table[:, 3] = np.arange(250)
+    table[7, 0] = np.nan
+    table[8, 2] = np.inf
+    table[9, 0] = 1e-5
+    times = 1_000_000_000 + np.arange(250) * 10_000_000
+    with McapLogger(tmp_path / "one.mcap") as lg:
+        for t, row in zip(times.tolist(), table.tolist()):
+            lg.log("/diag/x", {"alpha_rad": row[0], "state": int(row[1]), "q_rad_s": row[2], "count": int(row[3])},
+                   log_time_ns=t)
+    with McapLogger(tmp_path / "rows.mcap") as lg:
+        lg.log_rows("/diag/x", names, times[:100], table[:100], int_fields=("state", "count"))
+        lg.log_rows("/diag/x", names, times[100:], table[100:], int_fields=("state", "count"))
+        lg.log_rows("/diag/x", names, times[:0], table[:0])  # nothing to write
+    one, rows = _messages(tmp_path / "one.mcap"), _messages(tmp_path / "rows.mcap")
+    assert len(rows) == 250 and rows == one
+    assert rows[7][5]["alpha_rad"] is None and rows[8][5]["q_rad_s"] is None and rows[9][5]["alpha_rad"] == 1e-5
+    with open(tmp_path / "rows.mcap", "rb") as f:
+        for schema, _, msg in make_reader(f).iter_messages():
+            jsonschema.validate(json.loads(msg.data), json.loads(schema.data))
+
+
+@pytest.mark.parametrize("call, key", [
+    (dict(topic="/events/x"), "topic"),
+    (dict(names=["a", "a"]), "names"),
+    (dict(table=[[1.0, 2.0, 3.0]]), "table"),
+    (dict(table=[["x", "y"]]), "table"),
+    (dict(times_ns=[1.5]), "times_ns"),
+    (dict(times_ns=[1, 2]), "times_ns"),
+    (dict(times_ns=[-1]), "log_time_ns"),
+    (dict(int_fields=("c",)), "int_fields"),
+    (dict(table=[[1.5, 2.0]], int_fields=("a",)), "table"),
+    (dict(table=[[float("nan"), 2.0]], int_fields=("a",)), "table"),
+])
+def test_log_rows_refuses_bad_tables_naming_the_argument_and_keeps_the_log(tmp_path, call, key):
+    from vsis_hil.errors import ConfigError
+
+    args = dict(topic="/diag/x", names=["a", "b"], times_ns=[5], table=[[1.0, 2.0]], int_fields=())
+    args.update(call)
+    with McapLogger(tmp_path / "x.mcap") as lg:
+        lg.log("/diag/x", {"a": 0.5, "b": 1.0}, log_time_ns=1)
+        with pytest.raises(ConfigError, match=key):
+            lg.log_rows(args["topic"], args["names"], args["times_ns"], args["table"], int_fields=args["int_fields"])
+    assert [m[5] for m in _messages(tmp_path / "x.mcap")] == [{"a": 0.5, "b": 1.0}]

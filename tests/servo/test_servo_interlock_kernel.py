@@ -119,3 +119,23 @@ def test_kernel_window_mask_keeps_64_ticks():
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_requirement_scenarios_hold_on_the_kernel(name):
     SCENARIOS[name](KernelLock())
+
+
+def test_run_over_many_ticks_is_tick_after_tick():
+    """:meth:`CompiledInterlock.run` (the batch's and the compiled engine's whole time line in one
+    call) gives the rows that tick() gives one tick at a time, with the stick centred, and leaves
+    the same state."""
+    rng = random.Random(3)
+    inputs = [i._replace(stick_pitch_deg=0.0, stick_roll_deg=0.0) for i in _stream(rng, 20_000)]
+    flags = [input_flags(i) for i in inputs]
+    for params in PARAM_SETS:
+        one, many = CompiledInterlock(params), CompiledInterlock(params)
+        rows = many.run(flags)
+        seen = set()
+        for tick, f in enumerate(flags):
+            one.tick(f)
+            assert rows[tick].tolist() == one.out.tolist(), f"{params}, tick {tick}"
+            seen.add(int(rows[tick][0]))
+        assert one.state() == many.state()
+        assert len(seen) >= 3, seen  # the stream drives the machine through its states
+    assert CompiledInterlock(PARAM_SETS[0]).run([]).shape == (0, len(one.out))

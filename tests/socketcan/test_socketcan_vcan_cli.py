@@ -94,7 +94,9 @@ def test_up_on_a_kernel_without_vcan_says_so(capsys):
     err = capsys.readouterr().err
     assert code == 1
     if os.geteuid() == 0:
-        assert err.startswith("error: the kernel has no vcan module (modprobe vcan: ")
+        # (where modprobe itself is missing, package kmod, the line says so)
+        assert err.startswith(("error: the kernel has no vcan module (modprobe vcan: ",
+                               "error: the kernel has no vcan module loaded (modprobe vcan: the modprobe command"))
         assert "CONFIG_CAN_VCAN" in err
     else:
         assert err.startswith("error: vsis-hil vcan up needs root")

@@ -69,6 +69,8 @@ class SeriesTee:
 
     def __init__(self) -> None:
         self.rows: dict[str, list[tuple[int, dict]]] = defaultdict(list)
+        #: rows that came as tables (:meth:`add_rows`): per topic, (times, names, table) blocks
+        self.tables: dict[str, list[tuple[np.ndarray, list, np.ndarray]]] = {}
         self.events: list[dict] = []
         #: the recorded frames' rows :meth:`frame_sink` kept, and per measured key (bus index, codec)
         self._frame_rows: list = []
@@ -81,6 +83,17 @@ class SeriesTee:
             rec = dict(data)
             rec.setdefault("event", rec.get("name"))
             self.events.append({"topic": topic, "log_time_ns": log_time_ns, **rec})
+
+    def add_rows(self, topic: str, names: Sequence[str], times_ns: Sequence[int], table) -> None:
+        """Many rows of one diagnostic topic at once (as :meth:`__call__` takes them one by one):
+        ``table`` shape (rows, fields) in ``names``' order, row ``i`` at ``times_ns[i]``."""
+        if topic in DIAG_TOPICS:
+            self.tables.setdefault(topic, []).append((np.asarray(times_ns, dtype=np.int64), list(names),
+                                                       np.asarray(table, dtype=float)))
+
+    def has(self, topic: str) -> bool:
+        """Whether rows of ``topic`` came in."""
+        return bool(self.rows.get(topic)) or bool(self.tables.get(topic))
 
     def frame_sink(self, protocol, buses: Sequence[str]):
         """A :attr:`~vsis_hil.mcaplog.recorder.FrameRecorder.tee` keeping the recorded frames of
@@ -129,8 +142,22 @@ class SeriesTee:
         rows = self.rows
         if t0_ns is None:
             firsts = [min(t for t, _ in r) for r in rows.values() if r]
+            firsts += [int(b[0].min()) for blocks in self.tables.values() for b in blocks if len(b[0])]
             t0_ns = min(firsts) if firsts else 0
         series = {}
+        for topic, blocks in self.tables.items():
+            if rows.get(topic):
+                raise ValueError(f"{topic}: rows came both one by one and as tables")
+            names = blocks[0][1]
+            if any(b[1] != names for b in blocks):
+                raise ValueError(f"{topic}: tables with different fields")
+            t = np.concatenate([b[0] for b in blocks])
+            table = np.concatenate([b[2] for b in blocks])
+            order = np.argsort(t, kind="stable")
+            s = {"t_s": (t[order] - t0_ns) / 1e9}
+            for j, k in enumerate(names):
+                s[k] = table[order, j].copy()
+            series[topic] = s
         for topic, recs in rows.items():
             if not recs:
                 continue

@@ -34,13 +34,38 @@ import yaml
 from vsis_hil.bench.metrics import SeriesTee, aligned, compute_metrics, frame_series, series_from_mcap
 from vsis_hil.bench.world import NODE_NAMES, World, build_world, make_logics, stick_feels
 from vsis_hil.config import BENCH_NODES, BenchConfig, effective_config
-from vsis_hil.errors import NodeError
+from vsis_hil.errors import ConfigError, NodeError
 from vsis_hil.nodes.base import send_schedule
 from vsis_hil.nodes.offline import OfflineRouter
 from vsis_hil.runtime.busrunner import BusRunner
 from vsis_hil.runtime.lockstep import ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
 from vsis_hil.protocol.busload import check_budget
+
+#: offline loops other than the nodes' own, by ``deployment.engine``: (run, check); the compiled
+#: engine is :mod:`vsis_hil.hq.offline`'s (a floor above: it registers itself when imported)
+OFFLINE_ENGINES: dict[str, tuple] = {}
+
+
+def register_offline_engine(name: str, run, check, kernels) -> None:
+    """``run(world, log, sim, n_ticks, bar, t0_ns) -> node summaries`` flies ``deployment.engine:
+    name`` in place of the nodes' offline loop; ``check(cfg)`` refuses what it does not fly;
+    ``kernels()`` lists the compiled kernels it calls (for the first run's compile notice)."""
+    OFFLINE_ENGINES[name] = (run, check, kernels)
+
+
+def offline_engine(cfg: BenchConfig):
+    """``(run, kernels)`` of ``cfg``'s engine (None: the nodes' own loop), its configuration checked."""
+    name = cfg.deployment.engine
+    if name == "nodes":
+        return None
+    if name not in OFFLINE_ENGINES:
+        raise ConfigError("deployment.engine", f"expected 'nodes' or a loaded engine ({', '.join(OFFLINE_ENGINES) or 'none'}; "
+                                               f"'compiled' comes with vsis_hil.hq.offline), got {name!r}")
+    run, check, kernels = OFFLINE_ENGINES[name]
+    check(cfg)
+    return run, kernels
+
 
 #: the DBC node each bench node acknowledges clock ticks as
 NODE_DBC = {n: dbc[0] for n, dbc in BENCH_NODES.items()}
@@ -195,46 +220,55 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     ``live``: a listening socket (:func:`vsis_hil.mcaplog.live.bind_live`) from which the log
     writer's process serves the run's topics over the Foxglove WebSocket protocol while it runs.
     """
-    from vsis_hil.mcaplog.recorder import LogWriterProcess, decode_tables
+    from vsis_hil.mcaplog.recorder import LogWriterProcess, WriterChild, decode_tables
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from vsis_hil.jitcache import kernels_cached
 
-    if kernels_cached() is False:
+    engine = offline_engine(cfg)
+    if kernels_cached(None if engine is None else engine[1]()) is False:
         print("compiling the bench's numeric kernels (numba, first run on this machine; cached for "
               "later runs) ...", file=sys.stderr, flush=True)
-    world = world or build_world(cfg)
-    cfg = world.cfg  # the effective configuration, seeds applied
-    protocol = world.protocol
-    loads = check_bus_budget(cfg, protocol)
-    if cfg.security.authentication:
-        from vsis_hil.protocol.secoc import SecOC
+    # the log writer's process loads while the run is built
+    child = WriterChild(live)
+    try:
+        world = world or build_world(cfg)
+        cfg = world.cfg  # the effective configuration, seeds applied
+        protocol = world.protocol
+        loads = check_bus_budget(cfg, protocol)
+        if cfg.security.authentication:
+            from vsis_hil.protocol.secoc import SecOC
 
-        SecOC.from_config(protocol, cfg.security)  # a missing or unreadable key stops the run here
-    mode = cfg.deployment.mode
-    t0_ns = time.time_ns()
-    mcap_path = out / "run.mcap"
-    n_ticks = world.n_ticks
-    # a run whose every node steps in this process keeps its diagnostics in memory for the
-    # measures as well (reading them back from a 60 s log took ~5 s)
-    tee = SeriesTee() if mode == "offline" or (mode == "lockstep" and _in_process_only(cfg)) else None
-    sim = {"tick": 0, "tee": tee}
-    bar = _Progress(cfg.scenario.duration_s, progress, f"{mode} {cfg.scenario.model}")
-    wall0 = time.perf_counter()
-    node_summaries: dict[str, Any] = {}
-    extra_logs: list[Path] = []
-    # real time may not wait for the log writer: a bounded buffer, and frames it cannot take are
-    # counted as dropped; lock-step and offline runs wait instead and lose nothing
-    log = LogWriterProcess(mcap_path, list(cfg.buses), decode_tables(protocol, cfg.buses),
-                           logger_kwargs={"config": effective_config(cfg), "chunk_seconds": cfg.logging.chunk_seconds,
-                                          "metadata": {"run": {"mode": mode, "placement": cfg.deployment.placement,
-                                                               "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}},
-                           max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None,
-                           live=live)
+            SecOC.from_config(protocol, cfg.security)  # a missing or unreadable key stops the run here
+        mode = cfg.deployment.mode
+        t0_ns = time.time_ns()
+        mcap_path = out / "run.mcap"
+        n_ticks = world.n_ticks
+        # a run whose every node steps in this process keeps its diagnostics in memory for the
+        # measures as well (reading them back from a 60 s log took ~5 s)
+        tee = SeriesTee() if mode == "offline" or (mode == "lockstep" and _in_process_only(cfg)) else None
+        sim = {"tick": 0, "tee": tee}
+        bar = _Progress(cfg.scenario.duration_s, progress, f"{mode} {cfg.scenario.model}")
+        wall0 = time.perf_counter()
+        node_summaries: dict[str, Any] = {}
+        extra_logs: list[Path] = []
+        # real time may not wait for the log writer: a bounded buffer, and frames it cannot take are
+        # counted as dropped; lock-step and offline runs wait instead and lose nothing
+        log = LogWriterProcess(mcap_path, list(cfg.buses), decode_tables(protocol, cfg.buses),
+                               logger_kwargs={"config": effective_config(cfg), "chunk_seconds": cfg.logging.chunk_seconds,
+                                              "metadata": {"run": {"mode": mode, "placement": cfg.deployment.placement,
+                                                                   "t0_ns": str(t0_ns), "world": json.dumps(world.summary())}}},
+                               max_blocks=cfg.logging.realtime_buffer_blocks if mode == "realtime" else None,
+                               child=child)
+    except BaseException:
+        child.kill()
+        raise
     status = "ok"
     try:
-        if mode == "offline":
+        if engine is not None:
+            node_summaries = engine[0](world, log, sim, n_ticks, bar, t0_ns)
+        elif mode == "offline":
             node_summaries = _run_offline(world, log, sim, n_ticks, bar, t0_ns)
         elif cfg.deployment.placement in ("threads", "executive"):
             node_summaries = _run_threads(world, log, sim, n_ticks, bar, t0_ns)
@@ -260,7 +294,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
         print(f"warning: the log is incomplete: {log_summary['status']}", file=sys.stderr)
     # real time: t = 0 is the nodes' loop start (their records carry tick times), not the bench's start
     # what the run kept in memory stands for its log when it has the servos' diagnostics
-    from_memory = tee is not None and bool(tee.rows.get("/diag/servo"))
+    from_memory = tee is not None and tee.has("/diag/servo")
     if from_memory:
         series, events, series_t0 = tee.series(t0_ns)
     else:
@@ -280,6 +314,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     metrics = run_measures(world, series, events, frames)
     summary = {
         "scenario": {"model": cfg.scenario.model, "mode": mode, "placement": cfg.deployment.placement,
+                     "engine": cfg.deployment.engine,
                      "duration_s": cfg.scenario.duration_s, "alt_m": cfg.condition.alt_m,
                      "tas_m_s": world.trim.tas_m_s, "ias_m_s": world.trim.ias_m_s,
                      "cap": cfg.control.settings.cap, "zeta_q": cfg.control.settings.zeta_q,

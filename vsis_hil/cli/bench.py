@@ -33,6 +33,10 @@ def register_cli(sub) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="scenario duration, s (default: the configuration's scenario.duration_s, 60 in the shipped scenario)")
     p.add_argument("--model", choices=("FULL", "CAPR"), help="FULL (servos + aircraft) or CAPR (reference model alone) "
                    "(default: the configuration's scenario.model, FULL in the shipped scenario)")
+    p.add_argument("--engine", choices=("nodes", "compiled"),
+                   help="offline: nodes (each node's logic in Python; the configuration's deployment.engine, nodes "
+                        "in the shipped scenario) or compiled (the same closed loop as one compiled kernel, about "
+                        "10x faster: offline, unquantised, no frame log; sets those three unless given)")
     p.add_argument("--out", default="vsis-run", metavar="DIR", help="output folder (default ./vsis-run)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one configuration value, e.g. control.settings.cap=0.45 (YAML value)")
@@ -54,6 +58,7 @@ def register_cli(sub) -> None:
 
 
 def cmd_bench(args) -> CommandResult:
+    import vsis_hil.hq.offline  # noqa: F401  (registers deployment.engine 'compiled')
     from vsis_hil.bench.run import run_bench
 
     extra: dict = {}
@@ -67,6 +72,14 @@ def cmd_bench(args) -> CommandResult:
         extra.setdefault("scenario", {})["model"] = args.model
     if args.pace is not None:
         extra.setdefault("deployment", {})["pace"] = args.pace
+    if args.engine:
+        extra.setdefault("deployment", {})["engine"] = args.engine
+        if args.engine == "compiled":
+            # what the compiled loop flies: offline, values unquantised, no frames (another --mode is
+            # refused naming the key)
+            extra["deployment"].setdefault("mode", "offline")
+            extra["deployment"]["quantise_offline"] = False
+            extra.setdefault("logging", {})["raw_frames"] = False
     cfg = load_with_overrides(args, extra)
     live = bind_live(args.live)
     if cfg.deployment.pace > 0 and cfg.deployment.mode != "lockstep":
@@ -141,7 +154,8 @@ def cmd_bench(args) -> CommandResult:
                 rows.append([f"{node}: misses / p99 jitter [us]",
                              f"{t['deadline_miss_rate']:.4%} / {t['jitter_p99_us']:.0f}"])
     sc = s["scenario"]
-    head = (f"{sc['model']} {sc['mode']} ({sc['placement']}): {sc['duration_s']:g} s at {sc['alt_m']:.0f} m, "
+    where = "compiled engine" if sc.get("engine") == "compiled" else sc["placement"]
+    head = (f"{sc['model']} {sc['mode']} ({where}): {sc['duration_s']:g} s at {sc['alt_m']:.0f} m, "
             f"{sc['tas_m_s']:.0f} m/s TAS, CAP {sc['cap']}, zeta_q {sc['zeta_q']}")
     files = [f"  {res.mcap_path}", f"  {res.out_dir / 'summary.json'}"] + [f"  {f}" for f in res.figures]
     text = head + "\n" + table(["measure", "value"], rows) + "\noutputs:\n" + "\n".join(files)

@@ -56,7 +56,7 @@ from vsis_hil.nodes.base import send_schedule
 from vsis_hil.protocol import load_protocol
 from vsis_hil.stick import STICK_LIMIT_DEG, CrossoverPilot, StickFeel, StickObservation, StickSource
 
-__all__ = ["BatchBench", "BatchResult", "RECORDABLE", "run_batch", "world_key", "build_worlds"]
+__all__ = ["BatchBench", "BatchResult", "RECORDABLE", "check_batch", "run_batch", "world_key", "build_worlds"]
 
 #: signals :class:`BatchBench` can record (``record=``), each shape (n_records, N)
 RECORDABLE = K.RECORDABLE
@@ -138,7 +138,9 @@ class BatchResult:
     worlds: list = field(default_factory=list, repr=False)
 
 
-def _check_batch(cfgs: Sequence[BenchConfig], have_program: bool) -> None:
+def check_batch(cfgs: Sequence[BenchConfig]) -> None:
+    """Refuse, naming the key, runs the batch path does not fly (the module's scope) or does not fly
+    together (one time line, one set of servo axes)."""
     c0 = cfgs[0]
     for i, c in enumerate(cfgs):
         where = f"run {i}: "
@@ -192,8 +194,9 @@ class BatchBench:
     stick_program : ndarray, shape (n_ticks, N, 2), optional
         Pitch and roll stick in deg per tick, replacing each run's stick source (hands on as the
         scenario's stick schedule says). It must be centred while the hands are off.
-    record : sequence of str
-        Signals to record (:data:`RECORDABLE`).
+    record : sequence of str or int
+        Signals to record: names of :data:`RECORDABLE`, or codes of
+        :func:`vsis_hil.hq.kernel.signal_code` (a row of a node's state).
     record_every : int
         Record every this many ticks.
     """
@@ -204,10 +207,10 @@ class BatchBench:
         cfgs = list(cfgs)
         if not cfgs:
             raise ConfigError("runs", "expected at least one run, got none")
-        _check_batch(cfgs, stick_program is not None)
-        unknown = [r for r in record if r not in RECORDABLE]
+        check_batch(cfgs)
+        unknown = [r for r in record if not (r in RECORDABLE or (isinstance(r, int) and r >= min(K.SOURCES.values())))]
         if unknown:
-            raise ConfigError("record", f"expected signals among {', '.join(RECORDABLE)}, got {', '.join(unknown)}")
+            raise ConfigError("record", f"expected signals among {', '.join(RECORDABLE)}, got {', '.join(map(str, unknown))}")
         self.cfgs = cfgs
         self.n = n = len(cfgs)
         self.worlds = list(worlds) if worlds is not None else build_worlds(cfgs)
@@ -308,41 +311,38 @@ class BatchBench:
         hb_cyc, hb_ph = send_schedule(proto, "Heartbeat_CONTROLLER", dt)
         hands = self._hands_schedule()
 
-        def held(t, on, off):
-            return on is not None and t >= on and (off is None or t < off)
+        k = np.arange(self.n_ticks)
+        j = k - 1  # what the interlock sees at tick k was sent at tick k - 1
 
+        def last_sent(cycle: int, phase: int) -> np.ndarray:
+            """Per tick, the tick the message it sees was last sent at (-1: none yet)."""
+            last = j - np.mod(j - phase, cycle)
+            return np.where((j >= 0) & (last >= 0), last, -1)
+
+        def held(last: np.ndarray, on, off) -> np.ndarray:
+            t = last * dt
+            if on is None:
+                return np.zeros(len(last), dtype=bool)
+            return (last >= 0) & (t >= on) & ((t < off) if off is not None else True)
+
+        sp_last = last_sent(sp_cyc, sp_ph)
+        ex_last = last_sent(ex_cyc, ex_ph)
+        st_last = last_sent(self.stick_cycle, self.stick_phase)
+        sp = held(sp_last, eng.sp_triggers_s, eng.release_s)
+        ex = held(ex_last, eng.exp_triggers_s, None)
+        disc = np.zeros(len(k), dtype=bool)
+        if eng.disconnect_s is not None:
+            t_sp = sp_last * dt
+            disc = (sp_last >= 0) & (eng.disconnect_s <= t_sp) & (t_sp < eng.disconnect_s + 0.5)
+        hands_on = (st_last < 0) | hands[np.maximum(st_last, 0)]
+        hb = (k >= 1) & (np.mod(j, hb_cyc) == hb_ph)
+        flags = (np.where(sp, F_SP_PITCH | F_SP_ROLL, 0) | np.where(ex, F_EXP_PITCH | F_EXP_ROLL, 0)
+                 | np.where(disc, F_DISCONNECT, 0) | np.where(hands_on, F_HANDS_ON, 0)
+                 | np.where(k >= 1, F_CMD_OK, 0) | np.where(hb, F_HEARTBEAT_OK, 0))
         il = CompiledInterlock(c.interlock)
-        row = il.out
-        out = np.zeros(self.n_ticks, dtype=bool)
-        sp = ex = None
-        st_hands = None
-        for k in range(self.n_ticks):
-            j = k - 1
-            if j >= 0:
-                tj = j * dt
-                if j % sp_cyc == sp_ph:
-                    disc = eng.disconnect_s is not None and eng.disconnect_s <= tj < eng.disconnect_s + 0.5
-                    sp = (held(tj, eng.sp_triggers_s, eng.release_s), disc)
-                if j % ex_cyc == ex_ph:
-                    ex = held(tj, eng.exp_triggers_s, None)
-                if j % self.stick_cycle == self.stick_phase:
-                    st_hands = bool(hands[j])
-            flags = 0
-            if sp and sp[0]:
-                flags |= F_SP_PITCH | F_SP_ROLL
-            if ex:
-                flags |= F_EXP_PITCH | F_EXP_ROLL
-            if sp and sp[1]:
-                flags |= F_DISCONNECT
-            if st_hands is None or st_hands:
-                flags |= F_HANDS_ON
-            if k >= 1:
-                flags |= F_CMD_OK
-                if (k - 1) % hb_cyc == hb_ph:
-                    flags |= F_HEARTBEAT_OK
-            il.tick(flags)
-            out[k] = row[Q_ACTIVE] != 0
-        return out
+        #: the interlock's output row per tick (servo_emulator.interlock's Q_* columns)
+        self.interlock_rows = rows = il.run(flags)
+        return rows[:, Q_ACTIVE] != 0
 
     def _hands_schedule(self) -> np.ndarray:
         c = self.cfgs[0]
@@ -357,9 +357,7 @@ class BatchBench:
         self.hands = self._hands_schedule()
         task = c0.scenario.task
         t = np.arange(self.n_ticks) * self.dt
-        self.task_active = np.array([task.active(x) for x in t]) & (task.kind != "none")
-        self.task_cmd = np.array([task.command_m_s(x) for x in t])
-        self.bank_cmd = np.array([task.bank_command_rad(x) for x in t])
+        self.task_active, self.task_cmd, self.bank_cmd = task.time_line(t)
         self.roc_offset = np.array([c.condition.roc_m_s for c in cfgs])
         self.pilot = None
         feels = [stick_feels(c) for c in cfgs]
@@ -475,13 +473,17 @@ class BatchBench:
             lims=lims, trims=trims, stops=np.ascontiguousarray(np.stack((stop_q * np.ones(n), stop_p * np.ones(n)), axis=1)),
             sens=sens, H=H, ST=np.zeros((n, len(K.STAT_NAMES))),
             rec=np.zeros((n_rec, len(self.record), n)),
-            rec_sig=np.array([K.RECORDABLE.index(r) for r in self.record], dtype=np.int64))
+            rec_sig=np.array([r if isinstance(r, int) else K.RECORDABLE.index(r) for r in self.record], dtype=np.int64))
 
-    def run(self, progress: bool = False, desc: str = "batch", chunk: int = 1000) -> BatchResult:
+    def run(self, progress: bool = False, desc: str = "batch", chunk: int = 1000,
+            on_chunk=None, notice: bool = True) -> BatchResult:
         """Fly every run to the end of the scenario; returns the measures and the records.
 
         The ticks go through the compiled closed loop (:func:`vsis_hil.hq.kernel.fly_chunk`) ``chunk``
-        at a time; between chunks the random rows of the next chunk are drawn and the progress bar moves."""
+        at a time; between chunks the random rows of the next chunk are drawn, the progress bar
+        moves and ``on_chunk(ticks_done, records)`` is called (``records``: the record array,
+        shape (n_records, signals, N), filled for the ticks done). ``notice``: say in one line when
+        the loop compiles (first run on the machine)."""
         import time
 
         n, dt, nt = self.n, self.dt, self.n_ticks
@@ -493,7 +495,7 @@ class BatchBench:
             bar = tqdm(total=nt, desc=desc, unit="tick", unit_scale=True, leave=False)
         a = self._pack()
         fly = K.fly_chunk
-        if kernels_cached([fly]) is False:
+        if notice and kernels_cached([fly]) is False:
             print("compiling the batch's closed loop (numba, first run on this machine; cached for later runs) ...",
                   file=sys.stderr, flush=True)
         pilot_steps = self.task_active & self.hands if self.pilot is not None else None
@@ -511,6 +513,8 @@ class BatchBench:
                 a["lims"], a["trims"], a["stops"], a["sens"], a["H"], a["ST"], a["rec"], a["rec_sig"])
             if bar is not None:
                 bar.update(k1 - k0)
+            if on_chunk is not None:
+                on_chunk(k1, a["rec"])
         if bar is not None:
             bar.close()
         n_task = int(self.task_active.sum())

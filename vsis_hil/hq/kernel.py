@@ -28,7 +28,7 @@ from sim_plant.params import SENSOR_NAMES
 from vsis_hil.control import law as L
 from vsis_hil.stick import pilot_axis_step
 
-__all__ = ["fly_chunk", "STAT_NAMES", "HOLD_NAMES", "RECORDABLE", "C_NAMES"]
+__all__ = ["fly_chunk", "STAT_NAMES", "HOLD_NAMES", "RECORDABLE", "C_NAMES", "SOURCES", "signal_code"]
 
 #: signals the batch can record, in the record array's order (see :mod:`vsis_hil.hq.batch`)
 RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "phi_rad", "beta_rad", "alt_m",
@@ -36,6 +36,23 @@ RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "p
               "da_req_rad", "u_req_q_rad", "u_req_p_rad_s", "theta_dot_ref_rad_s", "phi_dot_ref_rad_s",
               "stick_pitch_deg", "stick_roll_deg", "de_saturated", "da_saturated", "dr_saturated", "de_current_a",
               "da_current_a", "de_i_max_a", "da_i_max_a", "engaged")
+
+#: beyond :data:`RECORDABLE`, a signal is a code: one of these sources' base plus its row
+#: (``servo_out`` and ``servo_in``: plus 100 per axis as well); :func:`signal_code` builds them
+SOURCES = {"plant": 1000, "law_diag": 2000, "law_in": 3000, "servo_out": 4000, "servo_in": 5000, "hold": 6000}
+
+
+def signal_code(source: str, row: int, axis: int = 0) -> int:
+    """The record code of row ``row`` of ``source`` (:data:`SOURCES`): the plant's output vector
+    (:mod:`sim_plant.kernels`), the law's diagnostics and inputs (:mod:`vsis_hil.control.law`), a
+    servo axis's outputs and inputs (``axis`` 0, 1, 2: elevator, aileron, rudder) or what the nodes
+    hold between ticks (:data:`HOLD_NAMES`)."""
+    if source not in SOURCES:
+        raise ValueError(f"expected a source among {', '.join(SOURCES)}, got {source!r}")
+    if not 0 <= row < 100 or not 0 <= axis < 3:
+        raise ValueError(f"expected a row 0..99 and an axis 0..2, got {row} and {axis}")
+    return SOURCES[source] + 100 * axis + row
+
 
 #: the measures accumulated per run (in ticks, or rad / deg as their names say)
 STAT_NAMES = ("max_e", "max_a", "max_ce", "max_ca", "tot_e", "tot_a", "tot_ce", "tot_ca", "max_r", "tot_r",
@@ -281,7 +298,7 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
         if rec_sig.shape[0] > 0 and k % rec_every == rec_every // 2:
             j = (k - rec_every // 2) // rec_every
             for m in range(rec_sig.shape[0]):
-                rec[j, m, i] = _signal(rec_sig[m], k * dt, po, h, cde, cda, cdr, d, so, i, rudder)
+                rec[j, m, i] = _signal(rec_sig[m], k * dt, po, h, cde, cda, cdr, d, so, su, x, i, rudder)
         # -- advance: every message sent this tick becomes visible
         for f in range(fr_sched.shape[0]):
             if k % fr_sched[f, 0] == fr_sched[f, 1]:
@@ -313,8 +330,24 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
 
 
 @njit(cache=True)
-def _signal(sig, t, po, h, cde, cda, cdr, d, so, i, rudder):
-    """Recordable signal ``sig`` (index into :data:`RECORDABLE`) of run ``i`` at this tick."""
+def _signal(sig, t, po, h, cde, cda, cdr, d, so, su, x, i, rudder):
+    """Recordable signal ``sig`` (index into :data:`RECORDABLE`, or a :func:`signal_code`) of run
+    ``i`` at this tick."""
+    if sig >= 1000:
+        base = sig // 1000
+        axis = (sig % 1000) // 100
+        row = sig % 100
+        if base == 1:
+            return po[row]
+        if base == 2:
+            return d[row]
+        if base == 3:
+            return x[row]
+        if base == 4:
+            return so[axis, i, row] if axis < so.shape[0] else np.nan
+        if base == 5:
+            return su[axis, i, row] if axis < su.shape[0] else np.nan
+        return h[row]
     if sig == 0:
         return t
     if sig <= 9:

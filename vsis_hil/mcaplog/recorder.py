@@ -67,6 +67,10 @@ _BLOCK_FRAMES = 8192
 _RECORD_BYTES = RECORD.size
 
 
+#: a recorder's record of many rows of one topic (:meth:`FrameRecorder.record_rows`)
+ROWS_TOPIC = "__rows__"
+
+
 class FrameRecorder:
     """Append frames and records of one thread to preallocated blocks; hand full blocks on.
 
@@ -179,6 +183,14 @@ class FrameRecorder:
         if self._opened is None:
             self._opened = time.monotonic()
 
+    def record_rows(self, topic: str, names: Sequence[str], times_ns, table, int_fields: Sequence[str] = ()) -> None:
+        """Many diagnostics records of one topic (:meth:`McapLogger.log_rows`): row ``i`` of
+        ``table`` (copied), fields ``names``, at ``times_ns[i]``."""
+        self._records.append((ROWS_TOPIC, (topic, list(names), np.array(table), tuple(int_fields)),
+                              np.array(times_ns, dtype=np.int64)))
+        if self._opened is None:
+            self._opened = time.monotonic()
+
     def poll(self) -> None:
         """Hand the block on if it has been open longer than ``handoff_s``; cheap, call every tick."""
         self._since += 1
@@ -209,6 +221,34 @@ class FrameRecorder:
         return {b: self.dropped[i] for i, b in enumerate(self.buses) if self.dropped[i]}
 
 
+class WriterChild:
+    """A log writer's process started ahead of its :class:`LogWriterProcess`: the child loads the
+    writer (~0.25 s of imports here) while the caller builds its run. Hand it to
+    ``LogWriterProcess(child=...)``, or :meth:`kill` it when the run does not start.
+
+    ``live``: as :class:`LogWriterProcess`'s (passed to the child now; this process closes its copy).
+    """
+
+    def __init__(self, live=None) -> None:
+        self.live_fd = live.fileno() if live is not None else None
+        try:
+            self.proc = subprocess.Popen([sys.executable, "-m", "vsis_hil.mcaplog.recorder"], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE,
+                                         pass_fds=(self.live_fd,) if self.live_fd is not None else ())
+        finally:
+            if live is not None:
+                live.close()  # the child has its own descriptor of the socket
+
+    def kill(self) -> None:
+        """Stop the child (it has written nothing)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait()
+        for f in (self.proc.stdin, self.proc.stdout):
+            if f is not None:
+                f.close()
+
+
 class LogWriterProcess:
     """The run's MCAP file, written by a child process fed with recorder blocks.
 
@@ -223,10 +263,13 @@ class LogWriterProcess:
     live : a listening socket (:func:`vsis_hil.mcaplog.live.bind_live`), or None: the child serves
         the log live from it (:class:`~vsis_hil.mcaplog.live.LiveServer`, threads of the child, so
         the recording threads do no work for a viewer); this process closes its copy.
+    child : a :class:`WriterChild` started earlier (with the ``live`` socket, if any), or None:
+        start one now.
     """
 
     def __init__(self, path, buses: Sequence[str], tables: Mapping, *, logger_kwargs: Mapping | None = None,
-                 max_blocks: int | None = None, handoff_s: float = 0.25, live=None) -> None:
+                 max_blocks: int | None = None, handoff_s: float = 0.25, live=None,
+                 child: WriterChild | None = None) -> None:
         self.path = os.fspath(path)
         self.buses = tuple(buses)
         self.max_blocks = max_blocks
@@ -237,13 +280,12 @@ class LogWriterProcess:
         self._closed = False
         self.result: dict | None = None
         self._error: BaseException | None = None
-        live_fd = live.fileno() if live is not None else None
-        try:
-            self._proc = subprocess.Popen([sys.executable, "-m", "vsis_hil.mcaplog.recorder"], stdin=subprocess.PIPE,
-                                          stdout=subprocess.PIPE, pass_fds=(live_fd,) if live_fd is not None else ())
-        finally:
-            if live is not None:
-                live.close()  # the child has its own descriptor of the socket
+        if child is None:
+            child = WriterChild(live)
+        elif live is not None:
+            raise ValueError("the live socket goes to the WriterChild when one is given")
+        live_fd = child.live_fd
+        self._proc = child.proc
         try:
             pickle.dump(("open", self.path, self.buses, dict(tables), dict(logger_kwargs or {}), live_fd),
                         self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
@@ -480,7 +522,9 @@ class _BlockWriter:
         if n:
             self._frames(np.frombuffer(data, dtype=_DTYPE, count=n))
         for topic, rec, t in records:
-            if topic == "__metadata__":
+            if topic == ROWS_TOPIC:
+                self.log.log_rows(rec[0], rec[1], t, rec[2], int_fields=rec[3])
+            elif topic == "__metadata__":
                 self.log.add_metadata(rec["name"], rec["record"])
             elif topic.startswith("/events/"):
                 fields = dict(rec)

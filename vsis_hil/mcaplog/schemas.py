@@ -272,7 +272,7 @@ def _json_type(value: Any) -> str | list[str]:
     if isinstance(value, bool):
         return "boolean"
     if isinstance(value, (int, float)):
-        return "number"
+        return ["number", "null"]  # a later non-finite value is written as null
     if isinstance(value, str):
         return "string"
     if isinstance(value, Mapping):
@@ -292,8 +292,8 @@ def _json_type(value: Any) -> str | list[str]:
 def infer_schema(title: str, record: Mapping[str, Any]) -> dict[str, Any]:
     """A JSON schema for ``record`` and every later record with the same fields.
 
-    Numbers are typed ``number`` (never ``integer``: a scaled signal that reads 0 now may read
-    0.1 later). Every field of the first record is required and no other field is allowed, so a
+    Numbers are typed ``number`` or ``null`` (never ``integer``: a scaled signal that reads 0 now
+    may read 0.1 later; a non-finite value is written as null). Every field of the first record is required and no other field is allowed, so a
     record with other fields is a schema change and the logger refuses it.
     """
     return {

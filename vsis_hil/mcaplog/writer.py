@@ -31,9 +31,11 @@ import threading
 import time
 from collections import Counter
 from importlib import metadata as importlib_metadata
-from typing import Any, Callable, Mapping, Optional, Tuple
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple
 
 import can
+import numpy as np
+import orjson
 import yaml
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.opcode import Opcode
@@ -453,6 +455,62 @@ class McapLogger(can.Listener):
             if topic.startswith("/events/") and str(data.get("name", "")).startswith("e2e"):
                 # an event record logged as a plain record: a reader counts it all the same
                 self._e2e[S.e2e_fault_key("event", topic, json.loads(payload))] += 1
+
+    def log_rows(self, topic: str, names: Sequence[str], times_ns, table, *,
+                 int_fields: Sequence[str] = ()) -> None:
+        """Many records of one diagnostics topic at once, in order: record ``i`` has the fields
+        ``names`` with the values of row ``i`` of ``table`` (shape (records, fields), numbers), at
+        ``times_ns[i]``. The fields of ``int_fields`` are written as integers, the others as floats,
+        non-finite ones as ``null`` as :meth:`log` writes them; the schema is inferred from the
+        first record when the topic is new. The records are what :meth:`log` would write, one by
+        one, for the same values (orjson formats them: ~4x faster than the json module)."""
+        if not isinstance(topic, str) or not topic.startswith("/") or topic.endswith("/") or topic.startswith("/events/"):
+            raise ConfigError("topic", f"expected a diagnostics topic like '/diag/<node>', got {topic!r}")
+        names = list(names)
+        if len(set(names)) != len(names) or not all(isinstance(n, str) and n for n in names):
+            raise ConfigError("names", f"expected distinct field names for {topic}, got {names}")
+        a = np.asarray(table)
+        if a.ndim != 2 or a.shape[1] != len(names) or a.dtype.kind not in "iuf":
+            raise ConfigError("table", f"expected numbers of shape (records, {len(names)}) for {topic}, got "
+                                       f"{a.dtype} of shape {a.shape}")
+        times = np.asarray(times_ns)
+        if times.shape != (a.shape[0],) or (times.size and times.dtype.kind not in "iu"):
+            raise ConfigError("times_ns", f"expected {a.shape[0]} integer times for {topic}, got {times.dtype} of "
+                                          f"shape {times.shape}")
+        if a.shape[0] == 0:
+            return
+        if int(times.min()) < 0:
+            raise ConfigError("log_time_ns", f"expected integer nanoseconds >= 0, got {int(times.min())}")
+        unknown = [f for f in int_fields if f not in names]
+        if unknown:
+            raise ConfigError("int_fields", f"expected fields of {topic}, got {unknown}")
+        ints = [names.index(f) for f in int_fields]
+        if ints:
+            whole = a[:, ints]
+            if not (np.isfinite(whole).all() and (whole == np.round(whole)).all()):
+                raise ConfigError("table", f"expected whole numbers in {topic}'s {list(int_fields)}")
+        rows = a.astype(np.float64).tolist()
+        for row in rows:
+            for j in ints:
+                row[j] = int(row[j])
+        dumps = orjson.dumps
+        payloads = [dumps(dict(zip(names, r))) for r in rows]
+        times = times.astype(np.int64).tolist()
+        first = dict(zip(names, rows[0]))
+        with self._lock:
+            self._check_open(topic)
+            entry = self._topics.get(topic)
+            if entry is None:
+                title = topic.strip("/").replace("/", ".") or "record"
+                entry = self._register(topic, S.infer_schema(title, first), {})
+            keys = first.keys()
+            if (entry.allowed is not None and not keys <= entry.allowed) or not keys >= entry.required:
+                raise self._conflict(topic, entry, keys)
+            size = _add_messages(self._writer, entry.id, entry.seq, times, payloads)
+            if self._live is not None:
+                self._live.publish(entry.id, times, payloads)
+            entry.seq += len(payloads)
+            self._after_add(size, len(payloads))
 
     def event(self, node: str, name: str, *, log_time_ns: int | None = None,
               **fields: Any) -> None:

@@ -37,14 +37,19 @@ def _or(v, default):
     """A record's value, or ``default`` where values delivered as a partial mapping left it out."""
     return default if v is None else v
 
-_DIAG_KEYS = ("nu_p", "nu_q", "nu_r", "nu_h_p", "nu_h_q", "nu_h_r", "theta_ref_rad", "theta_dot_ref_rad_s",
+#: the law's diagnostics the node logs on ``/diag/controller`` (beside its commands and inputs)
+DIAG_KEYS = ("nu_p", "nu_q", "nu_r", "nu_h_p", "nu_h_q", "nu_h_r", "theta_ref_rad", "theta_dot_ref_rad_s",
               "phi_ref_rad", "phi_dot_ref_rad_s", "q_ref_rad_s", "p_ref_rad_s", "r_mod_rad_s", "u_req_q_rad",
               "u_req_p_rad_s", "qbar_pa", "mc_m_de", "mc_l_da", "de_req_rad", "da_req_rad", "de_ach_rad",
               "da_ach_rad", "du_e_rad", "du_a_rad", "engaged")
 #: readings replaced by the trim until the air data has arrived
 _TRIM_SLOTS = ((law_mod.X_TAS, "tas_m_s"), (law_mod.X_IAS, "tas_m_s"), (law_mod.X_ALT, "alt_m"),
                (law_mod.X_THETA, "theta_rad"), (law_mod.X_ALPHA, "alpha_rad"))
-_DIAG_SLOTS = tuple((k, DIAG_NAMES.index(k)) for k in _DIAG_KEYS if k in DIAG_NAMES)
+#: field, row of the law's diagnostics (the keys the law has)
+DIAG_SLOTS = tuple((k, DIAG_NAMES.index(k)) for k in DIAG_KEYS if k in DIAG_NAMES)
+#: the inputs the node logs beside them: field, the law's input row
+DIAG_INPUTS = (("stick_pitch_deg", law_mod.X_STICK_PITCH), ("stick_roll_deg", law_mod.X_STICK_ROLL),
+               ("servo_active", law_mod.X_SERVO_ACTIVE), ("sat_de", law_mod.X_SAT_DE), ("sat_da", law_mod.X_SAT_DA))
 
 
 def sensor_messages(contract: Contract) -> tuple[str, ...]:
@@ -266,12 +271,11 @@ class ControllerNode(NodeLogic):
         self._applied_sent = self.law.settings_applied
         self._diag_valid = True
         if diag_due(tick, self.diag_every):
-            d = {k: float(diag[i]) for k, i in _DIAG_SLOTS}
+            d = {k: float(diag[i]) for k, i in DIAG_SLOTS}
             d.update({"de_cmd_rad": clipped[self._ix_cmd[0]], "da_cmd_rad": clipped[self._ix_cmd[1]],
-                      "dr_cmd_rad": clipped[self._ix_cmd[2]], "stick_pitch_deg": float(x[law_mod.X_STICK_PITCH]),
-                      "stick_roll_deg": float(x[law_mod.X_STICK_ROLL]),
-                      "servo_active": float(x[law_mod.X_SERVO_ACTIVE]), "sat_de": float(x[law_mod.X_SAT_DE]),
-                      "sat_da": float(x[law_mod.X_SAT_DA])})
+                      "dr_cmd_rad": clipped[self._ix_cmd[2]]})
+            for k, i in DIAG_INPUTS:
+                d[k] = float(x[i])
             self.ctx.log("/diag/controller", d)
         return out
 
