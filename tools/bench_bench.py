@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
 """Benchmark of the bench's time modes on the default scenario.
 
-Prints simulated seconds per wall second (the run's own figure, log writer's start to the log
-closed, and the whole ``run_bench`` call with the world's build) for offline (frames through the
-codec and logged; unquantised without frame logging, on the nodes and on the compiled engine), lock-step (threads on vsis_local and on python-can virtual),
-and the real-time loop figures (deadline-miss rate, p99 jitter per node) for the executive and
-thread placements. Inside a loopback-only namespace (``loopback-ns``, ``VSIS_LOOPBACK_NS=1``) it
-adds lock-step and real time over udp_multicast with one process per node.
+Prints simulated seconds per wall second, two ways: the run's own figure (``speed_x_realtime``:
+the log's opening to its close, after the world is built) and the whole run "with the build"
+(the log writer's process started ahead, as ``vsis-hil bench`` starts it, the configuration
+loaded, the world built, the run, the measures). Rows: offline (frames through the codec and
+logged; unquantised without frame logging, on the nodes and on the compiled engine), lock-step
+(threads on vsis_local and on python-can virtual), and the real-time loop figures (deadline-miss
+rate, p99 jitter per node) for the executive and thread placements. Inside a loopback-only
+namespace (``loopback-ns``, ``VSIS_LOOPBACK_NS=1``) it adds lock-step and real time over
+udp_multicast with one process per node.
 
     python tools/bench_bench.py [--duration 20] [--realtime 20] [--only offline,lockstep,realtime]
     VSIS_LOOPBACK_NS=1 bash ../shared/tools/loopback-ns python tools/bench_bench.py --only multicast
@@ -24,15 +27,17 @@ import time
 import vsis_hil.hq.offline  # noqa: F401  (deployment.engine: compiled)
 from vsis_hil.bench.run import run_bench
 from vsis_hil.config import load_config
+from vsis_hil.mcaplog.child import WriterChild
 
 MC = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.1", "kwargs": {"port": 43401}},
       "sim": {"interface": "udp_multicast", "channel": "239.74.163.2", "kwargs": {"port": 43402}}}
 
 
 def run(label: str, overrides: dict, out_root: str) -> dict:
-    cfg = load_config(overrides=overrides)
     t0 = time.perf_counter()
-    res = run_bench(cfg, os.path.join(out_root, label.replace(" ", "_")), figures=False)
+    writer = WriterChild()  # started ahead, as `vsis-hil bench` starts it
+    cfg = load_config(overrides=overrides)
+    res = run_bench(cfg, os.path.join(out_root, label.replace(" ", "_")), figures=False, writer=writer)
     res.summary["call_s"] = time.perf_counter() - t0
     return res.summary
 

@@ -156,7 +156,7 @@ class DeploymentConfig:
     engine: Literal["nodes", "compiled"] = field(default="nodes", metadata={
         "choices": ("nodes", "compiled"),
         "doc": "offline: nodes steps each node's logic in Python; compiled flies the same closed loop as one "
-               "compiled kernel (the batch path's: about 10x faster), unquantised and without frames "
+               "compiled kernel (the batch path's: about 10x the nodes' speed, ~110x real time for the default 60 s), unquantised and without frames "
                "(quantise_offline and logging.raw_frames false), in the batch path's scope"})
     external: tuple[str, ...] = field(default=(), metadata={
         "doc": "nodes not started by the bench (a real device answers on the bus): controller, servo, plant, stick, panel, experimenter"})

@@ -4,6 +4,7 @@ log and the summary the node path writes for the same run (offline, unquantised,
 from __future__ import annotations
 
 import json
+import socket
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from vsis_hil.cli import main
 from vsis_hil.config import load_config
 from vsis_hil.errors import ConfigError
 from vsis_hil.mcaplog import McapLog
+from vsis_hil.mcaplog.child import WriterChild
 from vsis_hil.schema import merge
 
 #: an early engage, the task from 1 s, a hands-off spell, a seeded pilot remnant and a weak
@@ -123,6 +125,26 @@ def test_the_compiled_engine_refuses_what_it_does_not_fly(tmp_path, extra, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         run_bench(cfg, tmp_path / "out", figures=False)
     assert not (tmp_path / "out" / "run.mcap").exists()
+
+
+def test_a_writer_started_ahead_is_stopped_when_the_run_is_refused(tmp_path):
+    """``vsis-hil bench`` starts the log writer's process before it loads the run: a run refused
+    before its log opens leaves no such process behind, and the process is refused with a live
+    socket of its own beside it (the socket goes to the process)."""
+    writer = WriterChild()
+    with pytest.raises(ConfigError, match=r"logging\.raw_frames"):
+        run_bench(_cfg(None, {"logging": {"raw_frames": True}}, engine="compiled"), tmp_path / "out",
+                  figures=False, writer=writer)
+    assert writer.proc.wait(timeout=5) is not None
+    writer = WriterChild()
+    sock = socket.socket()
+    try:
+        with pytest.raises(ValueError, match="live socket"):
+            run_bench(_cfg(), tmp_path / "out2", figures=False, writer=writer, live=sock)
+    finally:
+        sock.close()
+    assert writer.proc.wait(timeout=5) is not None
+    assert not (tmp_path / "out" / "run.mcap").exists() and not (tmp_path / "out2" / "run.mcap").exists()
 
 
 def test_an_engine_not_loaded_is_named(monkeypatch):

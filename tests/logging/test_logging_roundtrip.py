@@ -315,3 +315,21 @@ def test_log_rows_refuses_bad_tables_naming_the_argument_and_keeps_the_log(tmp_p
         with pytest.raises(ConfigError, match=key):
             lg.log_rows(args["topic"], args["names"], args["times_ns"], args["table"], int_fields=args["int_fields"])
     assert [m[5] for m in _messages(tmp_path / "x.mcap")] == [{"a": 0.5, "b": 1.0}]
+
+
+def test_the_package_names_load_their_modules_on_use():
+    """Every name ``vsis_hil.mcaplog`` exports resolves (from its module, on first use); another
+    name is an AttributeError; the log writer's process loads the writer without the reader."""
+    import subprocess
+    import sys
+
+    import vsis_hil.mcaplog as pkg
+
+    for name in pkg.__all__:
+        assert getattr(pkg, name) is not None, name
+    assert set(pkg.__all__) <= set(dir(pkg))
+    with pytest.raises(AttributeError, match="no_such_name"):
+        pkg.no_such_name  # noqa: B018
+    out = subprocess.run([sys.executable, "-c", "import sys, vsis_hil.mcaplog.recorder, vsis_hil.mcaplog.writer; "
+                          "print('vsis_hil.mcaplog.reader' in sys.modules)"], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

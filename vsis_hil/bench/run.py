@@ -214,25 +214,31 @@ def _private_buses(buses: dict[str, BusConfig], tag: str) -> dict[str, BusConfig
 
 
 def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = False,
-              figures: bool = True, world: World | None = None, live=None) -> BenchResult:
+              figures: bool = True, world: World | None = None, live=None, writer=None) -> BenchResult:
     """Run ``cfg`` and write ``run.mcap``, ``summary.json`` and figures into ``out_dir``.
 
     ``live``: a listening socket (:func:`vsis_hil.mcaplog.live.bind_live`) from which the log
     writer's process serves the run's topics over the Foxglove WebSocket protocol while it runs.
+    ``writer``: the log writer's process (:class:`~vsis_hil.mcaplog.child.WriterChild`, with the
+    ``live`` socket if any) when the caller started it ahead; the run takes it over, and stops it
+    when the run fails to start. None: the run starts one.
     """
     from vsis_hil.mcaplog.recorder import LogWriterProcess, WriterChild, decode_tables
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    from vsis_hil.jitcache import kernels_cached
-
-    engine = offline_engine(cfg)
-    if kernels_cached(None if engine is None else engine[1]()) is False:
-        print("compiling the bench's numeric kernels (numba, first run on this machine; cached for "
-              "later runs) ...", file=sys.stderr, flush=True)
+    if writer is not None and live is not None:
+        writer.kill()
+        raise ValueError("the live socket goes to the writer's process when one is given")
     # the log writer's process loads while the run is built
-    child = WriterChild(live)
+    child = writer if writer is not None else WriterChild(live)
     try:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        from vsis_hil.jitcache import kernels_cached
+
+        engine = offline_engine(cfg)
+        if kernels_cached(None if engine is None else engine[1]()) is False:
+            print("compiling the bench's numeric kernels (numba, first run on this machine; cached for "
+                  "later runs) ...", file=sys.stderr, flush=True)
         world = world or build_world(cfg)
         cfg = world.cfg  # the effective configuration, seeds applied
         protocol = world.protocol
@@ -332,8 +338,8 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
         "speed_x_realtime": cfg.scenario.duration_s / wall if wall > 0 else None,
         "files": {"mcap": str(mcap_path)},
     }
-    if live is not None:
-        summary["live"] = log_stats.get("live", {})
+    if "live" in log_stats:  # (the writer's process served the run live)
+        summary["live"] = log_stats["live"]
     if "executive" in extras:
         summary["executive"] = extras["executive"]
     if extras.get("bus", {}).get("lockstep"):

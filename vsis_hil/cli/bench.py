@@ -36,7 +36,7 @@ def register_cli(sub) -> None:
     p.add_argument("--engine", choices=("nodes", "compiled"),
                    help="offline: nodes (each node's logic in Python; the configuration's deployment.engine, nodes "
                         "in the shipped scenario) or compiled (the same closed loop as one compiled kernel, about "
-                        "10x faster: offline, unquantised, no frame log; sets those three unless given)")
+                        "10x the nodes' speed: offline, unquantised, no frame log; sets those three unless given)")
     p.add_argument("--out", default="vsis-run", metavar="DIR", help="output folder (default ./vsis-run)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one configuration value, e.g. control.settings.cap=0.45 (YAML value)")
@@ -58,6 +58,19 @@ def register_cli(sub) -> None:
 
 
 def cmd_bench(args) -> CommandResult:
+    from vsis_hil.mcaplog.child import WriterChild
+
+    live = bind_live(args.live)
+    live_url = f"ws://127.0.0.1:{live.getsockname()[1]}" if live is not None else None
+    # the log writer's process loads its imports while this one loads the bench's (~1 s)
+    writer = WriterChild(live)
+    try:
+        return _bench(args, writer, live_url)
+    finally:
+        writer.kill()  # (reaps it after a run; stops it when the run never started)
+
+
+def _bench(args, writer, live_url: str | None) -> CommandResult:
     import vsis_hil.hq.offline  # noqa: F401  (registers deployment.engine 'compiled')
     from vsis_hil.bench.run import run_bench
 
@@ -81,16 +94,15 @@ def cmd_bench(args) -> CommandResult:
             extra["deployment"]["quantise_offline"] = False
             extra.setdefault("logging", {})["raw_frames"] = False
     cfg = load_with_overrides(args, extra)
-    live = bind_live(args.live)
     if cfg.deployment.pace > 0 and cfg.deployment.mode != "lockstep":
         from vsis_hil.errors import ConfigError
         raise ConfigError("--pace" if args.pace is not None else "deployment.pace",
                           f"expected lock-step mode for a paced run (real time is paced by itself; offline "
                           f"has no clock), got mode {cfg.deployment.mode!r}")
     console = world = None
-    if live is not None:
-        print(f"live view: ws://127.0.0.1:{live.getsockname()[1]} (Foxglove WebSocket; Foxglove or Lichtblick: "
-              f"open connection)", file=sys.stderr, flush=True)
+    if live_url is not None:
+        print(f"live view: {live_url} (Foxglove WebSocket; Foxglove or Lichtblick: open connection)",
+              file=sys.stderr, flush=True)
     if args.console:
         from vsis_hil.bench.world import build_world
         from vsis_hil.console.launch import start_console, with_console
@@ -101,10 +113,8 @@ def cmd_bench(args) -> CommandResult:
                                 open_browser=not (args.quiet or args.json))
     try:
         res = run_bench(world.cfg if world is not None else cfg, args.out, progress=not (args.quiet or args.json),
-                        figures=not args.no_figures, world=world, live=live)
+                        figures=not args.no_figures, world=world, writer=writer)
     finally:
-        if live is not None and live.fileno() != -1:
-            live.close()  # the run did not get as far as its log writer
         if console is not None:
             console.stop()
     s = res.summary

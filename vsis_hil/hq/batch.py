@@ -494,7 +494,9 @@ class BatchBench:
 
             bar = tqdm(total=nt, desc=desc, unit="tick", unit_scale=True, leave=False)
         a = self._pack()
-        fly = K.fly_chunk
+        # one run flies on this thread (fly_chunk's parallel launch would start worker threads that
+        # spin beside it, on the core the log writer's process needs)
+        fly, first = (K.fly_run, (0,)) if n == 1 else (K.fly_chunk, ())
         if notice and kernels_cached([fly]) is False:
             print("compiling the batch's closed loop (numba, first run on this machine; cached for later runs) ...",
                   file=sys.stderr, flush=True)
@@ -505,7 +507,7 @@ class BatchBench:
             m = int(pilot_steps[k0:k1].sum()) if pilot_steps is not None else 0
             a["pnoise"] = self.pilot.noise_rows(m) if m else np.zeros((1, 2, n))
             a["H"][:, K.H_PNROW] = 0.0
-            fly(k0, k1, a["consts"], a["task_active"], a["hands"], a["task_cmd"], a["bank_cmd"], a["active_nominal"],
+            fly(*first, k0, k1, a["consts"], a["task_active"], a["hands"], a["task_cmd"], a["bank_cmd"], a["active_nominal"],
                 a["program"], a["roc_offset"], a["prm"], a["nd"], a["lens"], a["pbuf"], a["pst"], a["pnoise"],
                 a["prem"], a["feel"], a["lc"], a["ls"], a["lbuf"], a["lhist"], a["lx"], a["lout"], a["ldiag"],
                 a["sc"], a["ss"], a["su"], a["so"], a["snl"], a["X"], a["U"], a["G"], a["NB"], a["K"], a["SP"],

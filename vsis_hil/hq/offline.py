@@ -166,7 +166,7 @@ def run_compiled(world, log, sim, n_ticks, bar, t0_ns) -> dict:
 def _kernels() -> list:
     from servo_emulator.interlock import interlock_run
 
-    return [K.fly_chunk, interlock_run]
+    return [K.fly_run, interlock_run]
 
 
 register_offline_engine("compiled", run_compiled, check_compiled, _kernels)

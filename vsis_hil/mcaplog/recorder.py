@@ -45,9 +45,10 @@ from typing import Any, Iterable, Mapping, Sequence
 import can
 import numpy as np
 
+from vsis_hil.mcaplog.child import WriterChild
 from vsis_hil.mcaplog.decoded import decode_tables
 
-__all__ = ["FrameRecorder", "LogWriterProcess", "BusTap", "RECORD", "FLAG_EXTENDED", "FLAG_FD", "FLAG_BRS",
+__all__ = ["FrameRecorder", "LogWriterProcess", "WriterChild", "BusTap", "RECORD", "FLAG_EXTENDED", "FLAG_FD", "FLAG_BRS",
            "FLAG_ERROR", "FLAG_REMOTE", "FLAG_RX", "decode_tables"]
 
 #: one recorded frame: tick, log time ns, wall time ns, frame id, bus index, flags, dlc, pad, data
@@ -219,34 +220,6 @@ class FrameRecorder:
     @property
     def dropped_by_bus(self) -> dict[str, int]:
         return {b: self.dropped[i] for i, b in enumerate(self.buses) if self.dropped[i]}
-
-
-class WriterChild:
-    """A log writer's process started ahead of its :class:`LogWriterProcess`: the child loads the
-    writer (~0.25 s of imports here) while the caller builds its run. Hand it to
-    ``LogWriterProcess(child=...)``, or :meth:`kill` it when the run does not start.
-
-    ``live``: as :class:`LogWriterProcess`'s (passed to the child now; this process closes its copy).
-    """
-
-    def __init__(self, live=None) -> None:
-        self.live_fd = live.fileno() if live is not None else None
-        try:
-            self.proc = subprocess.Popen([sys.executable, "-m", "vsis_hil.mcaplog.recorder"], stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE,
-                                         pass_fds=(self.live_fd,) if self.live_fd is not None else ())
-        finally:
-            if live is not None:
-                live.close()  # the child has its own descriptor of the socket
-
-    def kill(self) -> None:
-        """Stop the child (it has written nothing)."""
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait()
-        for f in (self.proc.stdin, self.proc.stdout):
-            if f is not None:
-                f.close()
 
 
 class LogWriterProcess:
