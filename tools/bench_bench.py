@@ -36,8 +36,11 @@ MC = {"fbw": {"interface": "udp_multicast", "channel": "239.74.163.1", "kwargs":
 def run(label: str, overrides: dict, out_root: str) -> dict:
     t0 = time.perf_counter()
     writer = WriterChild()  # started ahead, as `vsis-hil bench` starts it
-    cfg = load_config(overrides=overrides)
-    res = run_bench(cfg, os.path.join(out_root, label.replace(" ", "_")), figures=False, writer=writer)
+    try:
+        cfg = load_config(overrides=overrides)
+        res = run_bench(cfg, os.path.join(out_root, label.replace(" ", "_")), figures=False, writer=writer)
+    finally:
+        writer.kill()  # (reaps it; stops it if the run never started)
     res.summary["call_s"] = time.perf_counter() - t0
     return res.summary
 

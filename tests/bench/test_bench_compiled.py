@@ -44,13 +44,24 @@ def _log(path):
     return {topic: [(t - t0, r) for t, r in recs] for topic, recs in out.items()}
 
 
-@pytest.fixture(scope="module", params=[None, "two_axis"], ids=["three_axes", "two_axis"])
+#: per variant: the preset, overrides, and the interlock's transitions the run has
+VARIANTS = {
+    "three_axes": (None, {}, ["ARMED", "ENGAGED"]),
+    # the safety pilot disconnects the servos at 4 s
+    "two_axis": ("two_axis", {"scenario": {"engage": {"disconnect_s": 4.0}}}, ["ARMED", "ENGAGED", "SP_DISCONNECT"]),
+    # a tight position monitor: the elevator servo reports a fault once engaged, the interlock latches
+    "servo_fault": (None, {"servo": {"elevator": {"monitor_error_rad": 0.0005, "monitor_time_s": 0.01}}},
+                    ["ARMED", "ENGAGED", "SERVO_FAULT"]),
+}
+
+
+@pytest.fixture(scope="module", params=list(VARIANTS))
 def both(request, tmp_path_factory):
-    """The same run on both engines; the two-axis preset also disconnects the servos at 4 s."""
-    extra = {"scenario": {"engage": {"disconnect_s": 4.0}}} if request.param else {}
+    """The same run on both engines."""
+    preset, extra, _ = VARIANTS[request.param]
     out = {}
     for engine in ("nodes", "compiled"):
-        res = run_bench(_cfg(request.param, extra, engine=engine), tmp_path_factory.mktemp(engine), figures=False)
+        res = run_bench(_cfg(preset, extra, engine=engine), tmp_path_factory.mktemp(engine), figures=False)
         out[engine] = (res, _log(res.mcap_path))
     return request.param, out
 
@@ -59,7 +70,8 @@ def test_the_compiled_engine_logs_what_the_nodes_log(both):
     """Same topics, counts and log times; same fields with the same JSON types; every value within
     1e-9 of the node path's (they agree to the bit here: the same kernels in the same order), and
     the interlock's events alike. The run is not trivial: the servos engage, the elevator saturates."""
-    preset, out = both
+    variant, out = both
+    preset, _, transitions = VARIANTS[variant]
     nodes, compiled = out["nodes"][1], out["compiled"][1]
     assert sorted(compiled) == sorted(nodes)
     assert {"/plant/truth", "/diag/controller", "/diag/servo", "/events/servo"} <= set(compiled)
@@ -80,15 +92,18 @@ def test_the_compiled_engine_logs_what_the_nodes_log(both):
                                        err_msg=f"{topic} {field}")
     servo = [r for _, r in nodes["/diag/servo"]]
     assert max(r["interlock_state"] for r in servo) >= 2  # engaged
-    assert sum(r["de_saturated"] for r in servo) >= 10
+    assert sum(r["de_saturated"] for r in servo) >= (10 if variant != "servo_fault" else 0)
     reasons = [r["reason"] for _, r in nodes["/events/servo"]]
-    assert reasons == (["ARMED", "ENGAGED"] if preset is None else ["ARMED", "ENGAGED", "SP_DISCONNECT"])
+    assert reasons == transitions
     assert ("dr_surface_rad" in servo[0]) is (preset is None)
+    if variant == "servo_fault":
+        assert servo[-1]["interlock_state"] == 3  # FAULT_LATCHED, on both (compared above)
+    assert [t for t, _ in compiled["/events/servo"]] == sorted(t for t, _ in compiled["/events/servo"])
 
 
 def test_the_compiled_engine_reports_the_same_measures(both):
     """summary.json: the same metrics to 1e-9, the engine named, no frames, the log complete."""
-    _, out = both
+    variant, out = both
     a, b = out["nodes"][0].summary, out["compiled"][0].summary
 
     def flat(d, p=""):
@@ -105,7 +120,8 @@ def test_the_compiled_engine_reports_the_same_measures(both):
             assert mb[k] == pytest.approx(v, abs=1e-9, nan_ok=True), k
         else:
             assert mb[k] == v, k
-    assert ma["saturation.elevator.total_s"] > 0.1
+    assert ma["saturation.elevator.total_s"] > (0.1 if variant != "servo_fault" else -1)
+    assert b["nodes"]["compiled"]["servo_fault"] is (variant == "servo_fault")
     assert a["scenario"]["engine"] == "nodes" and b["scenario"]["engine"] == "compiled"
     assert b["log"]["status"] == "ok" and b["log"]["frames"] == {}
     assert b["nodes"]["compiled"]["ticks"] == 6000
@@ -156,7 +172,8 @@ def test_an_engine_not_loaded_is_named(monkeypatch):
 
 def test_cli_engine_compiled_sets_what_it_needs(tmp_path, capsys):
     """``--engine compiled`` flies offline, unquantised and without frames without further flags;
-    asking for lock-step beside it is refused naming the key."""
+    asking for lock-step, quantisation or frames beside it (``--mode`` or ``--set``) is refused
+    naming the key, not silently overridden."""
     assert main(["bench", "--engine", "compiled", "--duration", "1", "--quiet", "--no-figures",
                  "--out", str(tmp_path / "a")]) == 0
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
@@ -164,6 +181,10 @@ def test_cli_engine_compiled_sets_what_it_needs(tmp_path, capsys):
     assert s["speed_x_realtime"] > 0
     assert main(["log", "info", str(tmp_path / "a" / "run.mcap")]) == 0
     assert "complete" in capsys.readouterr().out
-    assert main(["bench", "--engine", "compiled", "--mode", "lockstep", "--duration", "1", "--quiet",
-                 "--no-figures", "--out", str(tmp_path / "b")]) == 1
-    assert "deployment.engine" in capsys.readouterr().err
+    for given, key in ((["--mode", "lockstep"], "deployment.engine"),
+                       (["--set", "deployment.mode=lockstep"], "deployment.engine"),
+                       (["--set", "logging.raw_frames=true"], "logging.raw_frames"),
+                       (["--set", "deployment.quantise_offline=true"], "deployment.quantise_offline")):
+        assert main(["bench", "--engine", "compiled", *given, "--duration", "1", "--quiet", "--no-figures",
+                     "--out", str(tmp_path / "b")]) == 1, given
+        assert key in capsys.readouterr().err, given

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -230,6 +231,24 @@ def test_the_paper_hedge_form_flies_the_default_scenario():
 def test_batch_refuses_mixed_servo_axes():
     with pytest.raises(ConfigError, match=r"servo\.rudder: run 1: expected the same servo axes"):
         BatchBench([_cfg({}), _cfg({"servo": {"rudder": None}})])
+
+
+@pytest.mark.parametrize("code", [1099, 1045, 2099, 7005, 1100, 6000 + 100, "no_such_signal", True, 2.5])
+def test_batch_refuses_a_record_code_it_cannot_read(code):
+    """A number is a signal code only as signal_code gives it: a row inside its source, an axis on
+    the servos only (the compiled loop reads without bounds checks)."""
+    with pytest.raises(ConfigError, match=r"record: expected signals among .* got " + re.escape(str(code))):
+        BatchBench([_cfg({})], record=[code])
+
+
+def test_batch_records_a_signal_code_it_can_read():
+    from vsis_hil.hq import kernel as K
+
+    codes = [K.signal_code("plant", 44), K.signal_code("servo_out", nl.O_I_MAX, 1), K.signal_code("hold", K.H_LATCH_K)]
+    res = BatchBench([_cfg({"scenario": {"duration_s": 0.05}})], record=codes, record_every=10).run()
+    assert sorted(res.records) == sorted(codes)
+    assert all(np.isfinite(v).all() and v.shape == (5, 1) for v in res.records.values())
+    assert (res.records[codes[2]] == 0.0).all()  # no servo fault: no latch tick
 
 
 def test_batch_refuses_mixed_time_lines():

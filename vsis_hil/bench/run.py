@@ -231,8 +231,6 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     # the log writer's process loads while the run is built
     child = writer if writer is not None else WriterChild(live)
     try:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
         from vsis_hil.jitcache import kernels_cached
 
         engine = offline_engine(cfg)
@@ -248,6 +246,8 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
 
             SecOC.from_config(protocol, cfg.security)  # a missing or unreadable key stops the run here
         mode = cfg.deployment.mode
+        out = Path(out_dir)  # (made once the run is accepted)
+        out.mkdir(parents=True, exist_ok=True)
         t0_ns = time.time_ns()
         mcap_path = out / "run.mcap"
         n_ticks = world.n_ticks

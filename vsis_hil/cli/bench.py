@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from vsis_hil.cli.common import (DEFAULT_LIVE_PORT, CommandResult, add_json_flag, bind_live, load_with_overrides,
-                                 table)
+                                 parse_sets, table)
 from vsis_hil.protocol.buses import add_bus_arguments
 
 BENCH_EPILOG = """examples:
@@ -88,11 +88,13 @@ def _bench(args, writer, live_url: str | None) -> CommandResult:
     if args.engine:
         extra.setdefault("deployment", {})["engine"] = args.engine
         if args.engine == "compiled":
-            # what the compiled loop flies: offline, values unquantised, no frames (another --mode is
-            # refused naming the key)
-            extra["deployment"].setdefault("mode", "offline")
-            extra["deployment"]["quantise_offline"] = False
-            extra.setdefault("logging", {})["raw_frames"] = False
+            # what the compiled loop flies: offline, values unquantised, no frames, unless --mode or
+            # --set says otherwise (then the run is refused naming the key)
+            sets = parse_sets(args.set or [])
+            for section, key, value in (("deployment", "mode", "offline"), ("deployment", "quantise_offline", False),
+                                        ("logging", "raw_frames", False)):
+                if key not in sets.get(section, {}):
+                    extra.setdefault(section, {}).setdefault(key, value)
     cfg = load_with_overrides(args, extra)
     if cfg.deployment.pace > 0 and cfg.deployment.mode != "lockstep":
         from vsis_hil.errors import ConfigError

@@ -208,9 +208,10 @@ class BatchBench:
         if not cfgs:
             raise ConfigError("runs", "expected at least one run, got none")
         check_batch(cfgs)
-        unknown = [r for r in record if not (r in RECORDABLE or (isinstance(r, int) and r >= min(K.SOURCES.values())))]
+        unknown = [r for r in record if not (r in RECORDABLE or K.is_signal_code(r))]
         if unknown:
-            raise ConfigError("record", f"expected signals among {', '.join(RECORDABLE)}, got {', '.join(map(str, unknown))}")
+            raise ConfigError("record", f"expected signals among {', '.join(RECORDABLE)} or codes of "
+                                        f"vsis_hil.hq.kernel.signal_code, got {', '.join(map(str, unknown))}")
         self.cfgs = cfgs
         self.n = n = len(cfgs)
         self.worlds = list(worlds) if worlds is not None else build_worlds(cfgs)
@@ -340,7 +341,9 @@ class BatchBench:
                  | np.where(disc, F_DISCONNECT, 0) | np.where(hands_on, F_HANDS_ON, 0)
                  | np.where(k >= 1, F_CMD_OK, 0) | np.where(hb, F_HEARTBEAT_OK, 0))
         il = CompiledInterlock(c.interlock)
-        #: the interlock's output row per tick (servo_emulator.interlock's Q_* columns)
+        #: the interlock's input flags and output row per tick (servo_emulator.interlock's F_* and
+        #: Q_* columns) on the crew's schedule, before any servo fault
+        self.interlock_flags = flags
         self.interlock_rows = rows = il.run(flags)
         return rows[:, Q_ACTIVE] != 0
 
@@ -481,8 +484,9 @@ class BatchBench:
 
         The ticks go through the compiled closed loop (:func:`vsis_hil.hq.kernel.fly_chunk`) ``chunk``
         at a time; between chunks the random rows of the next chunk are drawn, the progress bar
-        moves and ``on_chunk(ticks_done, records)`` is called (``records``: the record array,
-        shape (n_records, signals, N), filled for the ticks done). ``notice``: say in one line when
+        moves and ``on_chunk(ticks_done, records, hold)`` is called (``records``: the record array,
+        shape (n_records, signals, N), filled for the ticks done; ``hold``: what each run's nodes
+        hold, shape (N, len(HOLD_NAMES))). ``notice``: say in one line when
         the loop compiles (first run on the machine)."""
         import time
 
@@ -516,7 +520,7 @@ class BatchBench:
             if bar is not None:
                 bar.update(k1 - k0)
             if on_chunk is not None:
-                on_chunk(k1, a["rec"])
+                on_chunk(k1, a["rec"], a["H"])
         if bar is not None:
             bar.close()
         n_task = int(self.task_active.sum())

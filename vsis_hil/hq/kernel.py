@@ -28,7 +28,7 @@ from sim_plant.params import SENSOR_NAMES
 from vsis_hil.control import law as L
 from vsis_hil.stick import pilot_axis_step
 
-__all__ = ["fly_chunk", "STAT_NAMES", "HOLD_NAMES", "RECORDABLE", "C_NAMES", "SOURCES", "signal_code"]
+__all__ = ["fly_chunk", "STAT_NAMES", "HOLD_NAMES", "RECORDABLE", "C_NAMES", "SOURCES", "signal_code", "is_signal_code"]
 
 #: signals the batch can record, in the record array's order (see :mod:`vsis_hil.hq.batch`)
 RECORDABLE = ("t_s", "roc_m_s", "q_rad_s", "p_rad_s", "r_rad_s", "theta_rad", "phi_rad", "beta_rad", "alt_m",
@@ -49,9 +49,21 @@ def signal_code(source: str, row: int, axis: int = 0) -> int:
     hold between ticks (:data:`HOLD_NAMES`)."""
     if source not in SOURCES:
         raise ValueError(f"expected a source among {', '.join(SOURCES)}, got {source!r}")
-    if not 0 <= row < 100 or not 0 <= axis < 3:
-        raise ValueError(f"expected a row 0..99 and an axis 0..2, got {row} and {axis}")
+    n_rows = _SOURCE_ROWS[source]
+    if not 0 <= row < n_rows or not 0 <= axis < 3:
+        raise ValueError(f"expected a row 0..{n_rows - 1} of {source} and an axis 0..2, got {row} and {axis}")
     return SOURCES[source] + 100 * axis + row
+
+
+def is_signal_code(code) -> bool:
+    """Whether ``code`` is one :func:`signal_code` gives (a source's row, an axis only on the servos)."""
+    if isinstance(code, bool) or not isinstance(code, (int, np.integer)):
+        return False
+    base, axis, row = int(code) // 1000 * 1000, int(code) % 1000 // 100, int(code) % 100
+    source = next((s for s, b in SOURCES.items() if b == base), None)
+    if source is None or row >= _SOURCE_ROWS[source]:
+        return False
+    return axis < 3 if source.startswith("servo") else axis == 0
 
 
 #: the measures accumulated per run (in ticks, or rad / deg as their names say)
@@ -69,10 +81,14 @@ HOLD_NAMES = ("roc_seen", "phi_seen", "alt_seen", "he_prev", "ha_prev", "hr_prev
               "hands_seen", "cmd_de_prev", "cmd_da_prev", "cmd_dr_prev", "surf_de", "surf_da", "surf_dr",
               "sat_dr_prev", "ru_seen", "status_seen", "active_prev", "sat_de_prev", "sat_da_prev", "latched",
               "run_e", "run_a", "run_ce", "run_ca", "run_r", "pilot_started_q", "pilot_started_p",
-              "pilot_stepped", "pilot_idx", "pilot_noise_row", "u_req_q_logged", "u_req_p_logged")
+              "pilot_stepped", "pilot_idx", "pilot_noise_row", "u_req_q_logged", "u_req_p_logged", "latch_tick")
 (H_ROC, H_PHI, H_ALT, H_HE, H_HA, H_HR, H_STQ, H_STP, H_HANDS, H_CDE, H_CDA, H_CDR, H_SDE, H_SDA, H_SDR, H_SATDR,
  H_RUSEEN, H_STATUS, H_ACTIVE, H_SATDE, H_SATDA, H_LATCHED, H_RUN_E, H_RUN_A, H_RUN_CE, H_RUN_CA, H_RUN_R,
- H_PST_Q, H_PST_P, H_PSTEPPED, H_PIDX, H_PNROW, H_UREQ_Q_LOG, H_UREQ_P_LOG) = range(len(HOLD_NAMES))
+ H_PST_Q, H_PST_P, H_PSTEPPED, H_PIDX, H_PNROW, H_UREQ_Q_LOG, H_UREQ_P_LOG, H_LATCH_K) = range(len(HOLD_NAMES))
+
+#: the rows of each source of :func:`signal_code`
+_SOURCE_ROWS = {"plant": pk.N_OUT, "law_diag": L.N_DIAG, "law_in": L.N_INPUTS, "servo_out": nl.N_OUT,
+                "servo_in": nl.N_IN, "hold": len(HOLD_NAMES)}
 
 #: the batch's scalars, one float array (``consts``)
 C_NAMES = ("dt", "law_dt", "band_frac", "bank_task", "bank_band_rad", "rudder", "use_pilot", "use_remnant",
@@ -217,6 +233,8 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
             if so[a, i, nl.O_FAULT] != 0.0:
                 fault = True
         if fault:
+            if h[H_LATCHED] == 0.0:
+                h[H_LATCH_K] = k  # the tick the servos latched out (the interlock's SERVO_FAULT)
             h[H_LATCHED] = 1.0
         active = active_nominal[k] and h[H_LATCHED] == 0.0
         # -- plant node: last tick's surfaces

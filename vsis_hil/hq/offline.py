@@ -16,8 +16,9 @@ No bus topic is in the log (there are no frames), and ``summary["nodes"]`` has n
 counts. The engine's scope is the batch's (FULL, non-linear servo, no turbulence or sensor delay,
 no settings changes): a configuration outside it is refused naming the key, and ``--engine
 nodes`` (the default) flies it. The crew's engage schedule runs through the interlock once before
-the loop, as in the batch; a servo fault latches the servos out and is an event
-(``servo_fault``) at the first diagnostic tick that shows it.
+the loop, as in the batch. A servo fault latches the servos out at its tick, and the interlock's
+rows from that tick on are those of the schedule with the fault: the same ``SERVO_FAULT`` transition
+to ``FAULT_LATCHED`` as the servo node logs.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 from servo_emulator import model as nl
-from servo_emulator.interlock import (Q_CMD_AGE, Q_E2E_ERRORS, Q_EVENT, Q_HANDS_OFF, Q_STATE, Reason, State)
+from servo_emulator.interlock import (F_SERVO_FAULT, Q_CMD_AGE, Q_E2E_ERRORS, Q_EVENT, Q_HANDS_OFF, Q_STATE,
+                                      CompiledInterlock, Reason, State)
 from sim_plant import kernels as pk
 from sim_plant.params import SENSOR_NAMES
 from vsis_hil.bench.run import register_offline_engine
@@ -97,34 +99,37 @@ def run_compiled(world, log, sim, n_ticks, bar, t0_ns) -> dict:
     dt_ns = round(dt * 1e9)
     every = cfg.logging.diag_every_ticks
     fields = topic_fields(cfg.rudder_servo)
-    latch_code = K.signal_code("hold", K.H_LATCHED)
-    codes = list(dict.fromkeys([c for f in fields.values() for _, c in f] + [latch_code]))
+    codes = list(dict.fromkeys(c for f in fields.values() for _, c in f))
     col = {c: j for j, c in enumerate(codes)}
     bench = BatchBench([cfg], [world], record=codes, record_every=every)
     rec = log.recorder()
     tee = sim.get("tee")
     ticks = np.arange(every // 2, n_ticks, every)
     times = t0_ns + ticks * dt_ns
-    il = bench.interlock_rows
     names = {topic: [n for n, _ in fl] for topic, fl in fields.items()}
     names["/diag/servo"] = ["interlock_state", "cmd_age_ticks", "e2e_errors", "hands_off"] + names["/diag/servo"]
     ints = {topic: [n for n in nm if n in _INT_FIELDS] for topic, nm in names.items()}
-    # the interlock's transitions: the servo node's events
-    events = []
-    for k in np.flatnonzero(il[:, Q_EVENT]).tolist():
-        row = il[k]
-        prev = int(il[k - 1, Q_STATE]) if k else int(State.DECLUTCHED)
-        events.append((k, {"event": "interlock", "tick": k, "reason": Reason(int(row[Q_EVENT])).name,
-                           "from": State(prev).name, "to": State(int(row[Q_STATE])).name,
-                           "cmd_age_ticks": int(min(row[Q_CMD_AGE], k + 1)), "e2e_errors": int(row[Q_E2E_ERRORS])}))
-    state = {"row": 0, "event": 0, "fault": None}
+    # the interlock's rows on the crew's schedule, and its transitions (the servo node's events)
+    state = {"row": 0, "event": 0, "fault": None, "il": bench.interlock_rows}
+    state["events"] = _interlock_events(state["il"], 0)
 
     def emit_event(k: int, ev: dict) -> None:
         rec.record("/events/servo", ev, t0_ns + k * dt_ns)
         if tee is not None:
             tee("/events/servo", ev, t0_ns + k * dt_ns)
 
-    def chunk_done(k1: int, records: np.ndarray) -> None:
+    def chunk_done(k1: int, records: np.ndarray, hold: np.ndarray) -> None:
+        if state["fault"] is None and hold[0, K.H_LATCHED] != 0.0:
+            # a servo reported a fault at tick kf (in this chunk: no event or row from kf on is out
+            # yet): the servo node's interlock sees it that tick and latches the servos out
+            kf = int(hold[0, K.H_LATCH_K])
+            state["fault"] = kf
+            flags = bench.interlock_flags.copy()
+            flags[kf] |= F_SERVO_FAULT
+            state["il"] = CompiledInterlock(cfg.interlock).run(flags)
+            state["events"] = [e for e in state["events"] if e[0] < kf] + _interlock_events(state["il"], kf)
+        il = state["il"]
+        events = state["events"]
         j0 = state["row"]
         j1 = int(np.searchsorted(ticks, k1))
         while state["event"] < len(events) and events[state["event"]][0] < k1:
@@ -132,13 +137,6 @@ def run_compiled(world, log, sim, n_ticks, bar, t0_ns) -> dict:
             state["event"] += 1
         if j1 > j0:
             block = records[j0:j1, :, 0]
-            if state["fault"] is None:
-                hit = np.flatnonzero(block[:, col[latch_code]] != 0.0)
-                if hit.size:
-                    k = int(ticks[j0 + hit[0]])
-                    state["fault"] = k
-                    emit_event(k, {"event": "servo_fault", "tick": k,
-                                   "note": "a servo reported a fault: the servos are latched out"})
             t_ns = times[j0:j1]
             for topic, fl in fields.items():
                 cols = [block[:, col[c]] for _, c in fl]
@@ -156,11 +154,24 @@ def run_compiled(world, log, sim, n_ticks, bar, t0_ns) -> dict:
         bar(k1 * dt)
 
     res = bench.run(on_chunk=chunk_done, notice=False)  # (the bench has said it)
-    for k, ev in events[state["event"]:]:
+    for k, ev in state["events"][state["event"]:]:
         emit_event(k, ev)
     rec.handoff()
     return {"compiled": {"ticks": n_ticks, "loop_wall_s": round(res.wall_s, 4),
                          "servo_fault": state["fault"] is not None}}
+
+
+def _interlock_events(il: np.ndarray, k_from: int) -> list[tuple[int, dict]]:
+    """The interlock's transitions at ticks ``k_from`` on, from its rows ``il``, as the servo node
+    logs them (tick, event record)."""
+    out = []
+    for k in (np.flatnonzero(il[k_from:, Q_EVENT]) + k_from).tolist():
+        row = il[k]
+        prev = int(il[k - 1, Q_STATE]) if k else int(State.DECLUTCHED)
+        out.append((k, {"event": "interlock", "tick": k, "reason": Reason(int(row[Q_EVENT])).name,
+                        "from": State(prev).name, "to": State(int(row[Q_STATE])).name,
+                        "cmd_age_ticks": int(min(row[Q_CMD_AGE], k + 1)), "e2e_errors": int(row[Q_E2E_ERRORS])}))
+    return out
 
 
 def _kernels() -> list:

@@ -80,7 +80,8 @@ _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
 #: zstd level of the chunks. mcap's writer compresses at zstandard's default, 3; level 1 is about
 #: twice as fast and, on the bench's records, smaller (a 60 s offline log's 18.6 MB of chunks:
 #: 0.09 s and 4.7 MB at level 1, 0.20 s and 5.4 MB at level 3), and chunk compression is most of
-#: what the log writer's process spends on the diagnostics. Any zstd reader reads either.
+#: what the log writer's process spends on the diagnostics. Any zstd reader reads either. The level
+#: is set on mcap's writer module, so it holds for every mcap Writer in a process that imports this.
 ZSTD_LEVEL = 1
 
 
@@ -529,6 +530,8 @@ class McapLogger(can.Listener):
             if self._live is not None:
                 self._live.publish(entry.id, times, payloads)
             entry.seq += len(payloads)
+            if entry.e2e:
+                self._count_status(entry, payloads)
             self._after_add(size, len(payloads))
 
     def event(self, node: str, name: str, *, log_time_ns: int | None = None,
