@@ -42,7 +42,7 @@ from vsis_hil.runtime.lockstep import ClockNode
 from vsis_hil.protocol.buses import BusConfig, open_bus
 from vsis_hil.protocol.busload import check_budget
 
-#: offline loops other than the nodes' own, by ``deployment.engine``: (run, check); the compiled
+#: offline loops other than the nodes' own, by ``deployment.engine``: (run, check, kernels); the compiled
 #: engine is :mod:`vsis_hil.hq.offline`'s (a floor above: it registers itself when imported)
 OFFLINE_ENGINES: dict[str, tuple] = {}
 
@@ -223,7 +223,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     ``live`` socket if any) when the caller started it ahead; the run takes it over, and stops it
     when the run fails to start. None: the run starts one.
     """
-    from vsis_hil.mcaplog.recorder import LogWriterProcess, WriterChild, decode_tables
+    from vsis_hil.mcaplog.child import WriterChild
 
     if writer is not None and live is not None:
         writer.kill()
@@ -231,6 +231,7 @@ def run_bench(cfg: BenchConfig, out_dir: str | os.PathLike, *, progress: bool = 
     # the log writer's process loads while the run is built
     child = writer if writer is not None else WriterChild(live)
     try:
+        from vsis_hil.mcaplog.recorder import LogWriterProcess, decode_tables
         from vsis_hil.jitcache import kernels_cached
 
         engine = offline_engine(cfg)
