@@ -52,6 +52,15 @@ VARIANTS = {
     # a tight position monitor: the elevator servo reports a fault once engaged, the interlock latches
     "servo_fault": (None, {"servo": {"elevator": {"monitor_error_rad": 0.0005, "monitor_time_s": 0.01}}},
                     ["ARMED", "ENGAGED", "SERVO_FAULT"]),
+    # the first-order servo model in place of the non-linear one
+    "first_order": (None, {"servo": {"model": "first_order"}}, ["ARMED", "ENGAGED"]),
+    # a steady wind, and transport delays on two sensors
+    "wind_delay": (None, {"plant": {"turbulence": {"wind_ned_m_s": [6.0, -4.0, 0.5]},
+                                    "sensors": {"q_rad_s": {"delay_samples": 20}, "alpha_rad": {"delay_samples": 5}}}},
+                   ["ARMED", "ENGAGED"]),
+    # moderate Dryden turbulence, and the scenario's seed for the noise, the turbulence and the remnant
+    "turbulence": (None, {"plant": {"turbulence": {"intensity": "moderate"}}, "scenario": {"seed": 11}},
+                   ["ARMED", "ENGAGED"]),
 }
 
 
@@ -132,8 +141,6 @@ def test_the_compiled_engine_reports_the_same_measures(both):
     ({"deployment": {"mode": "lockstep"}}, "deployment.engine"),
     ({"deployment": {"quantise_offline": True}}, "deployment.quantise_offline"),
     ({"logging": {"raw_frames": True}}, "logging.raw_frames"),
-    ({"plant": {"turbulence": {"intensity": "light"}}}, "plant.turbulence"),
-    ({"servo": {"model": "first_order"}}, "servo.model"),
 ])
 def test_the_compiled_engine_refuses_what_it_does_not_fly(tmp_path, extra, key):
     """Named by its key, before anything is written (``engine: nodes`` flies these)."""

@@ -32,7 +32,9 @@ RUNS = [{"control": {"settings": {"cap": 0.9, "zeta_q": 0.5}}},
         {"control": {"settings": {"cap": 0.25, "zeta_q": 0.15}}, "servo": {"elevator": {"i_max_a": 0.5}},
          "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}},
         {"control": {"settings": {"cap": 0.45, "zeta_q": 0.5}, "indi": {"pch_form": "eq13"}},
-         "servo": {"elevator": {"i_max_a": 0.5}}, "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}}]
+         "servo": {"elevator": {"i_max_a": 0.5}}, "scenario": {"stick": {"pitch": {"command_lag_s": 0.0}}}},
+        # its own seed (sensor noise, turbulence, remnant), light turbulence, the first-order servos
+        {"scenario": {"seed": 5}, "plant": {"turbulence": {"intensity": "light"}}, "servo": {"model": "first_order"}}]
 
 
 def _cfg(extra, **more):
@@ -119,7 +121,8 @@ def bench_vs_batch(tmp_path_factory):
 
 @pytest.mark.slow  # four offline benches beside the batch (about 8 s)
 def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
-    """Same scenario (the default preset: three servo axes), N = 4 (one with PCH per eq. 13):
+    """Same scenario (the default preset: three servo axes), N = 5 (one with PCH per eq. 13, one
+    with its own seed, turbulence and the first-order servos):
     surface commands within 1e-9 rad,
     rate of climb within 1e-6 of its range, the servo model's saturation flag sample for sample; the
     weak servo does saturate; the rudder is commanded (the sideslip controller acts)."""
@@ -161,8 +164,6 @@ def test_batch_agrees_with_the_offline_bench(bench_vs_batch):
 
 
 @pytest.mark.parametrize("extra, key", [
-    ({"plant": {"turbulence": {"intensity": "light"}}}, "plant.turbulence"),
-    ({"servo": {"model": "first_order"}}, "servo.model"),
     ({"scenario": {"model": "CAPR"}}, "scenario.model"),
 ])
 def test_batch_refuses_what_it_does_not_model(extra, key):

@@ -14,13 +14,15 @@ costs about one aircraft's arithmetic per run and no Python per tick.
 (:mod:`vsis_hil.nodes.base`), each message at its DBC cycle and held in between: the rates and
 angular accelerations every tick, the attitude every 5 ticks, air data, altitude and rate of climb
 every 10, the stick every 10, the servo status every tick. Values are limited to their DBC ranges
-as the nodes limit them. The sensors are the plant's (noise from the same seeded generator, bias,
-quantisation); the saturation flags are the servo model's, as on the bench. The engage interlock
+as the nodes limit them. The sensors are the plant's (noise from each run's seeded generator as
+its plant node draws it, bias, delay, quantisation), and so are the wind and the Dryden turbulence
+(each run's filters at its trim, fed from its turbulence seed's generator); the servos are each
+run's model, non-linear or first order; the saturation flags are the servo model's, as on the bench. The engage interlock
 runs once (:mod:`servo_emulator.interlock`) on the crew's schedule, which every run shares; a run
 whose servo reports a fault latches out as the interlock would latch it.
 
-Scope (checked, :class:`~vsis_hil.errors.ConfigError` otherwise): FULL model, non-linear servo
-model, the same servo axes in every run, no turbulence or wind, no sensor delay, no settings changes during the run,
+Scope (checked, :class:`~vsis_hil.errors.ConfigError` otherwise): FULL model, the same servo axes
+in every run, no settings changes during the run,
 the pilot model (remnant included: each run's own seeded generator, as its stick node draws it) or
 an open-loop stick (script, replay, none, or a stick program), and one
 time line (duration, engage schedule, task) for the whole batch. ``tests/hq`` holds a batch against
@@ -42,6 +44,7 @@ from servo_emulator.interlock import (F_CMD_OK, F_DISCONNECT, F_EXP_PITCH, F_EXP
 from sim_plant import kernels as pk
 from sim_plant.batch import batch_from_trims
 from sim_plant.params import SENSOR_NAMES
+from sim_plant.turbulence import DrydenTurbulence
 from vsis_hil.bench.metrics import STOP_TOLERANCE_DEG
 from vsis_hil.bench.world import World, seeded, stick_feels
 from vsis_hil.config import BenchConfig
@@ -138,6 +141,45 @@ class BatchResult:
     worlds: list = field(default_factory=list, repr=False)
 
 
+class _NoiseStreams:
+    """White-noise rows of the runs' seeded generators as their nodes draw them: one generator per
+    seed (``numpy.random.default_rng``), ``_NOISE_BLOCK`` rows of ``cols`` at a time, each row
+    ``normal * sd + bias`` (``sd`` None: the normal alone). Runs of one seed share a sequence;
+    :attr:`index` gives each run's. ``draw``: per run, whether its node draws at all (a seed no run
+    draws for gets no generator; without ``sd`` noise the rows are ``bias``)."""
+
+    def __init__(self, seeds: Sequence[int], cols: int, sd: np.ndarray | None = None, bias: np.ndarray | None = None,
+                 draw: Sequence[bool] | None = None) -> None:
+        draw = [True] * len(seeds) if draw is None else list(draw)
+        used = list(dict.fromkeys(s for s, d in zip(seeds, draw) if d)) or [None]
+        self.index = np.array([used.index(s) if d else 0 for s, d in zip(seeds, draw)], dtype=np.int64)
+        self.sd, self.bias = sd, bias
+        self.noise = sd is None or bool(np.any(sd > 0))
+        self.rngs = [np.random.default_rng(s) if s is not None and self.noise else None for s in used]
+        self.cols = cols
+        self.block = np.zeros((len(used), _NOISE_BLOCK, cols))
+        if not self.noise and bias is not None:
+            self.block[:] = bias
+        self.row = _NOISE_BLOCK
+
+    def take(self, m: int) -> np.ndarray:
+        """The next ``m`` rows of every sequence, shape (m, sequences, cols)."""
+        rows = np.empty((m, self.block.shape[0], self.cols))
+        got = 0
+        while got < m:
+            if self.row >= _NOISE_BLOCK:
+                for j, rng in enumerate(self.rngs):
+                    if rng is not None:
+                        w = rng.standard_normal((_NOISE_BLOCK, self.cols))
+                        self.block[j] = w if self.sd is None else w * self.sd + self.bias
+                self.row = 0
+            take = min(m - got, _NOISE_BLOCK - self.row)
+            rows[got:got + take] = self.block[:, self.row:self.row + take].transpose(1, 0, 2)
+            self.row += take
+            got += take
+        return rows
+
+
 def check_batch(cfgs: Sequence[BenchConfig]) -> None:
     """Refuse, naming the key, runs the batch path does not fly (the module's scope) or does not fly
     together (one time line, one set of servo axes)."""
@@ -147,17 +189,10 @@ def check_batch(cfgs: Sequence[BenchConfig]) -> None:
         if c.scenario.model != "FULL":
             raise ConfigError("scenario.model", f"{where}expected FULL in the batch path (CAPR is the reference "
                                                 f"model alone), got {c.scenario.model}")
-        if c.servo.model != "nonlinear":
-            raise ConfigError("servo.model", f"{where}expected 'nonlinear' in the batch path, got {c.servo.model!r}")
         if c.rudder_servo != c0.rudder_servo:
             raise ConfigError("servo.rudder", f"{where}expected the same servo axes in every run of a batch, got "
                                               f"{'a' if c.rudder_servo else 'no'} rudder servo and "
                                               f"{'a' if c0.rudder_servo else 'no'} in run 0")
-        if c.plant.turbulence.intensity != "off" or any(c.plant.turbulence.wind_ned_m_s):
-            raise ConfigError("plant.turbulence", f"{where}expected no turbulence and no wind in the batch path, got "
-                                                  f"{c.plant.turbulence.intensity}, wind {list(c.plant.turbulence.wind_ned_m_s)}")
-        if any(c.plant.sensors.channel(n).delay_samples for n in SENSOR_NAMES):
-            raise ConfigError("plant.sensors", f"{where}expected no sensor delay in the batch path, got one")
         if c.scenario.settings_changes:
             raise ConfigError("scenario.settings_changes", f"{where}expected none in the batch path (settings are "
                                                            f"fixed per run), got {len(c.scenario.settings_changes)}")
@@ -248,20 +283,23 @@ class BatchBench:
         self.trim_da = np.array([t.inputs.da_rad for t in trims])
         self.trim_dr = np.array([t.inputs.dr_rad for t in trims])
         self.tas_trim = np.array([t.tas_m_s for t in trims])
-        # sensors: one parameter set for the batch, so one noise sequence serves every run
+        # sensors: one parameter set for the batch; the noise is each run's plant node's sequence
+        # (its seed's generator, 1024 rows at a time), one sequence for the runs of one seed
         sp = cfgs[0].plant.sensors
         ch = [sp.channel(nm) for nm in SENSOR_NAMES]
-        self.noise_sd = (np.array([c.noise_sd for c in ch]) if sp.noise else np.zeros(len(ch)))
-        self.bias = np.array([c.bias for c in ch])
-        self.any_noise = bool(np.any(self.noise_sd > 0))
+        noise_sd = (np.array([c.noise_sd for c in ch]) if sp.noise else np.zeros(len(ch)))
+        self.sensor_noise = _NoiseStreams([seeded(c).plant.sensors.seed for c in cfgs], len(SENSOR_NAMES),
+                                          noise_sd, np.array([c.bias for c in ch]))
         self.sp, n_len = pk.pack_sensors(sp, SENSOR_NAMES)
         self.sbuf = np.zeros((n, n_len, len(SENSOR_NAMES)))
         self.sstate = np.zeros((n, 2))
-        self.noise_bias = np.zeros((n, len(SENSOR_NAMES)))
-        self.noise_bias[:] = self.bias
-        self.rng = np.random.default_rng(sp.seed)
-        self.noise = None
-        self.noise_row = _NOISE_BLOCK
+        # turbulence: each run's Dryden filters at its trim, fed with its plant node's white noise
+        self.turb = np.array([c.plant.turbulence.intensity != "off" for c in cfgs], dtype=np.bool_)
+        self.turb_t = np.zeros((n, pk.N_T))
+        for i in np.flatnonzero(self.turb):
+            self.turb_t[i] = DrydenTurbulence(cfgs[i].plant.turbulence, trims[i].tas_m_s, trims[i].alt_m, dt).t
+        self.turb_x = np.zeros((n, 5))
+        self.turb_noise = _NoiseStreams([seeded(c).plant.turbulence.seed for c in cfgs], 3, draw=self.turb)
         # frames: schedules (cycle, phase) and DBC ranges
         self.frames = []
         for m, names in SENSOR_FRAMES.items():  # the plant node's frames
@@ -276,11 +314,13 @@ class BatchBench:
         # plant hold the last one they received
         self.ru_cycle, self.ru_phase = send_schedule(proto, "RudderServoStatus", dt)
         self.stick_cycle, self.stick_phase = send_schedule(proto, "Stick", dt)
-        # servos, declutched at the trim (the servo node starts its bank there, no hinge moment)
-        self.el = BatchServoAxis([c.servo.elevator for c in cfgs], n, dt, surface_rad=self.trim_de)
-        self.ai = BatchServoAxis([c.servo.aileron for c in cfgs], n, dt, surface_rad=self.trim_da)
+        # servos, declutched at the trim (the servo node starts its bank there, no hinge moment), each
+        # run's model (non-linear or first order) as its configuration says
+        models = [c.servo.model for c in cfgs]
+        self.el = BatchServoAxis([c.servo.elevator for c in cfgs], n, dt, surface_rad=self.trim_de, model=models)
+        self.ai = BatchServoAxis([c.servo.aileron for c in cfgs], n, dt, surface_rad=self.trim_da, model=models)
         self.rudder = cfgs[0].rudder_servo
-        self.ru = (BatchServoAxis([c.servo.rudder for c in cfgs], n, dt, surface_rad=self.trim_dr)
+        self.ru = (BatchServoAxis([c.servo.rudder for c in cfgs], n, dt, surface_rad=self.trim_dr, model=models)
                    if self.rudder else None)
         # the law, reset from the controller's first inputs (no frame received yet: the trim)
         coeffs = []
@@ -392,25 +432,6 @@ class BatchBench:
         self.program = prog
 
     # -- the loop --------------------------------------------------------------------------------
-    def _sensor_noise(self, m: int) -> np.ndarray:
-        """The plant's noise-and-bias rows of the next ``m`` ticks, shape (m, n_sensors): one row a
-        tick from the batch's seeded generator (blocks of :data:`_NOISE_BLOCK`), the same for every
-        run, as one plant node would draw it; the bias alone without noise."""
-        rows = np.empty((m, len(SENSOR_NAMES)))
-        if not self.any_noise:
-            rows[:] = self.bias
-            return rows
-        got = 0
-        while got < m:
-            if self.noise_row >= _NOISE_BLOCK:
-                self.noise = self.rng.standard_normal((_NOISE_BLOCK, len(SENSOR_NAMES))) * self.noise_sd + self.bias
-                self.noise_row = 0
-            take = min(m - got, _NOISE_BLOCK - self.noise_row)
-            rows[got:got + take] = self.noise[self.noise_row:self.noise_row + take]
-            self.noise_row += take
-            got += take
-        return rows
-
     def _pack(self) -> dict:
         """The arrays of :func:`vsis_hil.hq.kernel.fly_chunk` (run axis first), from the set-up."""
         n, dt = self.n, self.dt
@@ -476,7 +497,9 @@ class BatchBench:
             lims=lims, trims=trims, stops=np.ascontiguousarray(np.stack((stop_q * np.ones(n), stop_p * np.ones(n)), axis=1)),
             sens=sens, H=H, ST=np.zeros((n, len(K.STAT_NAMES))),
             rec=np.zeros((n_rec, len(self.record), n)),
-            rec_sig=np.array([r if isinstance(r, int) else K.RECORDABLE.index(r) for r in self.record], dtype=np.int64))
+            rec_sig=np.array([r if isinstance(r, int) else K.RECORDABLE.index(r) for r in self.record], dtype=np.int64),
+            TURB=self.turb, TT=self.turb_t, TX=self.turb_x, W=np.zeros((1, 1, 3)), NBI=self.sensor_noise.index,
+            WI=self.turb_noise.index)
 
     def run(self, progress: bool = False, desc: str = "batch", chunk: int = 1000,
             on_chunk=None, notice: bool = True) -> BatchResult:
@@ -507,7 +530,8 @@ class BatchBench:
         pilot_steps = self.task_active & self.hands if self.pilot is not None else None
         for k0 in range(0, nt, chunk):
             k1 = min(nt, k0 + chunk)
-            a["NB"] = self._sensor_noise(k1 - k0)
+            a["NB"] = self.sensor_noise.take(k1 - k0)
+            a["W"] = self.turb_noise.take(k1 - k0)
             m = int(pilot_steps[k0:k1].sum()) if pilot_steps is not None else 0
             a["pnoise"] = self.pilot.noise_rows(m) if m else np.zeros((1, 2, n))
             a["H"][:, K.H_PNROW] = 0.0
@@ -516,7 +540,8 @@ class BatchBench:
                 a["prem"], a["feel"], a["lc"], a["ls"], a["lbuf"], a["lhist"], a["lx"], a["lout"], a["ldiag"],
                 a["sc"], a["ss"], a["su"], a["so"], a["snl"], a["X"], a["U"], a["G"], a["NB"], a["K"], a["SP"],
                 a["SBUF"], a["SSTATE"], a["POUT"], a["PWORK"], a["fr_sched"], a["fr_idx"], a["fr_lo"], a["fr_hi"],
-                a["lims"], a["trims"], a["stops"], a["sens"], a["H"], a["ST"], a["rec"], a["rec_sig"])
+                a["lims"], a["trims"], a["stops"], a["sens"], a["H"], a["ST"], a["rec"], a["rec_sig"], a["TURB"],
+                a["TT"], a["TX"], a["W"], a["NBI"], a["WI"])
             if bar is not None:
                 bar.update(k1 - k0)
             if on_chunk is not None:

@@ -23,7 +23,7 @@ from numba import njit, prange
 from servo_emulator import model as nl
 from servo_emulator.first_order import servo_step
 from sim_plant import kernels as pk
-from sim_plant.kernels import plant_full_step
+from sim_plant.kernels import dryden_step, plant_full_step
 from sim_plant.params import SENSOR_NAMES
 from vsis_hil.control import law as L
 from vsis_hil.stick import pilot_axis_step
@@ -134,7 +134,7 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
             sc, ss, su, so, snl,
             X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,
             fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops,
-            sens, H, ST, rec, rec_sig):
+            sens, H, ST, rec, rec_sig, TURB, TT, TX, W, NBI, WI):
     """Ticks ``k0 .. k1 - 1`` of run ``i``, in place on the run's rows (the arguments of
     :func:`fly_chunk`)."""
     dt = consts[C_DT]
@@ -241,7 +241,9 @@ def fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_no
         U[i, 0] = h[H_SDE]
         U[i, 1] = h[H_SDA]
         U[i, 2] = h[H_SDR]
-        plant_full_step(X[i], U[i], G[i], NB[k - k0], K[i], SP, SBUF[i], SSTATE[i], dt, po, PWORK[i])
+        if TURB[i]:  # this tick's gust, then the filters advance (the plant node's order)
+            dryden_step(TX[i], TT[i], W[k - k0, WI[i]], G[i])
+        plant_full_step(X[i], U[i], G[i], NB[k - k0, NBI[i]], K[i], SP, SBUF[i], SSTATE[i], dt, po, PWORK[i])
         # -- measures of this tick
         sat_e = so[0, i, nl.O_SAT] != 0.0
         sat_a = so[1, i, nl.O_SAT] != 0.0
@@ -414,11 +416,11 @@ def fly_chunk(k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_nom
               sc, ss, su, so, snl,
               X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,
               fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops,
-              sens, H, ST, rec, rec_sig):
+              sens, H, ST, rec, rec_sig, TURB, TT, TX, W, NBI, WI):
     """Ticks ``k0 .. k1 - 1`` of every run, the runs in parallel (:func:`fly_run`); one parallel
     launch a chunk, so even a batch of one run pays it only once per thousand ticks."""
     for i in prange(X.shape[0]):
         fly_run(i, k0, k1, consts, task_active, hands, task_cmd, bank_cmd, active_nominal, program, roc_offset,
                 prm, nd, lens, pbuf, pst, pnoise, prem, feel, lc, ls, lbuf, lhist, lx, lout, ldiag,
                 sc, ss, su, so, snl, X, U, G, NB, K, SP, SBUF, SSTATE, POUT, PWORK,
-                fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops, sens, H, ST, rec, rec_sig)
+                fr_sched, fr_idx, fr_lo, fr_hi, lims, trims, stops, sens, H, ST, rec, rec_sig, TURB, TT, TX, W, NBI, WI)

@@ -13,8 +13,8 @@ This engine flies one run of it and writes what the node path's run writes:
 - ``summary.json`` and the figure from the same measures (:func:`vsis_hil.bench.run.run_measures`).
 
 No bus topic is in the log (there are no frames), and ``summary["nodes"]`` has no per-node frame
-counts. The engine's scope is the batch's (FULL, non-linear servo, no turbulence or sensor delay,
-no settings changes): a configuration outside it is refused naming the key, and ``--engine
+counts. The engine's scope is the batch's (FULL, either servo model, wind, turbulence and sensor
+delays; no settings changes): a configuration outside it is refused naming the key, and ``--engine
 nodes`` (the default) flies it. The crew's engage schedule runs through the interlock once before
 the loop, as in the batch. A servo fault latches the servos out at its tick, and the interlock's
 rows from that tick on are those of the schedule with the fault: the same ``SERVO_FAULT`` transition
