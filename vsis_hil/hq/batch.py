@@ -17,9 +17,10 @@ every 10, the stick every 10, the servo status every tick. Values are limited to
 as the nodes limit them. The sensors are the plant's (noise from each run's seeded generator as
 its plant node draws it, bias, delay, quantisation), and so are the wind and the Dryden turbulence
 (each run's filters at its trim, fed from its turbulence seed's generator); the servos are each
-run's model, non-linear or first order; the saturation flags are the servo model's, as on the bench. The engage interlock
-runs once (:mod:`servo_emulator.interlock`) on the crew's schedule, which every run shares; a run
-whose servo reports a fault latches out as the interlock would latch it.
+run's model, non-linear or first order; the saturation flags are the servo model's, as on the
+bench. The engage interlock runs once (:mod:`servo_emulator.interlock`) on the crew's schedule,
+which every run shares; a run whose servo reports a fault latches out as the interlock would
+latch it.
 
 Scope (checked, :class:`~vsis_hil.errors.ConfigError` otherwise): FULL model, the same servo axes
 in every run, no settings changes during the run,
@@ -203,7 +204,9 @@ def check_batch(cfgs: Sequence[BenchConfig]) -> None:
                           ("scenario.stick.source", c.scenario.stick.source, c0.scenario.stick.source),
                           ("scenario.stick.hands_on_from_s", c.scenario.stick.hands_on_from_s,
                            c0.scenario.stick.hands_on_from_s),
-                          ("plant.sensors", c.plant.sensors, c0.plant.sensors),
+                          # (the error models; each run's noise has its own seed)
+                          ("plant.sensors", dataclasses.replace(c.plant.sensors, seed=0),
+                           dataclasses.replace(c0.plant.sensors, seed=0)),
                           ("logging.diag_every_ticks", c.logging.diag_every_ticks, c0.logging.diag_every_ticks),
                           ("interlock", c.interlock, c0.interlock)):
             if a != b:
