@@ -72,7 +72,7 @@ def cmd_bench(args) -> CommandResult:
 
 def _bench(args, writer, live_url: str | None) -> CommandResult:
     import vsis_hil.hq.offline  # noqa: F401  (registers deployment.engine 'compiled')
-    from vsis_hil.bench.run import run_bench
+    from vsis_hil.bench.run import offline_engine, run_bench
 
     extra: dict = {}
     if args.mode:
@@ -101,6 +101,7 @@ def _bench(args, writer, live_url: str | None) -> CommandResult:
         raise ConfigError("--pace" if args.pace is not None else "deployment.pace",
                           f"expected lock-step mode for a paced run (real time is paced by itself; offline "
                           f"has no clock), got mode {cfg.deployment.mode!r}")
+    offline_engine(cfg)  # an engine's refusal before the live view is announced
     console = world = None
     if live_url is not None:
         print(f"live view: {live_url} (Foxglove WebSocket; Foxglove or Lichtblick: open connection)",
