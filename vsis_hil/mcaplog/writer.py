@@ -401,16 +401,21 @@ class McapLogger(can.Listener):
             if self._closed:
                 raise LoggerClosedError(f"frames on bus {bus!r} after the logger of {self.path} was closed")
             topic = self._decoded.get((bus, name)) or self._decoded_topic(bus, name, first, schema)
-            keys = first.keys()
-            if (topic.allowed is not None and not keys <= topic.allowed) or not keys >= topic.required:
-                raise self._conflict(f"/can/{bus}/{name}", topic, keys)
-            size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
-            if self._live is not None:
-                self._live.publish(topic.id, times_ns, payloads)
-            topic.seq += len(payloads)
-            if topic.e2e:
-                self._count_status(topic, payloads)
-            self._after_add(size, len(payloads))
+            self._append_many(f"/can/{bus}/{name}", topic, first, times_ns, payloads)
+
+    def _append_many(self, name: str, topic: _Topic, first: Mapping[str, Any], times_ns, payloads) -> None:
+        """Records of one registered topic at once (lock held): the fields of ``first`` checked
+        against its schema, then the records written, served live and their E2E status counted."""
+        keys = first.keys()
+        if (topic.allowed is not None and not keys <= topic.allowed) or not keys >= topic.required:
+            raise self._conflict(name, topic, keys)
+        size = _add_messages(self._writer, topic.id, topic.seq, times_ns, payloads)
+        if self._live is not None:
+            self._live.publish(topic.id, times_ns, payloads)
+        topic.seq += len(payloads)
+        if topic.e2e:
+            self._count_status(topic, payloads)
+        self._after_add(size, len(payloads))
 
     def note_undecodable(self, bus: str, frame_id: int, count: int, reason: str,
                          log_time_ns: int | None = None) -> None:
@@ -523,16 +528,7 @@ class McapLogger(can.Listener):
             if entry is None:
                 title = topic.strip("/").replace("/", ".") or "record"
                 entry = self._register(topic, S.infer_schema(title, first), {})
-            keys = first.keys()
-            if (entry.allowed is not None and not keys <= entry.allowed) or not keys >= entry.required:
-                raise self._conflict(topic, entry, keys)
-            size = _add_messages(self._writer, entry.id, entry.seq, times, payloads)
-            if self._live is not None:
-                self._live.publish(entry.id, times, payloads)
-            entry.seq += len(payloads)
-            if entry.e2e:
-                self._count_status(entry, payloads)
-            self._after_add(size, len(payloads))
+            self._append_many(topic, entry, first, times, payloads)
 
     def event(self, node: str, name: str, *, log_time_ns: int | None = None,
               **fields: Any) -> None:
