@@ -50,8 +50,10 @@ def signal_code(source: str, row: int, axis: int = 0) -> int:
     if source not in SOURCES:
         raise ValueError(f"expected a source among {', '.join(SOURCES)}, got {source!r}")
     n_rows = _SOURCE_ROWS[source]
-    if not 0 <= row < n_rows or not 0 <= axis < 3:
-        raise ValueError(f"expected a row 0..{n_rows - 1} of {source} and an axis 0..2, got {row} and {axis}")
+    n_axes = 3 if source.startswith("servo") else 1
+    if not 0 <= row < n_rows or not 0 <= axis < n_axes:
+        raise ValueError(f"expected a row 0..{n_rows - 1} of {source} and an axis 0..{n_axes - 1}, got {row} "
+                         f"and {axis}")
     return SOURCES[source] + 100 * axis + row
 
 
